@@ -1,0 +1,1 @@
+"""Launcher, recording and replay, and the command line of the Archimede stack."""

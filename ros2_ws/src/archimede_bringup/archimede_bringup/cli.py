@@ -1,0 +1,54 @@
+"""`archimede`: the stack's one command line.
+
+Each subcommand lives in the package that owns it and exposes `main(argv) -> int`; this module
+only dispatches, importing the owner lazily so `archimede --help` stays fast and a broken
+subsystem cannot break the others' commands.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# name -> (module with main(argv) -> int, one-line help)
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "up": ("archimede_bringup.launcher", "start the stack's nodes as processes from a launch description"),
+    "demo": ("archimede_bringup.demo", "run what the stack can do end to end, writing plots and JSON"),
+    "describe": ("archimede_bringup.describe", "print or check the rover description in use"),
+    "kinematics": ("archimede_kinematics.cli", "solve or plot the inverse kinematics of a driving mode"),
+    "fakebus": ("archimede_driver.fakebus_cli", "serve a fake OpenCR Dynamixel bus on a pseudo-terminal"),
+    "driver": ("archimede_driver.cli", "talk to motors on a serial port: scan, ping, read, write"),
+    "sim": ("archimede_sim.cli", "run the Kane-model simulator: drop, obstacle and sweep studies"),
+}
+
+
+def _usage() -> str:
+    width = max(len(n) for n in SUBCOMMANDS)
+    lines = ["usage: archimede <command> [options]", "", "The Archimede rover stack.", "", "commands:"]
+    lines += [f"  {name:<{width}}  {text}" for name, (_, text) in SUBCOMMANDS.items()]
+    lines += ["", "Run 'archimede <command> --help' for a command's options."]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(_usage())
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in SUBCOMMANDS:
+        print(f"archimede: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module_name = SUBCOMMANDS[name][0]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name and module_name.startswith(exc.name):
+            print(f"archimede {name}: not available in this build ({module_name} missing)", file=sys.stderr)
+            return 2
+        raise
+    return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,275 @@
+"""The rover description as typed, validated, immutable data.
+
+One file, `config/archimede.yaml`, holds every number about the rover; `load_rover()` is the
+only way the stack reads it, so a bad value fails once, at start-up, naming its key.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from archimede_description.names import WHEELS
+from archimede_description.schema import DescriptionError, bounded, build
+
+PACKAGE = "archimede_description"
+ENV_OVERRIDE = "ARCHIMEDE_DESCRIPTION"
+
+
+def _require_wheels(key: str, mapping: dict) -> None:
+    missing = [w for w in WHEELS if w not in mapping]
+    extra = [w for w in mapping if w not in WHEELS]
+    if missing:
+        raise DescriptionError(f"{key}.{missing[0]}", f"missing (wheels are {list(WHEELS)})")
+    if extra:
+        raise DescriptionError(f"{key}.{extra[0]}", f"unknown wheel (wheels are {list(WHEELS)})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Inertia:
+    """Inertia tensor about a body's centre of mass [kg m^2], body axes."""
+
+    xx: float = bounded(gt=0.0)
+    yy: float = bounded(gt=0.0)
+    zz: float = bounded(gt=0.0)
+    xy: float = 0.0
+    xz: float = 0.0
+    yz: float = 0.0
+
+    def validate(self, key: str) -> None:
+        # A physical inertia tensor obeys the triangle inequality on its principal moments.
+        if self.xx + self.yy < self.zz or self.yy + self.zz < self.xx or self.xx + self.zz < self.yy:
+            raise DescriptionError(key, "diagonal violates the triangle inequality")
+
+    def matrix(self) -> tuple[tuple[float, float, float], ...]:
+        return ((self.xx, self.xy, self.xz), (self.xy, self.yy, self.yz), (self.xz, self.yz, self.zz))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Geometry:
+    wheelbase: float = bounded(gt=0.0)
+    track: float = bounded(gt=0.0)
+    wheel_radius: float = bounded(gt=0.0)
+    wheel_width: float = bounded(gt=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Chassis:
+    mass: float = bounded(gt=0.0)
+    inertia: Inertia
+
+
+@dataclass(frozen=True, kw_only=True)
+class Bogie:
+    mass: float = bounded(gt=0.0)
+    inertia: Inertia
+    arm_length: float = bounded(gt=0.0)
+    inclination: float = bounded(ge=0.0, lt=math.pi / 2)
+    offset_x: float = bounded(ge=0.0)
+    cm_distance: float = 0.0
+    hinge_length: float = bounded(ge=0.0)
+    hinge_height: float = bounded(ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Module:
+    length: float = bounded(gt=0.0)
+    mass: float = bounded(gt=0.0)
+    com: tuple[float, float, float]
+    inertia: Inertia
+
+
+@dataclass(frozen=True, kw_only=True)
+class Modules:
+    module_1: Module
+    module_2: Module
+
+
+@dataclass(frozen=True, kw_only=True)
+class Wheel:
+    mass: float = bounded(gt=0.0)
+    inertia: Inertia
+    offset: tuple[float, float, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Preload:
+    """Preload M0 [N m] of one S-structure joint and its measured 1-sigma uncertainty."""
+
+    m0: float = bounded(gt=0.0)
+    sigma: float = bounded(ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LegPreload:
+    tau_1: Preload
+    tau_2: Preload
+
+
+@dataclass(frozen=True, kw_only=True)
+class SStructure:
+    stiffness: float = bounded(ge=0.0)
+    sharpness: float = bounded(gt=0.0)
+    damping: float = bounded(ge=0.0)
+    preload: dict[str, LegPreload]
+
+    def validate(self, key: str) -> None:
+        _require_wheels(f"{key}.preload", self.preload)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Ground:
+    stiffness: float = bounded(gt=0.0)
+    damping: float = bounded(ge=0.0)
+    exponent: float = bounded(ge=1.0, le=3.0)
+    gravity: float = bounded(ge=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Friction:
+    mu_static: float = bounded(ge=0.0)
+    mu_kinetic: float = bounded(ge=0.0)
+    v_static: float = bounded(gt=0.0)
+    v_kinetic: float = bounded(gt=0.0)
+
+    def validate(self, key: str) -> None:
+        if self.mu_kinetic > self.mu_static:
+            raise DescriptionError(f"{key}.mu_kinetic", "must not exceed mu_static")
+        if self.v_kinetic <= self.v_static:
+            raise DescriptionError(f"{key}.v_kinetic", "must be greater than v_static")
+
+
+@dataclass(frozen=True, kw_only=True)
+class WheelMotors:
+    steer_id: int = bounded(ge=0, le=252)
+    drive_id: int = bounded(ge=0, le=252)
+    steer_direction: int = bounded(choices=(-1, 1))
+    drive_direction: int = bounded(choices=(-1, 1))
+    steer_offset: float = bounded(ge=-math.pi, le=math.pi)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Motors:
+    model: str
+    model_number: int = bounded(ge=0)
+    no_load_speed: float = bounded(gt=0.0)
+    stall_torque: float = bounded(gt=0.0)
+    supply_voltage: float = bounded(gt=0.0)
+    baudrate: int = bounded(gt=0)
+    wheels: dict[str, WheelMotors]
+
+    def validate(self, key: str) -> None:
+        _require_wheels(f"{key}.wheels", self.wheels)
+        seen: dict[int, str] = {}
+        for w in WHEELS:
+            for role in ("steer_id", "drive_id"):
+                motor_id = getattr(self.wheels[w], role)
+                if motor_id in seen:
+                    raise DescriptionError(f"{key}.wheels.{w}.{role}",
+                                           f"ID {motor_id} already used by {seen[motor_id]}")
+                seen[motor_id] = f"{key}.wheels.{w}.{role}"
+
+    def ids(self) -> tuple[int, ...]:
+        """Every motor ID, steer motors first, each group in WHEELS order."""
+        return tuple(self.wheels[w].steer_id for w in WHEELS) + tuple(
+            self.wheels[w].drive_id for w in WHEELS)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SteerLimit:
+    lower: float = bounded(ge=-math.pi, le=math.pi)
+    upper: float = bounded(ge=-math.pi, le=math.pi)
+
+    def validate(self, key: str) -> None:
+        if not self.lower < self.upper:
+            raise DescriptionError(f"{key}.lower", f"must be below upper ({self.upper})")
+
+    def contains(self, angle: float, tol: float = 0.0) -> bool:
+        return self.lower - tol <= angle <= self.upper + tol
+
+
+@dataclass(frozen=True, kw_only=True)
+class Steering:
+    limits: dict[str, SteerLimit]
+    max_rate: float = bounded(gt=0.0)
+    max_wheel_rate: float = bounded(gt=0.0)
+
+    def validate(self, key: str) -> None:
+        _require_wheels(f"{key}.limits", self.limits)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Rover:
+    """The whole rover. Attribute paths mirror the YAML keys."""
+
+    schema_version: int = bounded(choices=(1,))
+    name: str = ""
+    geometry: Geometry
+    chassis: Chassis
+    bogie: Bogie
+    modules: Modules
+    wheel: Wheel
+    s_structure: SStructure
+    ground: Ground
+    friction: Friction
+    motors: Motors
+    steering: Steering
+    source: str = ""
+
+    def wheel_positions(self) -> dict[str, tuple[float, float]]:
+        """Nominal wheel contact centres (x, y) in base_link [m], from wheelbase and track."""
+        hx, hy = self.geometry.wheelbase / 2.0, self.geometry.track / 2.0
+        return {"fl": (hx, hy), "fr": (hx, -hy), "rl": (-hx, hy), "rr": (-hx, -hy)}
+
+
+def default_description_path() -> Path:
+    """The rover file in use: $ARCHIMEDE_DESCRIPTION, else the installed share, else the source."""
+    override = os.environ.get(ENV_OVERRIDE)
+    if override:
+        return Path(override)
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory(PACKAGE)) / "config" / "archimede.yaml"
+        if share.is_file():
+            return share
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    return Path(__file__).resolve().parent.parent / "config" / "archimede.yaml"
+
+
+_CACHE: dict[Path, tuple[float, Rover]] = {}
+
+
+def load_rover(path: str | os.PathLike | None = None) -> Rover:
+    """Load and validate a rover file (default: `default_description_path()`).
+
+    Raises DescriptionError naming the key and the reason for any bad value, and for a file that
+    is missing or is not YAML.
+    """
+    p = Path(path) if path is not None else default_description_path()
+    try:
+        stat = p.stat()
+    except OSError as exc:
+        raise DescriptionError("", f"cannot read rover description {p}: {exc.strerror}") from exc
+    cached = _CACHE.get(p)
+    if cached is not None and cached[0] == stat.st_mtime:
+        return cached[1]
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise DescriptionError("", f"{p} is not valid YAML: {exc}") from exc
+    if not isinstance(data, dict):
+        raise DescriptionError("", f"{p} must hold a mapping at the top level")
+    data = dict(data)
+    data["source"] = str(p)
+    try:
+        rover = build(Rover, data)
+    except DescriptionError as exc:
+        raise DescriptionError(exc.key, f"{exc.reason} (in {p})") from None
+    _CACHE[p] = (stat.st_mtime, rover)
+    return rover

@@ -1,0 +1,1 @@
+"""Inverse kinematics of every Archimede driving mode within the steering limits, and odometry."""
