@@ -30,6 +30,9 @@ if [ ! -x "$VENV/bin/python" ]; then
   "$PY" -m venv "$VENV" || fail "venv"
 fi
 mkdir -p "$STAMPS"
+# One bootstrap at a time: parallel test runs must not build the workspace twice at once.
+exec 9>"$VENV/.bootstrap.lock"
+flock 9
 
 if newer "$STAMPS/requirements" requirements.lock; then
   step "requirements: installing pinned wheels from requirements.lock"
