@@ -16,6 +16,7 @@ from archimede_description.rover import (
     Rover,
     default_description_path,
     load_rover,
+    with_overrides,
 )
 
 __all__ = [
@@ -29,4 +30,5 @@ __all__ = [
     "drive_joint",
     "load_rover",
     "steer_joint",
+    "with_overrides",
 ]

@@ -273,3 +273,39 @@ def load_rover(path: str | os.PathLike | None = None) -> Rover:
         raise DescriptionError(exc.key, f"{exc.reason} (in {p})") from None
     _CACHE[p] = (stat.st_mtime, rover)
     return rover
+
+
+def with_overrides(rover: Rover, overrides: dict[str, object]) -> Rover:
+    """A copy of `rover` with dotted keys replaced, validated like the file itself.
+
+    Studies (sweeps, fits) vary parameters by their description key, e.g.
+    {"s_structure.damping": 0.2, "s_structure.preload.fl.tau_1.m0": 2.0}, so every varied number
+    keeps its one name and its bounds.
+    """
+    import dataclasses
+
+    data = _as_plain(rover)
+    for dotted, value in overrides.items():
+        node = data
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node, dict) or part not in node:
+                raise DescriptionError(dotted, "unknown key")
+            node = node[part]
+        if not isinstance(node, dict) or parts[-1] not in node:
+            raise DescriptionError(dotted, "unknown key")
+        node[parts[-1]] = value
+    built = build(Rover, data)
+    return dataclasses.replace(built, source=f"{rover.source} with {sorted(overrides)}")
+
+
+def _as_plain(obj: object) -> object:
+    import dataclasses
+
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _as_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, dict):
+        return {k: _as_plain(v) for k, v in obj.items()}
+    if isinstance(obj, tuple):
+        return [_as_plain(v) for v in obj]
+    return obj
