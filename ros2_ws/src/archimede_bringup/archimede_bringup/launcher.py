@@ -1,0 +1,240 @@
+"""`archimede up`: start a profile's processes, prefix their logs, stop them all together.
+
+ros2 launch is not available from PyPI, so this is the launcher: each process in its own process
+group, its output line-prefixed with its name; Ctrl-C (SIGINT) or SIGTERM, or any one process
+exiting, stops all the others (SIGINT, then SIGTERM, then SIGKILL after grace periods) and says
+which process ended and why.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import selectors
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from archimede_bringup.stack import DEFAULT_PROFILE, PROFILES, ProcessSpec
+
+GRACE_S = 5.0
+
+
+class LaunchError(RuntimeError):
+    """A process cannot be started (missing executable, bad parameter)."""
+
+
+def find_executable(package: str, executable: str) -> Path:
+    """Where colcon installed a package's console script (<prefix>/lib/<package>/<exe>)."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    try:
+        prefix = Path(get_package_prefix(package))
+    except PackageNotFoundError as exc:
+        raise LaunchError(f"package {package!r} is not installed (is the workspace built?)") from exc
+    path = prefix / "lib" / package / executable
+    if not os.access(path, os.X_OK):
+        raise LaunchError(f"executable {executable!r} of package {package!r} not found at {path}")
+    return path
+
+
+def ros_value(value: object) -> str:
+    """A parameter value in --ros-args -p syntax (YAML scalars)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return value
+    return repr(value)
+
+
+def command_line(spec: ProcessSpec, executable: Path) -> list[str]:
+    cmd = [str(executable), *spec.arguments]
+    if spec.ros:
+        cmd += ["--ros-args", "-r", f"__node:={spec.name}"]
+        for key, value in spec.parameters.items():
+            cmd += ["-p", f"{key}:={ros_value(value)}"]
+    return cmd
+
+
+def apply_overrides(specs: tuple[ProcessSpec, ...], sets: list[str]) -> tuple[ProcessSpec, ...]:
+    """Apply `--set node.param=value` overrides, refusing unknown nodes."""
+    import yaml
+
+    by_name = {s.name: s for s in specs}
+    for item in sets:
+        key, sep, raw = item.partition("=")
+        node, dot, param = key.partition(".")
+        if not sep or not dot or not param:
+            raise LaunchError(f"--set {item!r}: expected NODE.PARAM=VALUE")
+        if node not in by_name:
+            raise LaunchError(f"--set {item!r}: no process named {node!r} (have {sorted(by_name)})")
+        params = dict(by_name[node].parameters)
+        params[param] = yaml.safe_load(raw)
+        by_name[node] = replace(by_name[node], parameters=params)
+    return tuple(by_name[s.name] for s in specs)
+
+
+@dataclass
+class Child:
+    spec: ProcessSpec
+    proc: subprocess.Popen
+    buffer: bytes = b""
+
+
+def _emit(name: str, width: int, line: bytes, out) -> None:
+    text = line.decode("utf-8", "replace").rstrip("\n")
+    out.write(f"[{name:<{width}}] {text}\n")
+    out.flush()
+
+
+def _describe_exit(code: int) -> str:
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exited with code {code}"
+
+
+class Launcher:
+    """Runs a set of processes; `run()` returns the exit code for the whole launch."""
+
+    def __init__(self, specs: tuple[ProcessSpec, ...], out=sys.stdout, resolve=find_executable):
+        self.specs = specs
+        self.resolve = resolve
+        self.out = out
+        self.children: list[Child] = []
+        self.width = max((len(s.name) for s in specs), default=4)
+        self._stop_reason: str | None = None
+
+    def log(self, text: str) -> None:
+        _emit("up", self.width, text.encode(), self.out)
+
+    def _on_signal(self, signum, _frame) -> None:
+        self._stop_reason = f"received {signal.Signals(signum).name}"
+
+    def start(self) -> None:
+        executables = [self.resolve(s.package, s.executable) for s in self.specs]
+        for spec, exe in zip(self.specs, executables):
+            cmd = command_line(spec, exe)
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL, start_new_session=True,
+                                    env={**os.environ, "PYTHONUNBUFFERED": "1"})
+            self.children.append(Child(spec, proc))
+            self.log(f"started {spec.name} (pid {proc.pid}): {' '.join(cmd)}")
+            if spec.settle_s:
+                self._pump(spec.settle_s)
+                if proc.poll() is not None:
+                    return
+
+    def _pump(self, timeout: float) -> None:
+        sel = selectors.DefaultSelector()
+        for child in self.children:
+            if child.proc.stdout and not child.proc.stdout.closed:
+                os.set_blocking(child.proc.stdout.fileno(), False)
+                sel.register(child.proc.stdout, selectors.EVENT_READ, child)
+        deadline = time.monotonic() + timeout
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                break
+            events = sel.select(min(remaining, 0.1)) if sel.get_map() else (time.sleep(remaining) or [])
+            if not events:
+                break
+            for key, _ in events:
+                self._read(key.data)
+        sel.close()
+
+    def _read(self, child: Child) -> None:
+        try:
+            chunk = os.read(child.proc.stdout.fileno(), 65536)
+        except BlockingIOError:
+            return
+        if not chunk:
+            return
+        child.buffer += chunk
+        *lines, child.buffer = child.buffer.split(b"\n")
+        for line in lines:
+            _emit(child.spec.name, self.width, line, self.out)
+
+    def _drain(self, child: Child) -> None:
+        self._read(child)
+        if child.buffer:
+            _emit(child.spec.name, self.width, child.buffer, self.out)
+            child.buffer = b""
+
+    def stop(self) -> None:
+        """SIGINT every live process group, then SIGTERM, then SIGKILL."""
+        for sig, grace in ((signal.SIGINT, GRACE_S), (signal.SIGTERM, GRACE_S), (signal.SIGKILL, 1.0)):
+            live = [c for c in self.children if c.proc.poll() is None]
+            if not live:
+                break
+            for child in live:
+                try:
+                    os.killpg(child.proc.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + grace
+            while time.monotonic() < deadline and any(c.proc.poll() is None for c in live):
+                self._pump(0.05)
+            if sig is not signal.SIGINT:
+                for child in live:
+                    if child.proc.poll() is not None:
+                        self.log(f"{child.spec.name} needed {sig.name} to stop")
+        for child in self.children:
+            self._drain(child)
+            self.log(f"{child.spec.name} {_describe_exit(child.proc.wait())}")
+
+    def run(self, duration: float | None = None) -> int:
+        old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+        status = 0
+        try:
+            self.start()
+            end = None if duration is None else time.monotonic() + duration
+            while self._stop_reason is None:
+                self._pump(0.1)
+                dead = [c for c in self.children if c.proc.poll() is not None]
+                if dead:
+                    child = dead[0]
+                    self._drain(child)
+                    code = child.proc.returncode
+                    self._stop_reason = f"{child.spec.name} {_describe_exit(code)}"
+                    status = 1
+                    break
+                if end is not None and time.monotonic() >= end:
+                    self._stop_reason = f"--duration {duration} s elapsed"
+            self.log(f"stopping all: {self._stop_reason}")
+        finally:
+            self.stop()
+            for s, handler in old.items():
+                signal.signal(s, handler)
+        return status
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="archimede up", description=__doc__.split("\n\n")[0])
+    parser.add_argument("profile", nargs="?", default=DEFAULT_PROFILE, choices=sorted(PROFILES),
+                        help=f"which processes to start (default {DEFAULT_PROFILE})")
+    parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                        help="override a node parameter, e.g. --set driver.port=/dev/ttyUSB0")
+    parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="stop everything after this many seconds (default: until Ctrl-C)")
+    return parser
+
+
+def main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        specs = apply_overrides(PROFILES[args.profile], args.set)
+        if args.dry_run:
+            for spec in specs:
+                print(" ".join(command_line(spec, find_executable(spec.package, spec.executable))))
+            return 0
+        return Launcher(specs).run(duration=args.duration)
+    except LaunchError as exc:
+        print(f"archimede up: {exc}", file=sys.stderr)
+        return 2
