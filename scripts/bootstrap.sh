@@ -9,7 +9,8 @@ VENV="$ROOT/.venv"
 PY="${PYTHON:-python3}"
 STAMPS="$VENV/.stamps"
 
-step() { echo "[bootstrap] $*" >&2; }
+DID=0
+step() { DID=1; echo "[bootstrap] $*" >&2; }
 fail() { echo "[bootstrap] FAILED at step: $1" >&2; exit 1; }
 newer() { # newer STAMP INPUT...: true when STAMP is missing or older than any input
   local stamp=$1; shift
@@ -72,4 +73,4 @@ if newer "$STAMPS/colcon" "${BUILD_INPUTS[@]}" scripts/bootstrap.sh; then
   ) || fail "colcon build (see ros2_ws/build.log)"
   touch "$STAMPS/colcon"
 fi
-step "ready"
+[ "$DID" = 0 ] || echo "[bootstrap] ready" >&2
