@@ -1,0 +1,79 @@
+"""`archimede demo`: run what the stack can do end to end, one named step after another.
+
+Each step is an `archimede` subcommand run as its own process, as a user would run it, writing
+into its own folder under --out. The first failing step stops the demo and is named.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class Step:
+    name: str
+    what: str
+    argv: tuple[str, ...]  # arguments of `archimede`; "{out}" becomes the step's folder
+
+
+STEPS: tuple[Step, ...] = (
+    Step("description", "validate the rover description in use",
+         ("describe", "--check", "{description}")),
+)
+
+
+def _default_description() -> str:
+    from archimede_description import default_description_path
+
+    return str(default_description_path())
+
+
+def run_step(step: Step, out: Path) -> tuple[int, float]:
+    folder = out / step.name
+    folder.mkdir(parents=True, exist_ok=True)
+    argv = [a.format(out=folder, description=_default_description()) for a in step.argv]
+    start = time.monotonic()
+    with open(folder / "log.txt", "w") as log:
+        proc = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", *argv],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for line in proc.stdout:
+            log.write(line)
+            print(f"  [{step.name}] {line.rstrip()}", flush=True)
+        code = proc.wait()
+    return code, time.monotonic() - start
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="archimede demo", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="out/demo", help="folder for every step's output")
+    parser.add_argument("--only", action="append", choices=[s.name for s in STEPS],
+                        help="run only this step (repeatable)")
+    parser.add_argument("--list", action="store_true", help="list the steps and exit")
+    args = parser.parse_args(argv)
+    if args.list:
+        for step in STEPS:
+            print(f"{step.name:<14} {step.what}")
+        return 0
+    out = Path(args.out)
+    summary = []
+    for step in STEPS:
+        if args.only and step.name not in args.only:
+            continue
+        print(f"[demo] {step.name}: {step.what}", flush=True)
+        code, seconds = run_step(step, out)
+        summary.append({"step": step.name, "exit_code": code, "seconds": round(seconds, 2),
+                        "folder": str(out / step.name)})
+        if code != 0:
+            print(f"[demo] FAILED at step: {step.name} (exit code {code}; log in {out / step.name}/log.txt)",
+                  file=sys.stderr)
+            (out / "summary.json").write_text(json.dumps(summary, indent=2))
+            return 1
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"[demo] all {len(summary)} steps passed; outputs in {out}/")
+    return 0
