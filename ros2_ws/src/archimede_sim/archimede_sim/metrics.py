@@ -1,0 +1,170 @@
+"""The paper's comparison indices (Section 3.4) and the time alignment they need.
+
+- deflection error, eq. (10): eps_d = (z_r - z_min) / (z_r,ref - z_min,ref) - 1, with z_min the
+  minimum of the left bogie pin height and z_r its value at t = 1 s;
+- at-rest error, eq. (11): eps_r = z_r / z_r,ref - 1;
+- RMS of the difference of two time series on a common time base.
+
+The reference (a camera track) and a simulation start their clocks at different moments (the
+camera's near the release, the simulation's at the release pose), so the series are aligned by
+the impact: `touchdown_time` finds in each the first braking from free fall, and the reference is
+shifted so both touchdowns coincide. "t = 1 s" in eq. (10) is then read on the simulation's clock.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+REFERENCE_COLUMNS = ("Time", "Amplitude", "Smoothed")
+FREE_FALL_FIT_SHARE = 0.2   # the first 20 % of the drop (start to minimum) is surely free fall
+BRAKING_TOLERANCE = 5e-4    # m: the series must rise this far above the ballistic curve
+
+
+class ReferenceError(ValueError):
+    """A reference file is wrong; the message names the file, the line or column."""
+
+
+@dataclass(frozen=True)
+class ReferenceSeries:
+    t: np.ndarray       # s
+    z: np.ndarray       # m
+    source: str = ""
+
+
+def load_reference(path: str | os.PathLike, column: str = "Smoothed") -> ReferenceSeries:
+    """Read a `Time,Amplitude,Smoothed` CSV (the drop-test experiment's format) as (t, z)."""
+    if column not in REFERENCE_COLUMNS[1:]:
+        raise ReferenceError(f"column: must be one of {list(REFERENCE_COLUMNS[1:])}, got {column!r}")
+    p = Path(path)
+    try:
+        lines = p.read_text().splitlines()
+    except OSError as exc:
+        raise ReferenceError(f"cannot read reference file {p}: {exc.strerror}") from None
+    rows = list(csv.reader(lines))
+    if not rows or [h.strip() for h in rows[0]] != list(REFERENCE_COLUMNS):
+        got = rows[0] if rows else []
+        raise ReferenceError(f"{p}: header must be {','.join(REFERENCE_COLUMNS)}, got {','.join(got)!r}")
+    index = REFERENCE_COLUMNS.index(column)
+    t, z = [], []
+    for number, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        if len(row) != len(REFERENCE_COLUMNS):
+            raise ReferenceError(f"{p}: line {number}: expected {len(REFERENCE_COLUMNS)} values, "
+                                 f"got {len(row)}")
+        try:
+            values = [float(v) for v in row]
+        except ValueError:
+            raise ReferenceError(f"{p}: line {number}: not a number in {row!r}") from None
+        if not all(math.isfinite(v) for v in values):
+            raise ReferenceError(f"{p}: line {number}: non-finite value in {row!r}")
+        t.append(values[0])
+        z.append(values[index])
+    t_arr, z_arr = np.array(t), np.array(z)
+    if t_arr.size < 10:
+        raise ReferenceError(f"{p}: needs at least 10 samples, got {t_arr.size}")
+    if np.any(np.diff(t_arr) <= 0):
+        bad = int(np.nonzero(np.diff(t_arr) <= 0)[0][0]) + 3
+        raise ReferenceError(f"{p}: line {bad}: Time must increase")
+    return ReferenceSeries(t_arr, z_arr, str(p))
+
+
+def touchdown_time(t, z, gravity: float = 9.81, tolerance: float = BRAKING_TOLERANCE) -> float:
+    """Time of the first braking from free fall in a falling height series z(t).
+
+    Fits a ballistic arc z = a + b t - g t^2 / 2 (g known) to the samples in the first
+    FREE_FALL_FIT_SHARE of the drop (from the start to the lowest point), then returns the first
+    time the series rises `tolerance` above that arc, interpolated between samples. The small
+    fixed threshold delays the detection by about the same for any two similar drops, which is
+    what the alignment needs.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    z = np.asarray(z, dtype=np.float64)
+    if t.shape != z.shape or t.ndim != 1 or t.size < 5:
+        raise ValueError("touchdown_time: t and z must be 1-D series of equal length, at least 5")
+    lowest = int(np.argmin(z))
+    drop = z[0] - z[lowest]
+    if lowest == 0 or drop <= 2 * tolerance:
+        raise ValueError("touchdown_time: the series does not fall")
+    # Samples still hanging before the release (within `tolerance` of the start) stay out of the fit.
+    head = z[:lowest]
+    fit = np.nonzero((head >= z[0] - FREE_FALL_FIT_SHARE * drop) & (head <= z[0] - tolerance))[0]
+    if fit.size < 3:
+        raise ValueError("touchdown_time: too few samples in free fall to fit the ballistic arc")
+    design = np.column_stack([np.ones(fit.size), t[fit]])
+    (a, b), *_ = np.linalg.lstsq(design, z[fit] + 0.5 * gravity * t[fit] ** 2, rcond=None)
+    excess = z - (a + b * t - 0.5 * gravity * t**2)
+    after = np.nonzero(excess[: lowest + 1] > tolerance)[0]
+    after = after[after > fit[-1]]
+    if after.size == 0:
+        raise ValueError("touchdown_time: no braking found before the lowest point")
+    k = int(after[0])
+    e0, e1 = excess[k - 1], excess[k]
+    return float(t[k - 1] + (tolerance - e0) / (e1 - e0) * (t[k] - t[k - 1]))
+
+
+def value_at(t, z, when: float) -> float:
+    """z at time `when` by linear interpolation; fails if `when` is outside the series."""
+    t = np.asarray(t, dtype=np.float64)
+    if not t[0] - 1e-9 <= when <= t[-1] + 1e-9:
+        raise ValueError(f"time {when} s is outside the series [{t[0]}, {t[-1]}] s")
+    return float(np.interp(when, t, z))
+
+
+def rms_error(t_a, a, t_b, b) -> float:
+    """RMS of a - b over the overlap of both time bases, sampled at the union of their sample times."""
+    t_a, a, t_b, b = (np.asarray(v, dtype=np.float64) for v in (t_a, a, t_b, b))
+    lo, hi = max(t_a[0], t_b[0]), min(t_a[-1], t_b[-1])
+    if hi <= lo:
+        raise ValueError("rms_error: the two series do not overlap in time")
+    common = np.union1d(t_a[(t_a >= lo) & (t_a <= hi)], t_b[(t_b >= lo) & (t_b <= hi)])
+    return float(np.sqrt(np.mean((np.interp(common, t_a, a) - np.interp(common, t_b, b)) ** 2)))
+
+
+def deflection(t, z, t_rest: float = 1.0) -> float:
+    """z(t_rest) - min z: the impact deflection of eq. (10)."""
+    return value_at(t, z, t_rest) - float(np.min(np.asarray(z)[np.asarray(t) <= t_rest + 1e-9]))
+
+
+@dataclass(frozen=True)
+class DropIndices:
+    deflection_error: float      # eq. (10), 1
+    at_rest_error: float         # eq. (11), 1
+    rms: float                   # m, over the aligned overlap
+    time_shift: float            # s, added to the reference clock
+    deflection: float            # m, simulation
+    deflection_reference: float  # m
+    at_rest: float               # m, simulation z at t_rest
+    at_rest_reference: float     # m
+    touchdown: float             # s, simulation clock
+    touchdown_reference: float   # s, reference's own clock
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def drop_indices(t_sim, z_sim, t_ref, z_ref, *, t_rest: float = 1.0, gravity: float = 9.81) -> DropIndices:
+    """The paper's drop-test indices of a simulated pin height against a reference, aligned by impact."""
+    t_sim = np.asarray(t_sim, dtype=np.float64)
+    t_ref = np.asarray(t_ref, dtype=np.float64)
+    touchdown = touchdown_time(t_sim, z_sim, gravity)
+    touchdown_ref = touchdown_time(t_ref, z_ref, gravity)
+    shift = touchdown - touchdown_ref
+    t_ref_aligned = t_ref + shift
+    d_sim = deflection(t_sim, z_sim, t_rest)
+    d_ref = deflection(t_ref_aligned, z_ref, t_rest)
+    rest_sim = value_at(t_sim, z_sim, t_rest)
+    rest_ref = value_at(t_ref_aligned, z_ref, t_rest)
+    return DropIndices(
+        deflection_error=d_sim / d_ref - 1.0,
+        at_rest_error=rest_sim / rest_ref - 1.0,
+        rms=rms_error(t_sim, z_sim, t_ref_aligned, z_ref),
+        time_shift=shift, deflection=d_sim, deflection_reference=d_ref,
+        at_rest=rest_sim, at_rest_reference=rest_ref,
+        touchdown=touchdown, touchdown_reference=touchdown_ref)
