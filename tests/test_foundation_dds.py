@@ -47,4 +47,5 @@ def test_tf_message_matches_upstream_definition():
     """The stand-in tf2_msgs/TFMessage has upstream's one field, so its type hash is upstream's."""
     from tf2_msgs.msg import TFMessage
 
-    assert TFMessage.get_fields_and_field_types() == {"transforms": "sequence<geometry_msgs/TransformStamped>"}
+    fields = TFMessage.get_fields_and_field_types()
+    assert fields == {"transforms": "sequence<geometry_msgs/TransformStamped>"}

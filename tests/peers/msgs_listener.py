@@ -9,10 +9,11 @@ import sys
 import time
 
 import rclpy
-from archimede_msgs.msg import DriveCommand, KinematicsStatus, WheelCommands
-from archimede_msgs.srv import SetMode
 from rclpy.node import Node
 from tf2_msgs.msg import TFMessage
+
+from archimede_msgs.msg import DriveCommand, KinematicsStatus, WheelCommands
+from archimede_msgs.srv import SetMode
 
 
 def main() -> int:

@@ -5,11 +5,12 @@ import sys
 import time
 
 import rclpy
-from archimede_msgs.msg import DriveCommand, KinematicsStatus, WheelCommands
-from archimede_msgs.srv import SetMode
 from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
 from tf2_msgs.msg import TFMessage
+
+from archimede_msgs.msg import DriveCommand, KinematicsStatus, WheelCommands
+from archimede_msgs.srv import SetMode
 
 
 def main() -> int:

@@ -118,7 +118,7 @@ class Launcher:
 
     def start(self) -> None:
         executables = [self.resolve(s.package, s.executable) for s in self.specs]
-        for spec, exe in zip(self.specs, executables):
+        for spec, exe in zip(self.specs, executables, strict=True):
             cmd = command_line(spec, exe)
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, start_new_session=True,

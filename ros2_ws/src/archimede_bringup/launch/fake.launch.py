@@ -15,8 +15,12 @@ FAKE_PORT = "/tmp/archimede-fakebus"
 def generate_launch_description():
     fakebus = ExecuteProcess(
         name="fakebus",
-        cmd=[PathJoinSubstitution([FindPackagePrefix("archimede_driver"), "lib", "archimede_driver", "fakebus"]),
-             "--link", FAKE_PORT],
+        cmd=[
+            PathJoinSubstitution([
+                FindPackagePrefix("archimede_driver"), "lib", "archimede_driver", "fakebus",
+            ]),
+            "--link", FAKE_PORT,
+        ],
         output="screen",
     )
     driver = Node(

@@ -72,7 +72,7 @@ def _convert(key: str, tp: Any, value: Any) -> Any:
             return tuple(_convert(f"{key}[{i}]", args[0], v) for i, v in enumerate(value))
         if len(value) != len(args):
             raise DescriptionError(key, f"must have {len(args)} elements, got {len(value)}")
-        return tuple(_convert(f"{key}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value)))
+        return tuple(_convert(f"{key}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value, strict=True)))
     if origin is dict:
         ktp, vtp = typing.get_args(tp)
         if not isinstance(value, dict):
