@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+
 from archimede_description import load_rover
 from archimede_sim import friction
 from archimede_sim.friction import makkar_gammas, makkar_mu, synthesise

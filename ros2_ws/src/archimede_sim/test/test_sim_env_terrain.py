@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+
 from archimede_description import load_rover
 from archimede_sim.terrain import (
     Terrain,
