@@ -1,0 +1,296 @@
+"""Inverse kinematics: a body twist to four steer angles and wheel rates, within every limit.
+
+Every wheel rolls without lateral slip about one instantaneous centre of rotation (ICR) because
+each wheel's set-point is derived from one rigid-body twist. When the commanded ICR needs a
+steer angle beyond an end-stop (even after turning the wheel round by pi and reversing it), the
+twist is replaced by the nearest twist all four wheels can realise, so the ICR moves as one and
+no wheel is clamped on its own.
+
+"Nearest" is measured in twist space with wz weighted by the rover's length scale, i.e. as the
+angle between the commanded and the realised motion. That metric covers pure translations too
+(ICR at infinity), where a distance between ICR points is undefined. Each wheel's end-stop is a
+plane through the origin of twist space (the twists that put the wheel exactly on that stop),
+the admissible twists are a union of cones bounded by those planes, and the nearest admissible
+twist is therefore the command itself, its projection on one plane, on the line where two planes
+meet, or zero: `_nearest_admissible` tries exactly those, nearest first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+from archimede_kinematics.mode_space import ModeSpace, mode_space
+from archimede_kinematics.model import KinematicModel, Twist
+from archimede_kinematics.modes import Mode
+
+ANGLE_TOL = 1e-9  # rad: a heading this close to an end-stop is on it (round-off of the projection)
+ZERO_TWIST = 1e-12  # a command below this (m/s, or rad/s times the length scale) is a stop
+
+
+class Limit(IntEnum):
+    """What bound the solution; values equal archimede_msgs/KinematicsStatus LIMIT_* constants."""
+
+    NONE = 0
+    STEER_LOWER = 1
+    STEER_UPPER = 2
+    WHEEL_RATE = 3
+    STEER_RATE = 4
+    MODE = 5
+
+
+@dataclass(frozen=True)
+class Solution:
+    mode: Mode
+    command: Twist
+    realised: Twist  # the rigid-body twist the set-points produce
+    steer: tuple[float, ...]  # [rad], WHEELS order, always within the end-stops
+    rate: tuple[float, ...]  # [rad/s], WHEELS order, |rate| <= max_wheel_rate
+    icr: tuple[float, float] | None  # base_link [m]; None for a pure translation or a stop
+    feasible: bool  # the command's motion was reachable in this mode as asked
+    modified: bool  # the realised twist differs from the command
+    limiting_wheel: str | None
+    limit: Limit
+    reason: str
+
+
+@dataclass(frozen=True)
+class _Plane:
+    normal: tuple[float, ...]  # in the mode's orthonormal coordinates
+    wheel: int | None  # None for a mode-region plane
+    limit: Limit
+
+
+class InverseKinematics:
+    """Stateless solver for one rover; `solve` is safe to call from any thread."""
+
+    def __init__(self, model: KinematicModel):
+        self.model = model
+        self._ell = model.length_scale
+        self._spaces: dict[Mode, tuple[ModeSpace, list[tuple[float, ...]], list[_Plane]]] = {}
+        for mode in Mode:
+            space = mode_space(mode, model)
+            basis = _orthonormal([self._to_z(c) for c in space.columns])
+            planes = []
+            for i in range(len(model.wheels)):
+                for limit, phi in ((Limit.STEER_LOWER, model.lower[i]), (Limit.STEER_UPPER, model.upper[i])):
+                    planes.append(self._plane(basis, self._stop_plane(i, phi), i, limit))
+            for n in space.region_planes:
+                planes.append(self._plane(basis, n, None, Limit.MODE))
+            self._spaces[mode] = (space, basis, [p for p in planes if _norm(p.normal) > 1e-12])
+
+    # Twist t = (vx, vy, wz) <-> metric coordinates z = (vx, vy, ell * wz).
+    def _to_z(self, t):
+        return (t[0], t[1], t[2] * self._ell)
+
+    def _from_z(self, z):
+        return (z[0], z[1], z[2] / self._ell)
+
+    def _stop_plane(self, i: int, phi: float) -> tuple[float, float, float]:
+        """Normal n of the twists putting wheel i's velocity along heading phi: n . t = 0."""
+        x, y = self.model.positions[i]
+        s, c = math.sin(phi), math.cos(phi)
+        return (-s, c, s * y + c * x)
+
+    def _plane(self, basis, n, wheel, limit) -> _Plane:
+        m = (n[0], n[1], n[2] / self._ell)  # the same plane in z coordinates
+        return _Plane(tuple(_dot(b, m) for b in basis), wheel, limit)
+
+    def wheel_heading(self, i: int, t) -> tuple[float, float] | None:
+        """(steer, sign) realising wheel i's velocity under twist t, or None if no heading fits.
+
+        sign is -1 when the wheel is turned round by pi and driven backwards. A wheel that does
+        not move under t (it sits on the ICR) fits any heading: (nan, 0.0).
+        """
+        ux, uy = self.model.wheel_velocity(i, *t)
+        scale = math.hypot(t[0], t[1]) + abs(t[2]) * self._ell
+        if math.hypot(ux, uy) <= 1e-12 * scale:
+            return (math.nan, 0.0)
+        theta = math.atan2(uy, ux)
+        lo, hi = self.model.lower[i] - ANGLE_TOL, self.model.upper[i] + ANGLE_TOL
+        for steer, sign in ((theta, 1.0), (theta - math.pi, -1.0), (theta + math.pi, -1.0)):
+            if lo <= steer <= hi:
+                return (steer, sign)
+        return None
+
+    def _admissible(self, space: ModeSpace, t) -> bool:
+        if not space.in_region(t, self.model.half_track, 1e-12 * (abs(t[0]) + abs(t[2]) * self._ell)):
+            return False
+        return all(self.wheel_heading(i, t) is not None for i in range(len(self.model.wheels)))
+
+    def _nearest_admissible(self, mode: Mode, t) -> tuple[tuple[float, float, float], list[_Plane]]:
+        """The admissible twist of `mode` nearest to t (already in the mode's subspace), and the
+        planes it lies on (the end-stops or region bounds that hold it there)."""
+        space, basis, planes = self._spaces[mode]
+        z = self._to_z(t)
+        s0 = tuple(_dot(b, z) for b in basis)
+        candidates: list[tuple[float, tuple[float, ...]]] = []
+        for p in planes:
+            g = p.normal
+            s = _sub(s0, _scale(g, _dot(g, s0) / _dot(g, g)))
+            candidates.append((_dist2(s, s0), s))
+        if len(s0) == 3:
+            for j, p in enumerate(planes):
+                for q in planes[j + 1:]:
+                    d = _cross(p.normal, q.normal)
+                    dd = _dot(d, d)
+                    if dd > 1e-20:
+                        s = _scale(d, _dot(d, s0) / dd)
+                        candidates.append((_dist2(s, s0), s))
+        candidates.sort(key=lambda c: c[0])
+        for _, s in candidates:
+            cand = self._from_z(_combine(basis, s))
+            if self._admissible(space, cand):
+                size = _norm(s)
+                on = [p for p in planes if abs(_dot(p.normal, s)) <= 1e-9 * size * _norm(p.normal)]
+                return cand, on
+        return (0.0, 0.0, 0.0), []
+
+    def _describe_violation(self, t) -> tuple[int, Limit, str] | None:
+        """The wheel whose end-stop the twist t overruns the most, for the report."""
+        worst = None
+        for i, w in enumerate(self.model.wheels):
+            if self.wheel_heading(i, t) is not None:
+                continue
+            ux, uy = self.model.wheel_velocity(i, *t)
+            theta = math.atan2(uy, ux)
+            lo, hi = self.model.lower[i], self.model.upper[i]
+            # Over the upper stop by a, or short of the lower one by b (modulo pi): report the nearer.
+            over = (theta - hi) % math.pi
+            under = (lo - theta) % math.pi
+            if over <= under:
+                cand = (over, i, Limit.STEER_UPPER, f"{w} would need {hi + over:.4f} rad, beyond its "
+                        f"upper end-stop {hi:.4f} rad")
+            else:
+                cand = (under, i, Limit.STEER_LOWER, f"{w} would need {lo - under:.4f} rad, beyond its "
+                        f"lower end-stop {lo:.4f} rad")
+            if worst is None or cand[0] > worst[0]:
+                worst = cand
+        return None if worst is None else worst[1:]
+
+    def solve(self, mode: Mode | int, twist: Twist, hold: tuple[float, ...] | None = None) -> Solution:
+        """Set-points for `twist` in `mode`. `hold` is the steering kept by wheels that need no
+        particular heading (a stop, a wheel on the ICR); default straight ahead.
+
+        Raises ValueError for a non-finite twist component (the caller decides how to stop).
+        """
+        mode = Mode(mode)
+        m = self.model
+        n_wheels = len(m.wheels)
+        command = twist.as_tuple()
+        for name, value in zip(("linear.x", "linear.y", "angular.z"), command, strict=True):
+            if not math.isfinite(value):
+                raise ValueError(f"{name} is {value}: a twist must be finite")
+        hold = tuple(m.hold_angle(i, a) for i, a in enumerate(hold or (0.0,) * n_wheels))
+        space = self._spaces[mode][0]
+        t, dropped = space.interpret(command)
+        reasons = []
+        limit, limiting = Limit.NONE, None
+        feasible = not dropped
+        if dropped:
+            limit = Limit.MODE
+            reasons.append(f"{mode.name} cannot realise {', '.join(dropped)}: dropped")
+
+        size = math.hypot(t[0], t[1]) + abs(t[2]) * self._ell
+        if size <= ZERO_TWIST:
+            reasons.append("zero command: wheels stopped, steering held")
+            return Solution(mode, twist, Twist(), hold, (0.0,) * n_wheels, None, feasible, bool(dropped),
+                            None, limit, "; ".join(reasons))
+
+        wanted = t
+        if not self._admissible(space, t):
+            violation = self._describe_violation(t)
+            t, on = self._nearest_admissible(mode, t)
+            feasible = False
+            # Name the bound that holds the realised motion, preferring the one the command overran.
+            region = [p for p in on if p.wheel is None]
+            if violation is not None:
+                reasons.append(violation[2])
+                held = [p for p in on if p.wheel == violation[0]] or [p for p in on if p.wheel is not None]
+            else:
+                reasons.append(f"{mode.name} keeps the ICR outward of the wheels")
+                held = region
+            if held and held[0].wheel is not None:
+                limit, limiting = held[0].limit, m.wheels[held[0].wheel]
+            else:
+                limit, limiting = Limit.MODE, None
+            if _norm(t) == 0.0:
+                reasons.append(f"no motion of {mode.name} near the command is within the end-stops: stopped")
+                return Solution(mode, twist, Twist(), hold, (0.0,) * n_wheels, None, False, True,
+                                limiting, limit, "; ".join(reasons))
+            cos = _cos_angle(self._to_z(wanted), self._to_z(t))
+            angle = math.degrees(math.acos(max(-1.0, min(1.0, cos))))
+            reasons.append(f"ICR moved to the nearest reachable point ({angle:.1f} deg from the command)")
+
+        steer, rate = [], []
+        for i in range(n_wheels):
+            heading = self.wheel_heading(i, t)
+            ux, uy = m.wheel_velocity(i, *t)
+            speed = math.hypot(ux, uy) / m.radius
+            if heading is None or math.isnan(heading[0]):
+                steer.append(hold[i])  # a wheel on the ICR does not move; keep its steering
+                rate.append(0.0)
+            else:
+                steer.append(m.hold_angle(i, heading[0]))  # removes at most ANGLE_TOL of round-off
+                rate.append(heading[1] * speed)
+        fastest = max(range(n_wheels), key=lambda i: abs(rate[i]))
+        ratio = abs(rate[fastest]) / m.max_wheel_rate
+        if ratio > 1.0:
+            rate = [r / ratio for r in rate]
+            rate[fastest] = math.copysign(m.max_wheel_rate, rate[fastest])
+            t = (t[0] / ratio, t[1] / ratio, t[2] / ratio)
+            if limit == Limit.NONE:
+                limit, limiting = Limit.WHEEL_RATE, m.wheels[fastest]
+            reasons.append(f"{m.wheels[fastest]} would spin at {ratio * m.max_wheel_rate:.3f} rad/s, "
+                           f"over the drive limit {m.max_wheel_rate:.3f}: "
+                           f"all wheels scaled by {1.0 / ratio:.4f}")
+        modified = bool(dropped) or _dist2(t, wanted) > (1e-9 * size) ** 2
+        icr = None if abs(t[2]) * self._ell <= 1e-12 * size else (-t[1] / t[2], t[0] / t[2])
+        return Solution(mode, twist, Twist(*t), tuple(steer), tuple(rate), icr, feasible, modified,
+                        limiting, limit, "; ".join(reasons))
+
+
+def _dot(a, b) -> float:
+    return sum(x * y for x, y in zip(a, b, strict=True))
+
+
+def _norm(a) -> float:
+    return math.sqrt(_dot(a, a))
+
+
+def _sub(a, b):
+    return tuple(x - y for x, y in zip(a, b, strict=True))
+
+
+def _scale(a, k):
+    return tuple(x * k for x in a)
+
+
+def _dist2(a, b) -> float:
+    return sum((x - y) ** 2 for x, y in zip(a, b, strict=True))
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _cos_angle(a, b) -> float:
+    return _dot(a, b) / (_norm(a) * _norm(b))
+
+
+def _combine(basis, s):
+    out = [0.0, 0.0, 0.0]
+    for b, k in zip(basis, s, strict=True):
+        for j in range(3):
+            out[j] += b[j] * k
+    return tuple(out)
+
+
+def _orthonormal(vectors):
+    basis: list[tuple[float, ...]] = []
+    for v in vectors:
+        for b in basis:
+            v = _sub(v, _scale(b, _dot(v, b)))
+        basis.append(_scale(v, 1.0 / _norm(v)))
+    return basis

@@ -1,0 +1,101 @@
+"""Wheel odometry: body twist from the four measured wheels by least squares, integrated to a pose.
+
+Each wheel gives two equations (its contact velocity r*omega along its steering heading equals
+the rigid-body velocity at that wheel), eight for three unknowns. The residual of the fit is the
+part of the measurement no rigid-body motion explains (slip, a mis-steered wheel); it sets the
+twist covariance, which the integrator propagates to the pose.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from archimede_kinematics.model import KinematicModel, Twist
+
+UNOBSERVED_VARIANCE = 1e6  # z, roll, pitch: wheel odometry says nothing about them
+
+
+@dataclass(frozen=True)
+class TwistFit:
+    twist: Twist
+    residual_rms: float  # [m/s] root mean square of the eight wheel-velocity residuals
+    covariance: np.ndarray  # 3x3 over (vx, vy, wz)
+
+
+class TwistEstimator:
+    def __init__(self, model: KinematicModel, velocity_std: float = 0.005):
+        """velocity_std [m/s]: the smallest wheel-velocity noise assumed, so a perfect fit does
+        not claim a perfect twist."""
+        if not velocity_std > 0.0:
+            raise ValueError(f"velocity_std must be positive, got {velocity_std}")
+        self.model = model
+        self.velocity_std = velocity_std
+        rows = []
+        for x, y in model.positions:
+            rows += [[1.0, 0.0, -y], [0.0, 1.0, x]]
+        a = np.array(rows)
+        self._a = a
+        self._ata_inv = np.linalg.inv(a.T @ a)
+        self._solve = self._ata_inv @ a.T
+
+    def fit(self, steer, rate) -> TwistFit:
+        steer = np.asarray(steer, dtype=float)
+        speed = np.asarray(rate, dtype=float) * self.model.radius
+        if steer.shape != (len(self.model.wheels),) or speed.shape != steer.shape:
+            raise ValueError(f"need {len(self.model.wheels)} steer angles and wheel rates")
+        if not (np.all(np.isfinite(steer)) and np.all(np.isfinite(speed))):
+            raise ValueError("steer angles and wheel rates must be finite")
+        b = np.empty(2 * len(steer))
+        b[0::2] = speed * np.cos(steer)
+        b[1::2] = speed * np.sin(steer)
+        t = self._solve @ b
+        residual = b - self._a @ t
+        dof = len(b) - 3
+        sigma2 = max(float(residual @ residual) / dof, self.velocity_std ** 2)
+        rms = math.sqrt(float(residual @ residual) / len(b))
+        return TwistFit(Twist(float(t[0]), float(t[1]), float(t[2])), rms, sigma2 * self._ata_inv)
+
+
+class PoseIntegrator:
+    """Pose (x, y, yaw) of base_link in odom, integrated exactly for a twist constant over dt."""
+
+    def __init__(self):
+        self.x = self.y = self.yaw = 0.0
+        self.covariance = np.zeros((3, 3))
+
+    def update(self, twist: Twist, covariance: np.ndarray, dt: float) -> None:
+        if not (math.isfinite(dt) and dt >= 0.0):
+            raise ValueError(f"dt must be finite and non-negative, got {dt}")
+        vx, vy, wz = twist.vx, twist.vy, twist.wz
+        turn = wz * dt
+        if abs(turn) < 1e-9:
+            bx, by = vx * dt, vy * dt
+        else:
+            s, c = math.sin(turn), math.cos(turn)
+            bx = (vx * s - vy * (1.0 - c)) / wz
+            by = (vx * (1.0 - c) + vy * s) / wz
+        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
+        dx, dy = cy * bx - sy * by, sy * bx + cy * by
+        mid = self.yaw + 0.5 * turn
+        f = np.array([[1.0, 0.0, -dy], [0.0, 1.0, dx], [0.0, 0.0, 1.0]])
+        g = dt * np.array([[math.cos(mid), -math.sin(mid), 0.0], [math.sin(mid), math.cos(mid), 0.0],
+                           [0.0, 0.0, 1.0]])
+        self.covariance = f @ self.covariance @ f.T + g @ covariance @ g.T
+        self.x += dx
+        self.y += dy
+        self.yaw = math.atan2(math.sin(self.yaw + turn), math.cos(self.yaw + turn))
+
+
+def planar_to_6x6(cov3: np.ndarray) -> list[float]:
+    """A (x, y, yaw) covariance as the row-major 6x6 (x, y, z, roll, pitch, yaw) of ROS messages."""
+    out = np.zeros((6, 6))
+    idx = (0, 1, 5)
+    for i, a in enumerate(idx):
+        for j, b in enumerate(idx):
+            out[a, b] = cov3[i, j]
+    for k in (2, 3, 4):
+        out[k, k] = UNOBSERVED_VARIANCE
+    return [float(v) for v in out.ravel()]

@@ -1,0 +1,60 @@
+"""Odometry: least-squares twist with a slip residual, and the integrated pose."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from archimede_kinematics.ik import InverseKinematics
+from archimede_kinematics.model import Twist, default_model
+from archimede_kinematics.modes import Mode
+from archimede_kinematics.odometry import PoseIntegrator, TwistEstimator, planar_to_6x6
+
+MODEL = default_model()
+IK = InverseKinematics(MODEL)
+
+
+def test_consistent_wheels_give_their_twist_and_no_residual():
+    sol = IK.solve(Mode.GENERAL_ACKERMANN, Twist(0.1, 0.05, 0.2))
+    fit = TwistEstimator(MODEL).fit(sol.steer, sol.rate)
+    assert fit.twist.as_tuple() == pytest.approx(sol.realised.as_tuple(), abs=1e-12)
+    assert fit.residual_rms < 1e-12
+
+
+def test_a_slipping_wheel_raises_the_residual_and_the_covariance():
+    est = TwistEstimator(MODEL)
+    sol = IK.solve(Mode.GENERAL_ACKERMANN, Twist(0.2, 0.0, 0.0))
+    clean = est.fit(sol.steer, sol.rate)
+    rates = list(sol.rate)
+    rates[0] *= 1.5  # fl spins faster than the ground moves
+    slip = est.fit(sol.steer, rates)
+    assert slip.residual_rms > 0.01 * MODEL.radius
+    assert np.trace(slip.covariance) > 10 * np.trace(clean.covariance)
+
+
+def test_a_full_circle_returns_to_the_start_and_grows_the_pose_covariance():
+    pose = PoseIntegrator()
+    cov = np.diag([1e-4, 1e-4, 1e-4])
+    wz, steps = 0.5, 400
+    dt = 2 * math.pi / wz / steps
+    for _ in range(steps):
+        pose.update(Twist(0.3, 0.0, wz), cov, dt)
+    assert (pose.x, pose.y) == pytest.approx((0.0, 0.0), abs=1e-9)
+    assert abs(pose.yaw) < 1e-9
+    assert np.all(np.linalg.eigvalsh(pose.covariance) > 0)
+    six = planar_to_6x6(pose.covariance)
+    assert six[0] == pytest.approx(pose.covariance[0, 0]) and six[35] == pytest.approx(pose.covariance[2, 2])
+
+
+def test_straight_line_integrates_along_the_heading():
+    pose = PoseIntegrator()
+    pose.yaw = math.pi / 2
+    pose.update(Twist(1.0, 0.0, 0.0), np.zeros((3, 3)), 2.0)
+    assert (pose.x, pose.y) == pytest.approx((0.0, 2.0), abs=1e-12)
+
+
+def test_non_finite_measurements_are_refused():
+    with pytest.raises(ValueError, match="finite"):
+        TwistEstimator(MODEL).fit([0.0, 0.0, math.nan, 0.0], [1.0] * 4)
