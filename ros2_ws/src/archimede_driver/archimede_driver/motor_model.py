@@ -176,7 +176,10 @@ class MotorBank:
             + self._integral
             + self.position_d_gain / 16.0 * de_ticks
             + self.feedforward_1st_gain / 4.0 * v_traj_units * CONTROL_PERIOD
-            + self.feedforward_2nd_gain / 4.0 * self._accel_trajectory / RAD_S_PER_VELOCITY_UNIT
+            + self.feedforward_2nd_gain
+            / 4.0
+            * self._accel_trajectory
+            / RAD_S_PER_VELOCITY_UNIT
             * CONTROL_PERIOD**2
         )
         # Velocity PI on 0.229 rpm units.
@@ -198,12 +201,16 @@ class MotorBank:
         saturated = np.abs(duty) > cap
         duty = np.clip(duty, -cap, cap)
         # Anti-windup: an integrator stops growing while its output saturates.
-        self._integral = np.where(saturated, np.clip(self._integral, -cap / DUTY_PER_PWM_UNIT,
-                                                     cap / DUTY_PER_PWM_UNIT), self._integral)
+        self._integral = np.where(
+            saturated,
+            np.clip(self._integral, -cap / DUTY_PER_PWM_UNIT, cap / DUTY_PER_PWM_UNIT),
+            self._integral,
+        )
         tau = lim.stall_torque * (duty - velocity / lim.no_load_speed)
         current_modes = np.isin(mode, [int(OperatingMode.CURRENT), int(OperatingMode.CURRENT_BASED_POSITION)])
-        amp_cap = np.where(current_modes, np.minimum(self.current_limit, np.abs(self.goal_current)),
-                           self.current_limit)
+        amp_cap = np.where(
+            current_modes, np.minimum(self.current_limit, np.abs(self.goal_current)), self.current_limit
+        )
         tau_cap = amp_cap * lim.torque_per_amp
         tau = np.clip(tau, -tau_cap, tau_cap)
         tau = np.where(active, tau, 0.0)
@@ -282,8 +289,9 @@ class MotorPlant:
         for _ in range(n_sub):
             drive = torque + self.load_torque - p.viscous * self.velocity
             moving = np.abs(self.velocity) > 1e-9
-            friction = np.where(moving, -np.sign(self.velocity) * p.coulomb,
-                                -np.clip(drive, -p.coulomb, p.coulomb))
+            friction = np.where(
+                moving, -np.sign(self.velocity) * p.coulomb, -np.clip(drive, -p.coulomb, p.coulomb)
+            )
             v_new = self.velocity + (drive + friction) / p.inertia * h
             # Coulomb friction stops the shaft rather than reversing it.
             stopped = moving & (np.sign(v_new) != np.sign(self.velocity))

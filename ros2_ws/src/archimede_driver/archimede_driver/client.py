@@ -1,0 +1,180 @@
+"""A Protocol 2.0 master on a serial port: one transaction at a time, typed failures, counters.
+
+The same code drives a real OpenCR (USB CDC passthrough, /dev/ttyACM0) and the fake bus's
+pseudo-terminal. Every reply is awaited with a deadline computed from the wire: the request's
+and the expected replies' bytes at the baud, the devices' return delay, and a margin for the
+USB round trip. Late or garbled bytes are counted and skipped, never raised past this layer
+as anything but a `CommunicationError` or a `StatusError`.
+"""
+
+from __future__ import annotations
+
+import termios
+import time
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+
+import serial
+
+from archimede_driver import protocol as p
+from archimede_driver.fakebus import wire_time
+
+DEFAULT_MARGIN = 0.008  # s: USB CDC round trip plus scheduling jitter on the host
+
+
+class CommunicationError(p.ProtocolError):
+    pass
+
+
+class NoReply(CommunicationError):
+    def __init__(self, motor_ids: Sequence[int], what: str):
+        self.motor_ids = tuple(motor_ids)
+        super().__init__(f"no reply from motor(s) {list(motor_ids)} to {what}")
+
+
+class PortError(CommunicationError):
+    """The port itself failed: unplugged, not there, or not a tty."""
+
+
+class DynamixelClient:
+    def __init__(
+        self, port: str, baudrate: int, margin: float = DEFAULT_MARGIN, return_delay: float = 500e-6
+    ):
+        self.port_name = port
+        self.baudrate = baudrate
+        self.margin = margin
+        self.return_delay = return_delay  # s per reply, until the motors are set to answer at once
+        self.decoder = p.PacketDecoder()
+        self.timeouts: Counter[int] = Counter()
+        self.status_errors: Counter[int] = Counter()
+        self.transactions = 0
+        try:
+            self.serial = serial.Serial(port, baudrate, timeout=0, write_timeout=1.0)
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise PortError(f"cannot open {port} at {baudrate} bit/s: {err}") from err
+
+    @property
+    def corrupt_packets(self) -> int:
+        return len(self.decoder.errors)
+
+    def close(self) -> None:
+        try:
+            self.serial.close()
+        except (serial.SerialException, OSError):
+            pass
+
+    # ---- transactions ---------------------------------------------------------------------------
+    def _send(self, frame: bytes) -> None:
+        try:
+            self.serial.reset_input_buffer()
+            self.decoder.discard()
+            self.serial.write(frame)
+        except (serial.SerialException, OSError, termios.error) as err:
+            raise PortError(f"{self.port_name}: write failed: {err}") from err
+
+    def _collect(self, frame: bytes, ids: Sequence[int], reply_bytes: int, what: str) -> dict[int, p.Packet]:
+        """Send `frame`, gather one status per id until all came or the deadline passed."""
+        self.transactions += 1
+        self._send(frame)
+        wanted = set(ids)
+        budget = (
+            wire_time(len(frame) + reply_bytes, self.baudrate) + len(ids) * self.return_delay + self.margin
+        )
+        deadline = time.monotonic() + budget
+        got: dict[int, p.Packet] = {}
+        while wanted - got.keys():
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                break
+            try:
+                self.serial.timeout = left
+                chunk = self.serial.read(max(1, self.serial.in_waiting))
+            except (serial.SerialException, OSError, termios.error) as err:
+                raise PortError(f"{self.port_name}: read failed: {err}") from err
+            for packet in self.decoder.feed(chunk):
+                if packet.is_status and packet.id in wanted and packet.id not in got:
+                    got[packet.id] = packet
+        missing = [i for i in ids if i not in got]
+        for i in missing:
+            self.timeouts[i] += 1
+        if missing and not got:
+            raise NoReply(missing, what)
+        return got
+
+    def _one(self, frame: bytes, motor_id: int, reply_params: int, what: str) -> p.Packet:
+        packet = self._collect(frame, [motor_id], 11 + reply_params, what)[motor_id]
+        if packet.error and packet.error & 0x7F:
+            self.status_errors[motor_id] += 1
+        packet.raise_for_error()
+        return packet
+
+    def ping(self, motor_id: int) -> tuple[int, int]:
+        """(model number, firmware version) of one motor."""
+        packet = self._one(p.ping(motor_id), motor_id, 3, "ping")
+        if len(packet.params) != 3:
+            raise CommunicationError(
+                f"motor {motor_id}: ping reply has {len(packet.params)} parameters, not 3"
+            )
+        return packet.params[0] | packet.params[1] << 8, packet.params[2]
+
+    def scan(self, ids: Iterable[int]) -> dict[int, tuple[int, int]]:
+        found = {}
+        for i in ids:
+            try:
+                found[i] = self.ping(i)
+            except NoReply:
+                continue
+        return found
+
+    def read(self, motor_id: int, address: int, length: int) -> bytes:
+        packet = self._one(p.read(motor_id, address, length), motor_id, length, f"read {address}/{length}")
+        if len(packet.params) != length:
+            raise CommunicationError(f"motor {motor_id}: read {address} returned {len(packet.params)} bytes")
+        return packet.params
+
+    def write(self, motor_id: int, address: int, data: bytes) -> bool:
+        """Write and wait for the status; returns the alert bit."""
+        return self._one(p.write(motor_id, address, data), motor_id, 0, f"write {address}").alert
+
+    def reboot(self, motor_id: int) -> None:
+        self._one(p.reboot(motor_id), motor_id, 0, "reboot")
+
+    def sync_write(self, address: int, length: int, data: Mapping[int, bytes]) -> None:
+        """No status comes back; the passthrough queues the next packet behind this one."""
+        self.transactions += 1
+        self._send(p.sync_write(address, length, data))
+
+    def sync_read(
+        self, address: int, length: int, ids: Sequence[int], fast: bool = False
+    ) -> dict[int, tuple[int, bytes]]:
+        """{id: (error byte, data)} for the motors that answered; NoReply if none did."""
+        what = f"{'fast ' if fast else ''}sync read {address}/{length}"
+        frame = p.sync_read(address, length, ids, fast=fast)
+        if not fast:
+            got = self._collect(frame, ids, (11 + length) * len(ids), what)
+            out = {}
+            for i, packet in got.items():
+                if len(packet.params) != length:
+                    self.timeouts[i] += 1
+                    continue
+                if packet.error and packet.error & 0x7F:
+                    self.status_errors[i] += 1
+                out[i] = (packet.error or 0, packet.params)
+            return out
+        got = self._collect(frame, [p.BROADCAST_ID], 8 + (4 + length) * len(ids), what)
+        try:
+            blocks = p.parse_fast_status(got[p.BROADCAST_ID], [length] * len(ids))
+        except p.MalformedPacket as err:
+            self.decoder.errors.append(err)
+            raise NoReply(ids, what) from err
+        out = {}
+        for motor_id, error, data in blocks:
+            if motor_id in ids:
+                out[motor_id] = (error, data)
+        return out
+
+    def bulk_read(self, requests: Sequence[tuple[int, int, int]]) -> dict[int, tuple[int, bytes]]:
+        ids = [r[0] for r in requests]
+        lengths = {r[0]: r[2] for r in requests}
+        got = self._collect(p.bulk_read(requests), ids, sum(11 + r[2] for r in requests), "bulk read")
+        return {i: (pk.error or 0, pk.params) for i, pk in got.items() if len(pk.params) == lengths[i]}

@@ -1,0 +1,563 @@
+"""Eight XM430-W350s on one Protocol 2.0 bus, as bytes in and timed bytes out (no I/O here).
+
+`FakeBus.handle` takes one decoded instruction packet and returns the status packets the
+devices would put on the wire, each with the time after the instruction's last byte at which
+its own last byte would arrive (return delay time plus wire time at the bus baud, devices
+answering one after another). `FakeBus.advance` moves the motors to a given time. The pty
+server (`fakebus_server`) does the I/O and the waiting.
+
+The motors' motion comes from a `MotorBank` (the firmware loops) and a plant object with
+`position`, `velocity` and `step(dt, torque) -> (position, velocity)`; pass your own plant to let
+a simulator move the shafts instead of the built-in `MotorPlant`.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from archimede_driver import control_table as ct
+from archimede_driver import protocol as p
+from archimede_driver import units
+from archimede_driver.motor_model import MotorBank, MotorLimits, MotorPlant, OperatingMode
+from archimede_driver.protocol import HardwareError, Instruction
+
+BITS_PER_BYTE = 10  # start + 8 data + stop
+PHYSICS_STEP = 1e-3
+MAX_CATCH_UP_STEPS = 200
+# Thermal model of the motor: resistive heating against a first-order loss to ambient.
+AMBIENT_TEMPERATURE = 25.0
+THERMAL_RESISTANCE = 6.0  # K/W (estimate)
+THERMAL_TIME_CONSTANT = 600.0  # s (estimate)
+WINDING_RESISTANCE = 5.2  # ohm: 12 V / 2.3 A at stall
+
+_GOAL_REGISTERS = (
+    "goal_pwm",
+    "goal_current",
+    "goal_velocity",
+    "profile_acceleration",
+    "profile_velocity",
+    "goal_position",
+)
+_MODE_RESET_REGISTERS = (
+    "velocity_i_gain",
+    "velocity_p_gain",
+    "position_d_gain",
+    "position_i_gain",
+    "position_p_gain",
+    "feedforward_2nd_gain",
+    "feedforward_1st_gain",
+    "profile_acceleration",
+    "profile_velocity",
+)
+
+
+def wire_time(n_bytes: int, baudrate: int) -> float:
+    return n_bytes * BITS_PER_BYTE / baudrate
+
+
+@dataclass
+class Reply:
+    after: float  # s after the instruction's last byte when this reply's last byte is on the wire
+    data: bytes
+    motor_id: int
+
+
+@dataclass
+class _Fault:
+    kind: str  # "drop", "corrupt" or "delay"
+    motor_id: int | None
+    remaining: int
+    delay: float = 0.0
+
+
+@dataclass
+class Faults:
+    """Fault injection, applied to replies as they leave the bus. Thread-safe."""
+
+    _pending: list[_Fault] = field(default_factory=list)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    unplugged: bool = False
+
+    def drop(self, count: int = 1, motor_id: int | None = None) -> None:
+        self._add(_Fault("drop", motor_id, count))
+
+    def corrupt(self, count: int = 1, motor_id: int | None = None) -> None:
+        self._add(_Fault("corrupt", motor_id, count))
+
+    def delay(self, seconds: float, count: int = 1, motor_id: int | None = None) -> None:
+        self._add(_Fault("delay", motor_id, count, seconds))
+
+    def clear(self) -> None:
+        with self._lock:
+            self._pending.clear()
+
+    def _add(self, fault: _Fault) -> None:
+        if fault.remaining < 1:
+            raise ValueError(f"fault count must be at least 1, got {fault.remaining}")
+        with self._lock:
+            self._pending.append(fault)
+
+    def apply(self, replies: list[Reply]) -> list[Reply]:
+        out = []
+        with self._lock:
+            for reply in replies:
+                for fault in self._pending:
+                    if fault.motor_id not in (None, reply.motor_id):
+                        continue
+                    fault.remaining -= 1
+                    if fault.kind == "drop":
+                        reply = None
+                    elif fault.kind == "corrupt":
+                        flipped = bytearray(reply.data)
+                        flipped[len(flipped) // 2] ^= 0x5A
+                        reply = Reply(reply.after, bytes(flipped), reply.motor_id)
+                    else:
+                        reply = Reply(reply.after + fault.delay, reply.data, reply.motor_id)
+                    break
+                self._pending = [f for f in self._pending if f.remaining > 0]
+                if reply is not None:
+                    out.append(reply)
+        return out
+
+
+class FakeDevice:
+    """One XM430-W350's control table and the rules its firmware applies to it."""
+
+    def __init__(self, motor_id: int, baud_code: int):
+        self.mem = ct.default_table()
+        self._set("id", motor_id)
+        self._set("baud_rate", baud_code)
+        self.registered: tuple[int, bytes] | None = None
+        self.last_instruction_time = 0.0
+        self.temperature = AMBIENT_TEMPERATURE
+
+    # Register access by name, raw values.
+    def get(self, name: str) -> int:
+        r = ct.reg(name)
+        return r.decode(self.mem[r.address : r.address + r.size])
+
+    def _set(self, name: str, raw: int) -> None:
+        r = ct.reg(name)
+        self.mem[r.address : r.address + r.size] = r.encode(raw)
+
+    @property
+    def motor_id(self) -> int:
+        return self.get("id")
+
+    @property
+    def torque_on(self) -> bool:
+        return self.get("torque_enable") == 1
+
+    @property
+    def shut_down(self) -> bool:
+        return bool(self.get("hardware_error_status") & self.get("shutdown"))
+
+    def error_byte(self, code: int = 0) -> int:
+        return code | (p.ALERT_BIT if self.get("hardware_error_status") else 0)
+
+    def reboot(self) -> None:
+        eeprom = self.mem[:64]
+        self.mem = ct.default_table()
+        self.mem[:64] = eeprom
+        self.registered = None
+
+    def factory_reset(self, option: int) -> None:
+        keep_id, keep_baud = self.get("id"), self.get("baud_rate")
+        self.mem = ct.default_table()
+        if option in (0x01, 0x02):
+            self._set("id", keep_id)
+        if option == 0x02:
+            self._set("baud_rate", keep_baud)
+
+    def check_write(self, address: int, data: bytes) -> int:
+        """Error number a write would get (0 if accepted): the firmware's checks, in its order."""
+        end = address + len(data)
+        if address < 0 or end > ct.TABLE_SIZE:
+            return p.AccessError.code
+        for r in ct.registers_in(address, len(data)):
+            if r.address < address or r.address + r.size > end:
+                return p.DataLengthError.code
+            if not r.writable:
+                return p.AccessError.code
+            if r.area is ct.Area.EEPROM and self.torque_on:
+                return p.AccessError.code
+            raw = r.decode(data[r.address - address :])
+            if not r.minimum <= raw <= r.maximum:
+                return p.DataRangeError.code
+            if r.name in _GOAL_REGISTERS and self.get("bus_watchdog") == -1:
+                return p.DataRangeError.code
+            limit = self._limit_error(r.name, raw)
+            if limit:
+                return limit
+            if r.name == "torque_enable" and raw == 1 and self.shut_down:
+                return p.ResultFail.code
+        return 0
+
+    def _limit_error(self, name: str, raw: int) -> int:
+        if name == "goal_velocity" and abs(raw) > self.get("velocity_limit"):
+            return p.DataLimitError.code
+        if name == "goal_pwm" and abs(raw) > self.get("pwm_limit"):
+            return p.DataLimitError.code
+        if name == "goal_current" and abs(raw) > self.get("current_limit"):
+            return p.DataLimitError.code
+        if name == "profile_velocity" and raw > self.get("velocity_limit"):
+            return p.DataLimitError.code
+        if name == "goal_position" and self.get("operating_mode") == OperatingMode.POSITION:
+            if not self.get("min_position_limit") <= raw <= self.get("max_position_limit"):
+                return p.DataLimitError.code
+        return 0
+
+    def apply_write(self, address: int, data: bytes) -> None:
+        old_mode = self.get("operating_mode")
+        self.mem[address : address + len(data)] = data
+        if self.get("operating_mode") != old_mode:
+            for name in _MODE_RESET_REGISTERS:
+                self._set(name, ct.reg(name).default)
+            self._set("goal_pwm", self.get("pwm_limit"))
+            self._set("goal_current", self.get("current_limit"))
+
+
+class FakeBus:
+    """The devices, their motors, and the bus they share."""
+
+    def __init__(
+        self,
+        ids: Iterable[int] = range(1, 9),
+        baudrate: int = 1_000_000,
+        limits: MotorLimits | None = None,
+        plant=None,
+        start_time: float | None = None,
+    ):
+        ids = list(ids)
+        if not ids or len(set(ids)) != len(ids):
+            raise ValueError(f"motor ids must be distinct and non-empty, got {ids}")
+        code = ct.baud_code(baudrate)
+        self.baudrate = baudrate
+        self.devices = [FakeDevice(i, code) for i in ids]
+        if limits is None:
+            from archimede_description import load_rover
+
+            limits = MotorLimits.from_rover(load_rover())
+        self.limits = limits
+        self.bank = MotorBank(limits, len(ids))
+        self.plant = plant if plant is not None else MotorPlant(len(ids))
+        self.faults = Faults()
+        self.now = time.monotonic() if start_time is None else start_time
+        self.lock = threading.RLock()
+        self.instructions_handled = 0
+        self._sync_present()
+
+    # ---- faults a test or operator raises ----------------------------------------------------
+    def raise_hardware_error(self, motor_id: int, bits: HardwareError) -> None:
+        with self.lock:
+            dev = self._device(motor_id)
+            if dev is None:
+                raise ValueError(f"no motor {motor_id} on this bus")
+            dev._set("hardware_error_status", dev.get("hardware_error_status") | int(bits))
+            if dev.shut_down:
+                dev._set("torque_enable", 0)
+
+    # ---- motion --------------------------------------------------------------------------------
+    def advance(self, now: float) -> None:
+        """Run the motors' firmware and plant up to `now` [s]."""
+        with self.lock:
+            span = now - self.now
+            if span <= 0.0:
+                return
+            steps = int(span / PHYSICS_STEP)
+            if steps == 0:
+                return
+            # A bus left alone for long only simulates its last moments: the motors settle anyway.
+            n = min(steps, MAX_CATCH_UP_STEPS)
+            self._load_goals()
+            for _ in range(n):
+                tau = self.bank.torque(self.plant.position, self.plant.velocity, PHYSICS_STEP)
+                self.plant.step(PHYSICS_STEP, tau)
+            self._heat(span)
+            self.now += steps * PHYSICS_STEP
+            self._check_watchdogs()
+            self._sync_present()
+
+    def _load_goals(self) -> None:
+        b = self.bank
+        for i, d in enumerate(self.devices):
+            b.mode[i] = d.get("operating_mode")
+            b.torque_enabled[i] = d.torque_on
+            home = d.get("homing_offset")
+            b.goal_position[i] = (d.get("goal_position") - home - units.CENTRE_TICK) * units.RAD_PER_TICK
+            b.goal_velocity[i] = d.get("goal_velocity") * units.RAD_S_PER_VELOCITY_UNIT
+            b.profile_velocity[i] = d.get("profile_velocity") * units.RAD_S_PER_VELOCITY_UNIT
+            b.profile_acceleration[i] = d.get("profile_acceleration") * units.RAD_S2_PER_ACCEL_UNIT
+            b.velocity_limit[i] = d.get("velocity_limit") * units.RAD_S_PER_VELOCITY_UNIT
+            b.current_limit[i] = d.get("current_limit") * units.AMP_PER_CURRENT_UNIT
+            b.goal_current[i] = d.get("goal_current") * units.AMP_PER_CURRENT_UNIT
+            b.goal_duty[i] = d.get("goal_pwm") * units.DUTY_PER_PWM_UNIT
+            for name in (
+                "velocity_i_gain",
+                "velocity_p_gain",
+                "position_d_gain",
+                "position_i_gain",
+                "position_p_gain",
+                "feedforward_1st_gain",
+                "feedforward_2nd_gain",
+            ):
+                getattr(b, name)[i] = d.get(name)
+
+    def _heat(self, dt: float) -> None:
+        for i, d in enumerate(self.devices):
+            power = self.bank.current[i] ** 2 * WINDING_RESISTANCE
+            target = AMBIENT_TEMPERATURE + power * THERMAL_RESISTANCE
+            d.temperature += (target - d.temperature) * min(1.0, dt / THERMAL_TIME_CONSTANT)
+            if d.temperature > d.get("temperature_limit"):
+                self.raise_hardware_error(d.motor_id, HardwareError.OVERHEATING)
+
+    def _check_watchdogs(self) -> None:
+        for d in self.devices:
+            wd = d.get("bus_watchdog")
+            if (
+                wd > 0
+                and d.torque_on
+                and self.now - d.last_instruction_time > wd * units.SECONDS_PER_WATCHDOG_UNIT
+            ):
+                d._set("bus_watchdog", -1)
+                # The motor stops: velocity goal to zero, position goal to where it is.
+                d._set("goal_velocity", 0)
+                d._set("goal_position", d.get("present_position"))
+
+    def _sync_present(self) -> None:
+        b, plant = self.bank, self.plant
+        for i, d in enumerate(self.devices):
+            ticks = plant.position[i] / units.RAD_PER_TICK + units.CENTRE_TICK + d.get("homing_offset")
+            d._set("present_position", int(round(ticks)))
+            d._set("present_velocity", int(round(plant.velocity[i] / units.RAD_S_PER_VELOCITY_UNIT)))
+            d._set(
+                "present_current",
+                int(round(np.clip(b.current[i] / units.AMP_PER_CURRENT_UNIT, -32768, 32767))),
+            )
+            d._set("present_pwm", int(round(b.duty[i] / units.DUTY_PER_PWM_UNIT)))
+            traj = b.position_trajectory[i] / units.RAD_PER_TICK + units.CENTRE_TICK + d.get("homing_offset")
+            d._set("position_trajectory", int(round(traj)))
+            d._set(
+                "velocity_trajectory", int(round(b.velocity_trajectory[i] / units.RAD_S_PER_VELOCITY_UNIT))
+            )
+            d._set(
+                "present_input_voltage", int(round(self.limits.supply_voltage / units.VOLT_PER_VOLTAGE_UNIT))
+            )
+            d._set("present_temperature", int(round(d.temperature)))
+            moving = abs(d.get("present_velocity")) > d.get("moving_threshold")
+            d._set("moving", int(moving))
+            d._set("realtime_tick", int(self.now * 1000) % 32768)
+
+    # ---- the bus -------------------------------------------------------------------------------
+    def _device(self, motor_id: int) -> FakeDevice | None:
+        for d in self.devices:
+            if d.motor_id == motor_id:
+                return d
+        return None
+
+    def _listening(self, host_baud: int | None) -> list[FakeDevice]:
+        """Devices that can hear the bus: their baud register matches the line's baud."""
+        baud = host_baud or self.baudrate
+        return [d for d in self.devices if ct.BAUD_RATES[d.get("baud_rate")] == baud]
+
+    def handle(self, packet: p.Packet, now: float, host_baud: int | None = None) -> list[Reply]:
+        """Execute one instruction; the replies come back in wire order with their timing."""
+        with self.lock:
+            self.advance(now)
+            self.instructions_handled += 1
+            baud = host_baud or self.baudrate
+            devices = self._listening(host_baud)
+            for d in devices:
+                d.last_instruction_time = now
+            statuses = self._execute(packet, devices)
+            replies, t = [], 0.0
+            for dev, frame in statuses:
+                t += dev.get("return_delay_time") * units.SECONDS_PER_RETURN_DELAY_UNIT + wire_time(
+                    len(frame), baud
+                )
+                replies.append(Reply(t, frame, dev.motor_id))
+            self._sync_present()
+            return self.faults.apply(replies)
+
+    def _execute(self, packet: p.Packet, devices: list[FakeDevice]) -> list[tuple[FakeDevice, bytes]]:
+        if packet.is_status:
+            return []
+        inst, params = packet.instruction, packet.params
+        if packet.id == p.BROADCAST_ID:
+            return self._broadcast(inst, params, devices)
+        dev = next((d for d in devices if d.motor_id == packet.id), None)
+        if dev is None:
+            return []
+        frame = self._unicast(dev, inst, params)
+        return [] if frame is None else [(dev, frame)]
+
+    def _status(self, dev: FakeDevice, inst: int, code: int = 0, data: bytes = b"") -> bytes | None:
+        level = dev.get("status_return_level")
+        if inst != Instruction.PING and (level == 0 or (level == 1 and inst != Instruction.READ)):
+            return None
+        return p.encode_status(dev.motor_id, dev.error_byte(code), data)
+
+    def _read(self, dev: FakeDevice, address: int, length: int) -> tuple[int, bytes]:
+        if length < 1 or address + length > ct.TABLE_SIZE:
+            return p.AccessError.code, b""
+        return 0, bytes(dev.mem[address : address + length])
+
+    def _unicast(self, dev: FakeDevice, inst: int, params: bytes) -> bytes | None:
+        if inst == Instruction.PING:
+            return self._ping_reply(dev)
+        if inst == Instruction.READ:
+            if len(params) != 4:
+                return self._status(dev, inst, p.DataLengthError.code)
+            code, data = self._read(dev, _u16(params, 0), _u16(params, 2))
+            return self._status(dev, inst, code, data)
+        if inst in (Instruction.WRITE, Instruction.REG_WRITE):
+            if len(params) < 3:
+                return self._status(dev, inst, p.DataLengthError.code)
+            address, data = _u16(params, 0), params[2:]
+            code = dev.check_write(address, data)
+            if code == 0:
+                if inst == Instruction.WRITE:
+                    dev.apply_write(address, data)
+                else:
+                    dev.registered = (address, data)
+                    dev._set("registered_instruction", 1)
+            return self._status(dev, inst, code)
+        if inst == Instruction.ACTION:
+            code = self._action(dev)
+            return self._status(dev, inst, code)
+        if inst == Instruction.REBOOT:
+            frame = self._status(dev, inst)
+            self._reboot(dev)
+            return frame
+        if inst == Instruction.FACTORY_RESET:
+            if len(params) != 1 or params[0] not in (0x01, 0x02, 0xFF):
+                return self._status(dev, inst, p.DataRangeError.code)
+            if dev.torque_on:
+                return self._status(dev, inst, p.AccessError.code)
+            frame = self._status(dev, inst)
+            dev.factory_reset(params[0])
+            return frame
+        if inst == Instruction.CLEAR:
+            if params != p.CLEAR_MAGIC:
+                return self._status(dev, inst, p.DataRangeError.code)
+            code = p.ResultFail.code if dev.get("moving") else 0
+            if code == 0:
+                i = self.devices.index(dev)
+                self.plant.position[i] = float(
+                    np.remainder(self.plant.position[i] + np.pi, 2 * np.pi) - np.pi
+                )
+            return self._status(dev, inst, code)
+        return self._status(dev, inst, p.InstructionError.code)
+
+    def _ping_reply(self, dev: FakeDevice) -> bytes:
+        data = dev.get("model_number").to_bytes(2, "little") + bytes((dev.get("firmware_version"),))
+        return p.encode_status(dev.motor_id, dev.error_byte(), data)
+
+    def _action(self, dev: FakeDevice) -> int:
+        if dev.registered is None:
+            return p.InstructionError.code
+        address, data = dev.registered
+        dev.registered = None
+        dev._set("registered_instruction", 0)
+        code = dev.check_write(address, data)
+        if code == 0:
+            dev.apply_write(address, data)
+        return code
+
+    def _reboot(self, dev: FakeDevice) -> None:
+        i = self.devices.index(dev)
+        dev.reboot()
+        self.bank.reset_controller(i)
+        self.plant.velocity[i] = 0.0
+
+    def _broadcast(
+        self, inst: int, params: bytes, devices: list[FakeDevice]
+    ) -> list[tuple[FakeDevice, bytes]]:
+        by_id = {d.motor_id: d for d in devices}
+        if inst == Instruction.PING:
+            return [(d, self._ping_reply(d)) for d in sorted(devices, key=lambda d: d.motor_id)]
+        if inst in (Instruction.SYNC_READ, Instruction.FAST_SYNC_READ):
+            if len(params) < 5:
+                return []
+            address, length = _u16(params, 0), _u16(params, 2)
+            ids = list(params[4:])
+            if inst == Instruction.SYNC_READ:
+                out = []
+                for i in ids:
+                    if i in by_id:
+                        code, data = self._read(by_id[i], address, length)
+                        out.append((by_id[i], p.encode_status(i, by_id[i].error_byte(code), data)))
+                return out
+            return self._fast_read([(i, address, length) for i in ids], by_id)
+        if inst in (Instruction.BULK_READ, Instruction.FAST_BULK_READ):
+            if len(params) % 5 or not params:
+                return []
+            requests = [
+                (params[k], _u16(params, k + 1), _u16(params, k + 3)) for k in range(0, len(params), 5)
+            ]
+            if inst == Instruction.BULK_READ:
+                out = []
+                for i, address, length in requests:
+                    if i in by_id:
+                        code, data = self._read(by_id[i], address, length)
+                        out.append((by_id[i], p.encode_status(i, by_id[i].error_byte(code), data)))
+                return out
+            return self._fast_read(requests, by_id)
+        if inst == Instruction.SYNC_WRITE:
+            if len(params) < 4:
+                return []
+            address, length = _u16(params, 0), _u16(params, 2)
+            chunk = params[4:]
+            if length < 1 or len(chunk) % (length + 1):
+                return []
+            for k in range(0, len(chunk), length + 1):
+                dev = by_id.get(chunk[k])
+                data = chunk[k + 1 : k + 1 + length]
+                if dev is not None and dev.check_write(address, data) == 0:
+                    dev.apply_write(address, data)
+            return []
+        if inst == Instruction.BULK_WRITE:
+            k = 0
+            while k + 5 <= len(params):
+                motor_id, address, length = params[k], _u16(params, k + 1), _u16(params, k + 3)
+                data = params[k + 5 : k + 5 + length]
+                dev = by_id.get(motor_id)
+                if dev is not None and len(data) == length and dev.check_write(address, data) == 0:
+                    dev.apply_write(address, data)
+                k += 5 + length
+            return []
+        if inst in (Instruction.WRITE, Instruction.REG_WRITE):
+            if len(params) >= 3:
+                for dev in devices:
+                    self._unicast(dev, inst, params)
+            return []
+        if inst == Instruction.ACTION:
+            for dev in devices:
+                self._action(dev)
+            return []
+        if inst == Instruction.REBOOT:
+            for dev in devices:
+                self._reboot(dev)
+            return []
+        return []
+
+    def _fast_read(self, requests, by_id) -> list[tuple[FakeDevice, bytes]]:
+        """One packet for all devices; it is as late as the last device's slot in the chain."""
+        blocks, last = [], None
+        for i, address, length in requests:
+            dev = by_id.get(i)
+            if dev is None:
+                return []  # a missing device breaks the chain: nobody completes the packet
+            code, data = self._read(dev, address, length)
+            blocks.append((i, dev.error_byte(code), data.ljust(length, b"\x00")))
+            last = dev
+        return [(last, p.encode_fast_status(blocks))]
+
+
+def _u16(data: bytes, offset: int) -> int:
+    return data[offset] | data[offset + 1] << 8
