@@ -1,0 +1,362 @@
+"""`archimede sim`: drop and obstacle runs and the Section 3.5 sweeps, written to a folder.
+
+The thin shell around the runners (`archimede_sim.scenarios`), the indices (`metrics`), the
+figures (`plots`) and the studies (`sweep`): it parses and checks the arguments, runs, and writes
+every output atomically (a temporary file renamed into place), so an interrupted run leaves
+either the previous file or none, never a truncated one.
+
+Outputs of `drop` and `obstacle` in --out DIR:
+  timeseries.csv  t, Bl_z, Br_z, G_z, pitch, roll, then every state by name (SI units)
+  summary.json    wall_s, sim_s, real_time_factor, integrator, rtol, atol, the run's settings,
+                  and with --reference the paper's indices (eq. 10, 11, RMS) and the alignment
+  plot.png        Fig. 11 style
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+CHANNELS = ("Bl_z", "Br_z", "G_z", "pitch", "roll")
+OBSTACLE_SPEEDS = (0.34, 1.0, 2.0)   # m/s, the paper's case 2
+PAPER_HORIZONTAL_DROP = {"at_rest_error": 0.007, "deflection_error": 0.126}  # Table 3, SA model
+SWEEP_SHARPNESS = (1e2, 1e3, 1e4)   # 1, around Table 1's f
+SWEEP_DAMPING = (0.01, 0.05, 0.14, 0.3)   # N m s/rad, around Table 1's c_q
+REFERENCE_IN_PACKAGE = ("data", "drop-test-experiment", "pin1_y_proc_valid.csv")
+
+
+class UsageError(Exception):
+    """A bad command-line argument; the message names it."""
+
+
+def atomic_write_text(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def write_json(path: Path, data: dict) -> Path:
+    return atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, default=_json_default) + "\n")
+
+
+def _json_default(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")
+
+
+def default_reference() -> Path | None:
+    """The package's copy of the left-pin drop measurement, if this install carries it."""
+    path = Path(__file__).resolve().parent.joinpath(*REFERENCE_IN_PACKAGE)
+    return path if path.is_file() else None
+
+
+def timeseries_csv(result) -> str:
+    columns = ["t", *CHANNELS, *result.state_names]
+    table = np.column_stack([result.t, *(result.channels[c] for c in CHANNELS), result.states])
+    lines = [",".join(columns)]
+    lines += [",".join(f"{v:.9g}" for v in row) for row in table]
+    return "\n".join(lines) + "\n"
+
+
+def run_summary(result, settings: dict) -> dict:
+    return {"wall_s": float(result.wall_s), "sim_s": float(result.sim_s),
+            "real_time_factor": float(result.real_time_factor), "integrator": result.integrator,
+            "rtol": float(result.rtol), "atol": float(result.atol), **settings}
+
+
+def write_run(out: Path, result, settings: dict, *, title: str, reference=None,
+              gravity: float = 9.81) -> dict:
+    """Write timeseries.csv, summary.json and plot.png for one run; returns the summary."""
+    from archimede_sim import metrics, plots
+
+    summary = run_summary(result, settings)
+    aligned = None
+    if reference is not None:
+        indices = metrics.drop_indices(result.t, result.channels["Bl_z"], reference.t, reference.z,
+                                       gravity=gravity)
+        summary["reference"] = reference.source
+        summary["indices"] = indices.as_dict()
+        summary["paper_indices"] = PAPER_HORIZONTAL_DROP
+        aligned = (reference.t + indices.time_shift, reference.z)
+    atomic_write_text(out / "timeseries.csv", timeseries_csv(result))
+    plots.plot_run(out / "plot.png", result.t, result.channels, title=title, reference=aligned)
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+# ------------------------------------------------------------------ argument parsing
+
+def _positive(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not (math.isfinite(value) and value > 0.0):
+            raise argparse.ArgumentTypeError(f"{name} must be a positive number, got {text!r}")
+        return value
+    return parse
+
+
+def _speed(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--speed must be one of 0.34, 1, 2 (m/s), got {text!r}") from None
+    for allowed in OBSTACLE_SPEEDS:
+        if abs(value - allowed) < 1e-9:
+            return allowed
+    raise argparse.ArgumentTypeError(f"--speed must be one of 0.34, 1, 2 (m/s), got {text!r}")
+
+
+def _float_list(name: str):
+    def parse(text: str) -> tuple[float, ...]:
+        values = []
+        for part in text.split(","):
+            values.append(_positive(name)(part.strip()))
+        return tuple(values)
+    return parse
+
+
+def _count(name: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{name} must be at least 1, got {text!r}")
+        return value
+    return parse
+
+
+def parse_overrides(items: list[str] | None) -> dict[str, object]:
+    """--set key=value pairs -> {dotted key: value}, values read as YAML scalars, checked on the rover."""
+    import yaml
+
+    from archimede_description import load_rover, with_overrides
+    from archimede_description.schema import DescriptionError
+
+    overrides: dict[str, object] = {}
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--set: expected key=value, got {item!r}")
+        try:
+            overrides[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise UsageError(f"--set {key}: cannot read value {text!r}") from None
+    if overrides:
+        try:
+            with_overrides(load_rover(), overrides)
+        except DescriptionError as exc:
+            raise UsageError(f"--set {exc}") from None
+    return overrides
+
+
+def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | None) -> None:
+    p.add_argument("--out", required=True, type=Path, help="output folder (created)")
+    p.add_argument("--integrator", default="rk45", help="integrator name (see docs/sim-model.md)")
+    p.add_argument("--rtol", type=_positive("--rtol"), default=1e-3, help="relative tolerance")
+    p.add_argument("--atol", type=_positive("--atol"), default=1e-6, help="absolute tolerance")
+    p.add_argument("--duration", type=_positive("--duration"), default=duration_default,
+                   help="simulated time [s]" + (f" (default {duration_default})" if duration_default else ""))
+    p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
+                   help="override a rover-description number by its dotted key (repeatable)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="archimede sim", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{drop,obstacle,sweep,terrains}")
+
+    drop = sub.add_parser("drop", help="the paper's drop test (Table 2 initial conditions)")
+    drop.add_argument("--attitude", choices=("horizontal", "skewed"), default="horizontal")
+    drop.add_argument("--authors-config", action="store_true",
+                      help="the authors' drop-script configuration "
+                           "(friction off, module damping, bogie angle)")
+    drop.add_argument("--reference", type=Path, help="Time,Amplitude,Smoothed CSV of the left pin height")
+    _add_solver_options(drop, 1.0)
+
+    obstacle = sub.add_parser("obstacle", help="the paper's case 2: driving over the trapezoid")
+    obstacle.add_argument("--speed", type=_speed, required=True, help="0.34, 1 or 2 m/s")
+    obstacle.add_argument("--terrain", type=Path, help="terrain JSON (default: the shipped trapezoid)")
+    _add_solver_options(obstacle, None)
+
+    sweep = sub.add_parser("sweep", help="Section 3.5: RMS over (f, c_q) and the preload band (Dask)")
+    sweep.add_argument("--study", choices=("grid", "preload", "both"), default="both")
+    sweep.add_argument("--sharpness", type=_float_list("--sharpness"), default=SWEEP_SHARPNESS,
+                       help="comma-separated f values (default %(default)s)")
+    sweep.add_argument("--damping", type=_float_list("--damping"), default=SWEEP_DAMPING,
+                       help="comma-separated c_q values [N m s/rad] (default %(default)s)")
+    sweep.add_argument("--samples", type=_count("--samples"), default=30, help="preload draws (default 30)")
+    sweep.add_argument("--seed", type=int, default=0, help="seed of the preload draws (default 0)")
+    sweep.add_argument("--authors-config", action="store_true", help="run every drop in the authors' config")
+    sweep.add_argument("--reference", type=Path,
+                       help="left-pin CSV for the RMS (default: the package's copy of the experiment)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_count("--workers"),
+                       help="LocalCluster workers (default: all cores)")
+    where.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_solver_options(sweep, 1.0)
+
+    terrains = sub.add_parser("terrains", help="regenerate the shipped terrain files")
+    terrains.add_argument("--out", type=Path, help="folder (default: the package's terrains/)")
+    return parser
+
+
+# ------------------------------------------------------------------ commands
+
+def _load_reference(path: Path | None):
+    if path is None:
+        return None
+    from archimede_sim.metrics import ReferenceError, load_reference
+
+    try:
+        return load_reference(path)
+    except ReferenceError as exc:
+        raise UsageError(f"--reference: {exc}") from None
+
+
+def _solver_kwargs(args) -> dict:
+    return {"integrator": args.integrator, "rtol": args.rtol, "atol": args.atol}
+
+
+def cmd_drop(args) -> int:
+    overrides = parse_overrides(args.overrides)
+    reference = _load_reference(args.reference)
+    from archimede_sim.scenarios import run_drop
+
+    result = run_drop(args.attitude, authors_config=args.authors_config, overrides=overrides or None,
+                      duration=args.duration, **_solver_kwargs(args))
+    settings = {"scenario": "drop", "attitude": args.attitude, "authors_config": args.authors_config,
+                "duration": args.duration, "overrides": overrides}
+    label = " (authors' configuration)" if args.authors_config else ""
+    summary = write_run(args.out, result, settings, title=f"{args.attitude} drop{label}", reference=reference)
+    _report(args.out, summary)
+    return 0
+
+
+def cmd_obstacle(args) -> int:
+    overrides = parse_overrides(args.overrides)
+    terrain = None
+    if args.terrain is not None:
+        from archimede_sim.terrain import TerrainError, load_terrain
+
+        try:
+            terrain = load_terrain(args.terrain)
+        except TerrainError as exc:
+            raise UsageError(f"--terrain: {exc}") from None
+    from archimede_sim.scenarios import run_obstacle
+
+    result = run_obstacle(args.speed, overrides=overrides or None, duration=args.duration, terrain=terrain,
+                          **_solver_kwargs(args))
+    settings = {"scenario": "obstacle", "speed": args.speed, "duration": float(result.sim_s),
+                "terrain": str(args.terrain) if args.terrain else "trapezoid_obstacle",
+                "overrides": overrides}
+    summary = write_run(args.out, result, settings, title=f"obstacle at {args.speed:g} m/s")
+    _report(args.out, summary)
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from archimede_sim import plots, sweep
+
+    overrides = parse_overrides(args.overrides)
+    reference_path = args.reference or default_reference()
+    if args.study in ("grid", "both") and reference_path is None:
+        raise UsageError("--reference: needed for the grid study (this install carries no experiment copy)")
+    reference = _load_reference(reference_path) if reference_path else None
+    settings = sweep.RunSettings(authors_config=args.authors_config, duration=args.duration,
+                                 overrides=overrides, **_solver_kwargs(args))
+    results: dict = {"settings": {"authors_config": args.authors_config, "duration": args.duration,
+                                  "overrides": overrides, **_solver_kwargs(args),
+                                  "reference": str(reference_path) if reference_path else None}}
+    progress = not args.no_progress
+    with sweep.dask_client(args.workers, args.scheduler) as client:
+        results["settings"]["scheduler"] = client.scheduler.address
+        if args.study in ("grid", "both"):
+            grid = sweep.grid_study(client, args.sharpness, args.damping, reference, settings, progress)
+            results["grid"] = grid.as_dict()
+            plots.plot_grid_map(args.out / "rms_map.png", grid.sharpness, grid.damping, grid.rms,
+                                label="RMS of B_l z vs experiment", unit="mm", scale=1e3, best=grid.best)
+            plots.plot_grid_map(args.out / "wall_time_map.png", grid.sharpness, grid.damping, grid.wall_s,
+                                label="computation time", unit="s", scale=1.0)
+        if args.study in ("preload", "both"):
+            band = sweep.preload_study(client, args.samples, args.seed, settings, progress=progress)
+            results["preload"] = band.as_dict()
+            aligned = None
+            if reference is not None and band.samples.shape[0]:
+                from archimede_sim.metrics import touchdown_time
+
+                try:
+                    shift = touchdown_time(band.t, band.mean) - touchdown_time(reference.t, reference.z)
+                    aligned = (reference.t + shift, reference.z)
+                except ValueError:
+                    aligned = None
+            plots.plot_band(args.out / "preload_band.png", band.t, band.mean, band.std,
+                            samples=band.samples, reference=aligned,
+                            title=f"left pin under preload uncertainty ({band.samples.shape[0]} drops)")
+    write_json(args.out / "sweep.json", results)
+    if "grid" in results:
+        best = results["grid"]["best"]
+        print("grid: " + ("every run failed" if best is None else
+                          f"lowest RMS {best['rms_m'] * 1e3:.2f} mm at f = {best['sharpness']:g}, "
+                          f"c_q = {best['damping']:g}"))
+    if "preload" in results:
+        print(f"preload: {results['preload']['ok']} of {args.samples} drops, largest 1-sigma of the "
+              f"left pin {results['preload']['max_std_m'] or 0.0:.4g} m")
+    print(f"wrote {args.out / 'sweep.json'} and its plots")
+    return 0
+
+
+def cmd_terrains(args) -> int:
+    from archimede_sim.terrain import write_shipped_terrains
+
+    for path in write_shipped_terrains(args.out):
+        print(f"wrote {path} ({path.stat().st_size} bytes)")
+    return 0
+
+
+def _report(out: Path, summary: dict) -> None:
+    line = (f"{summary['sim_s']:.3g} s simulated in {summary['wall_s']:.3g} s "
+            f"({summary['real_time_factor']:.3g} x real time, {summary['integrator']})")
+    if "indices" in summary:
+        idx = summary["indices"]
+        line += (f"; at-rest error {idx['at_rest_error'] * 100:+.2f} %, deflection error "
+                 f"{idx['deflection_error'] * 100:+.2f} %, RMS {idx['rms'] * 1e3:.2f} mm")
+    print(line)
+    print(f"wrote {out / 'timeseries.csv'}, {out / 'summary.json'}, {out / 'plot.png'}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse has printed the message naming the argument
+        return int(exc.code or 0)
+    commands = {"drop": cmd_drop, "obstacle": cmd_obstacle, "sweep": cmd_sweep, "terrains": cmd_terrains}
+    try:
+        return commands[args.command](args)
+    except UsageError as exc:
+        print(f"archimede sim {args.command}: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
