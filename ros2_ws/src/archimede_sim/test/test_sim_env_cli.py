@@ -1,0 +1,52 @@
+"""`archimede sim` arguments: bad ones fail before any run, with a message naming them."""
+
+import pytest
+
+from archimede_description import load_rover
+from archimede_sim.cli import main, parse_overrides
+from archimede_sim.sweep import preload_draw
+from archimede_sim.terrain import source_terrain_dir
+
+
+@pytest.mark.parametrize(("argv", "named"), [
+    (["obstacle", "--speed", "3", "--out", "x"], "--speed"),
+    (["obstacle", "--speed", "fast", "--out", "x"], "--speed"),
+    (["drop", "--attitude", "upside-down", "--out", "x"], "--attitude"),
+    (["drop", "--attitude", "horizontal"], "--out"),
+    (["drop", "--out", "x", "--rtol", "-1"], "--rtol"),
+    (["drop", "--out", "x", "--set", "s_structure.dampin=0.1"], "--set s_structure.dampin: unknown key"),
+    (["drop", "--out", "x", "--set", "s_structure.damping=-1"], "s_structure.damping: must be at least"),
+    (["drop", "--out", "x", "--set", "s_structure.damping"], "--set: expected key=value"),
+    (["drop", "--out", "x", "--reference", "no/such/file.csv"], "--reference: cannot read"),
+    (["obstacle", "--speed", "1", "--out", "x", "--terrain", "no/such.json"], "--terrain: cannot read"),
+    (["sweep", "--out", "x", "--workers", "0"], "--workers"),
+    (["sweep", "--out", "x", "--damping", "0.1,abc"], "--damping"),
+    (["sweep", "--out", "x", "--workers", "2", "--scheduler", "tcp://h:1"], "--scheduler"),
+])
+def test_bad_arguments_fail_naming_them(argv, named, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert named in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_set_values_are_typed_and_checked_on_the_description():
+    assert parse_overrides(["s_structure.damping=0.2", "ground.exponent=1.5"]) == {
+        "s_structure.damping": 0.2, "ground.exponent": 1.5}
+
+
+def test_terrains_command_regenerates_the_shipped_files(tmp_path, capsys):
+    assert main(["terrains", "--out", str(tmp_path)]) == 0
+    for shipped in source_terrain_dir().glob("*.json"):
+        assert (tmp_path / shipped.name).read_text() == shipped.read_text()
+
+
+def test_preload_draws_are_seeded_and_follow_the_description():
+    rover = load_rover()
+    assert preload_draw(rover, 7, 3) == preload_draw(rover, 7, 3)
+    assert preload_draw(rover, 7, 3) != preload_draw(rover, 7, 4)
+    draws = [preload_draw(rover, 11, k) for k in range(400)]
+    p = rover.s_structure.preload["fl"].tau_1
+    values = [d["s_structure.preload.fl.tau_1.m0"] for d in draws]
+    assert sum(values) / len(values) == pytest.approx(p.m0, abs=4 * p.sigma / 20)
+    assert len(draws[0]) == 8
