@@ -1,0 +1,203 @@
+"""The kinematics node: wires topics, parameters and a timer to the pure-Python drive loop.
+
+Everything that decides anything lives in `controller` (commands, timeout, modes, limits) and
+`odometry`; this module converts messages and keeps time.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import rclpy
+from geometry_msgs.msg import TransformStamped, TwistStamped
+from geometry_msgs.msg import Twist as TwistMsg
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from tf2_msgs.msg import TFMessage
+
+from archimede_description import DRIVE_JOINTS, STEER_JOINTS, load_rover
+from archimede_description.names import FRAME_BASE, FRAME_ODOM
+from archimede_kinematics import topics
+from archimede_kinematics.controller import CommandError, ControllerConfig, ControlOutput, DriveController
+from archimede_kinematics.model import Twist, model_from_rover
+from archimede_kinematics.modes import parse_mode
+from archimede_kinematics.odometry import PoseIntegrator, TwistEstimator, planar_to_6x6
+from archimede_msgs.msg import DriveCommand, KinematicsStatus, WheelCommands
+from archimede_msgs.srv import SetMode
+
+
+class KinematicsNode(Node):
+    def __init__(self):
+        super().__init__("kinematics")
+        p = self.declare_parameter
+        mode_name = p("mode", "GENERAL_ACKERMANN").value
+        rate_hz = p("rate_hz", 50.0).value
+        self._publish_tf = p("publish_tf", True).value
+        use_stamped = p("use_stamped", False).value
+        config = ControllerConfig(
+            cmd_timeout=p("cmd_timeout", 0.5).value,
+            hold_angle=p("steer_hold_angle", ControllerConfig.hold_angle).value,
+            mode_change_speed=p("mode_change_speed", ControllerConfig.mode_change_speed).value,
+            mode_change_ramp=p("mode_change_ramp", ControllerConfig.mode_change_ramp).value,
+            command_range=p("command_range", ControllerConfig.command_range).value,
+        )
+        description = p("description", "").value
+        if not (isinstance(rate_hz, float | int) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be a positive number, got {rate_hz}")
+        self.model = model_from_rover(load_rover(description or None))
+        self.ctl = DriveController(self.model, parse_mode(mode_name), config)
+        self.odom = PoseIntegrator()
+        self.estimator = TwistEstimator(self.model, p("odom_velocity_std", 0.005).value)
+        self._joint_stamp: float | None = None
+
+        self.pub_wheels = self.create_publisher(WheelCommands, topics.WHEEL_COMMANDS, 10)
+        self.pub_status = self.create_publisher(KinematicsStatus, topics.STATUS, 10)
+        self.pub_odom = self.create_publisher(Odometry, topics.ODOM, 10)
+        self.pub_tf = self.create_publisher(TFMessage, topics.TF, 10)
+        if use_stamped:
+            self.create_subscription(TwistStamped, topics.CMD_VEL, lambda m: self._on_twist(m.twist), 10)
+        else:
+            self.create_subscription(TwistMsg, topics.CMD_VEL, self._on_twist, 10)
+        self.create_subscription(DriveCommand, topics.DRIVE_COMMAND, self._on_drive_command, 10)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_states, 10)
+        self.create_service(SetMode, topics.SET_MODE, self._on_set_mode)
+        self.add_on_set_parameters_callback(self._on_parameters)
+        self.create_timer(1.0 / rate_hz, self._publish)
+        self.get_logger().info(f"kinematics up: mode {self.ctl.mode.name}, {rate_hz:g} Hz, "
+                               f"timeout {config.cmd_timeout:g} s, rover {self.model.wheels}")
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _reject(self, source: str, exc: CommandError) -> None:
+        self.get_logger().error(f"rejected {source}: {exc.field}: {exc.reason}; stopping",
+                                throttle_duration_sec=1.0)
+
+    def _on_twist(self, msg: TwistMsg) -> None:
+        try:
+            self.ctl.command(Twist(msg.linear.x, msg.linear.y, msg.angular.z), self._now())
+        except CommandError as exc:
+            self._reject(topics.CMD_VEL, exc)
+        self._publish()  # react now; the timer keeps the fixed rate
+
+    def _on_drive_command(self, msg: DriveCommand) -> None:
+        t = msg.twist
+        try:
+            self.ctl.drive_command(msg.mode, Twist(t.linear.x, t.linear.y, t.angular.z), self._now())
+        except CommandError as exc:
+            self._reject(topics.DRIVE_COMMAND, exc)
+        self._publish()
+
+    def _on_set_mode(self, request: SetMode.Request, response: SetMode.Response) -> SetMode.Response:
+        ok, message = self.ctl.request_mode(request.mode, self._now())
+        response.success, response.mode, response.message = ok, int(self.ctl.mode), message
+        if ok:
+            self.get_logger().info(f"set_mode {request.mode}: {message}")
+            self.set_parameters([Parameter("mode", value=self.ctl.mode.name)])
+        else:
+            self.get_logger().warning(f"set_mode {request.mode}: {message}")
+        return response
+
+    def _on_parameters(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name == "mode":
+                try:
+                    ok, message = self.ctl.request_mode(parse_mode(param.value), self._now())
+                except ValueError as exc:
+                    ok, message = False, str(exc)
+                if not ok:
+                    return SetParametersResult(successful=False, reason=message)
+            elif param.name in ("rate_hz", "cmd_timeout", "use_stamped", "publish_tf", "description"):
+                return SetParametersResult(successful=False, reason=f"{param.name} is read at start-up only")
+        return SetParametersResult(successful=True)
+
+    def _publish(self) -> None:
+        out = self.ctl.tick(self._now())
+        stamp = self.get_clock().now().to_msg()
+        wheels = WheelCommands()
+        wheels.header.stamp, wheels.header.frame_id = stamp, FRAME_BASE
+        wheels.steer_angle = [float(a) for a in out.steer]
+        wheels.wheel_rate = [float(r) for r in out.rate]
+        self.pub_wheels.publish(wheels)
+        self.pub_status.publish(self._status(out, stamp))
+
+    @staticmethod
+    def _status(out: ControlOutput, stamp) -> KinematicsStatus:
+        s = KinematicsStatus()
+        s.header.stamp, s.header.frame_id = stamp, FRAME_BASE
+        s.mode, s.feasible, s.modified = int(out.mode), out.feasible, out.modified
+        s.limiting_wheel, s.limit, s.reason = out.limiting_wheel or "", int(out.limit), out.reason
+        icr = out.solution.icr
+        s.icr_at_infinity = icr is None
+        s.icr = [float(icr[0]), float(icr[1])] if icr is not None else [0.0, 0.0]
+        s.realised.linear.x, s.realised.linear.y = out.realised.vx, out.realised.vy
+        s.realised.angular.z = out.realised.wz
+        return s
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        index = {name: k for k, name in enumerate(msg.name)}
+        try:
+            steer = [msg.position[index[j]] for j in STEER_JOINTS]
+            rate = [msg.velocity[index[j]] for j in DRIVE_JOINTS]
+        except (KeyError, IndexError):
+            self.get_logger().warning(f"{topics.JOINT_STATES} lacks {STEER_JOINTS} positions or "
+                                      f"{DRIVE_JOINTS} velocities: ignored", throttle_duration_sec=5.0)
+            return
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if stamp == 0.0:
+            stamp = self._now()
+        try:
+            fit = self.estimator.fit(steer, rate)
+        except ValueError as exc:
+            self.get_logger().warning(f"{topics.JOINT_STATES}: {exc}: ignored", throttle_duration_sec=5.0)
+            return
+        if self._joint_stamp is not None and stamp > self._joint_stamp:
+            self.odom.update(fit.twist, fit.covariance, stamp - self._joint_stamp)
+        self._joint_stamp = stamp if self._joint_stamp is None else max(stamp, self._joint_stamp)
+        self._publish_odom(msg.header.stamp if msg.header.stamp.sec or msg.header.stamp.nanosec
+                           else self.get_clock().now().to_msg(), fit)
+
+    def _publish_odom(self, stamp, fit) -> None:
+        o = Odometry()
+        o.header.stamp, o.header.frame_id, o.child_frame_id = stamp, FRAME_ODOM, FRAME_BASE
+        o.pose.pose.position.x, o.pose.pose.position.y = self.odom.x, self.odom.y
+        o.pose.pose.orientation.z = math.sin(self.odom.yaw / 2.0)
+        o.pose.pose.orientation.w = math.cos(self.odom.yaw / 2.0)
+        o.pose.covariance = planar_to_6x6(self.odom.covariance)
+        o.twist.twist.linear.x, o.twist.twist.linear.y = fit.twist.vx, fit.twist.vy
+        o.twist.twist.angular.z = fit.twist.wz
+        o.twist.covariance = planar_to_6x6(fit.covariance)
+        self.pub_odom.publish(o)
+        if self._publish_tf:
+            tf = TransformStamped()
+            tf.header = o.header
+            tf.child_frame_id = FRAME_BASE
+            tf.transform.translation.x, tf.transform.translation.y = self.odom.x, self.odom.y
+            tf.transform.rotation = o.pose.pose.orientation
+            self.pub_tf.publish(TFMessage(transforms=[tf]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    try:
+        node = KinematicsNode()
+    except (ValueError, OSError) as exc:
+        print(f"kinematics_node: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

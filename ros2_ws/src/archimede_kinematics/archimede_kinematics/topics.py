@@ -1,0 +1,10 @@
+"""Topic, service and frame names of the kinematics node, in one place (the launcher and README use them)."""
+
+CMD_VEL = "/cmd_vel"
+DRIVE_COMMAND = "/drive_command"
+JOINT_STATES = "/joint_states"
+WHEEL_COMMANDS = "/wheel_commands"
+STATUS = "/kinematics/status"
+ODOM = "/odom"
+TF = "/tf"
+SET_MODE = "~/set_mode"
