@@ -16,5 +16,10 @@ setup(
     maintainer_email="archimede-stack@users.noreply.github.com",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [
+            "driver_node = archimede_driver.node:main",
+            "fakebus = archimede_driver.fakebus_cli:main",
+        ]
+    },
 )

@@ -35,6 +35,7 @@ class Register:
     scale: float | None = None  # SI per raw unit
     signed: bool = False
     si_unit: str = ""
+    zero: int = 0  # raw value of SI zero (positions: the shaft's centre, tick 2048)
 
     def encode(self, raw: int) -> bytes:
         return int(raw).to_bytes(self.size, "little", signed=self.signed)
@@ -45,7 +46,7 @@ class Register:
     def to_si(self, raw: int) -> float:
         if self.scale is None:
             raise TypeError(f"{self.name} has no SI unit")
-        return raw * self.scale
+        return (raw - self.zero) * self.scale
 
     def from_si(self, value: float) -> int:
         """Nearest raw value; a value outside the register's range is an error, never clipped."""
@@ -53,7 +54,7 @@ class Register:
             raise TypeError(f"{self.name} has no SI unit")
         if not math.isfinite(value):
             raise ValueError(f"{self.name}: {value!r} is not a finite number")
-        raw = int(round(value / self.scale))
+        raw = int(round(value / self.scale)) + self.zero
         if not self.minimum <= raw <= self.maximum:
             raise ValueError(
                 f"{self.name}: {value:g} {self.si_unit} is {raw} units, "
@@ -86,8 +87,10 @@ _TABLE = [
     Register("pwm_limit", 36, 2, E, True, 885, 0, 885, units.DUTY_PER_PWM_UNIT),
     Register("current_limit", 38, 2, E, True, 1193, 0, 1193, _AMP, si_unit="A"),
     Register("velocity_limit", 44, 4, E, True, 200, 0, 1023, _RADS, si_unit="rad/s"),
-    Register("max_position_limit", 48, 4, E, True, 4095, 0, 4095),
-    Register("min_position_limit", 52, 4, E, True, 0, 0, 4095),
+    Register(
+        "max_position_limit", 48, 4, E, True, 4095, 0, 4095, _RAD, si_unit="rad", zero=units.CENTRE_TICK
+    ),
+    Register("min_position_limit", 52, 4, E, True, 0, 0, 4095, _RAD, si_unit="rad", zero=units.CENTRE_TICK),
     Register("startup_configuration", 60, 1, E, True, 0, 0, 3),
     Register("shutdown", 63, 1, E, True, 0x34, 0, 255),
     Register("torque_enable", 64, 1, R, True, 0, 0, 1),
@@ -110,16 +113,44 @@ _TABLE = [
         "profile_acceleration", 108, 4, R, True, 0, 0, 32767, units.RAD_S2_PER_ACCEL_UNIT, si_unit="rad/s^2"
     ),
     Register("profile_velocity", 112, 4, R, True, 0, 0, 32767, _RADS, si_unit="rad/s"),
-    Register("goal_position", 116, 4, R, True, 0, -1048575, 1048575, _RAD, True, "rad"),
+    Register(
+        "goal_position", 116, 4, R, True, 0, -1048575, 1048575, _RAD, True, "rad", zero=units.CENTRE_TICK
+    ),
     Register("realtime_tick", 120, 2, R, False, 0, 0, 32767, 1e-3, si_unit="s"),
     Register("moving", 122, 1, R, False, 0, 0, 1),
     Register("moving_status", 123, 1, R, False, 0, 0, 255),
     Register("present_pwm", 124, 2, R, False, 0, -885, 885, units.DUTY_PER_PWM_UNIT, True),
     Register("present_current", 126, 2, R, False, 0, -32768, 32767, _AMP, True, "A"),
     Register("present_velocity", 128, 4, R, False, 0, -(2**31), 2**31 - 1, _RADS, True, "rad/s"),
-    Register("present_position", 132, 4, R, False, 0, -(2**31), 2**31 - 1, _RAD, True, "rad"),
+    Register(
+        "present_position",
+        132,
+        4,
+        R,
+        False,
+        0,
+        -(2**31),
+        2**31 - 1,
+        _RAD,
+        True,
+        "rad",
+        zero=units.CENTRE_TICK,
+    ),
     Register("velocity_trajectory", 136, 4, R, False, 0, -(2**31), 2**31 - 1, _RADS, True, "rad/s"),
-    Register("position_trajectory", 140, 4, R, False, 0, -(2**31), 2**31 - 1, _RAD, True, "rad"),
+    Register(
+        "position_trajectory",
+        140,
+        4,
+        R,
+        False,
+        0,
+        -(2**31),
+        2**31 - 1,
+        _RAD,
+        True,
+        "rad",
+        zero=units.CENTRE_TICK,
+    ),
     Register(
         "present_input_voltage", 144, 2, R, False, 120, 0, 65535, units.VOLT_PER_VOLTAGE_UNIT, si_unit="V"
     ),

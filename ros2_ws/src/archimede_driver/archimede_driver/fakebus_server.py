@@ -57,6 +57,11 @@ class FakeBusServer:
         """What a client opens: the link if one was asked for, else the slave device."""
         return str(self.link) if self.link is not None else self._slave_name
 
+    @property
+    def device(self) -> str:
+        """The pty's slave device node, e.g. /dev/pts/3."""
+        return self._slave_name
+
     def __enter__(self) -> FakeBusServer:
         self.start()
         return self

@@ -1,0 +1,417 @@
+"""The rover's eight motors as joints: configuration, one control cycle, faults and recovery.
+
+No rclpy here. `WheelDriver.step(now)` runs one cycle on the bus: a single sync write of every
+motor's goals (the contiguous block Goal Velocity..Goal Position, so steer and drive motors
+share it), a single (fast) sync read of Present Current..Present Position, and every
+`DIAG_EVERY` cycles a sync read of Hardware Error, voltage and temperature. Joint values are SI
+in `archimede_description.JOINT_NAMES` order; directions (mirrored right side) and steering
+offsets are applied here and nowhere else.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from archimede_description import DRIVE_JOINTS, STEER_JOINTS, WHEELS
+from archimede_driver import control_table as ct
+from archimede_driver import units
+from archimede_driver.client import CommunicationError, DynamixelClient, NoReply, PortError
+from archimede_driver.motor_model import MotorLimits, OperatingMode
+from archimede_driver.protocol import ProtocolError, StatusError
+
+POLICIES = ("reboot", "safe")
+DIAG_EVERY = 10  # cycles between health reads
+COMMAND_TIMEOUT = 0.5  # s without a command before the wheels are stopped
+BACKOFF_START, BACKOFF_MAX = 0.1, 2.0  # s between reconnection attempts
+MAX_REBOOTS = 3  # per motor; after that the motor stays safe
+GOAL_BLOCK = (ct.reg("goal_velocity").address, 16)  # goal velocity, profile acc/vel, goal position
+STATE_BLOCK = (ct.reg("present_current").address, 10)  # present current, velocity, position
+HEALTH_BLOCK = (ct.reg("present_input_voltage").address, 3)  # voltage, temperature
+
+
+class CommandError(ValueError):
+    """A wheel command the rover cannot execute; names the wheel and the bound it breaks."""
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    wheel: str
+    motor_id: int
+    direction: int
+    offset: float  # joint angle at the motor's centre position, rad
+    steer: bool
+    lower: float = -math.inf
+    upper: float = math.inf
+
+
+def joints_from_rover(rover) -> list[Joint]:
+    """Steer joints then drive joints, in JOINT_NAMES order."""
+    joints = []
+    for w, name in zip(WHEELS, STEER_JOINTS, strict=True):
+        m, lim = rover.motors.wheels[w], rover.steering.limits[w]
+        joints.append(
+            Joint(name, w, m.steer_id, m.steer_direction, m.steer_offset, True, lim.lower, lim.upper)
+        )
+    for w, name in zip(WHEELS, DRIVE_JOINTS, strict=True):
+        m = rover.motors.wheels[w]
+        joints.append(Joint(name, w, m.drive_id, m.drive_direction, 0.0, False))
+    return joints
+
+
+@dataclass
+class DriverConfig:
+    port: str = "/dev/ttyACM0"
+    baudrate: int = 1_000_000
+    rate_hz: float = 100.0
+    hardware_error_policy: str = "reboot"
+    fast_read: bool = True
+    margin: float = 0.008  # s allowed beyond the wire time for a reply
+
+    def __post_init__(self) -> None:
+        if self.hardware_error_policy not in POLICIES:
+            raise ValueError(
+                f"hardware_error_policy must be one of {POLICIES}, got {self.hardware_error_policy!r}"
+            )
+        if not (math.isfinite(self.rate_hz) and 0.0 < self.rate_hz <= 1000.0):
+            raise ValueError(f"rate_hz must be in (0, 1000], got {self.rate_hz}")
+        ct.baud_code(self.baudrate)
+
+    @property
+    def watchdog_units(self) -> int:
+        """Bus Watchdog value: five missed cycles, but never under 100 ms, in 20 ms units."""
+        seconds = max(0.1, 5.0 / self.rate_hz)
+        return min(127, math.ceil(seconds / units.SECONDS_PER_WATCHDOG_UNIT))
+
+
+@dataclass
+class MotorHealth:
+    temperature: float = math.nan  # degC
+    voltage: float = math.nan  # V
+    hardware_error: int = 0
+    responding: bool = False
+    reboots: int = 0
+    safe: bool = False  # torque held off by policy
+
+
+@dataclass
+class JointSample:
+    names: tuple[str, ...]
+    position: list[float]
+    velocity: list[float]
+    effort: list[float]  # N m at the joint
+    fresh: list[bool]  # answered in this cycle
+
+
+@dataclass
+class BusStatus:
+    connected: bool
+    port: str
+    message: str
+    reconnect_attempts: int
+    cycles: int
+    health: dict[str, MotorHealth] = field(default_factory=dict)
+    timeouts: dict[str, int] = field(default_factory=dict)
+    status_errors: dict[str, int] = field(default_factory=dict)
+    corrupt_packets: int = 0
+
+
+class WheelDriver:
+    def __init__(
+        self, rover, config: DriverConfig, open_client: Callable[..., DynamixelClient] = DynamixelClient
+    ):
+        self.rover = rover
+        self.config = config
+        self.joints = joints_from_rover(rover)
+        self.limits = MotorLimits.from_rover(rover)
+        self._open_client = open_client
+        self.client: DynamixelClient | None = None
+        self.health = {j.name: MotorHealth() for j in self.joints}
+        n = len(self.joints)
+        self.position, self.velocity, self.effort = [0.0] * n, [0.0] * n, [0.0] * n
+        self._steer_goal = [0.0] * 4
+        self._rate_goal = [0.0] * 4
+        self._command_time = -math.inf
+        self._next_attempt = -math.inf
+        self._backoff = BACKOFF_START
+        self.reconnect_attempts = 0
+        self.cycles = 0
+        self.message = "not connected yet"
+        self._totals = {"timeouts": {}, "status_errors": {}, "corrupt": 0}
+        self._alerts: set[str] = set()  # joints whose status carried the alert bit
+
+    # ---- commands -------------------------------------------------------------------------------
+    def set_command(self, steer_angle: Sequence[float], wheel_rate: Sequence[float], now: float) -> None:
+        """Validate and store a wheel command; a bad one is refused whole, never clipped."""
+        if len(steer_angle) != 4 or len(wheel_rate) != 4:
+            raise CommandError(
+                f"need 4 steer angles and 4 wheel rates, got {len(steer_angle)} and {len(wheel_rate)}"
+            )
+        max_rate = self.rover.steering.max_wheel_rate
+        for w, angle, rate in zip(WHEELS, steer_angle, wheel_rate, strict=True):
+            lim = self.rover.steering.limits[w]
+            if not math.isfinite(angle) or not lim.contains(angle):
+                raise CommandError(f"steer_{w}: {angle} rad is outside its limits [{lim.lower}, {lim.upper}]")
+            if not math.isfinite(rate) or abs(rate) > max_rate:
+                raise CommandError(f"wheel_{w}: {rate} rad/s exceeds the motor limit {max_rate} rad/s")
+        self._steer_goal = [float(a) for a in steer_angle]
+        self._rate_goal = [float(r) for r in wheel_rate]
+        self._command_time = now
+
+    # ---- unit conversions at the joint boundary ---------------------------------------------------
+    def _ticks(self, joint: Joint, angle: float) -> int:
+        # The homing offset makes the register read dir * joint angle; only the direction is left.
+        return units.CENTRE_TICK + int(round(joint.direction * angle / units.RAD_PER_TICK))
+
+    def _homing_offset(self, joint: Joint) -> int:
+        return int(round(joint.direction * joint.offset / units.RAD_PER_TICK))
+
+    # ---- connection and configuration ---------------------------------------------------------------
+    @property
+    def connected(self) -> bool:
+        return self.client is not None
+
+    def _connect(self, now: float) -> bool:
+        if now < self._next_attempt:
+            return False
+        self.reconnect_attempts += 1
+        try:
+            self.client = self._open_client(self.config.port, self.config.baudrate, margin=self.config.margin)
+            self.configure()
+        except (ProtocolError, OSError) as err:
+            self._lose_port(now, f"cannot initialise the bus on {self.config.port}: {err}")
+            return False
+        self._backoff = BACKOFF_START
+        self.message = f"running on {self.config.port} at {self.config.baudrate} bit/s"
+        return True
+
+    def _lose_port(self, now: float, message: str) -> None:
+        if self.client is not None:
+            self._fold_counters()
+            self.client.close()
+        self.client = None
+        self.message = message
+        for h in self.health.values():
+            h.responding = False
+        self._next_attempt = now + self._backoff
+        self._backoff = min(BACKOFF_MAX, self._backoff * 2.0)
+
+    def configure(self) -> None:
+        """Put every motor in its mode with its limits; motors that do not answer are reported."""
+        assert self.client is not None
+        found = self.client.scan(j.motor_id for j in self.joints)
+        if not found:
+            raise NoReply([j.motor_id for j in self.joints], "ping")
+        for joint in self.joints:
+            h = self.health[joint.name]
+            h.responding = joint.motor_id in found
+            if h.responding:
+                self._configure_motor(joint)
+        self.client.return_delay = 0.0
+
+    def _configure_motor(self, joint: Joint) -> None:
+        c, i = self.client, joint.motor_id
+        assert c is not None
+
+        def put(name: str, raw: int) -> None:
+            r = ct.reg(name)
+            c.write(i, r.address, r.encode(raw))
+
+        put("torque_enable", 0)
+        put("return_delay_time", 0)
+        mode = OperatingMode.POSITION if joint.steer else OperatingMode.VELOCITY
+        put("operating_mode", int(mode))
+        put("homing_offset", self._homing_offset(joint))
+        speed = self.rover.steering.max_rate if joint.steer else self.rover.steering.max_wheel_rate
+        put("velocity_limit", ct.reg("velocity_limit").from_si(speed))
+        if joint.steer:
+            lo, hi = sorted((self._ticks(joint, joint.lower), self._ticks(joint, joint.upper)))
+            put("min_position_limit", lo)
+            put("max_position_limit", hi)
+        put("bus_watchdog", 0)
+        health = self.health[joint.name]
+        if not health.safe:
+            put("torque_enable", 1)
+            put("bus_watchdog", self.config.watchdog_units)
+        if joint.steer:
+            # Hold where the wheel stands until told otherwise.
+            reg_pos = ct.reg("present_position")
+            ticks = reg_pos.decode(c.read(i, reg_pos.address, 4))
+            k = self.joints.index(joint)
+            self._steer_goal[k] = joint.direction * (ticks - units.CENTRE_TICK) * units.RAD_PER_TICK
+
+    # ---- the cycle ---------------------------------------------------------------------------------
+    def step(self, now: float) -> JointSample | None:
+        """One control cycle; None while the port is down."""
+        if self.client is None and not self._connect(now):
+            return None
+        try:
+            self._write_goals(now)
+            fresh = self._read_state()
+            if self.cycles % DIAG_EVERY == 0:
+                self._read_health()
+            self._handle_hardware_errors()
+        except PortError as err:
+            self._lose_port(now, f"port lost: {err}; reconnecting")
+            return None
+        self.cycles += 1
+        return JointSample(
+            tuple(j.name for j in self.joints),
+            list(self.position),
+            list(self.velocity),
+            list(self.effort),
+            fresh,
+        )
+
+    def _active(self) -> list[Joint]:
+        return [j for j in self.joints if self.health[j.name].responding and not self.health[j.name].safe]
+
+    def _write_goals(self, now: float) -> None:
+        stale = now - self._command_time > COMMAND_TIMEOUT
+        gv, pa, pv, gp = (
+            ct.reg(n) for n in ("goal_velocity", "profile_acceleration", "profile_velocity", "goal_position")
+        )
+        steer_profile = pv.from_si(self.rover.steering.max_rate)
+        data = {}
+        active = self._active()
+        for k, joint in enumerate(self.joints):
+            if joint not in active:
+                continue
+            if joint.steer:
+                block = gv.encode(0) + pa.encode(0) + pv.encode(steer_profile)
+                block += gp.encode(self._ticks(joint, self._steer_goal[k]))
+            else:
+                rate = 0.0 if stale else self._rate_goal[k - 4]
+                block = (
+                    gv.encode(gv.from_si(joint.direction * rate)) + pa.encode(0) + pv.encode(0) + gp.encode(0)
+                )
+            data[joint.motor_id] = block
+        if data:
+            self.client.sync_write(*GOAL_BLOCK, data)
+
+    def _responding_ids(self) -> list[int]:
+        return [j.motor_id for j in self.joints if self.health[j.name].responding]
+
+    def _read_state(self) -> list[bool]:
+        fresh = [False] * len(self.joints)
+        ids = self._responding_ids()
+        if not ids:
+            return fresh
+        try:
+            got = self.client.sync_read(*STATE_BLOCK, ids, fast=self.config.fast_read)
+        except NoReply:
+            return fresh
+        cur, vel, pos = ct.reg("present_current"), ct.reg("present_velocity"), ct.reg("present_position")
+        for k, joint in enumerate(self.joints):
+            if joint.motor_id not in got:
+                continue
+            error, data = got[joint.motor_id]
+            if error & 0x80:  # alert: Hardware Error Status has something to say
+                self._alerts.add(joint.name)
+            d = joint.direction
+            ticks = pos.decode(data[6:10])
+            self.position[k] = d * (ticks - units.CENTRE_TICK) * units.RAD_PER_TICK
+            self.velocity[k] = d * vel.to_si(vel.decode(data[2:6]))
+            self.effort[k] = d * cur.to_si(cur.decode(data[0:2])) * self.limits.torque_per_amp
+            fresh[k] = True
+        return fresh
+
+    def _read_health(self) -> None:
+        ids = self._responding_ids()
+        if not ids:
+            return
+        hw = ct.reg("hardware_error_status")
+        volt, temp = ct.reg("present_input_voltage"), ct.reg("present_temperature")
+        try:
+            got = self.client.sync_read(*HEALTH_BLOCK, ids)
+            errors = self.client.sync_read(hw.address, 1, ids)
+        except NoReply:
+            return
+        for joint in self.joints:
+            h = self.health[joint.name]
+            if joint.motor_id in got:
+                data = got[joint.motor_id][1]
+                h.voltage = volt.to_si(volt.decode(data[0:2]))
+                h.temperature = temp.to_si(temp.decode(data[2:3]))
+            if joint.motor_id in errors:
+                h.hardware_error = errors[joint.motor_id][1][0]
+                if h.hardware_error:
+                    self._alerts.add(joint.name)
+
+    def _handle_hardware_errors(self) -> None:
+        if not self._alerts:
+            return
+        alerts, self._alerts = self._alerts, set()
+        hw = ct.reg("hardware_error_status")
+        for name in sorted(alerts):
+            joint = next(j for j in self.joints if j.name == name)
+            h = self.health[name]
+            try:
+                h.hardware_error = self.client.read(joint.motor_id, hw.address, 1)[0]
+            except (NoReply, StatusError, CommunicationError):
+                continue
+            if not h.hardware_error or h.safe:
+                continue
+            if self.config.hardware_error_policy == "reboot" and h.reboots < MAX_REBOOTS:
+                h.reboots += 1
+                try:
+                    self.client.reboot(joint.motor_id)
+                    self._configure_motor(joint)
+                    h.hardware_error = 0
+                except (NoReply, StatusError):
+                    pass
+            else:
+                h.safe = True
+                self._torque_off([joint.motor_id])
+
+    def _torque_off(self, ids: Sequence[int]) -> None:
+        reg = ct.reg("torque_enable")
+        self.client.sync_write(reg.address, 1, {i: reg.encode(0) for i in ids})
+
+    def shutdown(self) -> None:
+        """Torque off everywhere; the motors coast rather than hold a stale command."""
+        if self.client is None:
+            return
+        ids = self._responding_ids()
+        try:
+            self._torque_off(ids)
+            # Read it back: confirms the write left the port before it closes.
+            self.client.sync_read(ct.reg("torque_enable").address, 1, ids)
+        except CommunicationError:
+            pass
+        self._fold_counters()
+        self.client.close()
+        self.client = None
+        self.message = "shut down, torque off"
+
+    # ---- reporting ---------------------------------------------------------------------------------
+    def _fold_counters(self) -> None:
+        c = self.client
+        if c is None:
+            return
+        for j in self.joints:
+            t = self._totals
+            t["timeouts"][j.name] = t["timeouts"].get(j.name, 0) + c.timeouts.get(j.motor_id, 0)
+            t["status_errors"][j.name] = t["status_errors"].get(j.name, 0) + c.status_errors.get(
+                j.motor_id, 0
+            )
+        self._totals["corrupt"] += c.corrupt_packets
+        c.timeouts.clear()
+        c.status_errors.clear()
+        c.decoder.errors.clear()
+
+    def status(self) -> BusStatus:
+        self._fold_counters()
+        return BusStatus(
+            connected=self.connected,
+            port=self.config.port,
+            message=self.message,
+            reconnect_attempts=self.reconnect_attempts,
+            cycles=self.cycles,
+            health=dict(self.health),
+            timeouts=dict(self._totals["timeouts"]),
+            status_errors=dict(self._totals["status_errors"]),
+            corrupt_packets=self._totals["corrupt"],
+        )
