@@ -1,0 +1,61 @@
+"""Integrators that advance the compiled model over one control period with the motor torques held.
+
+Why per period: the motors' controllers run at 1 kHz (the real loop-rate order) and their torques
+are a zero-order hold, so every integrator stops exactly at each period boundary. Choices:
+
+- "rk45": scipy's solve_ivp RK45, as the paper, on the compiled RHS (a thin numpy wrapper).
+- "dopri5": the same Dormand-Prince 5(4) pair with the same error norm, but the whole adaptive
+  loop in C; its step size carries over from period to period.
+- "radau": scipy's Radau (implicit, stiff) with a finite-difference Jacobian computed in C in one
+  call.
+- "implicit_euler": fixed step, linearly implicit in the velocities with the analytic Jacobian of
+  every velocity-dependent force (contact damping, friction, joint damping); stable on the stiff
+  regularised friction far above the explicit step limit. Default step 1e-4 s.
+- "rk4": fixed-step classic RK4 in C (explicit: needs small steps once friction acts). Default 2e-5 s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+INTEGRATORS = ("rk45", "dopri5", "radau", "implicit_euler", "rk4")
+DEFAULT_STEP = {"implicit_euler": 1e-4, "rk4": 2e-5}
+
+
+class Stepper:
+    """Advances a model's state in place from t0 to t1 (one control period)."""
+
+    def __init__(self, model, name: str, rtol: float, atol: float, step: float | None = None):
+        if name not in INTEGRATORS:
+            raise ValueError(f"integrator: must be one of {list(INTEGRATORS)}, got {name!r}")
+        if not (rtol > 0 and atol > 0):
+            raise ValueError(f"rtol and atol must be positive, got rtol={rtol}, atol={atol}")
+        self.model, self.name, self.rtol, self.atol = model, name, rtol, atol
+        self.step = step if step is not None else DEFAULT_STEP.get(name)
+        self._h = np.array([1e-4])
+        self.stats = np.zeros(2, dtype=np.int64)  # accepted, rejected (adaptive C loop)
+        self._first_step = None
+
+    def advance(self, x: np.ndarray, t0: float, t1: float) -> None:
+        m = self.model
+        if self.name == "dopri5":
+            m.dopri(x, t0, t1, self._h, self.rtol, self.atol, self.stats)
+        elif self.name in ("implicit_euler", "rk4"):
+            n = max(1, int(math.ceil((t1 - t0) / self.step - 1e-9)))
+            h = (t1 - t0) / n
+            (m.implicit_euler if self.name == "implicit_euler" else m.rk4)(x, t0, n, h)
+        else:
+            method = "RK45" if self.name == "rk45" else "Radau"
+            kwargs = {"jac": m.jacobian} if method == "Radau" else {}
+            first = None if self._first_step is None else min(self._first_step, 0.999 * (t1 - t0))
+            sol = solve_ivp(m.rhs, (t0, t1), x, method=method, rtol=self.rtol, atol=self.atol,
+                            first_step=first, **kwargs)
+            if not sol.success:
+                raise FloatingPointError(f"{method} failed between t={t0} and {t1}: {sol.message}")
+            x[:] = sol.y[:, -1]
+            # Restart the next period from about the last step size (solve_ivp forgets it).
+            if sol.t.size >= 2:
+                self._first_step = float(sol.t[-1] - sol.t[-2])

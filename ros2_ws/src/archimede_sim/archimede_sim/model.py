@@ -1,0 +1,267 @@
+"""The compiled model: builds (or finds in the cache) the shared library and binds it to a rover.
+
+Why the split: the library depends only on the model's STRUCTURE (generated source + runtime C +
+extension sources), so it is compiled once per structure and cached under $ARCHIMEDE_CACHE
+(default ~/.cache/archimede) keyed on the sources' hash. `Model` then carries the NUMBERS: the rover
+description (and any overrides) packed into plain arrays the C code reads at every call, so a new
+parameter set costs microseconds.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from archimede_sim import derive
+from archimede_sim.extensions import Extension, c_source, parameter_vector
+
+NDOF = derive.N_DOF
+NX = 2 * NDOF
+PACKAGE_DIR = Path(__file__).resolve().parent
+RUNTIME_C = PACKAGE_DIR / "native" / "rhs.c"
+CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99", "-D_DEFAULT_SOURCE", "-fno-math-errno")
+RIM_SAMPLES = 360  # 1 degree: the contact arc of a resting wheel spans about 30 samples
+
+STATE_NAMES = [f"{c}" for c in derive.COORDINATES] + [f"{s}" for s in derive.SPEEDS]
+
+_d = ctypes.c_double
+_dp = ctypes.POINTER(ctypes.c_double)
+
+
+class _Sim(ctypes.Structure):
+    _fields_ = [
+        ("p", _dp), ("ep", _dp),
+        ("m0", _d * 8), ("k_spring", _d * 8), ("sharpness", _d * 8), ("c_joint", _d * 8),
+        ("kg", _d), ("cg", _d), ("sigma", _d), ("gam", _d * 6), ("radius", _d),
+        ("n_rim", ctypes.c_int), ("n_contacts", ctypes.c_int),
+        ("heights", _dp), ("nx", ctypes.c_int), ("ny", ctypes.c_int),
+        ("x0", _d), ("y0", _d), ("dx", _d), ("dy", _d), ("zmax", _d),
+        ("tau", _d * 8), ("n_rhs", ctypes.c_long),
+        ("mf", _d * (276 + NDOF)), ("L", _d * (NDOF * NDOF)), ("wk", _d * 600), ("Q", _d * NDOF),
+        ("D", _d * (NDOF * NDOF)), ("want_jac", ctypes.c_int),
+    ]
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("ARCHIMEDE_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "archimede"
+
+
+def _sources(extensions: tuple[Extension, ...]) -> dict[str, str]:
+    if not derive.GENERATED_C.is_file():
+        raise FileNotFoundError(f"generated model source missing: {derive.GENERATED_C} "
+                                "(run python -m archimede_sim.derive)")
+    return {"model.c": derive.GENERATED_C.read_text(), "rhs.c": RUNTIME_C.read_text(),
+            "extensions.c": c_source(extensions)}
+
+
+def build_library(extensions: tuple[Extension, ...] = ()) -> Path:
+    """Compile the model for this structure unless the cache already holds it; returns the .so path."""
+    sources = _sources(extensions)
+    digest = hashlib.sha256()
+    for name in sorted(sources):
+        digest.update(name.encode() + b"\0" + sources[name].encode() + b"\0")
+    digest.update(" ".join(CFLAGS).encode())
+    key = digest.hexdigest()[:20]
+    target = cache_dir() / "sim" / f"archimede_model_{key}.so"
+    if target.is_file():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        paths = []
+        for name, text in sources.items():
+            path = Path(tmp) / name
+            path.write_text(text)
+            paths.append(str(path))
+        out = Path(tmp) / target.name
+        cmd = ["gcc", *CFLAGS, "-o", str(out), *paths, "-lm"]
+        result = subprocess.run(cmd, capture_output=True, text=True)
+        if result.returncode != 0:
+            raise RuntimeError(f"compiling the model failed:\n{result.stderr[-4000:]}")
+        os.replace(out, target)  # atomic: concurrent builders (sweep workers) never see half a file
+    return target
+
+
+_LIBS: dict[Path, ctypes.CDLL] = {}
+
+
+def load_library(extensions: tuple[Extension, ...] = ()) -> ctypes.CDLL:
+    path = build_library(extensions)
+    lib = _LIBS.get(path)
+    if lib is None:
+        lib = ctypes.CDLL(str(path))
+        ptr = ctypes.POINTER(_Sim)
+        lib.am_rhs.argtypes = [ptr, _d, _dp, _dp]
+        lib.am_rhs.restype = ctypes.c_int
+        lib.am_jacobian.argtypes = [ptr, _d, _dp, _dp]
+        lib.am_jacobian.restype = ctypes.c_int
+        lib.am_mass_and_force.argtypes = [ptr, _d, _dp, _dp, _dp]
+        lib.am_mass_and_force.restype = None
+        lib.am_rk4.argtypes = [ptr, _dp, _d, ctypes.c_int, _d]
+        lib.am_rk4.restype = ctypes.c_int
+        lib.am_implicit_euler.argtypes = [ptr, _dp, _d, ctypes.c_int, _d]
+        lib.am_implicit_euler.restype = ctypes.c_int
+        lib.am_dopri.argtypes = [ptr, _dp, _d, _d, _dp, _d, _d, _d, ctypes.POINTER(ctypes.c_long)]
+        lib.am_dopri.restype = ctypes.c_int
+        lib.am_points_many.argtypes = [_dp, _dp, ctypes.c_int, _dp]
+        lib.am_points_many.restype = None
+        for name in ("am_wheel_kinematics", "am_points", "am_mass_centres"):
+            fn = getattr(lib, name)
+            fn.argtypes = [_dp, _dp, _dp]
+            fn.restype = None
+        lib.am_sizeof_sim.restype = ctypes.c_int
+        if lib.am_sizeof_sim() != ctypes.sizeof(_Sim):
+            raise RuntimeError("compiled model and its Python binding disagree on the state layout")
+        _LIBS[path] = lib
+    return lib
+
+
+def model_parameters(rover) -> np.ndarray:
+    """The generated code's parameter vector p, in derive.PARAMETERS order, from the rover."""
+    def inertia(prefix, it):
+        return {f"{prefix}_i{a}": getattr(it, a) for a in ("xx", "yy", "zz", "xy", "xz", "yz")}
+
+    b, m1, m2, w = rover.bogie, rover.modules.module_1, rover.modules.module_2, rover.wheel
+    values = {
+        "chassis_mass": rover.chassis.mass, **inertia("chassis", rover.chassis.inertia),
+        "bogie_mass": b.mass, **inertia("bogie", b.inertia),
+        "bogie_hinge_offset": b.offset_x, "bogie_cm_distance": b.cm_distance,
+        "bogie_hinge_length": b.hinge_length, "bogie_hinge_height": b.hinge_height,
+        "bogie_inclination": b.inclination,
+        "module1_length": m1.length, "module1_mass": m1.mass,
+        "module1_cx": m1.com[0], "module1_cy": m1.com[1], "module1_cz": m1.com[2], **inertia("module1", m1.inertia),
+        "module2_mass": m2.mass,
+        "module2_cx": m2.com[0], "module2_cy": m2.com[1], "module2_cz": m2.com[2], **inertia("module2", m2.inertia),
+        "wheel_mass": w.mass, **inertia("wheel", w.inertia),
+        "wheel_offset_x": w.offset[0], "wheel_offset_y": w.offset[1], "wheel_offset_z": w.offset[2],
+        "gravity": rover.ground.gravity,
+    }
+    return np.array([float(values[name]) for name in derive.PARAMETERS])
+
+
+class Model:
+    """One rover's numbers bound to the compiled structure. Not thread-safe (one per worker)."""
+
+    def __init__(self, rover, terrain, *, gammas=(0.0,) * 6, extensions: tuple[Extension, ...] = (),
+                 extension_values: dict[str, float] | None = None,
+                 joint_damping: np.ndarray | None = None, rim_samples: int = RIM_SAMPLES):
+        self.rover = rover
+        self.extensions = tuple(extensions)
+        self.lib = load_library(self.extensions)
+        self.p = model_parameters(rover)
+        self.ep = np.array(parameter_vector(self.extensions, extension_values) or [0.0])
+        self.heights = np.ascontiguousarray(terrain.heights, dtype=np.float64)
+        self.terrain = terrain
+        s = self.sim = _Sim()
+        s.p = self.p.ctypes.data_as(_dp)
+        s.ep = self.ep.ctypes.data_as(_dp)
+        ss = rover.s_structure
+        from archimede_description import WHEELS
+
+        m0 = [getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
+        damping = np.full(8, ss.damping) if joint_damping is None else np.asarray(joint_damping, float)
+        if damping.shape != (8,):
+            raise ValueError(f"joint_damping must have 8 values (fl1..rr2), got shape {damping.shape}")
+        for j in range(8):
+            s.m0[j] = m0[j]
+            s.k_spring[j] = ss.stiffness
+            s.sharpness[j] = ss.sharpness
+            s.c_joint[j] = damping[j]
+        g = rover.ground
+        s.kg, s.cg, s.sigma = g.stiffness, g.damping, g.exponent
+        if len(gammas) != 6:
+            raise ValueError(f"friction needs 6 Makkar gammas, got {len(gammas)}")
+        for i, v in enumerate(gammas):
+            s.gam[i] = float(v)
+        s.radius = rover.geometry.wheel_radius
+        s.n_rim = int(rim_samples)
+        s.heights = self.heights.ctypes.data_as(_dp)
+        s.ny, s.nx = self.heights.shape
+        s.x0, s.y0 = terrain.origin
+        s.dx, s.dy = terrain.spacing
+        s.zmax = float(self.heights.max())
+        self._ptr = ctypes.byref(s)
+        self._xdot = np.zeros(NX)
+        self._x = np.zeros(NX)
+        self._xdot_p = self._xdot.ctypes.data_as(_dp)
+        self._x_p = self._x.ctypes.data_as(_dp)
+
+    # -- evaluation -------------------------------------------------------------------------
+    def set_torques(self, steer: np.ndarray, drive: np.ndarray) -> None:
+        for k in range(4):
+            self.sim.tau[k] = float(steer[k])
+            self.sim.tau[4 + k] = float(drive[k])
+
+    def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        """x' for scipy. Returns an internal buffer: copy it if you keep it."""
+        self._x[:] = x
+        if not self.lib.am_rhs(self._ptr, t, self._x_p, self._xdot_p):
+            raise FloatingPointError("mass matrix not positive definite")
+        return self._xdot
+
+    def jacobian(self, t: float, x: np.ndarray) -> np.ndarray:
+        J = np.zeros((NX, NX))
+        x = np.ascontiguousarray(x, dtype=float)
+        if not self.lib.am_jacobian(self._ptr, t, x.ctypes.data_as(_dp), J.ctypes.data_as(_dp)):
+            raise FloatingPointError("mass matrix not positive definite")
+        return J
+
+    def mass_and_force(self, x: np.ndarray, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """M(q) and the total generalised force (F plus springs, motors, contact, extensions)."""
+        M = np.zeros((NDOF, NDOF))
+        f = np.zeros(NDOF)
+        x = np.ascontiguousarray(x, dtype=float)
+        self.lib.am_mass_and_force(self._ptr, t, x.ctypes.data_as(_dp), M.ctypes.data_as(_dp),
+                                   f.ctypes.data_as(_dp))
+        return M, f
+
+    def points(self, X: np.ndarray) -> np.ndarray:
+        """(n, 3, 3): G, B_l, B_r positions for each state row of X."""
+        X = np.ascontiguousarray(np.atleast_2d(X), dtype=float)
+        out = np.zeros((X.shape[0], 9))
+        self.lib.am_points_many(self.p.ctypes.data_as(_dp), X.ctypes.data_as(_dp), X.shape[0],
+                                out.ctypes.data_as(_dp))
+        return out.reshape(-1, 3, 3)
+
+    def wheel_kinematics(self, q: np.ndarray) -> np.ndarray:
+        """(4, 150): per wheel centre (3), steer frame (9, row-major, columns = axes), Jv, Jw."""
+        q = np.ascontiguousarray(q[:NDOF], dtype=float)
+        out = np.zeros(600)
+        self.lib.am_wheel_kinematics(q.ctypes.data_as(_dp), self.p.ctypes.data_as(_dp), out.ctypes.data_as(_dp))
+        return out.reshape(4, 150)
+
+    def mass_centres(self, q: np.ndarray) -> np.ndarray:
+        q = np.ascontiguousarray(q[:NDOF], dtype=float)
+        out = np.zeros(3 * 15)
+        self.lib.am_mass_centres(q.ctypes.data_as(_dp), self.p.ctypes.data_as(_dp), out.ctypes.data_as(_dp))
+        return out.reshape(15, 3)
+
+    @property
+    def n_rhs(self) -> int:
+        return int(self.sim.n_rhs)
+
+    # -- integrators over one control period ------------------------------------------------
+    def rk4(self, x: np.ndarray, t: float, n: int, h: float) -> None:
+        """Advance x in place by n fixed RK4 steps of h."""
+        done = self.lib.am_rk4(self._ptr, x.ctypes.data_as(_dp), t, n, h)
+        if done != n:
+            raise FloatingPointError(f"RK4 failed at step {done}")
+
+    def implicit_euler(self, x: np.ndarray, t: float, n: int, h: float) -> None:
+        done = self.lib.am_implicit_euler(self._ptr, x.ctypes.data_as(_dp), t, n, h)
+        if done != n:
+            raise FloatingPointError(f"implicit Euler failed at step {done}")
+
+    def dopri(self, x: np.ndarray, t0: float, t1: float, h: np.ndarray, rtol: float, atol: float,
+              stats: np.ndarray, hmax: float = math.inf) -> None:
+        ok = self.lib.am_dopri(self._ptr, x.ctypes.data_as(_dp), t0, t1, h.ctypes.data_as(_dp), rtol, atol,
+                               hmax, stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
+        if not ok:
+            raise FloatingPointError(f"Dormand-Prince failed between t={t0} and {t1}")

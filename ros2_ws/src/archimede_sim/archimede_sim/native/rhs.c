@@ -1,0 +1,450 @@
+/* The compiled right-hand side of the Archimede model and its integrators.
+ *
+ * Why all of it is in C: one call must do M(q), F(q,u), the S-structure springs, the rim-sampled
+ * wheel-terrain contact with friction, the held motor torques, the extensions and the Cholesky
+ * solve, so that no Python runs inside an integration step. The generated functions (am_*) come
+ * from archimede_sim.derive; the extension dispatcher am_extensions from archimede_sim.extensions.
+ *
+ * State x = [q (23), u (23)]. Joint order: beta fl1 fl2 fr1 fr2 rl1 rl2 rr1 rr2 (q[7..14]),
+ * steer fl fr rl rr (q[15..18]), wheel spin fl fr rl rr (q[19..22]).
+ */
+#include <math.h>
+#include <string.h>
+
+#define NDOF 23
+#define NX 46
+#define NTRI 276
+#define NWK 150 /* per wheel: centre 3, frame 9, Jv 69, Jw 69 */
+#define MAX_RIM 1440
+
+void am_mass_forcing(const double *q, const double *u, const double *p, double *out);
+void am_qdot(const double *q, const double *u, double *out);
+void am_wheel_kinematics(const double *q, const double *p, double *out);
+void am_points(const double *q, const double *p, double *out);
+void am_extensions(double t, const double *q, const double *u, const double *ep, double *Q);
+
+typedef struct {
+    const double *p;       /* generated-model parameters */
+    const double *ep;      /* extension parameters */
+    double m0[8], k_spring[8], sharpness[8], c_joint[8];
+    double kg, cg, sigma;
+    double gam[6];         /* Makkar g1..g6 */
+    double radius;
+    int n_rim;             /* rim samples over the full circle */
+    int n_contacts;        /* out: contact regions in the last evaluation */
+    const double *heights; /* terrain grid, row j = y0 + j dy */
+    int nx, ny;
+    double x0, y0, dx, dy, zmax;
+    double tau[8];         /* held motor torques: steer fl..rr, drive fl..rr [N m] */
+    long n_rhs;            /* out: right-hand side evaluations */
+    /* work */
+    double mf[NTRI + NDOF];
+    double L[NDOF * NDOF];
+    double wk[4 * NWK];
+    double Q[NDOF];
+    double D[NDOF * NDOF]; /* dQ/du of damping-like terms (filled when want_jac) */
+    int want_jac;
+} am_sim;
+
+/* ------------------------------------------------------------------ terrain */
+static void terrain_at(const am_sim *s, double x, double y, double *h, double *n)
+{
+    double fx = (x - s->x0) / s->dx, fy = (y - s->y0) / s->dy;
+    int cx = 1, cy = 1; /* 0 when clamped: no slope across that edge */
+    double xmax = (double)(s->nx - 1), ymax = (double)(s->ny - 1);
+    if (fx < 0.0) { fx = 0.0; cx = 0; } else if (fx > xmax) { fx = xmax; cx = 0; }
+    if (fy < 0.0) { fy = 0.0; cy = 0; } else if (fy > ymax) { fy = ymax; cy = 0; }
+    int i = (int)fx, j = (int)fy;
+    if (i > s->nx - 2) i = s->nx - 2;
+    if (j > s->ny - 2) j = s->ny - 2;
+    double tx = fx - i, ty = fy - j;
+    const double *r0 = s->heights + (long)j * s->nx + i, *r1 = r0 + s->nx;
+    double h00 = r0[0], h10 = r0[1], h01 = r1[0], h11 = r1[1];
+    *h = (h00 * (1 - tx) + h10 * tx) * (1 - ty) + (h01 * (1 - tx) + h11 * tx) * ty;
+    double gx = cx ? ((h10 - h00) * (1 - ty) + (h11 - h01) * ty) / s->dx : 0.0;
+    double gy = cy ? ((h01 - h00) * (1 - tx) + (h11 - h10) * tx) / s->dy : 0.0;
+    double inv = 1.0 / sqrt(1.0 + gx * gx + gy * gy);
+    n[0] = -gx * inv; n[1] = -gy * inv; n[2] = inv;
+}
+
+/* ------------------------------------------------------------------ friction */
+/* Makkar eq. (8): mu(v) and mu(v)/v, mu'(v), robust at v -> 0. */
+static void makkar(const double *g, double v, double *mu, double *mu_over_v, double *dmu)
+{
+    double t2 = tanh(g[1] * v), t3 = tanh(g[2] * v), t5 = tanh(g[4] * v);
+    *mu = g[0] * (t2 - t3) + g[3] * t5 + g[5] * v;
+    *dmu = g[0] * (g[1] * (1 - t2 * t2) - g[2] * (1 - t3 * t3)) + g[3] * g[4] * (1 - t5 * t5) + g[5];
+    if (v > 1e-9) *mu_over_v = *mu / v;
+    else *mu_over_v = g[0] * (g[1] - g[2]) + g[3] * g[4] + g[5];
+}
+
+/* ------------------------------------------------------------------ contact */
+static void add_region(am_sim *s, const double *wk, const double *u, double W2, double W3,
+                       const double *cP, const double *cN)
+{
+    /* W2 = sum w^2, W3 = sum w^3, cP = sum w^2 P, cN = sum w^2 n. Penetration 7/6 W3/W2 is exact for
+     * the parabolic depth profile of a circle on a plane and is C1 as samples enter the arc. */
+    const double *C = wk, *Jv = wk + 12, *Jw = wk + 81;
+    double c[3] = {cP[0] / W2, cP[1] / W2, cP[2] / W2};
+    double nn = sqrt(cN[0] * cN[0] + cN[1] * cN[1] + cN[2] * cN[2]);
+    double n[3] = {cN[0] / nn, cN[1] / nn, cN[2] / nn};
+    double pen = (7.0 / 6.0) * W3 / W2;
+    double r[3] = {c[0] - C[0], c[1] - C[1], c[2] - C[2]};
+    /* contact-point Jacobian Jc = Jv - [r]x Jw (3 x 23) */
+    double Jc[3 * NDOF];
+    for (int k = 0; k < NDOF; k++) {
+        double w0 = Jw[k], w1 = Jw[NDOF + k], w2 = Jw[2 * NDOF + k];
+        Jc[k] = Jv[k] + (w1 * r[2] - w2 * r[1]);
+        Jc[NDOF + k] = Jv[NDOF + k] + (w2 * r[0] - w0 * r[2]);
+        Jc[2 * NDOF + k] = Jv[2 * NDOF + k] + (w0 * r[1] - w1 * r[0]);
+    }
+    double v[3] = {0, 0, 0};
+    for (int k = 0; k < NDOF; k++) {
+        v[0] += Jc[k] * u[k];
+        v[1] += Jc[NDOF + k] * u[k];
+        v[2] += Jc[2 * NDOF + k] * u[k];
+    }
+    double vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2];
+    double fn = s->kg * pow(pen, s->sigma) - s->cg * vn;
+    int pushing = fn > 0.0;
+    if (!pushing) fn = 0.0;
+    double vt[3] = {v[0] - vn * n[0], v[1] - vn * n[1], v[2] - vn * n[2]};
+    double sp = sqrt(vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2]);
+    double mu, mu_v, dmu;
+    makkar(s->gam, sp, &mu, &mu_v, &dmu);
+    double F[3];
+    for (int a = 0; a < 3; a++) F[a] = fn * n[a] - mu_v * fn * vt[a];
+    for (int k = 0; k < NDOF; k++)
+        s->Q[k] += Jc[k] * F[0] + Jc[NDOF + k] * F[1] + Jc[2 * NDOF + k] * F[2];
+    s->n_contacts++;
+    if (!s->want_jac) return;
+    /* K = dF/dv (3x3), then D += Jc^T K Jc */
+    double K[9], t[3] = {0, 0, 0}, P[9];
+    if (sp > 1e-9) for (int a = 0; a < 3; a++) t[a] = vt[a] / sp;
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) P[3 * a + b] = (a == b) - n[a] * n[b];
+    double dfn = pushing ? -s->cg : 0.0; /* dfn/dvn */
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) {
+            double tt = t[a] * t[b];
+            K[3 * a + b] = dfn * n[a] * n[b] - mu * dfn * t[a] * n[b]
+                           - fn * (dmu * tt + mu_v * (P[3 * a + b] - tt));
+        }
+    double KJ[3 * NDOF];
+    for (int a = 0; a < 3; a++)
+        for (int k = 0; k < NDOF; k++)
+            KJ[a * NDOF + k] = K[3 * a] * Jc[k] + K[3 * a + 1] * Jc[NDOF + k] + K[3 * a + 2] * Jc[2 * NDOF + k];
+    for (int i = 0; i < NDOF; i++)
+        for (int k = 0; k < NDOF; k++)
+            s->D[i * NDOF + k] += Jc[i] * KJ[k] + Jc[NDOF + i] * KJ[NDOF + k] + Jc[2 * NDOF + i] * KJ[2 * NDOF + k];
+}
+
+static void wheel_contact(am_sim *s, const double *wk, const double *u)
+{
+    const double *C = wk, *R = wk + 3;
+    double e1[3] = {R[1], R[4], R[7]}, e2[3] = {R[2], R[5], R[8]}; /* wheel plane: T.y, T.z */
+    double rad = s->radius;
+    double A = hypot(e1[2], e2[2]);
+    int n = s->n_rim;
+    double step = 2.0 * M_PI / n;
+    int k0, k1;
+    int full = 0;
+    if (A < 1e-12) { /* wheel lying flat: rim at constant height */
+        if (C[2] > s->zmax) return;
+        full = 1;
+    } else {
+        double c = (s->zmax - C[2]) / (rad * A);
+        if (c <= -1.0) return;
+        if (c >= 1.0) full = 1;
+        else {
+            double top = atan2(e2[2], e1[2]);
+            double bottom = top + M_PI;
+            double hw = M_PI - acos(c);
+            k0 = (int)floor((bottom - hw) / step);
+            k1 = (int)ceil((bottom + hw) / step);
+        }
+    }
+    if (full) { k0 = 0; k1 = n - 1; }
+    int count = k1 - k0 + 1;
+    if (count > n) count = n;
+    if (count > MAX_RIM) count = MAX_RIM;
+    /* sample depths; for a full circle start the scan at a sample that does not penetrate */
+    double P[MAX_RIM][3], Nn[MAX_RIM][3], d[MAX_RIM];
+    for (int i = 0; i < count; i++) {
+        double th = (k0 + i) * step, ct = cos(th), st = sin(th);
+        for (int a = 0; a < 3; a++) P[i][a] = C[a] + rad * (ct * e1[a] + st * e2[a]);
+        double h;
+        terrain_at(s, P[i][0], P[i][1], &h, Nn[i]);
+        d[i] = (h - P[i][2]) * Nn[i][2]; /* depth along the terrain normal */
+    }
+    int start = 0;
+    if (full) {
+        while (start < count && d[start] > 0.0) start++;
+        if (start == count) start = 0;
+    }
+    double W2 = 0, W3 = 0, cP[3] = {0, 0, 0}, cN[3] = {0, 0, 0};
+    int open = 0;
+    for (int m = 0; m < count; m++) {
+        int i = (start + m) % count;
+        if (d[i] > 0.0) {
+            double w2 = d[i] * d[i];
+            W2 += w2; W3 += w2 * d[i];
+            for (int a = 0; a < 3; a++) { cP[a] += w2 * P[i][a]; cN[a] += w2 * Nn[i][a]; }
+            open = 1;
+        } else if (open) {
+            add_region(s, wk, u, W2, W3, cP, cN);
+            W2 = W3 = 0; memset(cP, 0, sizeof cP); memset(cN, 0, sizeof cN);
+            open = 0;
+        }
+    }
+    if (open) add_region(s, wk, u, W2, W3, cP, cN);
+}
+
+/* ------------------------------------------------------------------ forces */
+/* Generalised forces besides M and F: springs, motors, contact, extensions. Fills s->Q (and s->D). */
+static void applied(am_sim *s, double t, const double *q, const double *u)
+{
+    memset(s->Q, 0, sizeof s->Q);
+    if (s->want_jac) memset(s->D, 0, sizeof s->D);
+    for (int j = 0; j < 8; j++) {
+        double b = q[7 + j], db = u[7 + j];
+        s->Q[7 + j] = -(2.0 * s->m0[j] / M_PI) * atan(s->sharpness[j] * b) - s->k_spring[j] * b
+                      - s->c_joint[j] * db;
+        if (s->want_jac) s->D[(7 + j) * NDOF + 7 + j] -= s->c_joint[j];
+    }
+    for (int k = 0; k < 4; k++) {
+        s->Q[15 + k] += s->tau[k];
+        s->Q[19 + k] += s->tau[4 + k];
+    }
+    am_wheel_kinematics(q, s->p, s->wk);
+    s->n_contacts = 0;
+    for (int w = 0; w < 4; w++) wheel_contact(s, s->wk + w * NWK, u);
+    am_extensions(t, q, u, s->ep, s->Q);
+}
+
+/* Cholesky of the packed lower triangle into s->L; returns 0 if M is not positive definite. */
+static int cholesky(am_sim *s, const double *tri)
+{
+    double *L = s->L;
+    for (int i = 0; i < NDOF; i++)
+        for (int j = 0; j <= i; j++) {
+            double sum = tri[i * (i + 1) / 2 + j];
+            for (int k = 0; k < j; k++) sum -= L[i * NDOF + k] * L[j * NDOF + k];
+            if (i == j) {
+                if (sum <= 0.0) return 0;
+                L[i * NDOF + i] = sqrt(sum);
+            } else L[i * NDOF + j] = sum / L[j * NDOF + j];
+        }
+    return 1;
+}
+
+static void chol_solve(const double *L, double *b)
+{
+    for (int i = 0; i < NDOF; i++) {
+        double sum = b[i];
+        for (int k = 0; k < i; k++) sum -= L[i * NDOF + k] * b[k];
+        b[i] = sum / L[i * NDOF + i];
+    }
+    for (int i = NDOF - 1; i >= 0; i--) {
+        double sum = b[i];
+        for (int k = i + 1; k < NDOF; k++) sum -= L[k * NDOF + i] * b[k];
+        b[i] = sum / L[i * NDOF + i];
+    }
+}
+
+/* x' = f(t, x). Returns 0 on a singular mass matrix. */
+int am_rhs(am_sim *s, double t, const double *x, double *xdot)
+{
+    const double *q = x, *u = x + NDOF;
+    s->n_rhs++;
+    am_mass_forcing(q, u, s->p, s->mf);
+    applied(s, t, q, u);
+    am_qdot(q, u, xdot);
+    double *acc = xdot + NDOF;
+    for (int i = 0; i < NDOF; i++) acc[i] = s->mf[NTRI + i] + s->Q[i];
+    if (!cholesky(s, s->mf)) return 0;
+    chol_solve(s->L, acc);
+    return 1;
+}
+
+/* Mass matrix (full, row-major) and total generalised force F + Q, for tests and extensions. */
+void am_mass_and_force(am_sim *s, double t, const double *x, double *M, double *f)
+{
+    const double *q = x, *u = x + NDOF;
+    am_mass_forcing(q, u, s->p, s->mf);
+    applied(s, t, q, u);
+    for (int i = 0; i < NDOF; i++)
+        for (int j = 0; j <= i; j++) M[i * NDOF + j] = M[j * NDOF + i] = s->mf[i * (i + 1) / 2 + j];
+    for (int i = 0; i < NDOF; i++) f[i] = s->mf[NTRI + i] + s->Q[i];
+}
+
+/* Finite-difference Jacobian d f / d x (NX x NX, row-major) in one call, for implicit solvers. */
+int am_jacobian(am_sim *s, double t, const double *x, double *J)
+{
+    double f0[NX], f1[NX], xp[NX];
+    if (!am_rhs(s, t, x, f0)) return 0;
+    memcpy(xp, x, sizeof xp);
+    for (int j = 0; j < NX; j++) {
+        double h = 1e-7 * (fabs(x[j]) > 1.0 ? fabs(x[j]) : 1.0);
+        xp[j] = x[j] + h;
+        if (!am_rhs(s, t, xp, f1)) return 0;
+        for (int i = 0; i < NX; i++) J[i * NX + j] = (f1[i] - f0[i]) / h;
+        xp[j] = x[j];
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------------ integrators */
+/* Classic RK4, n steps of h. Returns steps done (n on success). */
+int am_rk4(am_sim *s, double *x, double t, int n, double h)
+{
+    double k1[NX], k2[NX], k3[NX], k4[NX], y[NX];
+    for (int step = 0; step < n; step++) {
+        if (!am_rhs(s, t, x, k1)) return step;
+        for (int i = 0; i < NX; i++) y[i] = x[i] + 0.5 * h * k1[i];
+        if (!am_rhs(s, t + 0.5 * h, y, k2)) return step;
+        for (int i = 0; i < NX; i++) y[i] = x[i] + 0.5 * h * k2[i];
+        if (!am_rhs(s, t + 0.5 * h, y, k3)) return step;
+        for (int i = 0; i < NX; i++) y[i] = x[i] + h * k3[i];
+        if (!am_rhs(s, t + h, y, k4)) return step;
+        for (int i = 0; i < NX; i++) x[i] += h / 6.0 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+        t += h;
+    }
+    return n;
+}
+
+/* LU with partial pivoting of an NDOF x NDOF matrix, solving A z = b in place. */
+static int lu_solve(double *A, double *b)
+{
+    for (int c = 0; c < NDOF; c++) {
+        int piv = c;
+        double best = fabs(A[c * NDOF + c]);
+        for (int r = c + 1; r < NDOF; r++)
+            if (fabs(A[r * NDOF + c]) > best) { best = fabs(A[r * NDOF + c]); piv = r; }
+        if (best == 0.0) return 0;
+        if (piv != c) {
+            for (int k = 0; k < NDOF; k++) {
+                double tmp = A[c * NDOF + k]; A[c * NDOF + k] = A[piv * NDOF + k]; A[piv * NDOF + k] = tmp;
+            }
+            double tmp = b[c]; b[c] = b[piv]; b[piv] = tmp;
+        }
+        for (int r = c + 1; r < NDOF; r++) {
+            double f = A[r * NDOF + c] / A[c * NDOF + c];
+            if (f == 0.0) continue;
+            for (int k = c; k < NDOF; k++) A[r * NDOF + k] -= f * A[c * NDOF + k];
+            b[r] -= f * b[c];
+        }
+    }
+    for (int r = NDOF - 1; r >= 0; r--) {
+        double sum = b[r];
+        for (int k = r + 1; k < NDOF; k++) sum -= A[r * NDOF + k] * b[k];
+        b[r] = sum / A[r * NDOF + r];
+    }
+    return 1;
+}
+
+/* Linearly implicit Euler in the velocities (the velocity-dependent forces, i.e. contact damping,
+ * friction and joint damping, are treated implicitly through their analytic Jacobian D):
+ *   (M - h D) (u1 - u0) = h (F + Q)(q0, u0),   q1 = q0 + h qdot(q0, u1).
+ * Stable for the stiff regularised friction at steps far above the explicit limit. */
+int am_implicit_euler(am_sim *s, double *x, double t, int n, double h)
+{
+    double A[NDOF * NDOF], b[NDOF], qd[NDOF];
+    double *q = x, *u = x + NDOF;
+    s->want_jac = 1;
+    for (int step = 0; step < n; step++) {
+        s->n_rhs++;
+        am_mass_forcing(q, u, s->p, s->mf);
+        applied(s, t, q, u);
+        for (int i = 0; i < NDOF; i++) {
+            for (int j = 0; j <= i; j++) {
+                double m = s->mf[i * (i + 1) / 2 + j];
+                A[i * NDOF + j] = m - h * s->D[i * NDOF + j];
+                A[j * NDOF + i] = m - h * s->D[j * NDOF + i];
+            }
+            b[i] = h * (s->mf[NTRI + i] + s->Q[i]);
+        }
+        if (!lu_solve(A, b)) { s->want_jac = 0; return step; }
+        for (int i = 0; i < NDOF; i++) u[i] += b[i];
+        am_qdot(q, u, qd);
+        for (int i = 0; i < NDOF; i++) q[i] += h * qd[i];
+        t += h;
+    }
+    s->want_jac = 0;
+    return n;
+}
+
+/* Dormand-Prince 5(4) with error control, from t0 to t1 exactly; *h carries the step size from
+ * call to call (the motor torques change only between calls). stats[0] accepted, stats[1] rejected.
+ * Returns 1 on success, 0 on failure (step underflow or singular mass matrix). */
+int am_dopri(am_sim *s, double *x, double t0, double t1, double *h, double rtol, double atol,
+             double hmax, long *stats)
+{
+    static const double c2 = 1.0 / 5, c3 = 3.0 / 10, c4 = 4.0 / 5, c5 = 8.0 / 9;
+    static const double a21 = 1.0 / 5;
+    static const double a31 = 3.0 / 40, a32 = 9.0 / 40;
+    static const double a41 = 44.0 / 45, a42 = -56.0 / 15, a43 = 32.0 / 9;
+    static const double a51 = 19372.0 / 6561, a52 = -25360.0 / 2187, a53 = 64448.0 / 6561,
+                        a54 = -212.0 / 729;
+    static const double a61 = 9017.0 / 3168, a62 = -355.0 / 33, a63 = 46732.0 / 5247, a64 = 49.0 / 176,
+                        a65 = -5103.0 / 18656;
+    static const double b1 = 35.0 / 384, b3 = 500.0 / 1113, b4 = 125.0 / 192, b5 = -2187.0 / 6784,
+                        b6 = 11.0 / 84;
+    static const double e1 = 71.0 / 57600, e3 = -71.0 / 16695, e4 = 71.0 / 1920, e5 = -17253.0 / 339200,
+                        e6 = 22.0 / 525, e7 = -1.0 / 40;
+    double k1[NX], k2[NX], k3[NX], k4[NX], k5[NX], k6[NX], k7[NX], y[NX], yn[NX];
+    double t = t0;
+    if (!am_rhs(s, t, x, k1)) return 0;
+    while (t < t1) {
+        double hh = *h;
+        if (hh > hmax) hh = hmax;
+        int last = 0;
+        if (t + hh >= t1 - 1e-15) { hh = t1 - t; last = 1; }
+        for (int i = 0; i < NX; i++) y[i] = x[i] + hh * a21 * k1[i];
+        if (!am_rhs(s, t + c2 * hh, y, k2)) return 0;
+        for (int i = 0; i < NX; i++) y[i] = x[i] + hh * (a31 * k1[i] + a32 * k2[i]);
+        if (!am_rhs(s, t + c3 * hh, y, k3)) return 0;
+        for (int i = 0; i < NX; i++) y[i] = x[i] + hh * (a41 * k1[i] + a42 * k2[i] + a43 * k3[i]);
+        if (!am_rhs(s, t + c4 * hh, y, k4)) return 0;
+        for (int i = 0; i < NX; i++)
+            y[i] = x[i] + hh * (a51 * k1[i] + a52 * k2[i] + a53 * k3[i] + a54 * k4[i]);
+        if (!am_rhs(s, t + c5 * hh, y, k5)) return 0;
+        for (int i = 0; i < NX; i++)
+            y[i] = x[i] + hh * (a61 * k1[i] + a62 * k2[i] + a63 * k3[i] + a64 * k4[i] + a65 * k5[i]);
+        if (!am_rhs(s, t + hh, y, k6)) return 0;
+        for (int i = 0; i < NX; i++)
+            yn[i] = x[i] + hh * (b1 * k1[i] + b3 * k3[i] + b4 * k4[i] + b5 * k5[i] + b6 * k6[i]);
+        if (!am_rhs(s, t + hh, yn, k7)) return 0;
+        double err = 0.0;
+        for (int i = 0; i < NX; i++) {
+            double sc = atol + rtol * fmax(fabs(x[i]), fabs(yn[i]));
+            double e = hh * (e1 * k1[i] + e3 * k3[i] + e4 * k4[i] + e5 * k5[i] + e6 * k6[i] + e7 * k7[i]) / sc;
+            err += e * e;
+        }
+        err = sqrt(err / NX);
+        double fac = err > 0.0 ? 0.9 * pow(err, -0.2) : 10.0;
+        if (fac > 10.0) fac = 10.0;
+        if (err <= 1.0) {
+            t = last ? t1 : t + hh;
+            memcpy(x, yn, sizeof yn);
+            memcpy(k1, k7, sizeof k7);
+            stats[0]++;
+            if (!last || fac < 1.0) *h = hh * fac;
+            else if (hh * fac > *h) *h = hh * fac;
+        } else {
+            if (fac < 0.2) fac = 0.2;
+            *h = hh * fac;
+            stats[1]++;
+            if (*h < 1e-12) return 0;
+        }
+    }
+    return 1;
+}
+
+/* Outputs at many states: G, B_l, B_r positions (9 per state). */
+void am_points_many(const double *p, const double *X, int n, double *out)
+{
+    for (int i = 0; i < n; i++) am_points(X + (long)i * NX, p, out + 9L * i);
+}
+
+int am_sizeof_sim(void) { return (int)sizeof(am_sim); }

@@ -1,0 +1,207 @@
+"""The paper's test cases as runners: the drop test (Table 2) and the obstacle run (case 2).
+
+Each run steps the compiled model one control period at a time: the driver's motor model
+(`archimede_driver.motor_model.MotorBank`, the same as the fake motors) turns the measured joint
+states into output-shaft torques once per period, and the integrator holds them over that period.
+Steer motors hold 0 in position mode; drive motors run in velocity mode (0 for drops, the wheel rate
+of the commanded speed for the obstacle run).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from archimede_sim import derive
+from archimede_sim.integrators import Stepper
+from archimede_sim.model import NDOF, NX, STATE_NAMES, Model
+
+CONTROL_PERIOD = 1e-3  # s: the XM430 firmware loop order; torques are held over it
+
+# Table 2: G height [m], pitch chi and roll psi [rad] in the paper's (authors') convention, where chi
+# turns about the rover's right-pointing axis (nose up for chi > 0). In REP 103 (pitch about the
+# left axis, nose down positive) that is pitch = -chi; roll is about the forward axis in both.
+DROP_ATTITUDES = {"horizontal": (0.281, 0.039, 0.0042), "skewed": (0.299, 0.116, -0.0809)}
+# The authors' drop script (their public simulator, drop_test_simple_model_interactive.py): ground
+# friction off, module damping 0.01 (tau_1) and 0.005 (tau_2) N m s/rad, initial bogie angle.
+AUTHORS_JOINT_DAMPING = (0.01, 0.005)
+AUTHORS_BOGIE_ANGLE = 0.0189
+OBSTACLE_START_X = 0.0  # m: G starts here; the shipped obstacle's foot is at x = 0.8 m
+OBSTACLE_RUN_LENGTH = 2.0  # m driven in the default duration
+
+
+@dataclass
+class SimResult:
+    t: np.ndarray                    # (n,) s
+    states: np.ndarray               # (n, 46) q then u
+    state_names: list[str]           # 46 names, SI
+    channels: dict[str, np.ndarray]  # Bl_z, Br_z, G_z [m], pitch, roll [rad], contacts
+    wall_s: float
+    sim_s: float
+    integrator: str
+    rtol: float
+    atol: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+def _rover(rover, overrides):
+    if rover is None:
+        from archimede_description import load_rover
+
+        rover = load_rover()
+    if overrides:
+        from archimede_description import with_overrides
+
+        rover = with_overrides(rover, dict(overrides))
+    return rover
+
+
+def _gammas(rover, friction: bool):
+    if not friction:
+        return (0.0,) * 6
+    from archimede_sim.friction import makkar_gammas
+
+    return tuple(float(g) for g in makkar_gammas(rover.friction))
+
+
+def _motor_bank(rover, drive_rate: float, steer_on: bool = True, drive_on: bool = True):
+    from archimede_driver.motor_model import MotorBank, MotorLimits, OperatingMode
+
+    bank = MotorBank(MotorLimits.from_rover(rover), 8)
+    bank.mode[:4] = int(OperatingMode.POSITION)
+    bank.mode[4:] = int(OperatingMode.VELOCITY)
+    bank.torque_enabled[:4] = steer_on
+    bank.torque_enabled[4:] = drive_on
+    bank.goal_position[:] = 0.0
+    bank.goal_velocity[4:] = drive_rate
+    return bank
+
+
+def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str = "rk45",
+             rtol: float = 1e-3, atol: float = 1e-6, drive_rate: float = 0.0, motors: bool = True,
+             step: float | None = None) -> SimResult:
+    """Run `model` from x0 for `duration` s, motors in the loop, output every control period."""
+    if not duration > 0:
+        raise ValueError(f"duration must be positive, got {duration}")
+    replaced = {r for e in model.extensions for r in e.replaces}
+    bank = _motor_bank(model.rover, drive_rate, steer_on=motors and "steer_motors" not in replaced,
+                       drive_on=motors and "drive_motors" not in replaced)
+    stepper = Stepper(model, integrator, rtol, atol, step)
+    n = int(round(duration / CONTROL_PERIOD))
+    x = np.array(x0, dtype=np.float64)
+    if x.shape != (NX,):
+        raise ValueError(f"initial state must have {NX} values, got shape {x.shape}")
+    states = np.empty((n + 1, NX))
+    contacts = np.zeros(n + 1)
+    states[0] = x
+    joints = slice(15, 23)
+    rates = slice(NDOF + 15, NDOF + 23)
+    rhs0 = model.n_rhs
+    start = time.perf_counter()
+    for k in range(n):
+        tau = bank.torque(x[joints], x[rates], CONTROL_PERIOD)
+        model.set_torques(tau[:4], tau[4:])
+        stepper.advance(x, k * CONTROL_PERIOD, (k + 1) * CONTROL_PERIOD)
+        if not np.all(np.isfinite(x)):
+            raise FloatingPointError(f"state became non-finite at t={(k + 1) * CONTROL_PERIOD:.4f} s")
+        states[k + 1] = x
+        contacts[k + 1] = model.sim.n_contacts
+    wall = time.perf_counter() - start
+    t = np.arange(n + 1) * CONTROL_PERIOD
+    pts = model.points(states)
+    channels = {"Bl_z": pts[:, 1, 2].copy(), "Br_z": pts[:, 2, 2].copy(), "G_z": pts[:, 0, 2].copy(),
+                "pitch": states[:, 4].copy(), "roll": states[:, 5].copy(), "contacts": contacts}
+    info = {"rhs_evaluations": model.n_rhs - rhs0, "accepted_steps": int(stepper.stats[0]),
+            "rejected_steps": int(stepper.stats[1])}
+    return SimResult(t, states, list(STATE_NAMES), channels, wall, n * CONTROL_PERIOD, integrator,
+                     rtol, atol, info)
+
+
+def drop_state(attitude: str, bogie_angle: float = 0.0) -> np.ndarray:
+    if attitude not in DROP_ATTITUDES:
+        raise ValueError(f"attitude: must be one of {list(DROP_ATTITUDES)}, got {attitude!r}")
+    z, chi, psi = DROP_ATTITUDES[attitude]
+    x = np.zeros(NX)
+    x[2], x[4], x[5], x[6] = z, -chi, psi, bogie_angle
+    return x
+
+
+def drop_model(attitude: str = "horizontal", *, authors_config: bool = False, overrides=None, rover=None,
+               extensions=(), extension_values=None) -> tuple[Model, np.ndarray]:
+    """The model and initial state of a Table 2 drop (nominal or the authors' configuration)."""
+    from archimede_sim.terrain import Terrain
+
+    rover = _rover(rover, overrides)
+    damping = None
+    if authors_config and not (overrides and "s_structure.damping" in overrides):
+        damping = np.tile(AUTHORS_JOINT_DAMPING, 4)
+    model = Model(rover, Terrain.flat(0.0, half_size=2.0), gammas=_gammas(rover, not authors_config),
+                  joint_damping=damping, extensions=tuple(extensions), extension_values=extension_values)
+    return model, drop_state(attitude, AUTHORS_BOGIE_ANGLE if authors_config else 0.0)
+
+
+def run_drop(attitude: str = "horizontal", *, authors_config: bool = False,
+             overrides: dict[str, float] | None = None, integrator: str = "rk45",
+             rtol: float = 1e-3, atol: float = 1e-6, duration: float = 1.0,
+             rover=None, extensions=(), extension_values=None, step: float | None = None) -> SimResult:
+    """The paper's drop test from Table 2's initial conditions, motors holding."""
+    model, x0 = drop_model(attitude, authors_config=authors_config, overrides=overrides, rover=rover,
+                           extensions=extensions, extension_values=extension_values)
+    result = simulate(model, x0, duration, integrator=integrator, rtol=rtol, atol=atol, step=step)
+    result.info.update(attitude=attitude, authors_config=authors_config)
+    return result
+
+
+def _default_obstacle():
+    from pathlib import Path
+
+    from archimede_sim.terrain import load_terrain
+
+    return load_terrain(Path(__file__).resolve().parent.parent / "terrains" / "trapezoid_obstacle.json")
+
+
+def rest_state(model: Model, x_start: float = 0.0) -> np.ndarray:
+    """A state near static rest on the ground below G (legs unloaded, wheels just touching)."""
+    x = np.zeros(NX)
+    x[0] = x_start
+    wk = model.wheel_kinematics(x)
+    lowest = float(np.min(wk[:, 2])) - model.rover.geometry.wheel_radius
+    ground = float(np.max(model.heights))  # conservative: never start inside the terrain
+    x[2] = ground - lowest + 1e-4
+    return x
+
+
+def run_obstacle(speed: float = 1.0, *, overrides=None, integrator="rk45", rtol=1e-3, atol=1e-6,
+                 duration: float | None = None, terrain=None, rover=None, extensions=(),
+                 extension_values=None, step: float | None = None, settle: float = 0.3) -> SimResult:
+    """The paper's case 2: drive straight at `speed` over the obstacle in front of the right wheels.
+
+    The rover is first let settle on flat ground for `settle` s (drive motors at rest), then the
+    drive motors' goal is the wheel rate speed / R. Times in the result start after settling.
+    """
+    if not speed > 0:
+        raise ValueError(f"speed must be positive, got {speed}")
+    rover = _rover(rover, overrides)
+    terrain = terrain if terrain is not None else _default_obstacle()
+    if duration is None:
+        duration = OBSTACLE_RUN_LENGTH / speed
+    model = Model(rover, terrain, gammas=_gammas(rover, True), extensions=tuple(extensions),
+                  extension_values=extension_values)
+    x0 = rest_state(model, OBSTACLE_START_X)
+    x0[2] = x0[2] - float(np.max(model.heights)) + float(terrain.height(OBSTACLE_START_X, 0.0))
+    settled = simulate(model, x0, settle, integrator=integrator, rtol=rtol, atol=atol, step=step)
+    rate = speed / rover.geometry.wheel_radius
+    x1 = settled.states[-1].copy()
+    result = simulate(model, x1, duration, integrator=integrator, rtol=rtol, atol=atol, drive_rate=rate,
+                      step=step)
+    result.info.update(speed=speed, settle_s=settle, settle_wall_s=settled.wall_s, wheel_rate=rate)
+    return result
+
+
+__all__ = ["SimResult", "run_drop", "run_obstacle", "simulate", "drop_model", "drop_state", "derive"]
