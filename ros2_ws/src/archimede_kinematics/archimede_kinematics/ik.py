@@ -237,8 +237,8 @@ class InverseKinematics:
         fastest = max(range(n_wheels), key=lambda i: abs(rate[i]))
         ratio = abs(rate[fastest]) / m.max_wheel_rate
         if ratio > 1.0:
-            rate = [r / ratio for r in rate]
-            rate[fastest] = math.copysign(m.max_wheel_rate, rate[fastest])
+            # min() only removes round-off: wheels as fast as the fastest land exactly on the limit.
+            rate = [math.copysign(min(abs(r) / ratio, m.max_wheel_rate), r) for r in rate]
             t = (t[0] / ratio, t[1] / ratio, t[2] / ratio)
             if limit == Limit.NONE:
                 limit, limiting = Limit.WHEEL_RATE, m.wheels[fastest]

@@ -128,3 +128,14 @@ def test_the_core_does_not_import_ros():
             "archimede_kinematics.odometry; bad = [m for m in sys.modules if m.startswith(('rclpy', "
             "'archimede_msgs'))]; print(bad); sys.exit(1 if bad else 0)")
     assert subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0
+
+
+def test_wheels_tied_for_fastest_land_exactly_on_the_rate_limit():
+    # Found by the batch test: scaling by max/|fastest| left a tied wheel one ulp over the limit.
+    import numpy as np
+
+    rng = np.random.default_rng(11)
+    for mode in Mode:
+        for vx, vy, wz in rng.uniform(-1.0, 1.0, size=(300, 3)):
+            sol = IK.solve(mode, Twist(float(vx), float(vy), float(wz)))
+            assert max(abs(r) for r in sol.rate) <= MODEL.max_wheel_rate
