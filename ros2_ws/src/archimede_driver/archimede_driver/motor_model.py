@@ -228,13 +228,16 @@ class MotorBank:
         # Position modes: approach the goal at v_max, braking at a_max so as to stop on it.
         unlimited = self.profile_velocity <= 0.0
         err = self.goal_position - self.position_trajectory
-        braking = np.sqrt(2.0 * np.where(np.isfinite(a_max), a_max, 0.0) * np.abs(err))
-        braking = np.where(np.isfinite(a_max), braking, np.inf)
+        # Fastest speed from which steps of a_max * dt still stop on the goal (discrete braking).
+        a_dt = np.where(np.isfinite(a_max), a_max, 0.0) * dt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k = np.sqrt(0.25 + 2.0 * np.abs(err) / (a_dt * dt)) - 0.5
+            braking = np.where(np.isfinite(a_max) & (a_dt > 0.0), k * a_dt, np.inf)
         v_want = np.sign(err) * np.minimum(np.minimum(v_max, braking), np.abs(err) / dt)
         v_new = np.clip(v_want, v_prev - a_max * dt, v_prev + a_max * dt)
-        p_new = self.position_trajectory + 0.5 * (v_prev + v_new) * dt
+        p_new = self.position_trajectory + v_new * dt
         # Never overshoot the goal through integration error.
-        overshoot = np.sign(self.goal_position - p_new) != np.sign(err)
+        overshoot = np.sign(self.goal_position - p_new) == -np.sign(err)
         p_new = np.where(overshoot | (err == 0.0), self.goal_position, p_new)
         v_new = np.where(overshoot | (err == 0.0), 0.0, v_new)
         p_new = np.where(unlimited, self.goal_position, p_new)
