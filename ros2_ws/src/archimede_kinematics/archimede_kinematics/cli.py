@@ -35,6 +35,7 @@ def _parser() -> argparse.ArgumentParser:
     plot = sub.choices["plot"]
     plot.add_argument("--out", default="kinematics.png", help="PNG file to write")
     plot.add_argument("--all-modes", action="store_true", help="one panel per mode for the same twist")
+    plot.add_argument("--dpi", type=int, default=80, help="resolution of the PNG")
     return p
 
 
@@ -91,6 +92,6 @@ def main(argv: list[str] | None = None) -> int:
     from archimede_kinematics.plot import save_figure
 
     modes = list(Mode) if args.all_modes else [mode]
-    save_figure(args.out, model, [ik.solve(m, twist) for m in modes], rover.geometry.wheel_width)
+    save_figure(args.out, model, [ik.solve(m, twist) for m in modes], rover.geometry.wheel_width, args.dpi)
     print(args.out)
     return 0

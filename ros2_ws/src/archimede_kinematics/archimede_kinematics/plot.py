@@ -67,10 +67,11 @@ def draw(ax, model: KinematicModel, sol: Solution, wheel_width: float) -> None:
                 fontsize=6, va="bottom", color="tab:red" if sol.modified else "0.3")
 
 
-def save_figure(path, model: KinematicModel, solutions: list[Solution], wheel_width: float) -> None:
+def save_figure(path, model: KinematicModel, solutions: list[Solution], wheel_width: float,
+                dpi: int = 80) -> None:
     cols = min(4, len(solutions))
     rows = math.ceil(len(solutions) / cols)
-    fig = Figure(figsize=(4.2 * cols, 4.4 * rows), dpi=80)
+    fig = Figure(figsize=(4.2 * cols, 4.4 * rows), dpi=dpi)
     for k, sol in enumerate(solutions):
         draw(fig.add_subplot(rows, cols, k + 1), model, sol, wheel_width)
     fig.tight_layout()
