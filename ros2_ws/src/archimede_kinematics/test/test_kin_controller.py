@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from archimede_kinematics.controller import CommandError, ControllerConfig, DriveController
 from archimede_kinematics.ik import Limit
@@ -97,9 +99,12 @@ def test_mode_change_at_speed_ramps_when_configured():
     _run(ctl, Twist(0.2, 0.0, 0.0), 0.0, 10)
     ok, message = ctl.request_mode(Mode.PARALLEL, 0.2)
     assert ok and "ramping" in message and ctl.mode == Mode.GENERAL_ACKERMANN
-    speeds = [abs(out.rate[0]) for out in _run(ctl, Twist(0.2, 0.0, 0.0), 0.2, 12)]
-    assert all(b <= a + 1e-12 for a, b in zip(speeds, speeds[1:], strict=False)) or ctl.mode == Mode.PARALLEL
-    assert ctl.mode == Mode.PARALLEL
+    outs = _run(ctl, Twist(0.2, 0.0, 0.0), 0.2, 12)
+    ramp = [abs(out.rate[0]) for out in outs if out.mode == Mode.GENERAL_ACKERMANN]
+    assert len(ramp) >= 5 and all(later < earlier for earlier, later in zip(ramp, ramp[1:], strict=False))
+    assert ramp[-1] < 0.3 * ramp[0]
+    assert ctl.mode == Mode.PARALLEL and outs[-1].mode == Mode.PARALLEL
+    assert any(r != 0.0 for r in outs[-1].rate)  # the command carries on in the new mode
 
 
 def test_drive_command_with_a_bad_mode_is_rejected():
@@ -113,3 +118,36 @@ def test_drive_command_with_a_bad_mode_is_rejected():
 def test_bad_configuration_is_refused():
     with pytest.raises(ValueError, match="cmd_timeout"):
         DriveController(MODEL, config=ControllerConfig(cmd_timeout=0.0))
+
+
+def test_reversal_keeps_the_steering_and_reverses_the_wheels_at_once():
+    ctl = DriveController(MODEL, Mode.SYMMETRIC_ACKERMANN)
+    fwd = _run(ctl, Twist(0.2, 0.0, 0.2), 0.0, 40)[-1]
+    back = _run(ctl, Twist(-0.2, 0.0, -0.2), 40 * DT, 1)[0]
+    assert back.steer == pytest.approx(fwd.steer, abs=1e-12)
+    assert back.rate == pytest.approx(tuple(-r for r in fwd.rate), abs=1e-12)
+    assert back.limit != Limit.STEER_RATE
+
+
+component = st.one_of(st.just(0.0), st.floats(-1.0, 1.0), st.sampled_from([math.nan, math.inf, 50.0]))
+steps = st.lists(st.tuples(st.sampled_from(list(Mode)), component, component, component,
+                           st.floats(0.0, 0.2)), min_size=1, max_size=40)
+
+
+@settings(max_examples=150, deadline=None)
+@given(steps)
+def test_no_command_sequence_breaks_a_limit(sequence):
+    ctl = DriveController(MODEL, Mode.GENERAL_ACKERMANN)
+    now, prev = 0.0, ctl.tick(0.0).steer
+    for mode, vx, vy, wz, dt in sequence:
+        now += dt
+        try:
+            ctl.drive_command(int(mode), Twist(vx, vy, wz), now)
+        except CommandError:
+            pass
+        out = ctl.tick(now)
+        for i in range(4):
+            assert MODEL.lower[i] <= out.steer[i] <= MODEL.upper[i]
+            assert abs(out.rate[i]) <= MODEL.max_wheel_rate and math.isfinite(out.rate[i])
+            assert abs(out.steer[i] - prev[i]) <= MODEL.max_steer_rate * dt + 1e-12
+        prev = out.steer
