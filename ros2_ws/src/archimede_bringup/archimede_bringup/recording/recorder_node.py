@@ -1,0 +1,85 @@
+"""The recorder node: discovers topics, subscribes to their raw bytes, hands them to the writer.
+
+Subscriptions are `raw=True`, so messages are never deserialized in Python: the CDR bytes from
+DDS go to the file as they are. The node only wires the graph to the core (selection, QoS
+adaptation, schema text, writer).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+
+from rclpy.node import Node
+
+from .message_types import TypeNotFound, import_message_type
+from .qos import adapt_to_offers, to_yaml
+from .ros_qos import from_rclpy, to_rclpy
+from .schema import SchemaNotFound, ros2msg_text
+from .topics import TopicSelection
+from .writer import RecordingWriter, Topic
+
+DISCOVERY_PERIOD_S = 0.25
+SYNC_PERIOD_S = 1.0  # bounds what a crash can lose for slow topics, whose chunks fill slowly
+QUEUE_DEPTH = 1000  # deep enough to ride out Python pauses at kHz rates
+
+
+class Recorder:
+    def __init__(self, node: Node, writer: RecordingWriter, selection: TopicSelection,
+                 say: Callable[[str], None] = print):
+        self._node = node
+        self._writer = writer
+        self._selection = selection
+        self._say = say
+        self._subscriptions: dict[str, object] = {}
+        self._skipped: set[str] = set()
+        self._sim_time = bool(node.get_parameter("use_sim_time").value)
+        self._clock = node.get_clock()
+        self.dropped_before_clock = 0
+        self.discover()
+        node.create_timer(DISCOVERY_PERIOD_S, self.discover)
+        node.create_timer(SYNC_PERIOD_S, writer.sync)
+
+    @property
+    def topics(self) -> list[str]:
+        return sorted(self._subscriptions)
+
+    def discover(self) -> None:
+        for name, types in self._node.get_topic_names_and_types():
+            if name in self._subscriptions or name in self._skipped or not self._selection.wants(name):
+                continue
+            if len(types) != 1:
+                self._skip(name, f"it carries several types ({', '.join(types)})")
+                continue
+            publishers = self._node.get_publishers_info_by_topic(name)
+            if not publishers:
+                continue  # advertised by a subscriber only; record it once someone publishes
+            self._subscribe(name, types[0], publishers)
+
+    def _subscribe(self, name: str, type_name: str, publishers: list) -> None:
+        try:
+            msg_type = import_message_type(type_name)
+            schema = ros2msg_text(type_name)
+        except (TypeNotFound, SchemaNotFound) as exc:
+            self._skip(name, f"its type {type_name} is not available here: {exc}")
+            return
+        offers = [from_rclpy(p.qos_profile) for p in publishers]
+        qos, warning = adapt_to_offers(offers, QUEUE_DEPTH)
+        if warning:
+            self._node.get_logger().warning(f"{name}: {warning}")
+        self._writer.add_topic(Topic(name, type_name, schema.encode(), to_yaml(offers),
+                                     str(publishers[0].topic_type_hash)))
+        self._subscriptions[name] = self._node.create_subscription(
+            msg_type, name, partial(self._on_message, name), to_rclpy(qos), raw=True)
+        self._say(f"recording {name} [{type_name}] {qos.reliability}/{qos.durability}")
+
+    def _skip(self, name: str, why: str) -> None:
+        self._skipped.add(name)
+        self._node.get_logger().warning(f"not recording {name}: {why}")
+
+    def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        log_time = self._clock.now().nanoseconds
+        if self._sim_time and log_time == 0:
+            self.dropped_before_clock += 1  # like rosbag2: nothing is stamped before the first /clock
+            return
+        self._writer.write(topic, data, log_time, info.get("source_timestamp") or log_time)

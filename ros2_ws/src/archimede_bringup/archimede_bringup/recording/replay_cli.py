@@ -1,0 +1,87 @@
+"""`archimede replay`: publish a recorded MCAP file's messages on their topics, at the recorded pace."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+from .bagfile import BagError, require_complete
+from .topics import absolute
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must not be negative, got {text}")
+    return value
+
+
+def _remap(text: str) -> tuple[str, str]:
+    old, sep, new = text.partition(":=")
+    if not sep or not old or not new:
+        raise argparse.ArgumentTypeError(f"remap {text!r} is not OLD:=NEW")
+    return absolute(old), absolute(new)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="archimede replay", description=__doc__.split(":", 1)[1].strip())
+    p.add_argument("file", type=Path, help="recording (.mcap)")
+    p.add_argument("-r", "--rate", type=_positive, default=1.0, help="playback speed factor (default 1)")
+    p.add_argument("-l", "--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    p.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="replay only these topics")
+    p.add_argument("--start-offset", type=_non_negative, default=0.0, metavar="S",
+                   help="skip the first S seconds of the recording")
+    p.add_argument("--clock", type=_positive, nargs="?", const=40.0, metavar="HZ",
+                   help="publish rosgraph_msgs/Clock on /clock (default 40 Hz) for use_sim_time nodes")
+    p.add_argument("-m", "--remap", type=_remap, nargs="+", action="extend", default=[], metavar="OLD:=NEW",
+                   help="publish topic OLD under the name NEW")
+    p.add_argument("-d", "--delay", type=_non_negative, default=0.0, metavar="S",
+                   help="wait S seconds before playing")
+    p.add_argument("--wait-for-subscribers", type=_non_negative, default=0.0, metavar="S",
+                   help="first wait up to S seconds until every topic has a subscriber")
+    return p
+
+
+def main(argv: list[str]) -> int:
+    own, ros_args = (argv[:argv.index("--ros-args")], argv[argv.index("--ros-args"):]) \
+        if "--ros-args" in argv else (list(argv), [])
+    args = _parser().parse_args(own)
+    try:
+        require_complete(args.file)
+        return _replay(args, ros_args)
+    except BagError as exc:
+        print(f"archimede replay: {exc}", file=sys.stderr)
+        return 1
+
+
+def _replay(args, ros_args: list[str]) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from .player_node import Player, PlayOptions
+
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: stop.append(signum))
+    options = PlayOptions(rate=args.rate, loop=args.loop, topics=tuple(absolute(t) for t in args.topics),
+                          start_offset_s=args.start_offset, clock_hz=args.clock, remap=dict(args.remap),
+                          delay_s=args.delay, wait_for_subscribers_s=args.wait_for_subscribers)
+    rclpy.init(args=["archimede_replay", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("archimede_player")
+    try:
+        player = Player(node, args.file, options)
+        published = player.run(lambda: bool(stop))
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(f"replayed {published} messages from {args.file}", flush=True)
+    return 0
