@@ -33,7 +33,8 @@ WHEEL_SIGNS = {"fl": (-1, 1), "fr": (1, 1), "rl": (-1, -1), "rr": (1, -1)}
 PARAMETERS = (
     "chassis_mass", "chassis_ixx", "chassis_iyy", "chassis_izz", "chassis_ixy", "chassis_ixz", "chassis_iyz",
     "bogie_mass", "bogie_ixx", "bogie_iyy", "bogie_izz", "bogie_ixy", "bogie_ixz", "bogie_iyz",
-    "bogie_hinge_offset", "bogie_cm_distance", "bogie_hinge_length", "bogie_hinge_height", "bogie_inclination",
+    "bogie_hinge_offset", "bogie_cm_distance", "bogie_hinge_length", "bogie_hinge_height",
+    "bogie_inclination",
     "module1_length", "module1_mass", "module1_cx", "module1_cy", "module1_cz",
     "module1_ixx", "module1_iyy", "module1_izz", "module1_ixy", "module1_ixz", "module1_iyz",
     "module2_mass", "module2_cx", "module2_cy", "module2_cz",

@@ -69,12 +69,14 @@ def c_source(extensions: tuple[Extension, ...]) -> str:
             f" double *Q)\n{{\n{decls}    (void)t; (void)q; (void)u; (void)ep;\n{ext.body}\n}}\n")
         calls.append(f"    ext_{ext.name}(t, q, u, ep + {offset}, Q);")
         offset += len(ext.parameters)
-    parts.append("void am_extensions(double t, const double *q, const double *u, const double *ep, double *Q)\n{\n"
-                 "    (void)t; (void)q; (void)u; (void)ep; (void)Q;\n" + "\n".join(calls) + "\n}\n")
+    parts.append("void am_extensions(double t, const double *q, const double *u, const double *ep,"
+                 " double *Q)\n{\n    (void)t; (void)q; (void)u; (void)ep; (void)Q;\n"
+                 + "\n".join(calls) + "\n}\n")
     return "\n".join(parts)
 
 
-def parameter_vector(extensions: tuple[Extension, ...], values: dict[str, float] | None = None) -> list[float]:
+def parameter_vector(extensions: tuple[Extension, ...],
+                     values: dict[str, float] | None = None) -> list[float]:
     """Flat run-time parameter values; `values` uses keys "<extension>.<parameter>"."""
     values = dict(values or {})
     out = []

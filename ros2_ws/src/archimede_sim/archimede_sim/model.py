@@ -27,6 +27,9 @@ NX = 2 * NDOF
 PACKAGE_DIR = Path(__file__).resolve().parent
 RUNTIME_C = PACKAGE_DIR / "native" / "rhs.c"
 CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99", "-D_DEFAULT_SOURCE", "-fno-math-errno")
+# Penetration p of eq. (7) per contact arc: "centroid" (the paper's Fig. 7 and the authors' code:
+# at the arc's contact centroid, p = R - |centroid - centre|) or "depth" (the arc's deepest point).
+PENETRATION_MEASURES = ("centroid", "depth")
 RIM_SAMPLES = 360  # 1 degree: the contact arc of a resting wheel spans about 30 samples
 
 STATE_NAMES = [f"{c}" for c in derive.COORDINATES] + [f"{s}" for s in derive.SPEEDS]
@@ -40,7 +43,7 @@ class _Sim(ctypes.Structure):
         ("p", _dp), ("ep", _dp),
         ("m0", _d * 8), ("k_spring", _d * 8), ("sharpness", _d * 8), ("c_joint", _d * 8),
         ("kg", _d), ("cg", _d), ("sigma", _d), ("gam", _d * 6), ("radius", _d),
-        ("n_rim", ctypes.c_int), ("n_contacts", ctypes.c_int),
+        ("n_rim", ctypes.c_int), ("centroid_penetration", ctypes.c_int), ("n_contacts", ctypes.c_int),
         ("heights", _dp), ("nx", ctypes.c_int), ("ny", ctypes.c_int),
         ("x0", _d), ("y0", _d), ("dx", _d), ("dy", _d), ("zmax", _d),
         ("tau", _d * 8), ("n_rhs", ctypes.c_long),
@@ -136,9 +139,11 @@ def model_parameters(rover) -> np.ndarray:
         "bogie_hinge_length": b.hinge_length, "bogie_hinge_height": b.hinge_height,
         "bogie_inclination": b.inclination,
         "module1_length": m1.length, "module1_mass": m1.mass,
-        "module1_cx": m1.com[0], "module1_cy": m1.com[1], "module1_cz": m1.com[2], **inertia("module1", m1.inertia),
+        "module1_cx": m1.com[0], "module1_cy": m1.com[1], "module1_cz": m1.com[2],
+        **inertia("module1", m1.inertia),
         "module2_mass": m2.mass,
-        "module2_cx": m2.com[0], "module2_cy": m2.com[1], "module2_cz": m2.com[2], **inertia("module2", m2.inertia),
+        "module2_cx": m2.com[0], "module2_cy": m2.com[1], "module2_cz": m2.com[2],
+        **inertia("module2", m2.inertia),
         "wheel_mass": w.mass, **inertia("wheel", w.inertia),
         "wheel_offset_x": w.offset[0], "wheel_offset_y": w.offset[1], "wheel_offset_z": w.offset[2],
         "gravity": rover.ground.gravity,
@@ -151,7 +156,8 @@ class Model:
 
     def __init__(self, rover, terrain, *, gammas=(0.0,) * 6, extensions: tuple[Extension, ...] = (),
                  extension_values: dict[str, float] | None = None,
-                 joint_damping: np.ndarray | None = None, rim_samples: int = RIM_SAMPLES):
+                 joint_damping: np.ndarray | None = None, rim_samples: int = RIM_SAMPLES,
+                 penetration: str = "centroid"):
         self.rover = rover
         self.extensions = tuple(extensions)
         self.lib = load_library(self.extensions)
@@ -182,6 +188,9 @@ class Model:
             s.gam[i] = float(v)
         s.radius = rover.geometry.wheel_radius
         s.n_rim = int(rim_samples)
+        if penetration not in PENETRATION_MEASURES:
+            raise ValueError(f"penetration: must be one of {PENETRATION_MEASURES}, got {penetration!r}")
+        s.centroid_penetration = int(penetration == "centroid")
         s.heights = self.heights.ctypes.data_as(_dp)
         s.ny, s.nx = self.heights.shape
         s.x0, s.y0 = terrain.origin
@@ -234,7 +243,8 @@ class Model:
         """(4, 150): per wheel centre (3), steer frame (9, row-major, columns = axes), Jv, Jw."""
         q = np.ascontiguousarray(q[:NDOF], dtype=float)
         out = np.zeros(600)
-        self.lib.am_wheel_kinematics(q.ctypes.data_as(_dp), self.p.ctypes.data_as(_dp), out.ctypes.data_as(_dp))
+        self.lib.am_wheel_kinematics(q.ctypes.data_as(_dp), self.p.ctypes.data_as(_dp),
+                                     out.ctypes.data_as(_dp))
         return out.reshape(4, 150)
 
     def mass_centres(self, q: np.ndarray) -> np.ndarray:

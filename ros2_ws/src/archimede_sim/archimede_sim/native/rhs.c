@@ -31,6 +31,7 @@ typedef struct {
     double gam[6];         /* Makkar g1..g6 */
     double radius;
     int n_rim;             /* rim samples over the full circle */
+    int centroid_penetration; /* 1: p = R - |centroid - centre| of the arc (the paper's Fig. 7) */
     int n_contacts;        /* out: contact regions in the last evaluation */
     const double *heights; /* terrain grid, row j = y0 + j dy */
     int nx, ny;
@@ -88,7 +89,15 @@ static void add_region(am_sim *s, const double *wk, const double *u, double W2, 
     double c[3] = {cP[0] / W2, cP[1] / W2, cP[2] / W2};
     double nn = sqrt(cN[0] * cN[0] + cN[1] * cN[1] + cN[2] * cN[2]);
     double n[3] = {cN[0] / nn, cN[1] / nn, cN[2] / nn};
-    double pen = (7.0 / 6.0) * W3 / W2;
+    double pen = (7.0 / 6.0) * W3 / W2; /* deepest penetration of the arc */
+    if (s->centroid_penetration) {
+        /* Penetration at the arc's centroid: the mean of the rim points of an arc of half-angle a
+         * lies at R sin(a)/a from the centre, so p_c = R (1 - sin(a)/a), about a third of the depth. */
+        double rr = s->radius, cosa = 1.0 - pen / rr;
+        if (cosa < -1.0) cosa = -1.0;
+        double a = acos(cosa);
+        pen = a > 1e-4 ? rr * (1.0 - sin(a) / a) : pen / 3.0;
+    }
     double r[3] = {c[0] - C[0], c[1] - C[1], c[2] - C[2]};
     /* contact-point Jacobian Jc = Jv - [r]x Jw (3 x 23) */
     double Jc[3 * NDOF];
@@ -170,9 +179,16 @@ static void wheel_contact(am_sim *s, const double *wk, const double *u)
     if (count > MAX_RIM) count = MAX_RIM;
     /* sample depths; for a full circle start the scan at a sample that does not penetrate */
     double P[MAX_RIM][3], Nn[MAX_RIM][3], d[MAX_RIM];
+    double th0 = k0 * step, ct = cos(th0), st = sin(th0), cs = cos(step), sn = sin(step);
     for (int i = 0; i < count; i++) {
-        double th = (k0 + i) * step, ct = cos(th), st = sin(th);
+        if (i > 0 && (i & 31) == 0) { /* re-anchor the recurrence against rounding drift */
+            double th = (k0 + i) * step;
+            ct = cos(th); st = sin(th);
+        }
         for (int a = 0; a < 3; a++) P[i][a] = C[a] + rad * (ct * e1[a] + st * e2[a]);
+        double c_next = ct * cs - st * sn;
+        st = st * cs + ct * sn;
+        ct = c_next;
         double h;
         terrain_at(s, P[i][0], P[i][1], &h, Nn[i]);
         d[i] = (h - P[i][2]) * Nn[i][2]; /* depth along the terrain normal */
