@@ -13,7 +13,8 @@ import rclpy
 from geometry_msgs.msg import TransformStamped, TwistStamped
 from geometry_msgs.msg import Twist as TwistMsg
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -35,23 +36,26 @@ class KinematicsNode(Node):
         super().__init__("kinematics")
         p = self.declare_parameter
         mode_name = p("mode", "GENERAL_ACKERMANN").value
-        rate_hz = p("rate_hz", 50.0).value
+        rate_hz = self._number("rate_hz", 50.0)
         self._publish_tf = p("publish_tf", True).value
         use_stamped = p("use_stamped", False).value
         config = ControllerConfig(
-            cmd_timeout=p("cmd_timeout", 0.5).value,
-            hold_angle=p("steer_hold_angle", ControllerConfig.hold_angle).value,
-            mode_change_speed=p("mode_change_speed", ControllerConfig.mode_change_speed).value,
-            mode_change_ramp=p("mode_change_ramp", ControllerConfig.mode_change_ramp).value,
-            command_range=p("command_range", ControllerConfig.command_range).value,
+            cmd_timeout=self._number("cmd_timeout", ControllerConfig.cmd_timeout),
+            hold_angle=self._number("steer_hold_angle", ControllerConfig.hold_angle),
+            mode_change_speed=self._number("mode_change_speed", ControllerConfig.mode_change_speed),
+            mode_change_ramp=self._number("mode_change_ramp", ControllerConfig.mode_change_ramp),
+            command_range=self._number("command_range", ControllerConfig.command_range),
         )
         description = p("description", "").value
-        if not (isinstance(rate_hz, float | int) and math.isfinite(rate_hz) and rate_hz > 0):
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be a positive number, got {rate_hz}")
+        # Timeouts and steering rates run on a steady clock: a wall-clock jump must not stop or
+        # release the rover.
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.model = model_from_rover(load_rover(description or None))
         self.ctl = DriveController(self.model, parse_mode(mode_name), config)
         self.odom = PoseIntegrator()
-        self.estimator = TwistEstimator(self.model, p("odom_velocity_std", 0.005).value)
+        self.estimator = TwistEstimator(self.model, self._number("odom_velocity_std", 0.005))
         self._joint_stamp: float | None = None
 
         self.pub_wheels = self.create_publisher(WheelCommands, topics.WHEEL_COMMANDS, 10)
@@ -70,8 +74,15 @@ class KinematicsNode(Node):
         self.get_logger().info(f"kinematics up: mode {self.ctl.mode.name}, {rate_hz:g} Hz, "
                                f"timeout {config.cmd_timeout:g} s, rover {self.model.wheels}")
 
+    def _number(self, name: str, default: float) -> float:
+        """A float parameter that also accepts an integer (`-p rate_hz:=100`)."""
+        value = self.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"parameter {name} must be a number, got {value!r}")
+        return float(value)
+
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self._steady.now().nanoseconds * 1e-9
 
     def _reject(self, source: str, exc: CommandError) -> None:
         self.get_logger().error(f"rejected {source}: {exc.field}: {exc.reason}; stopping",
