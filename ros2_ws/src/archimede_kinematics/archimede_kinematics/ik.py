@@ -211,7 +211,9 @@ class InverseKinematics:
             else:
                 reasons.append(f"{mode.name} keeps the ICR outward of the wheels")
                 held = region
-            if held and held[0].wheel is not None:
+            if _norm(t) == 0.0 and violation is not None:  # every plane meets at zero: name the overrun
+                limit, limiting = violation[1], m.wheels[violation[0]]
+            elif held and held[0].wheel is not None:
                 limit, limiting = held[0].limit, m.wheels[held[0].wheel]
             else:
                 limit, limiting = Limit.MODE, None

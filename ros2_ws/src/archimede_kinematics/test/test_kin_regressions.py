@@ -139,3 +139,38 @@ def test_wheels_tied_for_fastest_land_exactly_on_the_rate_limit():
         for vx, vy, wz in rng.uniform(-1.0, 1.0, size=(300, 3)):
             sol = IK.solve(mode, Twist(float(vx), float(vy), float(wz)))
             assert max(abs(r) for r in sol.rate) <= MODEL.max_wheel_rate
+
+
+def _narrow_rover(limit: float):
+    from archimede_description import load_rover, with_overrides
+    from archimede_kinematics.model import model_from_rover
+
+    keys = {}
+    for w in ("fl", "fr", "rl", "rr"):
+        keys[f"steering.limits.{w}.lower"] = -limit
+        keys[f"steering.limits.{w}.upper"] = limit
+    return model_from_rover(with_overrides(load_rover(), keys))
+
+
+def test_when_no_heading_fits_at_all_the_rover_stops_and_says_which_wheel():
+    model = _narrow_rover(1.0)  # no wheel reaches 90 degrees: LATERAL is impossible
+    sol = InverseKinematics(model).solve(Mode.LATERAL, Twist(0.0, 0.2, 0.0), hold=(0.3, 0.3, 0.3, 0.3))
+    assert sol.rate == (0.0,) * 4 and sol.steer == (0.3, 0.3, 0.3, 0.3)
+    assert not sol.feasible and sol.modified and "stopped" in sol.reason
+    assert sol.limiting_wheel == "fl" and sol.limit in (Limit.STEER_LOWER, Limit.STEER_UPPER)
+
+
+def test_another_rover_description_is_honoured_everywhere():
+    import numpy as np
+
+    model = _narrow_rover(0.4)
+    ik = InverseKinematics(model)
+    rng = np.random.default_rng(5)
+    for mode in Mode:
+        for vx, vy, wz in rng.uniform(-0.5, 0.5, size=(100, 3)):
+            sol = ik.solve(mode, Twist(float(vx), float(vy), float(wz)))
+            assert all(model.lower[i] <= sol.steer[i] <= model.upper[i] for i in range(4))
+            t = sol.realised
+            for i in range(4):  # still one rigid-body motion: no wheel slides sideways
+                ux, uy = model.wheel_velocity(i, t.vx, t.vy, t.wz)
+                assert abs(-math.sin(sol.steer[i]) * ux + math.cos(sol.steer[i]) * uy) < 1e-9
