@@ -21,6 +21,8 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
+import numpy as np
+
 from archimede_kinematics.mode_space import ModeSpace, mode_space
 from archimede_kinematics.model import KinematicModel, Twist
 from archimede_kinematics.modes import Mode
@@ -62,13 +64,22 @@ class _Plane:
     limit: Limit
 
 
+@dataclass(frozen=True)
+class _Space:
+    space: ModeSpace
+    basis: list  # orthonormal basis of the mode's subspace in metric coordinates
+    planes: list  # end-stop and region planes, unit normals in basis coordinates
+    normals: np.ndarray  # the planes' normals as rows
+    lines: np.ndarray  # unit directions where two planes meet (3-D subspaces only)
+
+
 class InverseKinematics:
     """Stateless solver for one rover; `solve` is safe to call from any thread."""
 
     def __init__(self, model: KinematicModel):
         self.model = model
         self._ell = model.length_scale
-        self._spaces: dict[Mode, tuple[ModeSpace, list[tuple[float, ...]], list[_Plane]]] = {}
+        self._spaces: dict[Mode, _Space] = {}
         for mode in Mode:
             space = mode_space(mode, model)
             basis = _orthonormal([self._to_z(c) for c in space.columns])
@@ -78,7 +89,17 @@ class InverseKinematics:
                     planes.append(self._plane(basis, self._stop_plane(i, phi), i, limit))
             for n in space.region_planes:
                 planes.append(self._plane(basis, n, None, Limit.MODE))
-            self._spaces[mode] = (space, basis, [p for p in planes if _norm(p.normal) > 1e-12])
+            planes = [_Plane(_scale(p.normal, 1.0 / _norm(p.normal)), p.wheel, p.limit)
+                      for p in planes if _norm(p.normal) > 1e-12]
+            lines = []
+            if len(basis) == 3:  # in a plane (k = 2) two planes meet only at zero
+                for j, p in enumerate(planes):
+                    for q in planes[j + 1:]:
+                        d = _cross(p.normal, q.normal)
+                        if _norm(d) > 1e-10:
+                            lines.append(_scale(d, 1.0 / _norm(d)))
+            self._spaces[mode] = _Space(space, basis, planes, np.array([p.normal for p in planes]),
+                                        np.array(lines).reshape(len(lines), len(basis)))
 
     # Twist t = (vx, vy, wz) <-> metric coordinates z = (vx, vy, ell * wz).
     def _to_z(self, t):
@@ -122,28 +143,24 @@ class InverseKinematics:
     def _nearest_admissible(self, mode: Mode, t) -> tuple[tuple[float, float, float], list[_Plane]]:
         """The admissible twist of `mode` nearest to t (already in the mode's subspace), and the
         planes it lies on (the end-stops or region bounds that hold it there)."""
-        space, basis, planes = self._spaces[mode]
+        sp = self._spaces[mode]
         z = self._to_z(t)
-        s0 = tuple(_dot(b, z) for b in basis)
-        candidates: list[tuple[float, tuple[float, ...]]] = []
-        for p in planes:
-            g = p.normal
-            s = _sub(s0, _scale(g, _dot(g, s0) / _dot(g, g)))
-            candidates.append((_dist2(s, s0), s))
-        if len(s0) == 3:
-            for j, p in enumerate(planes):
-                for q in planes[j + 1:]:
-                    d = _cross(p.normal, q.normal)
-                    dd = _dot(d, d)
-                    if dd > 1e-20:
-                        s = _scale(d, _dot(d, s0) / dd)
-                        candidates.append((_dist2(s, s0), s))
-        candidates.sort(key=lambda c: c[0])
-        for _, s in candidates:
-            cand = self._from_z(_combine(basis, s))
-            if self._admissible(space, cand):
+        s0 = np.array([_dot(b, z) for b in sp.basis])
+        # Squared distance from s0 to each plane (unit normals) and to each meeting line (unit directions).
+        on_plane = sp.normals @ s0
+        on_line = sp.lines @ s0
+        d2 = np.concatenate((on_plane ** 2, float(s0 @ s0) - on_line ** 2))
+        n_planes = len(sp.planes)
+        for k in np.argsort(d2, kind="stable"):
+            if k < n_planes:
+                cand_s = s0 - on_plane[k] * sp.normals[k]
+            else:
+                cand_s = on_line[k - n_planes] * sp.lines[k - n_planes]
+            s = tuple(float(v) for v in cand_s)
+            cand = self._from_z(_combine(sp.basis, s))
+            if self._admissible(sp.space, cand):
                 size = _norm(s)
-                on = [p for p in planes if abs(_dot(p.normal, s)) <= 1e-9 * size * _norm(p.normal)]
+                on = [p for p in sp.planes if abs(_dot(p.normal, s)) <= 1e-9 * size]
                 return cand, on
         return (0.0, 0.0, 0.0), []
 
@@ -183,7 +200,7 @@ class InverseKinematics:
             if not math.isfinite(value):
                 raise ValueError(f"{name} is {value}: a twist must be finite")
         hold = tuple(m.hold_angle(i, a) for i, a in enumerate(hold or (0.0,) * n_wheels))
-        space = self._spaces[mode][0]
+        space = self._spaces[mode].space
         t, dropped = space.interpret(command)
         reasons = []
         limit, limiting = Limit.NONE, None
