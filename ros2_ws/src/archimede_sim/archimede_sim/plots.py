@@ -49,7 +49,9 @@ def plot_run(path, t, channels: dict, *, title: str = "", reference=None,
     for key, label, style in (("Bl_z", r"$B_l$", "-"), ("Br_z", r"$B_r$", "--"), ("G_z", "G", ":")):
         top.plot(t, channels[key], style, label=label)
     if reference is not None:
-        top.plot(reference[0], reference[1], "k.", markersize=3, label=f"$B_l$ {reference_label}")
+        ref_t, ref_z = (np.asarray(v) for v in reference)
+        shown = (ref_t >= t[0]) & (ref_t <= t[-1])  # the reference only over the run's time span
+        top.plot(ref_t[shown], ref_z[shown], "k.", markersize=3, label=f"$B_l$ {reference_label}")
     top.set_ylabel("vertical position [m]")
     top.legend(loc="best", fontsize="small")
     top.grid(True, alpha=0.3)
@@ -97,7 +99,9 @@ def plot_band(path, t, mean, std, *, samples=None, reference=None, title: str = 
     ax.fill_between(t, mean - 3 * std, mean + 3 * std, alpha=0.3, label=r"mean $\pm 3\sigma$")
     ax.plot(t, mean, label="mean")
     if reference is not None:
-        ax.plot(reference[0], reference[1], "k.", markersize=3, label="experiment")
+        ref_t, ref_z = (np.asarray(v) for v in reference)
+        shown = (ref_t >= t[0]) & (ref_t <= t[-1])
+        ax.plot(ref_t[shown], ref_z[shown], "k.", markersize=3, label="experiment")
     ax.set_xlabel("time [s]")
     ax.set_ylabel(r"$B_l$ vertical position [m]")
     ax.grid(True, alpha=0.3)

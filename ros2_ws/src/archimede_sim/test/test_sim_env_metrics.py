@@ -107,3 +107,16 @@ def test_reference_csv_loads_and_bad_files_name_the_line(tmp_path):
         load_reference(bad)
     with pytest.raises(ReferenceError, match="column"):
         load_reference(good, column="Time")
+
+
+def test_the_packaged_experiment_gives_its_documented_figures():
+    from archimede_sim.cli import default_reference
+
+    path = default_reference()
+    assert path is not None, "the package must carry the drop-test experiment"
+    ref = load_reference(path)
+    # Its README: release near t = 0.004 s, first braking about 0.107 s later; z(1 s) 0.196 m,
+    # deflection z(1 s) - min z about 0.0515 m.
+    assert 0.105 < touchdown_time(ref.t, ref.z) < 0.125
+    assert deflection(ref.t, ref.z) == pytest.approx(0.0515, abs=1e-3)
+    assert np.interp(1.0, ref.t, ref.z) == pytest.approx(0.196, abs=1e-3)
