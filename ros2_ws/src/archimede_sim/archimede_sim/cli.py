@@ -170,7 +170,12 @@ def parse_overrides(items: list[str] | None) -> dict[str, object]:
 
 def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | None) -> None:
     p.add_argument("--out", required=True, type=Path, help="output folder (created)")
-    p.add_argument("--integrator", default="rk45", help="integrator name (see docs/sim-model.md)")
+    from archimede_sim.integrators import INTEGRATORS
+
+    p.add_argument("--integrator", default="rk45", choices=INTEGRATORS,
+                   help="integrator (see docs/sim-model.md; default rk45)")
+    p.add_argument("--step", type=_positive("--step"),
+                   help="step [s] of the fixed-step integrators (default: theirs)")
     p.add_argument("--rtol", type=_positive("--rtol"), default=1e-3, help="relative tolerance")
     p.add_argument("--atol", type=_positive("--atol"), default=1e-6, help="absolute tolerance")
     p.add_argument("--duration", type=_positive("--duration"), default=duration_default,
@@ -233,7 +238,10 @@ def _load_reference(path: Path | None):
 
 
 def _solver_kwargs(args) -> dict:
-    return {"integrator": args.integrator, "rtol": args.rtol, "atol": args.atol}
+    kwargs = {"integrator": args.integrator, "rtol": args.rtol, "atol": args.atol}
+    if args.step is not None:
+        kwargs["step"] = args.step
+    return kwargs
 
 
 def cmd_drop(args) -> int:
@@ -244,7 +252,7 @@ def cmd_drop(args) -> int:
     result = run_drop(args.attitude, authors_config=args.authors_config, overrides=overrides or None,
                       duration=args.duration, **_solver_kwargs(args))
     settings = {"scenario": "drop", "attitude": args.attitude, "authors_config": args.authors_config,
-                "duration": args.duration, "overrides": overrides}
+                "duration": args.duration, "step": args.step, "overrides": overrides}
     label = " (authors' configuration)" if args.authors_config else ""
     summary = write_run(args.out, result, settings, title=f"{args.attitude} drop{label}", reference=reference)
     _report(args.out, summary)
@@ -266,6 +274,7 @@ def cmd_obstacle(args) -> int:
     result = run_obstacle(args.speed, overrides=overrides or None, duration=args.duration, terrain=terrain,
                           **_solver_kwargs(args))
     settings = {"scenario": "obstacle", "speed": args.speed, "duration": float(result.sim_s),
+                "step": args.step,
                 "terrain": str(args.terrain) if args.terrain else "trapezoid_obstacle",
                 "overrides": overrides}
     summary = write_run(args.out, result, settings, title=f"obstacle at {args.speed:g} m/s")

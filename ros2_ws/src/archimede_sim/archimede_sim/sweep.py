@@ -38,6 +38,7 @@ class RunSettings:
     rtol: float = 1e-3
     atol: float = 1e-6
     overrides: dict = field(default_factory=dict)
+    step: float | None = None   # fixed-step integrators only; None = their default
 
 
 # ------------------------------------------------------------------ tasks (run on the workers)
@@ -45,9 +46,10 @@ class RunSettings:
 def _drop(settings: RunSettings, extra: dict):
     from archimede_sim.scenarios import run_drop
 
+    step = {} if settings.step is None else {"step": settings.step}
     return run_drop("horizontal", authors_config=settings.authors_config,
                     overrides={**settings.overrides, **extra}, integrator=settings.integrator,
-                    rtol=settings.rtol, atol=settings.atol, duration=settings.duration)
+                    rtol=settings.rtol, atol=settings.atol, duration=settings.duration, **step)
 
 
 def grid_point(sharpness: float, damping: float, settings: RunSettings, reference_t, reference_z) -> dict:

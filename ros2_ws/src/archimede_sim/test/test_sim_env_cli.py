@@ -14,6 +14,8 @@ from archimede_sim.terrain import source_terrain_dir
     (["drop", "--attitude", "upside-down", "--out", "x"], "--attitude"),
     (["drop", "--attitude", "horizontal"], "--out"),
     (["drop", "--out", "x", "--rtol", "-1"], "--rtol"),
+    (["drop", "--out", "x", "--integrator", "euler"], "--integrator"),
+    (["drop", "--out", "x", "--integrator", "rk4", "--step", "0"], "--step"),
     (["drop", "--out", "x", "--set", "s_structure.dampin=0.1"], "--set s_structure.dampin: unknown key"),
     (["drop", "--out", "x", "--set", "s_structure.damping=-1"], "s_structure.damping: must be at least"),
     (["drop", "--out", "x", "--set", "s_structure.damping"], "--set: expected key=value"),
