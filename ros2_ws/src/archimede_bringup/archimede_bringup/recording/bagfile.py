@@ -9,10 +9,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import BinaryIO
 
-from mcap.exceptions import EndOfFile
+import zstandard
+from mcap.exceptions import EndOfFile, McapError
+from mcap.stream_reader import CRCValidationError
 
 MCAP0_MAGIC = b"\x89MCAP0\r\n"  # at both ends of every MCAP file (spec: Magic)
 MIN_SIZE = 2 * len(MCAP0_MAGIC)
+
+# What unpacking a damaged chunk raises: a CRC mismatch, or the decompressor failing first.
+DAMAGED_CHUNK = (CRCValidationError, McapError, zstandard.ZstdError, RuntimeError, ValueError)
 
 
 class BagError(Exception):

@@ -18,7 +18,7 @@ from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Messa
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 
-from .bagfile import MCAP0_MAGIC, WholeReads, require_mcap
+from .bagfile import DAMAGED_CHUNK, MCAP0_MAGIC, WholeReads, require_mcap
 from .qos import QosYamlError, from_yaml
 
 ERROR, WARNING = "error", "warning"
@@ -109,8 +109,9 @@ class _Checker:
         per_channel: dict[int, int] = {}
         try:
             inner = breakup_chunk(record, validate_crc=True)
-        except CRCValidationError as exc:
-            self.add(ERROR, f"chunk {self.chunk_count}", f"CRC mismatch, its content is damaged ({exc})")
+        except DAMAGED_CHUNK as exc:
+            what = "CRC mismatch" if isinstance(exc, CRCValidationError) else f"cannot unpack ({exc})"
+            self.add(ERROR, f"chunk {self.chunk_count}", f"{what}: its content is damaged")
             return
         for r in inner:
             if isinstance(r, Schema):

@@ -13,9 +13,9 @@ from pathlib import Path
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from mcap.stream_reader import StreamReader, breakup_chunk
 
-from .bagfile import BagError, WholeReads, require_mcap
+from .bagfile import DAMAGED_CHUNK, BagError, WholeReads, require_mcap
 from .writer import McapFile, Topic
 
 
@@ -89,7 +89,7 @@ def recover(source: Path | str, target: Path | str) -> RecoverResult:
                 if isinstance(record, Chunk):
                     try:
                         inner = breakup_chunk(record, validate_crc=True)
-                    except CRCValidationError:
+                    except DAMAGED_CHUNK:
                         result.damaged_chunks += 1
                         continue
                     result.chunks += 1
