@@ -162,6 +162,27 @@ def test_set_mode_service_refuses_at_speed_and_switches_when_stopped(peer):
     assert peer.spin_until(lambda: got["status"][-1].mode == 4, 5)
 
 
+def test_mode_parameter_changes_the_mode_and_refuses_a_bad_name(peer):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    client = peer.node.create_client(SetParameters, "/kinematics/set_parameters")
+    assert client.wait_for_service(timeout_sec=10)
+
+    def set_mode(name):
+        value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=name)
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(name="mode", value=value)]))
+        assert peer.spin_until(future.done, 10)
+        return future.result().results[0]
+
+    assert peer.spin_until(lambda: not _moving(peer.got["wheels"][-1]), 10)
+    assert set_mode("IN_PLACE").successful
+    assert peer.spin_until(lambda: peer.got["status"][-1].mode == 5, 5)
+    bad = set_mode("drift")
+    assert not bad.successful and "unknown mode" in bad.reason
+    assert peer.spin_until(lambda: peer.got["status"][-1].mode == 5, 5)
+
+
 def test_the_rejection_was_logged_naming_the_field(peer, node_process):
     # Last in this module: stops the node to read its log.
     node_process.terminate()

@@ -182,7 +182,7 @@ class InverseKinematics:
             else:
                 cand = (under, i, Limit.STEER_LOWER, f"{w} would need {lo - under:.4f} rad, beyond its "
                         f"lower end-stop {lo:.4f} rad")
-            if worst is None or cand[0] > worst[0]:
+            if worst is None or cand[0] > worst[0] + ANGLE_TOL:  # a tie (mirror images) keeps WHEELS order
                 worst = cand
         return None if worst is None else worst[1:]
 
@@ -224,7 +224,9 @@ class InverseKinematics:
             region = [p for p in on if p.wheel is None]
             if violation is not None:
                 reasons.append(violation[2])
-                held = [p for p in on if p.wheel == violation[0]] or [p for p in on if p.wheel is not None]
+                held = ([p for p in on if (p.wheel, p.limit) == violation[:2]]
+                        or [p for p in on if p.wheel == violation[0]]
+                        or [p for p in on if p.wheel is not None])
             else:
                 reasons.append(f"{mode.name} keeps the ICR outward of the wheels")
                 held = region

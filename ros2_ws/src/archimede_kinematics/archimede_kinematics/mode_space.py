@@ -35,9 +35,10 @@ class ModeSpace:
         for idx, col in zip(self.inputs, self.columns, strict=True):
             for j in range(3):
                 out[j] += col[j] * t[idx]
-        scale = max(1.0, abs(t[0]), abs(t[1]), abs(t[2]))
+        # Relative, so that scaling a command never changes what is reported as dropped.
+        scale = abs(t[0]) + abs(t[1]) + abs(t[2])
         dropped = [FIELDS[j] for j in range(3)
-                   if j not in self.inputs and t[j] != 0.0 and abs(t[j] - out[j]) > 1e-12 * scale]
+                   if j not in self.inputs and t[j] != 0.0 and abs(t[j] - out[j]) > 1e-9 * scale]
         return (out[0], out[1], out[2]), dropped
 
     def in_region(self, t: tuple[float, float, float], half_track: float, tol: float) -> bool:

@@ -41,25 +41,27 @@ def test_large_steering_change_holds_the_wheels_until_the_steering_arrives():
     assert outs[-1].steer == pytest.approx(outs[-1].solution.steer)
 
 
-def test_repeated_turns_never_wind_the_steering_up():
-    ctl = DriveController(MODEL, Mode.GENERAL_ACKERMANN)
-    seen_at_start = None
-    for turn in range(6):
-        for k in range(72):
-            heading = 2 * math.pi * k / 72
-            now = (turn * 72 + k) * DT
-            ctl.command(Twist(0.2 * math.cos(heading), 0.2 * math.sin(heading), 0.1), now)
+@settings(max_examples=25, deadline=None)
+@given(st.sampled_from([Mode.GENERAL_ACKERMANN, Mode.PARALLEL]), st.sampled_from([-1, 1]),
+       st.floats(-0.3, 0.3), st.floats(0.05, 0.4), st.integers(2, 5))
+def test_repeated_turns_never_wind_the_steering_up(mode, direction, wz, speed, turns):
+    ctl = DriveController(MODEL, mode)
+    now, settled = 0.0, []
+    for _ in range(turns):
+        for k in range(36):  # the command heading goes once round
+            heading = direction * 2 * math.pi * k / 36
+            now += DT
+            ctl.command(Twist(speed * math.cos(heading), speed * math.sin(heading), wz), now)
             out = ctl.tick(now)
             for i in range(4):
                 assert MODEL.lower[i] <= out.steer[i] <= MODEL.upper[i]
-        # Settle on the starting command and compare with the first revolution's settled angles.
-        for k in range(50):
-            now = (turn * 72 + 72) * DT + k * DT
-            ctl.command(Twist(0.2, 0.0, 0.1), now)
+        for _ in range(40):  # settle on the starting command
+            now += DT
+            ctl.command(Twist(speed, 0.0, wz), now)
             out = ctl.tick(now)
-        if seen_at_start is None:
-            seen_at_start = out.steer
-        assert out.steer == pytest.approx(seen_at_start, abs=1e-12)
+        settled.append(out.steer)
+    for steer in settled[1:]:
+        assert steer == pytest.approx(settled[0], abs=1e-12)
 
 
 def test_timeout_stops_the_wheels_and_holds_the_steering():
