@@ -112,7 +112,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-want = int(sys.argv[1])
+want, need_latched = int(sys.argv[1]), sys.argv[2] == "latched"
 rclpy.init()
 node = rclpy.create_node("rec_listener")
 joints, latched, clock = [], [], []
@@ -125,7 +125,7 @@ node.create_subscription(Clock, "/clock", lambda m: clock.append(m.clock.sec * 1
                          QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
 print("listening", flush=True)
 deadline = time.monotonic() + 60
-while time.monotonic() < deadline and (len(joints) < want or not latched):
+while time.monotonic() < deadline and (len(joints) < want or (need_latched and not latched)):
     rclpy.spin_once(node, timeout_sec=0.05)
 print(json.dumps({"joints": joints, "latched": latched, "clock": clock}), flush=True)
 '''
@@ -253,7 +253,7 @@ def test_bag_check_and_info_accept_the_recording(recording):
 def test_replay_keeps_order_latching_and_timing_scaled_by_rate(recording, ros_env, tmp_path):
     script = tmp_path / "listener.py"
     script.write_text(LISTENER)
-    listener = subprocess.Popen([sys.executable, str(script), str(COUNT)], env=ros_env,
+    listener = subprocess.Popen([sys.executable, str(script), str(COUNT), "latched"], env=ros_env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert listener.stdout.readline().strip() == "listening"
     rate = 2.0
@@ -284,6 +284,32 @@ def test_replay_keeps_order_latching_and_timing_scaled_by_rate(recording, ros_en
         stats = make_reader(f).get_summary().statistics
     assert stats.message_start_time <= clock[0] and clock[-1] <= stats.message_end_time  # recorded time
     assert clock[-1] - clock[0] > 0.5 * (recorded[-1] - recorded[0]) * 1e9
+
+
+def test_replay_loops_from_the_start_offset_until_interrupted(recording, ros_env, tmp_path):
+    with recording.open("rb") as f:
+        start = make_reader(f).get_summary().statistics.message_start_time
+    times = [m.log_time for m, _ in _decoded(recording)["/joint_states"]]
+    first = COUNT // 2
+    offset = (times[first] - start) / 1e9 - 0.005  # just before message `first` (gaps are >= 30 ms)
+    script = tmp_path / "listener.py"
+    script.write_text(LISTENER)
+    want = 2 * (COUNT - first)
+    listener = subprocess.Popen([sys.executable, str(script), str(want), "no"], env=ros_env,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert listener.stdout.readline().strip() == "listening"
+    player = subprocess.Popen(
+        [sys.executable, "-m", "archimede_bringup.cli", "replay", str(recording), "--loop", "--rate", "4",
+         "--start-offset", f"{offset:.6f}", "--topics", "/joint_states",
+         "--remap", "/joint_states:=/replayed_joints", "--wait-for-subscribers", "20"],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    out, _err = listener.communicate(timeout=90)
+    player.send_signal(signal.SIGTERM)  # handled like Ctrl-C
+    p_out, p_err = player.communicate(timeout=30)
+    assert player.returncode == 0 and "replayed" in p_out, p_out + p_err
+    values = [v for _t, v in json.loads(out.strip().splitlines()[-1])["joints"]][:want]
+    one_pass = [_expected(i)["/joint_states"]["position"][0] for i in range(first, COUNT)]
+    assert values == pytest.approx(one_pass * 2)
 
 
 def test_sigkill_loses_at_most_the_open_chunk_and_recover_restores_the_rest(ros_env, tmp_path):

@@ -22,6 +22,7 @@ from .writer import RecordingWriter, Topic
 DISCOVERY_PERIOD_S = 0.25
 SYNC_PERIOD_S = 1.0  # bounds what a crash can lose for slow topics, whose chunks fill slowly
 QUEUE_DEPTH = 1000  # deep enough to ride out Python pauses at kHz rates
+DRAIN_LIMIT = 500  # messages taken per callback before timers get their turn again
 
 
 class Recorder:
@@ -78,8 +79,25 @@ class Recorder:
         self._node.get_logger().warning(f"not recording {name}: {why}")
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
-        log_time = self._clock.now().nanoseconds
-        if self._sim_time and log_time == 0:
-            self.dropped_before_clock += 1  # like rosbag2: nothing is stamped before the first /clock
-            return
+        self._store(topic, data, info)
+        # The executor hands over one message per wake-up, and that overhead (not writing) caps a
+        # Python recorder at a few kHz; so take what DDS already holds for this topic right away.
+        subscription = self._subscriptions[topic]
+        for _ in range(DRAIN_LIMIT):
+            with subscription.handle:
+                taken = subscription.handle.take_message(subscription.msg_type, True)
+            if taken is None:
+                return
+            self._store(topic, *taken)
+
+    def _store(self, topic: str, data: bytes, info: dict) -> None:
+        if self._sim_time:
+            log_time = self._clock.now().nanoseconds
+            if log_time == 0:
+                self.dropped_before_clock += 1  # like rosbag2: nothing is stamped before the first /clock
+                return
+        else:
+            # The middleware's reception stamp (system clock, like the node's): exact even for
+            # messages taken in a batch.
+            log_time = info.get("received_timestamp") or self._clock.now().nanoseconds
         self._writer.write(topic, data, log_time, info.get("source_timestamp") or log_time)
