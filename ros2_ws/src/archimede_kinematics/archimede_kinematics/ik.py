@@ -149,7 +149,11 @@ class InverseKinematics:
         # Squared distance from s0 to each plane (unit normals) and to each meeting line (unit directions).
         on_plane = sp.normals @ s0
         on_line = sp.lines @ s0
-        d2 = np.concatenate((on_plane ** 2, float(s0 @ s0) - on_line ** 2))
+        norm2 = float(s0 @ s0)
+        d2 = np.concatenate((on_plane ** 2, norm2 - on_line ** 2))
+        # Relative and rounded: mirror-image candidates tie exactly and keep their fixed order, so
+        # a command and a scaled copy of it pick the same one.
+        d2 = np.round(d2 / norm2, 12)
         n_planes = len(sp.planes)
         for k in np.argsort(d2, kind="stable"):
             if k < n_planes:

@@ -174,3 +174,13 @@ def test_another_rover_description_is_honoured_everywhere():
             for i in range(4):  # still one rigid-body motion: no wheel slides sideways
                 ux, uy = model.wheel_velocity(i, t.vx, t.vy, t.wz)
                 assert abs(-math.sin(sol.steer[i]) * ux + math.cos(sol.steer[i]) * uy) < 1e-9
+
+
+@pytest.mark.parametrize("twist", [Twist(0.0, 0.25, -0.25), Twist(0.3, 0.0, 1.2), Twist(0.0, 0.4, 0.0)])
+def test_mirror_symmetric_commands_report_the_same_whatever_their_size(twist):
+    # Found by hypothesis: fl and fr overrun equally and round-off picked a different one per scale.
+    for mode in Mode:
+        small = IK.solve(mode, twist)
+        big = IK.solve(mode, Twist(twist.vx * 9, twist.vy * 9, twist.wz * 9))
+        assert big.steer == pytest.approx(small.steer, abs=1e-12)
+        assert big.limiting_wheel == small.limiting_wheel or big.limit == Limit.WHEEL_RATE
