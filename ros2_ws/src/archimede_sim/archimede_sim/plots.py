@@ -75,10 +75,14 @@ def plot_grid_map(path, sharpness, damping, values, *, label: str, unit: str, sc
                          np.ma.masked_invalid(shown), shading="flat", cmap="viridis")
     ax.set_xticks(np.arange(len(damping)) + 0.5, [f"{c:.3g}" for c in damping])
     ax.set_yticks(np.arange(len(sharpness)) + 0.5, [f"{f:.3g}" for f in sharpness])
+    finite = shown[np.isfinite(shown)]
+    middle = 0.5 * (finite.min() + finite.max()) if finite.size else 0.0
     for i in range(shown.shape[0]):
         for j in range(shown.shape[1]):
-            text = "failed" if not math.isfinite(shown[i, j]) else f"{shown[i, j]:.3g}"
-            ax.text(j + 0.5, i + 0.5, text, ha="center", va="center", color="w", fontsize="small")
+            value = shown[i, j]
+            text = "failed" if not math.isfinite(value) else f"{value:.3g}"
+            colour = "k" if math.isfinite(value) and value > middle else "w"  # readable on viridis
+            ax.text(j + 0.5, i + 0.5, text, ha="center", va="center", color=colour, fontsize="small")
     title = f"{label} [{unit}]"
     if best is not None:
         title += f"; best f = {best[0]:.3g}, c_q = {best[1]:.3g}"
