@@ -312,6 +312,31 @@ def test_replay_loops_from_the_start_offset_until_interrupted(recording, ros_env
     assert values == pytest.approx(one_pass * 2)
 
 
+def test_sim_time_recording_takes_the_replayed_clock_and_splits_files(recording, ros_env, tmp_path):
+    """Recording a replay with use_sim_time stamps messages in the original recording's time."""
+    base = tmp_path / "sim.mcap"
+    recorder, log = _record(tmp_path, ros_env, ["/sim_joints", "-o", str(base), "--use-sim-time",
+                                                "--max-size", "2048", "--chunk-size", "1024"], "sim")
+    player = subprocess.run(
+        [sys.executable, "-m", "archimede_bringup.cli", "replay", str(recording), "--clock", "200",
+         "--topics", "/joint_states", "--remap", "/joint_states:=/sim_joints", "--wait-for-subscribers", "20",
+         "--delay", "0.5"], env=ros_env, capture_output=True, text=True, timeout=90)
+    assert player.returncode == 0, player.stdout + player.stderr
+    time.sleep(0.5)
+    recorder.send_signal(signal.SIGINT)
+    assert recorder.wait(timeout=30) == 0, log.read_text()
+    files = sorted(tmp_path.glob("sim_*.mcap"))
+    assert len(files) >= 2, log.read_text()
+    with recording.open("rb") as f:
+        stats = make_reader(f).get_summary().statistics
+    stamps = []
+    for path in files:
+        stamps += [m.log_time for m, _ in _decoded(path).get("/sim_joints", [])]
+    assert len(stamps) >= COUNT - 2  # the first may beat the first /clock tick and is not stamped
+    # Replayed seconds after it was recorded, yet stamped inside the original span: sim time.
+    assert all(stats.message_start_time <= t <= stats.message_end_time + 10**8 for t in stamps)
+
+
 def test_sigkill_loses_at_most_the_open_chunk_and_recover_restores_the_rest(ros_env, tmp_path):
     path = tmp_path / "killed.mcap"
     env = dict(ros_env)

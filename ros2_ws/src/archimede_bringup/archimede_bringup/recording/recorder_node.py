@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from functools import partial
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from .message_types import TypeNotFound, import_message_type
@@ -38,8 +39,11 @@ class Recorder:
         self._clock = node.get_clock()
         self.dropped_before_clock = 0
         self.discover()
-        node.create_timer(DISCOVERY_PERIOD_S, self.discover)
-        node.create_timer(SYNC_PERIOD_S, writer.sync)
+        # Steady clock: with use_sim_time the node's clock stands still until /clock arrives, and
+        # discovery must not wait for that.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        node.create_timer(DISCOVERY_PERIOD_S, self.discover, clock=steady)
+        node.create_timer(SYNC_PERIOD_S, writer.sync, clock=steady)
 
     @property
     def topics(self) -> list[str]:
