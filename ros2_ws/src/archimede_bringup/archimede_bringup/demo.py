@@ -25,6 +25,13 @@ class Step:
 STEPS: tuple[Step, ...] = (
     Step("description", "validate the rover description in use",
          ("describe", "--check", "{description}")),
+    Step("kinematics", "draw every driving mode for one twist, within the steering limits",
+         ("kinematics", "plot", "--all-modes", "--vx", "0.2", "--vy", "0.1", "--wz", "0.3",
+          "--out", "{out}/modes.png")),
+    Step("kinematics-limit", "a turn tighter than the end-stops allow: the ICR moves, the limit is named",
+         ("kinematics", "solve", "--mode", "SYMMETRIC_ACKERMANN", "--vx", "0.2", "--wz", "0.45")),
+    Step("launcher", "start the kinematics node as a process for 3 s and stop it cleanly",
+         ("up", "kinematics", "--duration", "3")),
 )
 
 
