@@ -2,7 +2,9 @@
 
 Scans the stack's Python sources for the distinctive numbers of archimede.yaml (geometry, limits,
 masses, preloads, motor figures). A hit outside the description package means a number was
-copied into code instead of read from the one file.
+copied into code instead of read from the one file. A line that holds such a number for another
+reason (a table of the paper's initial conditions, a cache key) says so with a trailing
+`# not-rover-data: <why>` comment.
 """
 
 from __future__ import annotations
@@ -58,7 +60,9 @@ def test_no_rover_number_is_repeated_in_code():
     hits = []
     for rel, text in _sources():
         for lineno, line in enumerate(text.splitlines(), 1):
-            code = line.split("#", 1)[0]
+            code, _, comment = line.partition("#")
+            if "not-rover-data:" in comment:
+                continue
             for match in pattern.finditer(code):
                 if repr(float(match.group(1))) in numbers:
                     hits.append(f"{rel}:{lineno}: {match.group(1)}")
