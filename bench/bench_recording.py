@@ -121,7 +121,9 @@ def main(argv: list[str] | None = None) -> int:
         "cores": os.cpu_count(),
         "raw_writer": baseline,
         "through_dds": dds,
-        "dds_vs_raw_writer": [round(r["msgs_per_s"] / baseline["msgs_per_s"], 4) for r in dds],
+        # Paced runs are bounded by the offered rate; the flood shows the recorder's ceiling.
+        "flood_vs_raw_writer": round(dds[-1]["msgs_per_s"] / baseline["msgs_per_s"], 3),
+        "lossless_at_offered_hz": [r["offered_hz"] for r in dds[:-1] if r["recorded_fraction"] == 1.0],
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(result, indent=2) + "\n")
