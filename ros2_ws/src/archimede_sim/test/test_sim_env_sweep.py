@@ -47,3 +47,21 @@ def test_preload_band_from_seeded_draws(client):
     np.testing.assert_allclose(band.mean, band.samples.mean(axis=0))
     data = band.as_dict()
     np.testing.assert_allclose(np.array(data["upper_3sigma_m"]) - data["mean_m"], 3 * band.std)
+
+
+def test_sweep_command_uses_an_existing_scheduler(client, tmp_path, capsys):
+    import json
+
+    from archimede_sim.cli import main
+
+    address = client.scheduler.address
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--study", "both", "--sharpness", "1e4", "--damping", "0.14", "--samples", "2",
+            "--duration", str(DURATION), "--scheduler", address, "--no-progress", "--out", str(out)]
+    assert main(argv) == 0
+    data = json.loads((out / "sweep.json").read_text())
+    assert data["settings"]["scheduler"] == address
+    assert data["grid"]["runs"][0]["ok"] and data["preload"]["ok"] == 2
+    assert sorted(p.name for p in out.iterdir()) == ["preload_band.png", "rms_map.png", "sweep.json",
+                                                     "wall_time_map.png"]
+    assert "lowest RMS" in capsys.readouterr().out
