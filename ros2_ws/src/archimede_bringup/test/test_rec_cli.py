@@ -15,6 +15,7 @@ from archimede_bringup.recording.topics import selection
     (["-a", "--max-duration", "0"], "must be positive"),
     (["-a", "--duration", "-1"], "--duration must be positive"),
     (["-a", "-o", "run.bag"], "must end in .mcap"),
+    (["-a", "--chunk-size", "0"], "--chunk-size must be positive"),
 ])
 def test_record_refuses_bad_options_with_the_reason(argv, fragment, capsys):
     with pytest.raises(SystemExit) as exit_info:
@@ -29,6 +30,14 @@ def test_record_never_overwrites_a_recording(tmp_path, capsys, extra, existing):
     assert record_cli.main(["-a", "-o", str(tmp_path / "run.mcap"), *extra]) == 1
     assert "already exists" in capsys.readouterr().err
     assert (tmp_path / existing).read_bytes() == b"precious"
+
+
+def test_record_names_an_output_it_cannot_write(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert record_cli.main(["-a", "-o", str(blocker / "run.mcap")]) == 1
+    err = capsys.readouterr().err
+    assert "cannot write" in err and "run.mcap" in err
 
 
 @pytest.mark.parametrize("argv, fragment", [

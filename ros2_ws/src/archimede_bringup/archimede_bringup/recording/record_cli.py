@@ -48,6 +48,8 @@ def main(argv: list[str]) -> int:
         split = SplitPolicy(args.max_size, split_ns)
     except ValueError as exc:
         parser.error(str(exc))
+    if args.chunk_size < 1:
+        parser.error(f"--chunk-size must be positive, got {args.chunk_size}")
     if args.duration is not None and args.duration <= 0:
         parser.error(f"--duration must be positive, got {args.duration}")
     output = args.output or Path(f"archimede_{dt.datetime.now():%Y_%m_%d-%H_%M_%S}.mcap")
@@ -71,12 +73,17 @@ def _record(args, chosen, split, output: Path, ros_args: list[str]) -> int:
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: stop.append(signum))
+    try:
+        writer = RecordingWriter(output, split, chunk_bytes=args.chunk_size)
+    except OSError as exc:
+        print(f"archimede record: cannot write {output}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     rclpy.init(args=["archimede_record", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    writer = RecordingWriter(output, split, chunk_bytes=args.chunk_size)
     node = rclpy.create_node(args.node_name, parameter_overrides=[
         Parameter("use_sim_time", value=True)] if args.use_sim_time else [])
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    recorder = None
     try:
         print(f"recording to {writer.files[0]} (Ctrl-C to stop)", flush=True)
         recorder = Recorder(node, writer, chosen)
@@ -89,5 +96,6 @@ def _record(args, chosen, split, output: Path, ros_args: list[str]) -> int:
         node.destroy_node()
         rclpy.try_shutdown()
     names = ", ".join(str(f) for f in files)
-    print(f"wrote {writer.message_count} messages on {len(recorder.topics)} topics to {names}", flush=True)
+    topics = len(recorder.topics) if recorder else 0
+    print(f"wrote {writer.message_count} messages on {topics} topics to {names}", flush=True)
     return 0

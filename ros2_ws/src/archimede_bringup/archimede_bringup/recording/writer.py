@@ -90,7 +90,9 @@ class McapFile:
         if topic.name in self._topics:
             return
         key = (topic.type_name, topic.schema_data)
-        if key not in self._schemas:
+        if not topic.type_name:
+            self._schemas[key] = 0  # a copied channel whose schema was lost: no schema, not a fake one
+        elif key not in self._schemas:
             self._schemas[key] = self._writer.register_schema(topic.type_name, topic.schema_encoding,
                                                               topic.schema_data)
         metadata = {}
