@@ -52,3 +52,23 @@ def test_preload_draws_are_seeded_and_follow_the_description():
     values = [d["s_structure.preload.fl.tau_1.m0"] for d in draws]
     assert sum(values) / len(values) == pytest.approx(p.m0, abs=4 * p.sigma / 20)
     assert len(draws[0]) == 8
+
+
+def test_a_failed_write_keeps_the_previous_file_and_leaves_no_temporary(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from archimede_sim.cli import atomic_write_text
+
+    target = tmp_path / "summary.json"
+    atomic_write_text(target, '{"old": true}\n')
+
+    def write_half_then_fail(self, text):  # a disk filling up mid-write
+        with open(self, "w") as f:
+            f.write(text[: len(text) // 2])
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", write_half_then_fail)
+    with pytest.raises(OSError, match="No space"):
+        atomic_write_text(target, '{"new": "a longer document"}\n')
+    assert target.read_text() == '{"old": true}\n'
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
