@@ -28,7 +28,7 @@ from archimede_driver.protocol import HardwareError, Instruction
 
 BITS_PER_BYTE = 10  # start + 8 data + stop
 PHYSICS_STEP = 1e-3
-MAX_CATCH_UP_STEPS = 200
+MAX_CATCH_UP_STEPS = 2000
 # Thermal model of the motor: resistive heating against a first-order loss to ambient.
 AMBIENT_TEMPERATURE = 25.0
 THERMAL_RESISTANCE = 6.0  # K/W (estimate)
