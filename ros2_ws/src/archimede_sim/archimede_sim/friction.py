@@ -69,7 +69,8 @@ def _inputs(friction) -> tuple[float, float, float, float]:
     values = (friction.mu_static, friction.mu_kinetic, friction.v_static, friction.v_kinetic)
     mu_s, mu_k, v_s, v_k = (float(x) for x in values)
     if not (math.isfinite(mu_s) and math.isfinite(mu_k) and mu_s >= mu_k > 0.0):
-        raise ValueError(f"friction.mu_kinetic: need 0 < mu_kinetic <= mu_static, got {mu_k}, {mu_s}")
+        raise ValueError(f"friction.mu_kinetic: need 0 < mu_kinetic <= mu_static (or both 0 for no "
+                         f"friction), got {mu_k}, {mu_s}")
     if not (math.isfinite(v_s) and math.isfinite(v_k) and 0.0 < v_s < v_k):
         raise ValueError(f"friction.v_kinetic: need 0 < v_static < v_kinetic, got {v_s}, {v_k}")
     return mu_s, mu_k, v_s, v_k
@@ -131,7 +132,10 @@ def makkar_gammas(friction, *, use_cache: bool = True) -> Gammas:
     """g1..g6 of eq. (8) for rover.friction (mu_static, mu_kinetic, v_static, v_kinetic).
 
     Looks in SHIPPED, then the disk cache, and only then anneals (and stores the result).
+    mu_static = mu_kinetic = 0 means frictionless ground: all gammas zero.
     """
+    if float(friction.mu_static) == 0.0 and float(friction.mu_kinetic) == 0.0:
+        return (0.0,) * 6  # frictionless ground: nothing to synthesise
     inputs = _inputs(friction)
     if use_cache:
         if inputs in SHIPPED:

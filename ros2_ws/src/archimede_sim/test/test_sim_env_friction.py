@@ -71,8 +71,15 @@ def test_cache_is_keyed_by_the_inputs(tmp_path, monkeypatch):
     assert makkar_gammas(a) == first  # a damaged entry is recomputed, deterministically
 
 
+def test_zero_friction_needs_no_synthesis():
+    gammas = makkar_gammas(_Friction(0.0, 0.0, 1e-3, 2e-3))
+    assert np.all(makkar_mu(np.linspace(-1, 1, 11), gammas) == 0.0)
+
+
 def test_bad_inputs_name_the_field():
     with pytest.raises(ValueError, match="friction.v_kinetic"):
         makkar_gammas(_Friction(0.3, 0.2, 2e-3, 1e-3))
     with pytest.raises(ValueError, match="friction.mu_kinetic"):
         makkar_gammas(_Friction(0.2, 0.3, 1e-3, 2e-3))
+    with pytest.raises(ValueError, match="friction.mu_kinetic"):
+        makkar_gammas(_Friction(0.2, 0.0, 1e-3, 2e-3))
