@@ -18,7 +18,13 @@ from archimede_bringup.recording.bagfile import BagError
 from archimede_bringup.recording.check import check, errors
 from archimede_bringup.recording.info import bag_info
 from archimede_bringup.recording.qos import Qos, to_yaml
-from archimede_bringup.recording.reader import PlaybackClock, iter_messages, read_topics
+from archimede_bringup.recording.reader import (
+    PlaybackClock,
+    iter_messages,
+    iter_recording,
+    read_recording_topics,
+    read_topics,
+)
 from archimede_bringup.recording.recover import recover
 from archimede_bringup.recording.schema import ros2msg_text
 from archimede_bringup.recording.writer import RecordingWriter, SplitPolicy, Topic
@@ -111,6 +117,10 @@ def test_split_files_each_stand_alone_and_together_hold_everything(tmp_path, pol
         assert set(read_topics(f)) == {"/odom", "/diag", "/wait"}
         times += [m.log_time for m in iter_messages(f, topics=["/odom"])]
     assert times == [1_000_000_000 + i * 10_000_000 for i in range(300)]
+    # Played as one recording: merged in time order, counts summed.
+    merged = list(iter_recording(files))
+    assert [m.log_time for m in merged] == sorted(m.log_time for m in merged) and len(merged) == 302
+    assert read_recording_topics(files)["/odom"].message_count == 300
     if policy.max_duration_ns:
         for f in files[:-1]:
             info = bag_info(f)

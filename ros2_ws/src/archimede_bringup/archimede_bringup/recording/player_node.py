@@ -19,7 +19,7 @@ from rosgraph_msgs.msg import Clock
 
 from .message_types import TypeNotFound, import_message_type
 from .qos import for_playback
-from .reader import PlaybackClock, RecordedTopic, iter_messages, read_topics, time_range
+from .reader import PlaybackClock, RecordedTopic, iter_recording, read_recording_topics, recording_time_range
 from .ros_qos import to_rclpy
 
 CLOCK_TOPIC = "/clock"
@@ -39,18 +39,19 @@ class PlayOptions:
 
 
 class Player:
-    def __init__(self, node: Node, path: Path, options: PlayOptions, say: Callable[[str], None] = print):
+    def __init__(self, node: Node, paths: list[Path], options: PlayOptions,
+                 say: Callable[[str], None] = print):
         self._node = node
-        self._path = path
+        self._paths = paths
         self._options = options
         self._say = say
-        self._first, self._last = time_range(path)
-        recorded = read_topics(path)
+        self._first, self._last = recording_time_range(paths)
+        recorded = read_recording_topics(paths)
         wanted = set(options.topics) or set(recorded)
         if options.clock_hz is not None:
             wanted.discard(CLOCK_TOPIC)  # the player's own clock replaces a recorded one
         for name in sorted(set(options.topics) - set(recorded)):
-            node.get_logger().warning(f"{name} is not in {path.name}")
+            node.get_logger().warning(f"{name} is not in the recording")
         self._publishers = {}
         for name in sorted(wanted & set(recorded)):
             self._advertise(recorded[name])
@@ -84,7 +85,7 @@ class Player:
         while not stopped():
             clock = PlaybackClock(start, time.monotonic_ns(), self._options.rate)
             self._next_tick = clock.wall_start_ns
-            for message in iter_messages(self._path, topics=sorted(self._publishers), start_ns=start):
+            for message in iter_recording(self._paths, topics=sorted(self._publishers), start_ns=start):
                 if not self._sleep_until(clock.wall_for(message.log_time), clock, stopped):
                     return self.published
                 self._publishers[message.topic].publish(message.data)

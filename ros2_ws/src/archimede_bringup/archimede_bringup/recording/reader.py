@@ -6,6 +6,7 @@ that was never finished is refused with a pointer to `bag recover` rather than h
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,6 +69,34 @@ def iter_messages(path: Path | str, topics: Iterable[str] | None = None,
                 yield RecordedMessage(channel.topic, message.log_time, message.data)
     except (McapError, ValueError) as exc:
         raise BagError(path, f"unreadable at some message: {exc}") from None
+
+
+def read_recording_topics(paths: list[Path]) -> dict[str, RecordedTopic]:
+    """The topics of a recording split over several files; a topic must keep its type in all."""
+    merged: dict[str, RecordedTopic] = {}
+    for path in paths:
+        for name, topic in read_topics(path).items():
+            known = merged.get(name)
+            if known is None:
+                merged[name] = topic
+            elif known.type_name != topic.type_name:
+                raise BagError(path, f"topic {name} is {topic.type_name} here but {known.type_name} before")
+            else:
+                merged[name] = RecordedTopic(name, known.type_name, known.offers,
+                                             known.message_count + topic.message_count)
+    return merged
+
+
+def iter_recording(paths: list[Path], topics: Iterable[str] | None = None,
+                   start_ns: int | None = None) -> Iterator[RecordedMessage]:
+    """Messages of a recording split over several files, in log-time order across all of them."""
+    wanted = None if topics is None else list(topics)
+    return heapq.merge(*(iter_messages(p, wanted, start_ns) for p in paths), key=lambda m: m.log_time)
+
+
+def recording_time_range(paths: list[Path]) -> tuple[int, int]:
+    spans = [time_range(p) for p in paths]
+    return min(a for a, _ in spans), max(b for _, b in spans)
 
 
 def time_range(path: Path | str) -> tuple[int, int]:

@@ -34,7 +34,8 @@ def _remap(text: str) -> tuple[str, str]:
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="archimede replay", description=__doc__.split(":", 1)[1].strip())
-    p.add_argument("file", type=Path, help="recording (.mcap)")
+    p.add_argument("files", type=Path, nargs="+", metavar="FILE",
+                   help="recording (.mcap); several files of a split recording play as one")
     p.add_argument("-r", "--rate", type=_positive, default=1.0, help="playback speed factor (default 1)")
     p.add_argument("-l", "--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="replay only these topics")
@@ -56,7 +57,8 @@ def main(argv: list[str]) -> int:
         if "--ros-args" in argv else (list(argv), [])
     args = _parser().parse_args(own)
     try:
-        require_complete(args.file)
+        for path in args.files:
+            require_complete(path)
         return _replay(args, ros_args)
     except BagError as exc:
         print(f"archimede replay: {exc}", file=sys.stderr)
@@ -78,10 +80,10 @@ def _replay(args, ros_args: list[str]) -> int:
     rclpy.init(args=["archimede_replay", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("archimede_player")
     try:
-        player = Player(node, args.file, options)
+        player = Player(node, args.files, options)
         published = player.run(lambda: bool(stop))
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    print(f"replayed {published} messages from {args.file}", flush=True)
+    print(f"replayed {published} messages from {', '.join(str(p) for p in args.files)}", flush=True)
     return 0
