@@ -14,7 +14,7 @@ from pathlib import Path
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
-from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, MessageIndex, Schema
+from mcap.records import Channel, Chunk, Footer, Header, Message, MessageIndex, Schema
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 
@@ -163,8 +163,6 @@ def check(path: Path | str) -> list[Finding]:
                     c.chunk(record)
                 elif isinstance(record, MessageIndex):
                     c.message_index(record)
-                elif isinstance(record, DataEnd) and record.data_section_crc == 0:
-                    pass
                 elif isinstance(record, Footer):
                     footer = record
         except CRCValidationError as exc:

@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from .bagfile import BagError
 from .message_types import TypeNotFound, import_message_type
 from .qos import for_playback
 from .reader import PlaybackClock, RecordedTopic, iter_recording, read_recording_topics, recording_time_range
@@ -46,6 +47,10 @@ class Player:
         self._options = options
         self._say = say
         self._first, self._last = recording_time_range(paths)
+        span_s = (self._last - self._first) / 1e9
+        if options.start_offset_s > span_s:
+            raise BagError(paths[0], f"--start-offset {options.start_offset_s} s is past the end of the "
+                                     f"recording ({span_s:.3f} s long)")
         recorded = read_recording_topics(paths)
         wanted = set(options.topics) or set(recorded)
         if options.clock_hz is not None:
@@ -82,6 +87,9 @@ class Player:
         if self._options.delay_s > 0:
             self._sleep_until(time.monotonic_ns() + round(self._options.delay_s * 1e9), None, stopped)
         start = self._first + round(self._options.start_offset_s * 1e9)
+        if not self._publishers:
+            self._node.get_logger().warning("nothing to replay: no selected topic can be published here")
+            return 0
         while not stopped():
             clock = PlaybackClock(start, time.monotonic_ns(), self._options.rate)
             self._next_tick = clock.wall_start_ns
