@@ -98,4 +98,6 @@ def _record(args, chosen, split, output: Path, ros_args: list[str]) -> int:
     names = ", ".join(str(f) for f in files)
     topics = len(recorder.topics) if recorder else 0
     print(f"wrote {writer.message_count} messages on {topics} topics to {names}", flush=True)
+    if recorder and recorder.dropped_before_clock:
+        print(f"({recorder.dropped_before_clock} messages arrived before the first /clock and were not kept)")
     return 0

@@ -27,6 +27,8 @@ DRAIN_LIMIT = 500  # messages taken per callback before timers get their turn ag
 
 
 class Recorder:
+    """Keeps the subscriptions in step with the graph and feeds every message to the writer."""
+
     def __init__(self, node: Node, writer: RecordingWriter, selection: TopicSelection,
                  say: Callable[[str], None] = print):
         self._node = node
