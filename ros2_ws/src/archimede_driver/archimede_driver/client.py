@@ -38,7 +38,12 @@ class PortError(CommunicationError):
 
 class DynamixelClient:
     def __init__(
-        self, port: str, baudrate: int, margin: float = DEFAULT_MARGIN, return_delay: float = 500e-6
+        self,
+        port: str,
+        baudrate: int,
+        margin: float = DEFAULT_MARGIN,
+        return_delay: float = 500e-6,
+        retries: int = 1,
     ):
         self.port_name = port
         self.baudrate = baudrate
@@ -48,6 +53,7 @@ class DynamixelClient:
         self.timeouts: Counter[int] = Counter()
         self.status_errors: Counter[int] = Counter()
         self.transactions = 0
+        self.retries = retries
         try:
             self.serial = serial.Serial(port, baudrate, timeout=0, write_timeout=1.0)
         except (serial.SerialException, OSError, ValueError) as err:
@@ -102,7 +108,14 @@ class DynamixelClient:
         return got
 
     def _one(self, frame: bytes, motor_id: int, reply_params: int, what: str) -> p.Packet:
-        packet = self._collect(frame, [motor_id], 11 + reply_params, what)[motor_id]
+        """One instruction, one status; a lost or garbled status is asked for once more."""
+        for attempt in range(1 + self.retries):
+            try:
+                packet = self._collect(frame, [motor_id], 11 + reply_params, what)[motor_id]
+                break
+            except NoReply:
+                if attempt == self.retries:
+                    raise
         if packet.error and packet.error & 0x7F:
             self.status_errors[motor_id] += 1
         packet.raise_for_error()

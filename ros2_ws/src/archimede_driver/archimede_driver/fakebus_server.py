@@ -127,8 +127,9 @@ class FakeBusServer:
         while not self._stop.is_set():
             with self._lock:
                 master = self._master
-            if master is None:
+            if master is None:  # unplugged from the host, the motors still run
                 time.sleep(IDLE_TICK)
+                self.bus.advance(time.monotonic())
                 continue
             try:
                 ready, _, _ = select.select([master], [], [], IDLE_TICK)

@@ -1,0 +1,162 @@
+"""The wheel driver against the fake bus over a real pseudo-terminal: setup, cycle, faults."""
+
+import time
+
+import pytest
+
+from archimede_description import load_rover
+from archimede_driver import control_table as ct
+from archimede_driver.fakebus import FakeBus
+from archimede_driver.fakebus_server import FakeBusServer
+from archimede_driver.protocol import HardwareError
+from archimede_driver.wheel_driver import CommandError, DriverConfig, WheelDriver
+
+ROVER = load_rover()
+STEER = [0.3, -0.2, 0.1, -0.4]
+RATES = [2.0, 2.0, 2.0, 2.0]
+
+
+@pytest.fixture
+def bench(tmp_path):
+    bus = FakeBus(range(1, 9), ROVER.motors.baudrate)
+    with FakeBusServer(bus, link=tmp_path / "opencr") as server:
+        driver = WheelDriver(ROVER, DriverConfig(port=server.path, baudrate=ROVER.motors.baudrate))
+        yield driver, server, bus
+        driver.shutdown()
+
+
+def cycle(driver, seconds, command=True, period=0.01):
+    sample, end = None, time.monotonic() + seconds
+    while time.monotonic() < end:
+        now = time.monotonic()
+        if command:
+            driver.set_command(STEER, RATES, now)
+        sample = driver.step(now) or sample
+        time.sleep(max(0.0, period - (time.monotonic() - now)))
+    return sample
+
+
+def reg(bus, motor_id, name):
+    dev = next(d for d in bus.devices if d.motor_id == motor_id)
+    return dev.get(name)
+
+
+def test_configuration_follows_the_description(bench):
+    driver, _, bus = bench
+    assert driver.step(time.monotonic()) is not None
+    for w in ROVER.motors.wheels.values():
+        assert reg(bus, w.steer_id, "operating_mode") == 3
+        assert reg(bus, w.drive_id, "operating_mode") == 1
+        for i in (w.steer_id, w.drive_id):
+            assert reg(bus, i, "return_delay_time") == 0
+            assert reg(bus, i, "torque_enable") == 1
+            assert reg(bus, i, "bus_watchdog") == driver.config.watchdog_units
+    fl = ROVER.steering.limits["fl"]
+    pos = ct.reg("max_position_limit")
+    steer_fl = ROVER.motors.wheels["fl"].steer_id
+    assert pos.to_si(reg(bus, steer_fl, "max_position_limit")) == pytest.approx(fl.upper, abs=pos.scale)
+    assert pos.to_si(reg(bus, steer_fl, "min_position_limit")) == pytest.approx(fl.lower, abs=pos.scale)
+
+
+def test_commands_move_the_joints_and_the_right_side_is_mirrored(bench):
+    driver, _, bus = bench
+    sample = cycle(driver, 1.2)
+    assert sample.names == tuple(driver.joints[k].name for k in range(8))
+    assert sample.position[:4] == pytest.approx(STEER, abs=0.02)
+    assert sample.velocity[4:] == pytest.approx(RATES, rel=0.05)
+    for w in ("fr", "rr"):  # mirrored: the motor turns backwards for a forward wheel
+        assert reg(bus, ROVER.motors.wheels[w].drive_id, "present_velocity") < 0
+    assert reg(bus, ROVER.motors.wheels["fl"].drive_id, "present_velocity") > 0
+
+
+def test_bad_commands_are_refused_whole(bench):
+    driver, _, _ = bench
+    with pytest.raises(CommandError, match="steer_fl"):
+        driver.set_command([3.0, 0, 0, 0], [0, 0, 0, 0], 0.0)
+    with pytest.raises(CommandError, match="wheel_rr"):
+        driver.set_command([0, 0, 0, 0], [0, 0, 0, 99.0], 0.0)
+    with pytest.raises(CommandError):
+        driver.set_command([float("nan"), 0, 0, 0], [0, 0, 0, 0], 0.0)
+    with pytest.raises(CommandError):
+        driver.set_command([0, 0, 0], [0, 0, 0, 0], 0.0)
+
+
+def test_corrupt_missing_and_late_replies_are_counted_not_fatal(bench):
+    driver, _, bus = bench
+    cycle(driver, 0.1)
+    bus.faults.corrupt(3)
+    bus.faults.drop(3, motor_id=ROVER.motors.wheels["rl"].drive_id)
+    bus.faults.delay(0.05, 2)
+    sample = cycle(driver, 0.6)
+    status = driver.status()
+    assert status.connected
+    assert status.corrupt_packets >= 1
+    assert sum(status.timeouts.values()) >= 3
+    assert all(sample.fresh)  # recovered once the faults were spent
+
+
+def test_unplugged_port_is_reported_then_reinitialised(bench):
+    driver, server, bus = bench
+    cycle(driver, 0.1)
+    server.unplug()
+    cycle(driver, 0.3)
+    assert not driver.connected
+    assert "port" in driver.status().message
+    # While unplugged, a power cycle loses the motors' RAM: the driver must set them up again.
+    for d in bus.devices:
+        d.reboot()
+    server.replug()
+    sample = cycle(driver, 1.0)
+    assert driver.connected and all(sample.fresh)
+    assert driver.status().reconnect_attempts >= 2
+    assert reg(bus, ROVER.motors.wheels["fl"].steer_id, "torque_enable") == 1
+
+
+def test_hardware_error_reboot_policy_restores_the_motor(bench):
+    driver, _, bus = bench
+    cycle(driver, 0.1)
+    drive_fl = ROVER.motors.wheels["fl"].drive_id
+    bus.raise_hardware_error(drive_fl, HardwareError.OVERLOAD)
+    cycle(driver, 0.3)
+    health = driver.status().health["wheel_fl"]
+    assert health.reboots == 1 and not health.safe
+    assert reg(bus, drive_fl, "torque_enable") == 1
+    assert reg(bus, drive_fl, "operating_mode") == 1
+
+
+def test_hardware_error_safe_policy_keeps_torque_off(tmp_path):
+    bus = FakeBus(range(1, 9), ROVER.motors.baudrate)
+    with FakeBusServer(bus) as server:
+        driver = WheelDriver(ROVER, DriverConfig(port=server.path, hardware_error_policy="safe"))
+        cycle(driver, 0.1)
+        steer_rr = ROVER.motors.wheels["rr"].steer_id
+        bus.raise_hardware_error(steer_rr, HardwareError.OVERHEATING)
+        sample = cycle(driver, 0.3)
+        assert driver.status().health["steer_rr"].safe
+        assert reg(bus, steer_rr, "torque_enable") == 0
+        assert sample.fresh[3]  # still read and reported
+        driver.shutdown()
+
+
+def test_watchdog_stops_the_motors_when_the_host_goes_quiet(bench):
+    driver, _, bus = bench
+    cycle(driver, 0.5)
+    time.sleep(0.4)  # the host "dies": no more packets
+    bus.advance(time.monotonic())
+    drive = ROVER.motors.wheels["fl"].drive_id
+    assert reg(bus, drive, "bus_watchdog") == -1
+    assert reg(bus, drive, "goal_velocity") == 0
+
+
+def test_shutdown_turns_torque_off(bench):
+    driver, _, bus = bench
+    cycle(driver, 0.1)
+    driver.shutdown()
+    assert all(d.get("torque_enable") == 0 for d in bus.devices)
+
+
+def test_no_port_at_all_is_reported_with_backoff(tmp_path):
+    driver = WheelDriver(ROVER, DriverConfig(port=str(tmp_path / "absent")))
+    assert driver.step(0.0) is None and driver.step(0.01) is None
+    assert driver.status().reconnect_attempts == 1  # the second call waited out the backoff
+    assert "absent" in driver.status().message
