@@ -26,8 +26,9 @@ import numpy as np
 CHANNELS = ("Bl_z", "Br_z", "G_z", "pitch", "roll")
 OBSTACLE_SPEEDS = (0.34, 1.0, 2.0)   # m/s, the paper's case 2
 PAPER_HORIZONTAL_DROP = {"at_rest_error": 0.007, "deflection_error": 0.126}  # Table 3, SA model
-SWEEP_SHARPNESS = (1e2, 1e3, 1e4)   # 1, around Table 1's f
-SWEEP_DAMPING = (0.01, 0.05, 0.14, 0.3)   # N m s/rad, around Table 1's c_q
+# Default sweep grids, as multiples of the description's f and c_q (Table 1's values at 1).
+SWEEP_SHARPNESS_FACTORS = (0.01, 0.1, 1.0)
+SWEEP_DAMPING_FACTORS = (0.1, 0.35, 1.0, 2.0)
 REFERENCE_IN_PACKAGE = ("data", "drop-test-experiment", "pin1_y_proc_valid.csv")
 
 
@@ -79,7 +80,7 @@ def run_summary(result, settings: dict) -> dict:
 
 
 def write_run(out: Path, result, settings: dict, *, title: str, reference=None,
-              gravity: float = 9.81) -> dict:
+              gravity: float | None = None) -> dict:
     """Write timeseries.csv, summary.json and plot.png for one run; returns the summary."""
     from archimede_sim import metrics, plots
 
@@ -146,6 +147,11 @@ def _count(name: str):
 
 def parse_overrides(items: list[str] | None) -> dict[str, object]:
     """--set key=value pairs -> {dotted key: value}, values read as YAML scalars, checked on the rover."""
+    return _overridden(items)[0]
+
+
+def _overridden(items: list[str] | None):
+    """(overrides, the rover description with them applied)."""
     import yaml
 
     from archimede_description import load_rover, with_overrides
@@ -160,12 +166,13 @@ def parse_overrides(items: list[str] | None) -> dict[str, object]:
             overrides[key.strip()] = yaml.safe_load(text)
         except yaml.YAMLError:
             raise UsageError(f"--set {key}: cannot read value {text!r}") from None
+    rover = load_rover()
     if overrides:
         try:
-            with_overrides(load_rover(), overrides)
+            rover = with_overrides(rover, overrides)
         except DescriptionError as exc:
             raise UsageError(f"--set {exc}") from None
-    return overrides
+    return overrides, rover
 
 
 def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | None) -> None:
@@ -203,10 +210,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     sweep = sub.add_parser("sweep", help="Section 3.5: RMS over (f, c_q) and the preload band (Dask)")
     sweep.add_argument("--study", choices=("grid", "preload", "both"), default="both")
-    sweep.add_argument("--sharpness", type=_float_list("--sharpness"), default=SWEEP_SHARPNESS,
-                       help="comma-separated f values (default %(default)s)")
-    sweep.add_argument("--damping", type=_float_list("--damping"), default=SWEEP_DAMPING,
-                       help="comma-separated c_q values [N m s/rad] (default %(default)s)")
+    sweep.add_argument("--sharpness", type=_float_list("--sharpness"),
+                       help=f"comma-separated f values (default: the description's f times "
+                            f"{', '.join(map(str, SWEEP_SHARPNESS_FACTORS))})")
+    sweep.add_argument("--damping", type=_float_list("--damping"),
+                       help=f"comma-separated c_q values [N m s/rad] (default: the description's c_q "
+                            f"times {', '.join(map(str, SWEEP_DAMPING_FACTORS))})")
     sweep.add_argument("--samples", type=_count("--samples"), default=30, help="preload draws (default 30)")
     sweep.add_argument("--seed", type=int, default=0, help="seed of the preload draws (default 0)")
     sweep.add_argument("--authors-config", action="store_true", help="run every drop in the authors' config")
@@ -245,7 +254,7 @@ def _solver_kwargs(args) -> dict:
 
 
 def cmd_drop(args) -> int:
-    overrides = parse_overrides(args.overrides)
+    overrides, rover = _overridden(args.overrides)
     reference = _load_reference(args.reference)
     from archimede_sim.scenarios import run_drop
 
@@ -254,7 +263,8 @@ def cmd_drop(args) -> int:
     settings = {"scenario": "drop", "attitude": args.attitude, "authors_config": args.authors_config,
                 "duration": args.duration, "step": args.step, "overrides": overrides}
     label = " (authors' configuration)" if args.authors_config else ""
-    summary = write_run(args.out, result, settings, title=f"{args.attitude} drop{label}", reference=reference)
+    summary = write_run(args.out, result, settings, title=f"{args.attitude} drop{label}", reference=reference,
+                        gravity=rover.ground.gravity)
     _report(args.out, summary)
     return 0
 
@@ -285,7 +295,9 @@ def cmd_obstacle(args) -> int:
 def cmd_sweep(args) -> int:
     from archimede_sim import plots, sweep
 
-    overrides = parse_overrides(args.overrides)
+    overrides, rover = _overridden(args.overrides)
+    sharpness = args.sharpness or tuple(k * rover.s_structure.sharpness for k in SWEEP_SHARPNESS_FACTORS)
+    damping = args.damping or tuple(k * rover.s_structure.damping for k in SWEEP_DAMPING_FACTORS)
     reference_path = args.reference or default_reference()
     if args.study in ("grid", "both") and reference_path is None:
         raise UsageError("--reference: needed for the grid study (this install carries no experiment copy)")
@@ -299,7 +311,7 @@ def cmd_sweep(args) -> int:
     with sweep.dask_client(args.workers, args.scheduler) as client:
         results["settings"]["scheduler"] = client.scheduler.address
         if args.study in ("grid", "both"):
-            grid = sweep.grid_study(client, args.sharpness, args.damping, reference, settings, progress)
+            grid = sweep.grid_study(client, sharpness, damping, reference, settings, progress)
             results["grid"] = grid.as_dict()
             plots.plot_grid_map(args.out / "rms_map.png", grid.sharpness, grid.damping, grid.rms,
                                 label="RMS of B_l z vs experiment", unit="mm", scale=1e3, best=grid.best)
@@ -313,7 +325,8 @@ def cmd_sweep(args) -> int:
                 from archimede_sim.metrics import touchdown_time
 
                 try:
-                    shift = touchdown_time(band.t, band.mean) - touchdown_time(reference.t, reference.z)
+                    g = rover.ground.gravity
+                    shift = touchdown_time(band.t, band.mean, g) - touchdown_time(reference.t, reference.z, g)
                     aligned = (reference.t + shift, reference.z)
                 except ValueError:
                     aligned = None

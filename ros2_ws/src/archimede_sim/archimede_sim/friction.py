@@ -46,7 +46,7 @@ START_SLOPE_MAX = 4.0         # mu'(0) at most this times mu_s / v_s
 # (mu_static, mu_kinetic, v_static, v_kinetic) -> gammas, for rover.friction's default numbers,
 # produced by makkar_gammas(..., use_cache=False) with OBJECTIVE_VERSION above.
 SHIPPED: dict[tuple[float, float, float, float], Gammas] = {
-    (0.3, 0.2, 0.00055, 0.002): (
+    (0.3, 0.2, 0.00055, 0.002): (  # not-rover-data: the key of the shipped result, checked by a test
         0.8699403568771693, 2162.045092345494, 1513.9195388556068,
         0.1978347753139802, 2369.210567770283, 0.0020330625392759503),
 }

@@ -75,15 +75,25 @@ def load_reference(path: str | os.PathLike, column: str = "Smoothed") -> Referen
     return ReferenceSeries(t_arr, z_arr, str(p))
 
 
-def touchdown_time(t, z, gravity: float = 9.81, tolerance: float = BRAKING_TOLERANCE) -> float:
+def _gravity(gravity: float | None) -> float:
+    """The given g, else the rover description's (the value the simulation used)."""
+    if gravity is not None:
+        return float(gravity)
+    from archimede_description import load_rover
+
+    return load_rover().ground.gravity
+
+
+def touchdown_time(t, z, gravity: float | None = None, tolerance: float = BRAKING_TOLERANCE) -> float:
     """Time of the first braking from free fall in a falling height series z(t).
 
-    Fits a ballistic arc z = a + b t - g t^2 / 2 (g known) to the samples in the first
+    Fits a ballistic arc z = a + b t - g t^2 / 2 (g given, else the description's) to the samples in the first
     FREE_FALL_FIT_SHARE of the drop (from the start to the lowest point), then returns the first
     time the series rises `tolerance` above that arc, interpolated between samples. The small
     fixed threshold delays the detection by about the same for any two similar drops, which is
     what the alignment needs.
     """
+    gravity = _gravity(gravity)
     t = np.asarray(t, dtype=np.float64)
     z = np.asarray(z, dtype=np.float64)
     if t.shape != z.shape or t.ndim != 1 or t.size < 5:
@@ -149,8 +159,10 @@ class DropIndices:
         return asdict(self)
 
 
-def drop_indices(t_sim, z_sim, t_ref, z_ref, *, t_rest: float = 1.0, gravity: float = 9.81) -> DropIndices:
+def drop_indices(t_sim, z_sim, t_ref, z_ref, *, t_rest: float = 1.0,
+                 gravity: float | None = None) -> DropIndices:
     """The paper's drop-test indices of a simulated pin height against a reference, aligned by impact."""
+    gravity = _gravity(gravity)
     t_sim = np.asarray(t_sim, dtype=np.float64)
     t_ref = np.asarray(t_ref, dtype=np.float64)
     touchdown = touchdown_time(t_sim, z_sim, gravity)

@@ -43,6 +43,12 @@ class RunSettings:
 
 # ------------------------------------------------------------------ tasks (run on the workers)
 
+def _base_rover(settings: RunSettings):
+    from archimede_description import load_rover, with_overrides
+
+    return with_overrides(load_rover(), settings.overrides) if settings.overrides else load_rover()
+
+
 def _drop(settings: RunSettings, extra: dict):
     from archimede_sim.scenarios import run_drop
 
@@ -60,7 +66,8 @@ def grid_point(sharpness: float, damping: float, settings: RunSettings, referenc
     try:
         result = _drop(settings, {"s_structure.sharpness": sharpness, "s_structure.damping": damping})
         indices = drop_indices(result.t, result.channels["Bl_z"], reference_t, reference_z,
-                               t_rest=min(1.0, settings.duration))
+                               t_rest=min(1.0, settings.duration),
+                               gravity=_base_rover(settings).ground.gravity)
     except Exception as exc:  # a failed run is a result of the study, reported in its cell
         return {**row, "ok": False, "error": f"{type(exc).__name__}: {exc}", "rms": math.nan,
                 "wall_s": math.nan}
@@ -84,10 +91,7 @@ def preload_draw(rover, seed: int, index: int) -> dict[str, float]:
 
 def preload_sample(index: int, seed: int, settings: RunSettings, t_common) -> dict:
     """One drop with drawn preloads; the left pin height resampled on the common time base."""
-    from archimede_description import load_rover, with_overrides
-
-    base = with_overrides(load_rover(), settings.overrides) if settings.overrides else load_rover()
-    draws = preload_draw(base, seed, index)
+    draws = preload_draw(_base_rover(settings), seed, index)
     try:
         result = _drop(settings, draws)
     except Exception as exc:  # reported, left out of the band

@@ -38,13 +38,13 @@ def synthetic_drop(t, release=0.0, fall=0.05, z0=0.28, rest=0.2, zeta=0.3):
 def test_touchdown_is_found_at_the_first_braking():
     t = np.arange(0.0, 1.5, 1e-3)
     z, t_c = synthetic_drop(t, release=0.004)
-    assert touchdown_time(t, z) == pytest.approx(t_c, abs=0.01)
-    assert touchdown_time(t, z) >= t_c  # braking shows only after contact
+    assert touchdown_time(t, z, G) == pytest.approx(t_c, abs=0.01)
+    assert touchdown_time(t, z, G) >= t_c  # braking shows only after contact
     # A coarse camera-like sampling with 0.2 mm noise still finds it within two frames.
     tc = np.arange(0.0076, 1.5, 0.0091)
     zc, _ = synthetic_drop(tc, release=0.004)
     zc = zc + np.random.default_rng(3).normal(0.0, 2e-4, tc.size)
-    assert touchdown_time(tc, zc) == pytest.approx(t_c, abs=0.02)
+    assert touchdown_time(tc, zc, G) == pytest.approx(t_c, abs=0.02)
 
 
 def test_alignment_recovers_a_clock_offset_and_identical_drops_have_zero_errors():
@@ -52,7 +52,7 @@ def test_alignment_recovers_a_clock_offset_and_identical_drops_have_zero_errors(
     z_sim, _ = synthetic_drop(t_sim)
     t_ref = np.arange(0.0076, 2.0, 0.0091)
     z_ref, _ = synthetic_drop(t_ref, release=0.25)     # the camera started 0.25 s before release
-    idx = drop_indices(t_sim, z_sim, t_ref, z_ref)
+    idx = drop_indices(t_sim, z_sim, t_ref, z_ref, gravity=G)
     assert idx.time_shift == pytest.approx(-0.25, abs=0.005)
     assert idx.deflection_error == pytest.approx(0.0, abs=0.01)
     assert idx.at_rest_error == pytest.approx(0.0, abs=1e-3)
@@ -63,7 +63,7 @@ def test_indices_follow_equations_10_and_11():
     t = np.arange(0.0, 1.2, 5e-4)
     z_ref, _ = synthetic_drop(t, rest=0.2)
     z_sim, _ = synthetic_drop(t, rest=0.21)
-    idx = drop_indices(t, z_sim, t, z_ref)
+    idx = drop_indices(t, z_sim, t, z_ref, gravity=G)
     # eq. (11): ratio of the heights at rest
     assert idx.at_rest_error == pytest.approx(idx.at_rest / idx.at_rest_reference - 1)
     assert idx.at_rest_error == pytest.approx(0.21 / 0.2 - 1, abs=2e-3)
@@ -84,7 +84,7 @@ def test_rms_on_a_common_time_base():
 def test_a_series_that_does_not_fall_is_refused():
     t = np.linspace(0.0, 1.0, 100)
     with pytest.raises(ValueError, match="does not fall"):
-        touchdown_time(t, np.full_like(t, 0.2))
+        touchdown_time(t, np.full_like(t, 0.2), G)
 
 
 def test_reference_csv_loads_and_bad_files_name_the_line(tmp_path):
