@@ -19,7 +19,7 @@ import serial
 from archimede_driver import protocol as p
 from archimede_driver.fakebus import wire_time
 
-DEFAULT_MARGIN = 0.008  # s: USB CDC round trip plus scheduling jitter on the host
+DEFAULT_MARGIN = 0.015  # s: USB CDC round trip plus scheduling jitter on the host
 
 
 class CommunicationError(p.ProtocolError):
@@ -78,7 +78,9 @@ class DynamixelClient:
         except (serial.SerialException, OSError, termios.error) as err:
             raise PortError(f"{self.port_name}: write failed: {err}") from err
 
-    def _collect(self, frame: bytes, ids: Sequence[int], reply_bytes: int, what: str) -> dict[int, p.Packet]:
+    def _collect(
+        self, frame: bytes, ids: Sequence[int], reply_bytes: int, what: str, params: int | None = None
+    ) -> dict[int, p.Packet]:
         """Send `frame`, gather one status per id until all came or the deadline passed."""
         self.transactions += 1
         self._send(frame)
@@ -98,6 +100,9 @@ class DynamixelClient:
             except (serial.SerialException, OSError, termios.error) as err:
                 raise PortError(f"{self.port_name}: read failed: {err}") from err
             for packet in self.decoder.feed(chunk):
+                # A late status to an earlier request can look like this one's: its size gives it away.
+                if params is not None and len(packet.params) != params and not (packet.error or 0) & 0x7F:
+                    continue
                 if packet.is_status and packet.id in wanted and packet.id not in got:
                     got[packet.id] = packet
         missing = [i for i in ids if i not in got]
@@ -111,7 +116,7 @@ class DynamixelClient:
         """One instruction, one status; a lost or garbled status is asked for once more."""
         for attempt in range(1 + self.retries):
             try:
-                packet = self._collect(frame, [motor_id], 11 + reply_params, what)[motor_id]
+                packet = self._collect(frame, [motor_id], 11 + reply_params, what, reply_params)[motor_id]
                 break
             except NoReply:
                 if attempt == self.retries:
@@ -164,7 +169,7 @@ class DynamixelClient:
         what = f"{'fast ' if fast else ''}sync read {address}/{length}"
         frame = p.sync_read(address, length, ids, fast=fast)
         if not fast:
-            got = self._collect(frame, ids, (11 + length) * len(ids), what)
+            got = self._collect(frame, ids, (11 + length) * len(ids), what, length)
             out = {}
             for i, packet in got.items():
                 if len(packet.params) != length:
@@ -174,7 +179,9 @@ class DynamixelClient:
                     self.status_errors[i] += 1
                 out[i] = (packet.error or 0, packet.params)
             return out
-        got = self._collect(frame, [p.BROADCAST_ID], 8 + (4 + length) * len(ids), what)
+        got = self._collect(
+            frame, [p.BROADCAST_ID], 8 + (4 + length) * len(ids), what, (4 + length) * len(ids) - 3
+        )
         try:
             blocks = p.parse_fast_status(got[p.BROADCAST_ID], [length] * len(ids))
         except p.MalformedPacket as err:

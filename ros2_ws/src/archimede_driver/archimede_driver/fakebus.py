@@ -27,7 +27,7 @@ from archimede_driver.motor_model import MotorBank, MotorLimits, MotorPlant, Ope
 from archimede_driver.protocol import HardwareError, Instruction
 
 BITS_PER_BYTE = 10  # start + 8 data + stop
-PHYSICS_STEP = 1e-3
+PHYSICS_STEP = 2e-3
 MAX_CATCH_UP_STEPS = 2000
 # Thermal model of the motor: resistive heating against a first-order loss to ambient.
 AMBIENT_TEMPERATURE = 25.0

@@ -273,7 +273,7 @@ class MotorPlant:
     torques and returns its joint states instead.
     """
 
-    MAX_SUBSTEP = 1e-3
+    MAX_SUBSTEP = 2e-3
 
     def __init__(self, n: int, parameters: PlantParameters | None = None, position=None):
         self.parameters = parameters or PlantParameters()

@@ -53,8 +53,10 @@ class DriverNode(Node):
         sample = self.driver.step(time.monotonic())
         if self.driver.message != self._last_message:
             self._last_message = self.driver.message
-            log = self.get_logger().info if self.driver.connected else self.get_logger().warning
-            log(self.driver.message)
+            if self.driver.connected:
+                self.get_logger().info(self.driver.message)
+            else:
+                self.get_logger().warning(self.driver.message)
         if sample is None:
             return
         msg = JointState()

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from archimede_description import DRIVE_JOINTS, STEER_JOINTS, WHEELS
 from archimede_driver import control_table as ct
 from archimede_driver import units
-from archimede_driver.client import CommunicationError, DynamixelClient, NoReply, PortError
+from archimede_driver.client import DEFAULT_MARGIN, CommunicationError, DynamixelClient, NoReply, PortError
 from archimede_driver.motor_model import MotorLimits, OperatingMode
 from archimede_driver.protocol import ProtocolError, StatusError
 
@@ -68,7 +68,7 @@ class DriverConfig:
     rate_hz: float = 100.0
     hardware_error_policy: str = "reboot"
     fast_read: bool = True
-    margin: float = 0.008  # s allowed beyond the wire time for a reply
+    margin: float = DEFAULT_MARGIN  # s allowed beyond the wire time for a reply
 
     def __post_init__(self) -> None:
         if self.hardware_error_policy not in POLICIES:

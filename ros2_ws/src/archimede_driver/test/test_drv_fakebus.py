@@ -4,7 +4,7 @@ import pytest
 
 from archimede_driver import control_table as ct
 from archimede_driver import protocol as p
-from archimede_driver.fakebus import FakeBus, wire_time
+from archimede_driver.fakebus import PHYSICS_STEP, FakeBus, wire_time
 from archimede_driver.protocol import HardwareError
 
 
@@ -31,7 +31,7 @@ def read(bus, motor_id, name):
 
 def run_for(bus, seconds):
     end = bus.now + seconds
-    while bus.now < end - 1e-3:  # advance() moves in whole 1 ms steps
+    while bus.now < end - PHYSICS_STEP:  # advance() moves in whole physics steps
         bus.advance(min(end, bus.now + 0.1))
 
 
