@@ -126,6 +126,7 @@ class Ground:
     stiffness: float = bounded(gt=0.0)
     damping: float = bounded(ge=0.0)
     exponent: float = bounded(ge=1.0, le=3.0)
+    damping_depth: float = bounded(ge=0.0)
     gravity: float = bounded(ge=0.0)
 
 

@@ -75,6 +75,7 @@ ground:
   stiffness: 1.0e+6         # N/m^sigma, k_g
   damping: 1.0e+2           # N s/m, c_g
   exponent: 1.8            # 1, sigma
+  damping_depth: 1.0e-4    # m [AS]: c_g ramps from 0 to full over this penetration (no force jump at touchdown)
   gravity: 9.81            # m/s^2, g
 
 friction:

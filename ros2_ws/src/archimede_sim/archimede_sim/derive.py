@@ -148,8 +148,9 @@ class _Model:
         hub.set_ang_vel(M2, 0)
         T = hub.orientnew(f"T{w}", "Axis", (steer, hub.z))
         T.set_ang_vel(hub, dsteer * hub.z)
-        W = T.orientnew(f"W{w}", "Axis", (spin, T.x))
-        W.set_ang_vel(T, dspin * T.x)
+        # Spin about the axle, positive rolling forward: about -T.x (T.x points to the right).
+        W = T.orientnew(f"W{w}", "Axis", (-spin, T.x))
+        W.set_ang_vel(T, -dspin * T.x)
         centre = h2.locatenew(f"Wc{w}", sx * p["wheel_offset_x"] * M2.x + sy * p["wheel_offset_y"] * M2.y
                               + p["wheel_offset_z"] * M2.z)
         centre.v2pt_theory(h2, N, M2)

@@ -100,3 +100,17 @@ def steer_hub_compliance(stiffness: float = 2.0, damping: float = 0.02) -> Exten
               "        Q[IDX_STEER + k] += -stiffness * q[IDX_STEER + k] - damping * u[IDX_STEER + k];"),
         doc="steering-hub torsional compliance [N m/rad, N m s/rad]",
     )
+
+
+def wheel_rate_servo(rate: float, gain: float = 1.0) -> Extension:
+    """An ideal wheel-speed loop (torque = gain * (rate - wheel rate)) in place of the drive motors:
+    the paper's obstacle runs hold 1 and 2 m/s, beyond the XM430's no-load speed, "by actively
+    controlling each wheel rotation speed"."""
+    return Extension(
+        name="wheel_rate_servo",
+        parameters={"rate": rate, "gain": gain},
+        replaces=("drive_motors",),
+        body=("    for (int k = 0; k < 4; k++)\n"
+              "        Q[IDX_WHEEL + k] += gain * (rate - u[IDX_WHEEL + k]);"),
+        doc="ideal wheel-rate servo [rad/s, N m s/rad]",
+    )

@@ -5,13 +5,14 @@ are a zero-order hold, so every integrator stops exactly at each period boundary
 
 - "rk45": scipy's solve_ivp RK45, as the paper, on the compiled RHS (a thin numpy wrapper).
 - "dopri5": the same Dormand-Prince 5(4) pair with the same error norm, but the whole adaptive
-  loop in C; its step size carries over from period to period.
+  loop (and the motor loop, see scenarios.simulate) in C; its step carries over between periods.
 - "radau": scipy's Radau (implicit, stiff) with a finite-difference Jacobian computed in C in one
   call.
-- "implicit_euler": fixed step, linearly implicit in the velocities with the analytic Jacobian of
-  every velocity-dependent force (contact damping, friction, joint damping); stable on the stiff
-  regularised friction far above the explicit step limit. Default step 1e-4 s.
-- "rk4": fixed-step classic RK4 in C (explicit: needs small steps once friction acts). Default 2e-5 s.
+- "implicit_euler": fixed step, linearly implicit with the analytic Jacobian of every
+  velocity-dependent force (contact damping, friction, joint damping) and of the S-structure springs;
+  stable on the stiff regularised friction (wheel-spin eigenvalues near 1e5 1/s) far above the
+  explicit step limit. First order. Default step 5e-5 s. The fast choice for the loop.
+- "rk4": fixed-step classic RK4 in C (explicit: the friction's stiffness needs 1e-5 s steps).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 INTEGRATORS = ("rk45", "dopri5", "radau", "implicit_euler", "rk4")
-DEFAULT_STEP = {"implicit_euler": 1e-4, "rk4": 2e-5}
+DEFAULT_STEP = {"implicit_euler": 5e-5, "rk4": 1e-5}
+COMPILED_LOOP = ("dopri5", "implicit_euler", "rk4")  # whole motor loop in C
 
 
 class Stepper:
@@ -39,14 +41,20 @@ class Stepper:
         self.stats = np.zeros(2, dtype=np.int64)  # accepted, rejected (adaptive C loop)
         self._first_step = None
 
+    def substeps(self, period: float) -> int:
+        return max(1, int(math.ceil(period / self.step - 1e-9)))
+
+    @property
+    def h(self) -> np.ndarray:
+        return self._h
+
     def advance(self, x: np.ndarray, t0: float, t1: float) -> None:
         m = self.model
         if self.name == "dopri5":
             m.dopri(x, t0, t1, self._h, self.rtol, self.atol, self.stats)
-        elif self.name in ("implicit_euler", "rk4"):
-            n = max(1, int(math.ceil((t1 - t0) / self.step - 1e-9)))
-            h = (t1 - t0) / n
-            (m.implicit_euler if self.name == "implicit_euler" else m.rk4)(x, t0, n, h)
+        elif self.name in DEFAULT_STEP:
+            n = self.substeps(t1 - t0)
+            getattr(m, self.name)(x, t0, n, (t1 - t0) / n)
         else:
             method = "RK45" if self.name == "rk45" else "Radau"
             kwargs = {"jac": m.jacobian} if method == "Radau" else {}

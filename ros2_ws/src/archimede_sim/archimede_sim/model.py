@@ -42,14 +42,57 @@ class _Sim(ctypes.Structure):
     _fields_ = [
         ("p", _dp), ("ep", _dp),
         ("m0", _d * 8), ("k_spring", _d * 8), ("sharpness", _d * 8), ("c_joint", _d * 8),
-        ("kg", _d), ("cg", _d), ("sigma", _d), ("gam", _d * 6), ("radius", _d),
+        ("kg", _d), ("cg", _d), ("sigma", _d), ("damping_depth", _d), ("gam", _d * 6), ("radius", _d),
         ("n_rim", ctypes.c_int), ("centroid_penetration", ctypes.c_int), ("n_contacts", ctypes.c_int),
         ("heights", _dp), ("nx", ctypes.c_int), ("ny", ctypes.c_int),
         ("x0", _d), ("y0", _d), ("dx", _d), ("dy", _d), ("zmax", _d),
         ("tau", _d * 8), ("n_rhs", ctypes.c_long),
         ("mf", _d * (276 + NDOF)), ("L", _d * (NDOF * NDOF)), ("wk", _d * 600), ("Q", _d * NDOF),
-        ("D", _d * (NDOF * NDOF)), ("want_jac", ctypes.c_int),
+        ("D", _d * (NDOF * NDOF)), ("Kb", _d * 8), ("want_jac", ctypes.c_int),
     ]
+
+
+class _Motors(ctypes.Structure):
+    _fields_ = [
+        ("velocity_mode", ctypes.c_int * 8), ("enabled", ctypes.c_int * 8), ("goal", _d * 8),
+        ("pos_p", _d * 8), ("pos_i", _d * 8), ("pos_d", _d * 8), ("vel_p", _d * 8), ("vel_i", _d * 8),
+        ("stall_torque", _d), ("no_load_speed", _d), ("tau_cap", _d),
+        ("rad_per_tick", _d), ("rad_s_per_unit", _d), ("duty_per_pwm", _d), ("control_period", _d),
+        ("integral", _d * 8),
+    ]
+
+
+def compiled_motors(bank):
+    """The compiled motor law set up like `bank` (a fresh MotorBank), or None when `bank` uses a
+    feature the transcription does not cover (profiles, feedforward, current or PWM modes...)."""
+    from archimede_driver import motor_model as mm
+    from archimede_driver import units
+
+    pos, vel = int(mm.OperatingMode.POSITION), int(mm.OperatingMode.VELOCITY)
+    if not (np.all(np.isin(bank.mode, [pos, vel])) and np.all(bank.profile_velocity == 0)
+            and np.all(bank.profile_acceleration == 0) and np.all(bank.feedforward_1st_gain == 0)
+            and np.all(bank.feedforward_2nd_gain == 0) and np.all(bank.goal_duty == 1.0)
+            and bank.n == 8 and np.all(bank.current_limit == bank.current_limit[0])):
+        return None
+    m = _Motors()
+    lim = bank.limits
+    for k in range(8):
+        is_vel = bank.mode[k] == vel
+        m.velocity_mode[k] = int(is_vel)
+        m.enabled[k] = int(bool(bank.torque_enabled[k]))
+        m.goal[k] = (float(np.clip(bank.goal_velocity[k], -bank.velocity_limit[k], bank.velocity_limit[k]))
+                     if is_vel else float(bank.goal_position[k]))
+        m.pos_p[k], m.pos_i[k] = bank.position_p_gain[k], bank.position_i_gain[k]
+        m.pos_d[k] = bank.position_d_gain[k]
+        m.vel_p[k], m.vel_i[k] = bank.velocity_p_gain[k], bank.velocity_i_gain[k]
+    m.stall_torque, m.no_load_speed = lim.stall_torque, lim.no_load_speed
+    m.tau_cap = float(bank.current_limit[0]) * lim.torque_per_amp
+    m.rad_per_tick, m.rad_s_per_unit = units.RAD_PER_TICK, units.RAD_S_PER_VELOCITY_UNIT
+    m.duty_per_pwm, m.control_period = units.DUTY_PER_PWM_UNIT, mm.CONTROL_PERIOD
+    return m
+
+
+C_METHODS = {"dopri5": 0, "implicit_euler": 1, "rk4": 2}
 
 
 def cache_dir() -> Path:
@@ -119,6 +162,15 @@ def load_library(extensions: tuple[Extension, ...] = ()) -> ctypes.CDLL:
             fn = getattr(lib, name)
             fn.argtypes = [_dp, _dp, _dp]
             fn.restype = None
+        mptr = ctypes.POINTER(_Motors)
+        lib.am_motor_torque.argtypes = [mptr, _dp, _dp, _d, _dp]
+        lib.am_motor_torque.restype = None
+        lib.am_run.argtypes = [ptr, mptr, _dp, _d, ctypes.c_int, _d, ctypes.c_int, ctypes.c_int, _d, _d, _dp,
+                               ctypes.POINTER(ctypes.c_long), _dp, _dp]
+        lib.am_run.restype = ctypes.c_int
+        lib.am_sizeof_motors.restype = ctypes.c_int
+        if lib.am_sizeof_motors() != ctypes.sizeof(_Motors):
+            raise RuntimeError("compiled motor law and its Python binding disagree on the layout")
         lib.am_sizeof_sim.restype = ctypes.c_int
         if lib.am_sizeof_sim() != ctypes.sizeof(_Sim):
             raise RuntimeError("compiled model and its Python binding disagree on the state layout")
@@ -163,6 +215,7 @@ class Model:
         self.lib = load_library(self.extensions)
         self.p = model_parameters(rover)
         self.ep = np.array(parameter_vector(self.extensions, extension_values) or [0.0])
+        self.extension_names = [f"{e.name}.{p}" for e in self.extensions for p in e.parameters]
         self.heights = np.ascontiguousarray(terrain.heights, dtype=np.float64)
         self.terrain = terrain
         s = self.sim = _Sim()
@@ -181,7 +234,7 @@ class Model:
             s.sharpness[j] = ss.sharpness
             s.c_joint[j] = damping[j]
         g = rover.ground
-        s.kg, s.cg, s.sigma = g.stiffness, g.damping, g.exponent
+        s.kg, s.cg, s.sigma, s.damping_depth = g.stiffness, g.damping, g.exponent, g.damping_depth
         if len(gammas) != 6:
             raise ValueError(f"friction needs 6 Makkar gammas, got {len(gammas)}")
         for i, v in enumerate(gammas):
@@ -268,6 +321,19 @@ class Model:
         done = self.lib.am_implicit_euler(self._ptr, x.ctypes.data_as(_dp), t, n, h)
         if done != n:
             raise FloatingPointError(f"implicit Euler failed at step {done}")
+
+    def run(self, motors: _Motors, x: np.ndarray, t0: float, n: int, period: float, method: str,
+            substeps: int, rtol: float, atol: float, h: np.ndarray, stats: np.ndarray):
+        """n control periods entirely in C; returns (states (n, NX), contacts (n,)). x is advanced."""
+        out = np.zeros((n, NX))
+        contacts = np.zeros(n)
+        done = self.lib.am_run(self._ptr, ctypes.byref(motors), x.ctypes.data_as(_dp), t0, n, period,
+                               C_METHODS[method], substeps, rtol, atol, h.ctypes.data_as(_dp),
+                               stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)), out.ctypes.data_as(_dp),
+                               contacts.ctypes.data_as(_dp))
+        if done != n:
+            raise FloatingPointError(f"{method} failed at t={t0 + (done + 1) * period:.4f} s")
+        return out, contacts
 
     def dopri(self, x: np.ndarray, t0: float, t1: float, h: np.ndarray, rtol: float, atol: float,
               stats: np.ndarray, hmax: float = math.inf) -> None:

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from archimede_sim import derive
-from archimede_sim.integrators import Stepper
-from archimede_sim.model import NDOF, NX, STATE_NAMES, Model
+from archimede_sim.integrators import COMPILED_LOOP, Stepper
+from archimede_sim.model import NDOF, NX, STATE_NAMES, Model, compiled_motors
 
 CONTROL_PERIOD = 1e-3  # s: the XM430 firmware loop order; torques are held over it
 
@@ -100,25 +100,31 @@ def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str =
     states = np.empty((n + 1, NX))
     contacts = np.zeros(n + 1)
     states[0] = x
-    joints = slice(15, 23)
-    rates = slice(NDOF + 15, NDOF + 23)
     rhs0 = model.n_rhs
+    motors = compiled_motors(bank) if integrator in COMPILED_LOOP else None
     start = time.perf_counter()
-    for k in range(n):
-        tau = bank.torque(x[joints], x[rates], CONTROL_PERIOD)
-        model.set_torques(tau[:4], tau[4:])
-        stepper.advance(x, k * CONTROL_PERIOD, (k + 1) * CONTROL_PERIOD)
-        if not np.all(np.isfinite(x)):
-            raise FloatingPointError(f"state became non-finite at t={(k + 1) * CONTROL_PERIOD:.4f} s")
-        states[k + 1] = x
-        contacts[k + 1] = model.sim.n_contacts
+    if motors is not None:
+        states[1:], contacts[1:] = model.run(motors, x, 0.0, n, CONTROL_PERIOD, integrator,
+                                             stepper.substeps(CONTROL_PERIOD) if stepper.step else 1,
+                                             rtol, atol, stepper.h, stepper.stats)
+    else:
+        joints = slice(15, 23)
+        rates = slice(NDOF + 15, NDOF + 23)
+        for k in range(n):
+            tau = bank.torque(x[joints], x[rates], CONTROL_PERIOD)
+            model.set_torques(tau[:4], tau[4:])
+            stepper.advance(x, k * CONTROL_PERIOD, (k + 1) * CONTROL_PERIOD)
+            if not np.all(np.isfinite(x)):
+                raise FloatingPointError(f"state became non-finite at t={(k + 1) * CONTROL_PERIOD:.4f} s")
+            states[k + 1] = x
+            contacts[k + 1] = model.sim.n_contacts
     wall = time.perf_counter() - start
     t = np.arange(n + 1) * CONTROL_PERIOD
     pts = model.points(states)
     channels = {"Bl_z": pts[:, 1, 2].copy(), "Br_z": pts[:, 2, 2].copy(), "G_z": pts[:, 0, 2].copy(),
                 "pitch": states[:, 4].copy(), "roll": states[:, 5].copy(), "contacts": contacts}
     info = {"rhs_evaluations": model.n_rhs - rhs0, "accepted_steps": int(stepper.stats[0]),
-            "rejected_steps": int(stepper.stats[1])}
+            "rejected_steps": int(stepper.stats[1]), "compiled_loop": motors is not None}
     return SimResult(t, states, list(STATE_NAMES), channels, wall, n * CONTROL_PERIOD, integrator,
                      rtol, atol, info)
 
@@ -182,25 +188,41 @@ def run_obstacle(speed: float = 1.0, *, overrides=None, integrator="rk45", rtol=
                  extension_values=None, step: float | None = None, settle: float = 0.3) -> SimResult:
     """The paper's case 2: drive straight at `speed` over the obstacle in front of the right wheels.
 
-    The rover is first let settle on flat ground for `settle` s (drive motors at rest), then the
-    drive motors' goal is the wheel rate speed / R. Times in the result start after settling.
+    The rover first settles on the flat ground before the obstacle for `settle` s, then starts at
+    `speed` (G and wheel rates set, as the paper's runs start with their initial velocity) and the
+    wheels are held at speed / R: by the drive motors in velocity mode when the XM430 can turn that
+    fast, else by an ideal wheel-rate servo (`extensions.wheel_rate_servo`), as the paper's
+    "actively controlling each wheel rotation speed". Result times start after settling.
     """
+    from archimede_sim.extensions import wheel_rate_servo
+
     if not speed > 0:
         raise ValueError(f"speed must be positive, got {speed}")
     rover = _rover(rover, overrides)
     terrain = terrain if terrain is not None else _default_obstacle()
     if duration is None:
         duration = OBSTACLE_RUN_LENGTH / speed
-    model = Model(rover, terrain, gammas=_gammas(rover, True), extensions=tuple(extensions),
+    rate = speed / rover.geometry.wheel_radius
+    extensions = tuple(extensions)
+    servo = rate > rover.motors.no_load_speed
+    if servo:
+        extensions += (wheel_rate_servo(rate),)
+    model = Model(rover, terrain, gammas=_gammas(rover, True), extensions=extensions,
                   extension_values=extension_values)
     x0 = rest_state(model, OBSTACLE_START_X)
-    x0[2] = x0[2] - float(np.max(model.heights)) + float(terrain.height(OBSTACLE_START_X, 0.0))
+    x0[2] += float(terrain.height(OBSTACLE_START_X, 0.0)) - float(np.max(model.heights))
+    if servo:  # hold the wheels still while settling: the servo's goal is the run's rate
+        model.ep[list(model.extension_names).index("wheel_rate_servo.rate")] = 0.0
     settled = simulate(model, x0, settle, integrator=integrator, rtol=rtol, atol=atol, step=step)
-    rate = speed / rover.geometry.wheel_radius
     x1 = settled.states[-1].copy()
+    x1[NDOF + 0] = speed
+    x1[NDOF + 19:NDOF + 23] = rate
+    if servo:
+        model.ep[list(model.extension_names).index("wheel_rate_servo.rate")] = rate
     result = simulate(model, x1, duration, integrator=integrator, rtol=rtol, atol=atol, drive_rate=rate,
                       step=step)
-    result.info.update(speed=speed, settle_s=settle, settle_wall_s=settled.wall_s, wheel_rate=rate)
+    result.info.update(speed=speed, settle_s=settle, settle_wall_s=settled.wall_s, wheel_rate=rate,
+                       wheel_servo=servo)
     return result
 
 

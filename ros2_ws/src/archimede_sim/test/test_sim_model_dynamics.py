@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
-from archimede_description import WHEELS, load_rover, with_overrides
 from scipy.integrate import quad
 from scipy.optimize import minimize
 
+from archimede_description import WHEELS, load_rover, with_overrides
 from archimede_sim.integrators import Stepper
 from archimede_sim.model import NDOF, NX, Model
 from archimede_sim.scenarios import drop_state, simulate
@@ -27,8 +27,8 @@ def _spring_energy(rover, beta):
     ss = rover.s_structure
     m0 = np.array([getattr(ss.preload[w], t).m0 for w in WHEELS for t in ("tau_1", "tau_2")])
     f = ss.sharpness
-    return float(np.sum(2 * m0 / np.pi * (beta * np.arctan(f * beta) - np.log1p((f * beta) ** 2) / (2 * f))
-                        + 0.5 * ss.stiffness * beta**2))
+    preload = 2 * m0 / np.pi * (beta * np.arctan(f * beta) - np.log1p((f * beta) ** 2) / (2 * f))
+    return float(np.sum(preload + 0.5 * ss.stiffness * beta**2))
 
 
 def _contact_energy(model, rover, x):
@@ -98,7 +98,8 @@ def test_mass_matrix_is_symmetric_positive_definite_at_random_states(rover):
 
 def test_symmetric_drop_gives_no_roll(rover):
     preload = rover.s_structure.preload["fl"]
-    same = {f"s_structure.preload.{w}.{t}.m0": getattr(preload, t).m0 for w in WHEELS for t in ("tau_1", "tau_2")}
+    same = {f"s_structure.preload.{w}.{t}.m0": getattr(preload, t).m0
+            for w in WHEELS for t in ("tau_1", "tau_2")}
     symmetric = with_overrides(rover, same)
     model = Model(symmetric, Terrain.flat(0.0, half_size=2.0), gammas=(2.0, 240.0, 120.0, 0.5, 84.0, 0.0))
     x = drop_state("horizontal")

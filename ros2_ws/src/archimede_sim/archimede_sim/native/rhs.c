@@ -28,6 +28,7 @@ typedef struct {
     const double *ep;      /* extension parameters */
     double m0[8], k_spring[8], sharpness[8], c_joint[8];
     double kg, cg, sigma;
+    double damping_depth;  /* c_g ramps in smoothly over this penetration */
     double gam[6];         /* Makkar g1..g6 */
     double radius;
     int n_rim;             /* rim samples over the full circle */
@@ -44,6 +45,7 @@ typedef struct {
     double wk[4 * NWK];
     double Q[NDOF];
     double D[NDOF * NDOF]; /* dQ/du of damping-like terms (filled when want_jac) */
+    double Kb[8];          /* dQ/dbeta of the S-structure springs (filled when want_jac) */
     int want_jac;
 } am_sim;
 
@@ -114,7 +116,10 @@ static void add_region(am_sim *s, const double *wk, const double *u, double W2, 
         v[2] += Jc[2 * NDOF + k] * u[k];
     }
     double vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2];
-    double fn = s->kg * pow(pen, s->sigma) - s->cg * vn;
+    double ramp = 1.0;
+    if (pen < s->damping_depth) { double z = pen / s->damping_depth; ramp = z * z * (3.0 - 2.0 * z); }
+    double cg = s->cg * ramp;
+    double fn = s->kg * pow(pen, s->sigma) - cg * vn;
     int pushing = fn > 0.0;
     if (!pushing) fn = 0.0;
     double vt[3] = {v[0] - vn * n[0], v[1] - vn * n[1], v[2] - vn * n[2]};
@@ -132,7 +137,7 @@ static void add_region(am_sim *s, const double *wk, const double *u, double W2, 
     if (sp > 1e-9) for (int a = 0; a < 3; a++) t[a] = vt[a] / sp;
     for (int a = 0; a < 3; a++)
         for (int b = 0; b < 3; b++) P[3 * a + b] = (a == b) - n[a] * n[b];
-    double dfn = pushing ? -s->cg : 0.0; /* dfn/dvn */
+    double dfn = pushing ? -cg : 0.0; /* dfn/dvn */
     for (int a = 0; a < 3; a++)
         for (int b = 0; b < 3; b++) {
             double tt = t[a] * t[b];
@@ -226,7 +231,11 @@ static void applied(am_sim *s, double t, const double *q, const double *u)
         double b = q[7 + j], db = u[7 + j];
         s->Q[7 + j] = -(2.0 * s->m0[j] / M_PI) * atan(s->sharpness[j] * b) - s->k_spring[j] * b
                       - s->c_joint[j] * db;
-        if (s->want_jac) s->D[(7 + j) * NDOF + 7 + j] -= s->c_joint[j];
+        if (s->want_jac) {
+            double fb = s->sharpness[j] * b;
+            s->D[(7 + j) * NDOF + 7 + j] -= s->c_joint[j];
+            s->Kb[j] = -(2.0 * s->m0[j] / M_PI) * s->sharpness[j] / (1.0 + fb * fb) - s->k_spring[j];
+        }
     }
     for (int k = 0; k < 4; k++) {
         s->Q[15 + k] += s->tau[k];
@@ -329,34 +338,55 @@ int am_rk4(am_sim *s, double *x, double t, int n, double h)
     return n;
 }
 
-/* LU with partial pivoting of an NDOF x NDOF matrix, solving A z = b in place. */
-static int lu_solve(double *A, double *b)
+/* LU with partial pivoting of an NDOF x NDOF matrix (in place), then solves with it. */
+static int lu_factor(double *A, int *piv)
 {
     for (int c = 0; c < NDOF; c++) {
-        int piv = c;
+        int p = c;
         double best = fabs(A[c * NDOF + c]);
         for (int r = c + 1; r < NDOF; r++)
-            if (fabs(A[r * NDOF + c]) > best) { best = fabs(A[r * NDOF + c]); piv = r; }
+            if (fabs(A[r * NDOF + c]) > best) { best = fabs(A[r * NDOF + c]); p = r; }
         if (best == 0.0) return 0;
-        if (piv != c) {
+        piv[c] = p;
+        if (p != c)
             for (int k = 0; k < NDOF; k++) {
-                double tmp = A[c * NDOF + k]; A[c * NDOF + k] = A[piv * NDOF + k]; A[piv * NDOF + k] = tmp;
+                double tmp = A[c * NDOF + k]; A[c * NDOF + k] = A[p * NDOF + k]; A[p * NDOF + k] = tmp;
             }
-            double tmp = b[c]; b[c] = b[piv]; b[piv] = tmp;
-        }
+        double inv = 1.0 / A[c * NDOF + c];
         for (int r = c + 1; r < NDOF; r++) {
-            double f = A[r * NDOF + c] / A[c * NDOF + c];
+            double f = (A[r * NDOF + c] *= inv);
             if (f == 0.0) continue;
-            for (int k = c; k < NDOF; k++) A[r * NDOF + k] -= f * A[c * NDOF + k];
-            b[r] -= f * b[c];
+            for (int k = c + 1; k < NDOF; k++) A[r * NDOF + k] -= f * A[c * NDOF + k];
         }
     }
+    return 1;
+}
+
+static void lu_apply(const double *A, const int *piv, double *b)
+{
+    /* whole rows (multipliers included) were swapped, so apply every interchange first */
+    for (int c = 0; c < NDOF; c++)
+        if (piv[c] != c) { double tmp = b[c]; b[c] = b[piv[c]]; b[piv[c]] = tmp; }
+    for (int c = 0; c < NDOF; c++)
+        for (int r = c + 1; r < NDOF; r++) b[r] -= A[r * NDOF + c] * b[c];
     for (int r = NDOF - 1; r >= 0; r--) {
         double sum = b[r];
         for (int k = r + 1; k < NDOF; k++) sum -= A[r * NDOF + k] * b[k];
         b[r] = sum / A[r * NDOF + r];
     }
-    return 1;
+}
+
+/* A = M - g D - g^2 K from the last evaluation: D = dQ/du, K = dQ/dq of the springs (on the
+ * beta coordinates, whose q' = u). This is the u block of W = I - g J after eliminating the q rows. */
+static void iteration_matrix(const am_sim *s, double g, double *A)
+{
+    for (int i = 0; i < NDOF; i++)
+        for (int j = 0; j <= i; j++) {
+            double m = s->mf[i * (i + 1) / 2 + j];
+            A[i * NDOF + j] = m - g * s->D[i * NDOF + j];
+            A[j * NDOF + i] = m - g * s->D[j * NDOF + i];
+        }
+    for (int j = 0; j < 8; j++) A[(7 + j) * NDOF + 7 + j] -= g * g * s->Kb[j];
 }
 
 /* Linearly implicit Euler in the velocities (the velocity-dependent forces, i.e. contact damping,
@@ -366,21 +396,18 @@ static int lu_solve(double *A, double *b)
 int am_implicit_euler(am_sim *s, double *x, double t, int n, double h)
 {
     double A[NDOF * NDOF], b[NDOF], qd[NDOF];
+    int piv[NDOF];
     double *q = x, *u = x + NDOF;
     s->want_jac = 1;
     for (int step = 0; step < n; step++) {
         s->n_rhs++;
         am_mass_forcing(q, u, s->p, s->mf);
         applied(s, t, q, u);
-        for (int i = 0; i < NDOF; i++) {
-            for (int j = 0; j <= i; j++) {
-                double m = s->mf[i * (i + 1) / 2 + j];
-                A[i * NDOF + j] = m - h * s->D[i * NDOF + j];
-                A[j * NDOF + i] = m - h * s->D[j * NDOF + i];
-            }
-            b[i] = h * (s->mf[NTRI + i] + s->Q[i]);
-        }
-        if (!lu_solve(A, b)) { s->want_jac = 0; return step; }
+        iteration_matrix(s, h, A);
+        for (int i = 0; i < NDOF; i++) b[i] = h * (s->mf[NTRI + i] + s->Q[i]);
+        for (int j = 0; j < 8; j++) b[7 + j] += h * h * s->Kb[j] * u[7 + j];
+        if (!lu_factor(A, piv)) { s->want_jac = 0; return step; }
+        lu_apply(A, piv, b);
         for (int i = 0; i < NDOF; i++) u[i] += b[i];
         am_qdot(q, u, qd);
         for (int i = 0; i < NDOF; i++) q[i] += h * qd[i];
@@ -456,6 +483,78 @@ int am_dopri(am_sim *s, double *x, double t0, double t1, double *h, double rtol,
     }
     return 1;
 }
+
+/* ------------------------------------------------------------------ motors and the control loop */
+/* A compiled transcription of archimede_driver.motor_model.MotorBank.torque for the configuration
+ * the scenarios use (position mode and velocity mode, unlimited profiles, no feedforward, full
+ * duty); test_sim_model_motors.py checks it against MotorBank itself. All SI at the output shaft. */
+typedef struct {
+    int velocity_mode[8];   /* 0: position loop, 1: velocity loop */
+    int enabled[8];
+    double goal[8];         /* rad (position) or rad/s (velocity, already clipped to the limit) */
+    double pos_p[8], pos_i[8], pos_d[8], vel_p[8], vel_i[8]; /* control-table gains */
+    double stall_torque, no_load_speed, tau_cap;
+    double rad_per_tick, rad_s_per_unit, duty_per_pwm, control_period;
+    double integral[8];     /* controller state, PWM units */
+} am_motors;
+
+void am_motor_torque(am_motors *m, const double *pos, const double *vel, double dt, double *tau)
+{
+    for (int k = 0; k < 8; k++) {
+        if (!m->enabled[k]) { tau[k] = 0.0; continue; }
+        double pwm;
+        if (m->velocity_mode[k]) {
+            double e = (m->goal[k] - vel[k]) / m->rad_s_per_unit;
+            m->integral[k] += m->vel_i[k] / 65536.0 * e * (dt / m->control_period);
+            pwm = m->vel_p[k] / 128.0 * e + m->integral[k];
+        } else {
+            double e = (m->goal[k] - pos[k]) / m->rad_per_tick;
+            double de = (0.0 - vel[k]) / m->rad_per_tick * m->control_period;
+            m->integral[k] += m->pos_i[k] / 65536.0 * e * (dt / m->control_period);
+            pwm = m->pos_p[k] / 128.0 * e + m->integral[k] + m->pos_d[k] / 16.0 * de;
+        }
+        double duty = pwm * m->duty_per_pwm;
+        if (fabs(duty) > 1.0) {
+            duty = duty > 0 ? 1.0 : -1.0;
+            double lim = 1.0 / m->duty_per_pwm;
+            if (m->integral[k] > lim) m->integral[k] = lim;
+            if (m->integral[k] < -lim) m->integral[k] = -lim;
+        }
+        double t = m->stall_torque * (duty - vel[k] / m->no_load_speed);
+        if (t > m->tau_cap) t = m->tau_cap;
+        if (t < -m->tau_cap) t = -m->tau_cap;
+        tau[k] = t;
+    }
+}
+
+/* The whole run in one call: n periods of the motor loop, each integrated by `method`
+ * (0 dopri5, 1 implicit Euler, 2 RK4) with `sub` fixed steps or the adaptive controller.
+ * Stores the state after every period in out (n x NX) and the contact count in contacts.
+ * Returns the number of periods completed. */
+int am_run(am_sim *s, am_motors *m, double *x, double t0, int n, double period, int method, int sub,
+           double rtol, double atol, double *h, long *stats, double *out, double *contacts)
+{
+    double pos[8], vel[8], tau[8];
+    for (int k = 0; k < n; k++) {
+        double t = t0 + k * period;
+        for (int j = 0; j < 8; j++) { pos[j] = x[15 + j]; vel[j] = x[NDOF + 15 + j]; }
+        am_motor_torque(m, pos, vel, period, tau);
+        memcpy(s->tau, tau, sizeof tau);
+        int ok;
+        switch (method) {
+        case 0: ok = am_dopri(s, x, t, t + period, h, rtol, atol, 1e9, stats); break;
+        case 1: ok = am_implicit_euler(s, x, t, sub, period / sub) == sub; break;
+        default: ok = am_rk4(s, x, t, sub, period / sub) == sub; break;
+        }
+        if (!ok) return k;
+        for (int i = 0; i < NX; i++) if (!isfinite(x[i])) return k;
+        memcpy(out + (long)k * NX, x, NX * sizeof(double));
+        contacts[k] = s->n_contacts;
+    }
+    return n;
+}
+
+int am_sizeof_motors(void) { return (int)sizeof(am_motors); }
 
 /* Outputs at many states: G, B_l, B_r positions (9 per state). */
 void am_points_many(const double *p, const double *X, int n, double *out)
