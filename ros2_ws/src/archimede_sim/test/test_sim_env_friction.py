@@ -60,6 +60,7 @@ def test_recovers_the_authors_curve_from_its_four_numbers():
 
 def test_cache_is_keyed_by_the_inputs(tmp_path, monkeypatch):
     monkeypatch.setenv("ARCHIMEDE_CACHE", str(tmp_path))
+    monkeypatch.setattr(friction, "MAX_ITERATIONS", 50)  # a short search: only the caching is at stake
     a = _Friction(0.5, 0.35, 1e-3, 4e-3)
     first = makkar_gammas(a)
     files = list((tmp_path / "makkar").glob("*.json"))
