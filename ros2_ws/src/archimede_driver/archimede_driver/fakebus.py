@@ -365,10 +365,18 @@ class FakeBus:
         baud = host_baud or self.baudrate
         return [d for d in self.devices if ct.BAUD_RATES[d.get("baud_rate")] == baud]
 
-    def handle(self, packet: p.Packet, now: float, host_baud: int | None = None) -> list[Reply]:
-        """Execute one instruction; the replies come back in wire order with their timing."""
+    def handle(
+        self, packet: p.Packet, now: float, host_baud: int | None = None, advance: bool = True
+    ) -> list[Reply]:
+        """Execute one instruction; the replies come back in wire order with their timing.
+
+        With advance=False the motors are not brought up to `now` first: a server that runs the
+        physics after sending its replies keeps the physics off the reply's critical path, at the
+        cost of present values up to one physics step old (as the firmware's own sampling is).
+        """
         with self.lock:
-            self.advance(now)
+            if advance:
+                self.advance(now)
             self.instructions_handled += 1
             baud = host_baud or self.baudrate
             devices = self._listening(host_baud)

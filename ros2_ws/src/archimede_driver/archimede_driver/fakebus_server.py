@@ -151,7 +151,7 @@ class FakeBusServer:
         # The instruction's own bytes take this long on the real wire before a device can act.
         n_bytes = len(p.encode_instruction(packet.id, packet.instruction, packet.params))
         done = max(arrived, self._bus_free_at) + wire_time(n_bytes, baud)
-        replies = self.bus.handle(packet, done, host_baud=self._host_baud())
+        replies = self.bus.handle(packet, done, host_baud=self._host_baud(), advance=False)
         self._bus_free_at = done + (replies[-1].after if replies else 0.0)
         for reply in replies:
             _sleep_until(done + reply.after)
@@ -159,3 +159,4 @@ class FakeBusServer:
                 os.write(master, reply.data)
             except OSError:
                 return
+        self.bus.advance(time.monotonic())

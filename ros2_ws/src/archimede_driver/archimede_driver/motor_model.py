@@ -42,6 +42,11 @@ DEFAULT_FEEDFORWARD_1ST_GAIN = 0
 DEFAULT_FEEDFORWARD_2ND_GAIN = 0
 
 
+def _clip(x: np.ndarray, bound: np.ndarray) -> np.ndarray:
+    """x limited to [-bound, bound]; cheaper than np.clip on the small arrays used here."""
+    return np.minimum(np.maximum(x, -bound), bound)
+
+
 class OperatingMode(IntEnum):
     CURRENT = 0
     VELOCITY = 1
@@ -50,6 +55,9 @@ class OperatingMode(IntEnum):
     CURRENT_BASED_POSITION = 5
     PWM = 16
 
+
+_MODE_CURRENT, _MODE_VELOCITY, _MODE_PWM = 0, 1, 16  # plain ints: enum lookups cost in the hot loop
+_MODE_POSITION, _MODE_EXTENDED_POSITION, _MODE_CURRENT_BASED_POSITION = 3, 4, 5
 
 POSITION_MODES = (
     OperatingMode.POSITION,
@@ -157,8 +165,9 @@ class MotorBank:
         self._was_active = active.copy()
 
         mode = self.mode
-        is_pos = np.isin(mode, [int(m) for m in POSITION_MODES])
-        is_vel = mode == int(OperatingMode.VELOCITY)
+        is_pos = (mode == _MODE_POSITION) | (mode == _MODE_EXTENDED_POSITION)
+        is_pos |= mode == _MODE_CURRENT_BASED_POSITION
+        is_vel = mode == _MODE_VELOCITY
         self._advance_profile(is_pos, is_vel, dt)
 
         duty = np.zeros(self.n)
@@ -194,25 +203,25 @@ class MotorBank:
         duty = np.where(is_vel, vel_pwm * DUTY_PER_PWM_UNIT, duty)
         # Current mode: the duty that would make the goal current at the present speed.
         current_duty = self.goal_current / lim.stall_current + velocity / lim.no_load_speed
-        duty = np.where(mode == int(OperatingMode.CURRENT), current_duty, duty)
-        duty = np.where(mode == int(OperatingMode.PWM), self.goal_duty, duty)
+        duty = np.where(mode == _MODE_CURRENT, current_duty, duty)
+        duty = np.where(mode == _MODE_PWM, self.goal_duty, duty)
 
-        cap = np.clip(np.abs(self.goal_duty), 0.0, 1.0)
+        cap = np.minimum(np.abs(self.goal_duty), 1.0)
         saturated = np.abs(duty) > cap
-        duty = np.clip(duty, -cap, cap)
+        duty = _clip(duty, cap)
         # Anti-windup: an integrator stops growing while its output saturates.
         self._integral = np.where(
             saturated,
-            np.clip(self._integral, -cap / DUTY_PER_PWM_UNIT, cap / DUTY_PER_PWM_UNIT),
+            _clip(self._integral, cap / DUTY_PER_PWM_UNIT),
             self._integral,
         )
         tau = lim.stall_torque * (duty - velocity / lim.no_load_speed)
-        current_modes = np.isin(mode, [int(OperatingMode.CURRENT), int(OperatingMode.CURRENT_BASED_POSITION)])
+        current_modes = (mode == _MODE_CURRENT) | (mode == _MODE_CURRENT_BASED_POSITION)
         amp_cap = np.where(
             current_modes, np.minimum(self.current_limit, np.abs(self.goal_current)), self.current_limit
         )
         tau_cap = amp_cap * lim.torque_per_amp
-        tau = np.clip(tau, -tau_cap, tau_cap)
+        tau = _clip(tau, tau_cap)
         tau = np.where(active, tau, 0.0)
         self.duty = np.where(active, duty, 0.0)
         self.current = tau / lim.torque_per_amp
@@ -234,7 +243,7 @@ class MotorBank:
             k = np.sqrt(0.25 + 2.0 * np.abs(err) / (a_dt * dt)) - 0.5
             braking = np.where(np.isfinite(a_max) & (a_dt > 0.0), k * a_dt, np.inf)
         v_want = np.sign(err) * np.minimum(np.minimum(v_max, braking), np.abs(err) / dt)
-        v_new = np.clip(v_want, v_prev - a_max * dt, v_prev + a_max * dt)
+        v_new = v_prev + _clip(v_want - v_prev, a_max * dt)
         p_new = self.position_trajectory + v_new * dt
         # Never overshoot the goal through integration error.
         overshoot = np.sign(self.goal_position - p_new) == -np.sign(err)
@@ -244,8 +253,8 @@ class MotorBank:
         v_new = np.where(unlimited, 0.0, v_new)
 
         # Velocity mode: ramp towards the goal velocity at a_max.
-        goal_v = np.clip(self.goal_velocity, -self.velocity_limit, self.velocity_limit)
-        v_vel = np.clip(goal_v, v_prev - a_max * dt, v_prev + a_max * dt)
+        goal_v = _clip(self.goal_velocity, self.velocity_limit)
+        v_vel = v_prev + _clip(goal_v - v_prev, a_max * dt)
 
         self.position_trajectory = np.where(is_pos, p_new, self.position_trajectory)
         self.velocity_trajectory = np.where(is_pos, v_new, np.where(is_vel, v_vel, 0.0))
