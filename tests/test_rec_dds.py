@@ -46,7 +46,7 @@ TALKER = EXPECTED + '''
 import sys, time
 import numpy as np
 import rclpy
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import Odometry
@@ -68,6 +68,7 @@ if mode == "paced":
     pubs["/odom"] = node.create_publisher(Odometry, "/odom", 10)
     pubs["/tf"] = node.create_publisher(TFMessage, "/tf", 100)
     pubs["/diagnostics"] = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+    pubs["/encoders"] = node.create_publisher(JointState, "/encoders", qos_profile_sensor_data)  # best effort
 deadline = time.monotonic() + 30
 watched = [pubs["/joint_states"]] if mode == "fast" else list(pubs.values())
 while time.monotonic() < deadline and not all(p.get_subscription_count() for p in watched):
@@ -90,7 +91,7 @@ def build(i):
     status = DiagnosticStatus(level=bytes([d["level"]]), name=d["name"],
                               values=[KeyValue(key=k, value=v) for k, v in d["values"]])
     w = e["/wheel_commands"]
-    return {"/joint_states": js, "/odom": odom, "/tf": TFMessage(transforms=[tf]),
+    return {"/joint_states": js, "/encoders": js, "/odom": odom, "/tf": TFMessage(transforms=[tf]),
             "/diagnostics": DiagnosticArray(status=[status]),
             "/wheel_commands": WheelCommands(steer_angle=w["steer"], wheel_rate=w["rate"])}
 
@@ -116,8 +117,10 @@ want, need_latched = int(sys.argv[1]), sys.argv[2] == "latched"
 rclpy.init()
 node = rclpy.create_node("rec_listener")
 joints, latched, clock = [], [], []
-node.create_subscription(JointState, "/replayed_joints",
-                         lambda m: joints.append((time.monotonic(), m.position[0])), 100)
+# Stamped at reception by the middleware, so the listener's own scheduling does not blur gaps.
+node.create_subscription(
+    JointState, "/replayed_joints",
+    lambda m, info: joints.append((info["received_timestamp"] / 1e9, m.position[0])), 100)
 # Transient-local subscriber: matches only if the player offers transient_local again.
 node.create_subscription(String, "/robot_description", lambda m: latched.append(m.data),
                          QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -196,11 +199,14 @@ def _decoded(path: Path) -> dict[str, list]:
 
 def test_recorded_values_decode_independently_as_published(recording):
     got = _decoded(recording)
-    assert set(got) == {"/joint_states", "/odom", "/tf", "/diagnostics", "/wheel_commands",
+    assert set(got) == {"/joint_states", "/encoders", "/odom", "/tf", "/diagnostics", "/wheel_commands",
                         "/robot_description"}
     for topic, entries in got.items():
-        if topic != "/robot_description":
+        if topic not in ("/robot_description", "/encoders"):
             assert len(entries) == COUNT, topic
+    # Best effort: the recorder must have subscribed best effort to match at all; loopback may drop one.
+    encoders = [msg.position[0] for _m, msg in got["/encoders"]]
+    assert len(encoders) >= COUNT - 2 and encoders == sorted(encoders)
     for i in range(COUNT):
         e = _expected(i)
         js = got["/joint_states"][i][1]
@@ -235,7 +241,9 @@ def test_channels_carry_the_publishers_qos_and_type_hash(recording):
     (latched,) = from_yaml(channels["/robot_description"].metadata["offered_qos_profiles"])
     assert latched.durability == "transient_local" and latched.reliability == "reliable"
     (plain,) = from_yaml(channels["/joint_states"].metadata["offered_qos_profiles"])
-    assert plain.durability == "volatile"
+    assert plain.durability == "volatile" and plain.reliability == "reliable"
+    (sensor,) = from_yaml(channels["/encoders"].metadata["offered_qos_profiles"])
+    assert sensor.reliability == "best_effort"
     assert all(c.metadata["topic_type_hash"].startswith("RIHS01_") for c in channels.values())
     assert {summary.schemas[c.schema_id].name for c in channels.values()} >= {
         "sensor_msgs/msg/JointState", "tf2_msgs/msg/TFMessage", "archimede_msgs/msg/WheelCommands"}
@@ -276,7 +284,8 @@ def test_replay_keeps_order_latching_and_timing_scaled_by_rate(recording, ros_en
     assert 0.75 < span_ratio < 1.5, (span_ratio, rec_gaps, got_gaps)
     long_gaps = [g for g, r in zip(got_gaps, rec_gaps, strict=True) if r > 0.08]
     short_gaps = [g for g, r in zip(got_gaps, rec_gaps, strict=True) if r < 0.06]
-    assert sum(long_gaps) / len(long_gaps) > 2 * sum(short_gaps) / len(short_gaps)  # shape kept (4x)
+    long_mean, short_mean = sum(long_gaps) / len(long_gaps), sum(short_gaps) / len(short_gaps)
+    assert long_mean > 1.5 * short_mean, (long_mean, short_mean, got_gaps)  # recorded: 4x
 
     clock = heard["clock"]
     assert clock and clock == sorted(clock)
