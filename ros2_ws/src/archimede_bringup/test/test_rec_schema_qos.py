@@ -17,7 +17,13 @@ from archimede_bringup.recording.qos import (
     from_yaml,
     to_yaml,
 )
-from archimede_bringup.recording.schema import DELIMITER, SchemaNotFound, nested_types, ros2msg_text
+from archimede_bringup.recording.schema import (
+    DELIMITER,
+    SchemaNotFound,
+    ament_prefixes,
+    nested_types,
+    ros2msg_text,
+)
 
 
 def _sections(text: str) -> dict[str, str]:
@@ -125,3 +131,38 @@ def test_player_replays_agreeing_offers_and_falls_back_on_disagreement():
     assert (qos.durability, qos.history, qos.depth, warning) == ("transient_local", "keep_last", 10, None)
     qos, warning = for_playback([latched, Qos(reliability="best_effort")])
     assert qos == DEFAULT and "different QoS" in warning
+
+
+def _installed_types() -> list[str]:
+    found = set()
+    for prefix in ament_prefixes():
+        for msg in prefix.glob("share/*/msg/*.msg"):
+            found.add(f"{msg.parent.parent.name}/msg/{msg.stem}")
+    return sorted(found)
+
+
+def test_every_installed_type_round_trips_through_a_file_and_mcap_ros2(tmp_path):
+    """Each schema text the recorder would write lets an independent decoder read that type."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.serialization import serialize_message
+
+    from archimede_bringup.recording.message_types import import_message_type
+    from archimede_bringup.recording.writer import RecordingWriter, Topic
+
+    types = _installed_types()
+    assert {"sensor_msgs/msg/JointState", "archimede_msgs/msg/DriveCommand",
+            "tf2_msgs/msg/TFMessage"} <= set(types)
+    path = tmp_path / "all.mcap"
+    writer = RecordingWriter(path)
+    for i, name in enumerate(types):
+        topic = f"/t{i}"
+        writer.add_topic(Topic(topic, name, ros2msg_text(name).encode(), "[]"))
+        writer.write(topic, serialize_message(import_message_type(name)()), i + 1)
+    writer.close()
+    decoded = {}
+    with path.open("rb") as f:
+        for schema, _channel, _message, msg in make_reader(
+                f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            decoded[schema.name] = msg
+    assert sorted(decoded) == types
