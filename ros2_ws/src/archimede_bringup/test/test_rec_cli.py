@@ -59,3 +59,20 @@ def test_selection_by_name_all_hidden_and_exclude():
     assert not everything.wants("/_internal/state") and not everything.wants("/ns/_hidden")
     assert selection([], True, None, include_hidden=True).wants("/_internal/state")
     assert not selection(["/tf"], True, "tf").wants("/tf")  # exclude wins, as in rosbag2
+
+
+def test_the_core_and_the_bag_command_work_without_rclpy():
+    """Functional core: everything but the two nodes imports with rclpy made unimportable."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['rclpy'] = None\n"
+        "import importlib\n"
+        "for m in ('bagfile', 'check', 'info', 'qos', 'reader', 'recover', 'schema', 'topics', 'writer',"
+        " 'bag_cli', 'record_cli', 'replay_cli'):\n"
+        "    importlib.import_module('archimede_bringup.recording.' + m)\n"
+        "print('ok')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
