@@ -56,6 +56,8 @@ def stack(ros_env, tmp_path_factory):
             f"port:={link}",
             "-p",
             "rate_hz:=50.0",
+            "-p",
+            "reply_margin:=0.1",  # a loaded test machine answers late; keep lateness an injected fault
         ],
         env=ros_env,
         stdout=subprocess.PIPE,

@@ -30,6 +30,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="archimede driver", description=__doc__.splitlines()[0])
     parser.add_argument("--port", default="/dev/ttyACM0")
     parser.add_argument("--baud", type=int, default=rover.motors.baudrate)
+    parser.add_argument(
+        "--timeout", type=float, default=0.1, help="s to wait for a reply beyond its wire time"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     scan = sub.add_parser("scan", help="ping a range of ids")
     scan.add_argument("--ids", type=parse_ids, default=parse_ids("1-8"))
@@ -44,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     write.add_argument("value", type=int)
     args = parser.parse_args(argv)
     try:
-        client = DynamixelClient(args.port, args.baud)
+        client = DynamixelClient(args.port, args.baud, margin=args.timeout)
     except CommunicationError as err:
         print(f"archimede driver: {err}", file=sys.stderr)
         return 2

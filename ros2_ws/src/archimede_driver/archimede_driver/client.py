@@ -179,9 +179,16 @@ class DynamixelClient:
                     self.status_errors[i] += 1
                 out[i] = (packet.error or 0, packet.params)
             return out
-        got = self._collect(
-            frame, [p.BROADCAST_ID], 8 + (4 + length) * len(ids), what, (4 + length) * len(ids) - 3
-        )
+        try:
+            got = self._collect(
+                frame, [p.BROADCAST_ID], 8 + (4 + length) * len(ids), what, (4 + length) * len(ids) - 3
+            )
+        except NoReply:
+            # One packet carries every motor: losing it loses them all.
+            self.timeouts.pop(p.BROADCAST_ID, None)
+            for i in ids:
+                self.timeouts[i] += 1
+            raise NoReply(ids, what) from None
         try:
             blocks = p.parse_fast_status(got[p.BROADCAST_ID], [length] * len(ids))
         except p.MalformedPacket as err:

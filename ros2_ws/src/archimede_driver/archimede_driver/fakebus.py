@@ -96,6 +96,12 @@ class Faults:
         with self._lock:
             self._pending.clear()
 
+    @property
+    def pending(self) -> int:
+        """Faults armed but not yet spent."""
+        with self._lock:
+            return sum(f.remaining for f in self._pending)
+
     def _add(self, fault: _Fault) -> None:
         if fault.remaining < 1:
             raise ValueError(f"fault count must be at least 1, got {fault.remaining}")

@@ -13,6 +13,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from archimede_description import load_rover
+from archimede_driver.client import DEFAULT_MARGIN
 from archimede_driver.wheel_driver import CommandError, DriverConfig, WheelDriver
 from archimede_msgs.msg import WheelCommands
 
@@ -28,7 +29,9 @@ class DriverNode(Node):
         rate = self.declare_parameter("rate_hz", 100.0).value
         policy = self.declare_parameter("hardware_error_policy", "reboot").value
         fast = self.declare_parameter("fast_sync_read", True).value
+        margin = self.declare_parameter("reply_margin", DEFAULT_MARGIN).value
         self.config = DriverConfig(
+            margin=float(margin),
             port=port,
             baudrate=int(baud),
             rate_hz=float(rate),

@@ -15,6 +15,12 @@ from archimede_driver.fakebus_server import FakeBusServer
 POS, LED = ct.reg("present_position"), ct.reg("led")
 
 
+@pytest.fixture(autouse=True)
+def patient_sdk(monkeypatch):
+    """The SDK's reply timeout is 2 x its USB latency timer (16 ms); allow a loaded test machine more."""
+    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 100)
+
+
 @pytest.fixture
 def sdk_port():
     with FakeBusServer(FakeBus(range(1, 9), 1_000_000)) as server:

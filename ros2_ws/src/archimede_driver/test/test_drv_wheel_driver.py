@@ -12,6 +12,8 @@ from archimede_driver.protocol import HardwareError
 from archimede_driver.wheel_driver import CommandError, DriverConfig, WheelDriver
 
 ROVER = load_rover()
+# Replies may come late on a loaded test machine; a generous margin keeps lateness a fault we inject.
+MARGIN = 0.1
 STEER = [0.3, -0.2, 0.1, -0.4]
 RATES = [2.0, 2.0, 2.0, 2.0]
 
@@ -20,7 +22,9 @@ RATES = [2.0, 2.0, 2.0, 2.0]
 def bench(tmp_path):
     bus = FakeBus(range(1, 9), ROVER.motors.baudrate)
     with FakeBusServer(bus, link=tmp_path / "opencr") as server:
-        driver = WheelDriver(ROVER, DriverConfig(port=server.path, baudrate=ROVER.motors.baudrate))
+        driver = WheelDriver(
+            ROVER, DriverConfig(port=server.path, baudrate=ROVER.motors.baudrate, margin=MARGIN)
+        )
         yield driver, server, bus
         driver.shutdown()
 
@@ -86,8 +90,12 @@ def test_corrupt_missing_and_late_replies_are_counted_not_fatal(bench):
     cycle(driver, 0.1)
     bus.faults.corrupt(3)
     bus.faults.drop(3, motor_id=ROVER.motors.wheels["rl"].drive_id)
-    bus.faults.delay(0.05, 2)
-    sample = cycle(driver, 0.6)
+    bus.faults.delay(2 * MARGIN, 2)
+    end = time.monotonic() + 20
+    while bus.faults.pending and time.monotonic() < end:
+        cycle(driver, 0.05)
+    assert bus.faults.pending == 0
+    sample = cycle(driver, 0.3)
     status = driver.status()
     assert status.connected
     assert status.corrupt_packets >= 1
@@ -127,7 +135,9 @@ def test_hardware_error_reboot_policy_restores_the_motor(bench):
 def test_hardware_error_safe_policy_keeps_torque_off(tmp_path):
     bus = FakeBus(range(1, 9), ROVER.motors.baudrate)
     with FakeBusServer(bus) as server:
-        driver = WheelDriver(ROVER, DriverConfig(port=server.path, hardware_error_policy="safe"))
+        driver = WheelDriver(
+            ROVER, DriverConfig(port=server.path, hardware_error_policy="safe", margin=MARGIN)
+        )
         cycle(driver, 0.1)
         steer_rr = ROVER.motors.wheels["rr"].steer_id
         bus.raise_hardware_error(steer_rr, HardwareError.OVERHEATING)
