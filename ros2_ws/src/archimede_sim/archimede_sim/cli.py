@@ -15,6 +15,7 @@ Outputs of `drop` and `obstacle` in --out DIR:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -225,6 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", type=_count("--workers"),
                        help="LocalCluster workers (default: all cores)")
     where.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    sweep.add_argument("--connect-timeout", type=_positive("--connect-timeout"), default=10.0,
+                       help="seconds to wait for --scheduler (default 10)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_solver_options(sweep, 1.0)
 
@@ -292,8 +295,35 @@ def cmd_obstacle(args) -> int:
     return 0
 
 
+def _plot_grid(out: Path, grid) -> None:
+    from archimede_sim import plots
+
+    plots.plot_grid_map(out / "rms_map.png", grid.sharpness, grid.damping, grid.rms,
+                        label="RMS of B_l z vs experiment", unit="mm", scale=1e3, best=grid.best)
+    plots.plot_grid_map(out / "wall_time_map.png", grid.sharpness, grid.damping, grid.wall_s,
+                        label="computation time", unit="s", scale=1.0)
+
+
+def _plot_band(out: Path, band, reference, gravity: float) -> None:
+    """The band, with the experiment aligned to the band's mean by the impact when both fall."""
+    from archimede_sim import plots
+    from archimede_sim.metrics import touchdown_time
+
+    aligned = None
+    if reference is not None and band.samples.shape[0]:
+        try:
+            shift = (touchdown_time(band.t, band.mean, gravity)
+                     - touchdown_time(reference.t, reference.z, gravity))
+            aligned = (reference.t + shift, reference.z)
+        except ValueError:
+            aligned = None  # too short a run to find its touchdown: the band alone
+    plots.plot_band(out / "preload_band.png", band.t, band.mean, band.std, samples=band.samples,
+                    reference=aligned,
+                    title=f"left pin under preload uncertainty ({band.samples.shape[0]} drops)")
+
+
 def cmd_sweep(args) -> int:
-    from archimede_sim import plots, sweep
+    from archimede_sim import sweep
 
     overrides, rover = _overridden(args.overrides)
     sharpness = args.sharpness or tuple(k * rover.s_structure.sharpness for k in SWEEP_SHARPNESS_FACTORS)
@@ -308,31 +338,21 @@ def cmd_sweep(args) -> int:
                                   "overrides": overrides, **_solver_kwargs(args),
                                   "reference": str(reference_path) if reference_path else None}}
     progress = not args.no_progress
-    with sweep.dask_client(args.workers, args.scheduler) as client:
+    with contextlib.ExitStack() as stack:
+        try:
+            client = stack.enter_context(
+                sweep.dask_client(args.workers, args.scheduler, connect_timeout=args.connect_timeout))
+        except sweep.SchedulerError as exc:
+            raise UsageError(f"--scheduler: {exc}") from None
         results["settings"]["scheduler"] = client.scheduler.address
         if args.study in ("grid", "both"):
             grid = sweep.grid_study(client, sharpness, damping, reference, settings, progress)
             results["grid"] = grid.as_dict()
-            plots.plot_grid_map(args.out / "rms_map.png", grid.sharpness, grid.damping, grid.rms,
-                                label="RMS of B_l z vs experiment", unit="mm", scale=1e3, best=grid.best)
-            plots.plot_grid_map(args.out / "wall_time_map.png", grid.sharpness, grid.damping, grid.wall_s,
-                                label="computation time", unit="s", scale=1.0)
+            _plot_grid(args.out, grid)
         if args.study in ("preload", "both"):
             band = sweep.preload_study(client, args.samples, args.seed, settings, progress=progress)
             results["preload"] = band.as_dict()
-            aligned = None
-            if reference is not None and band.samples.shape[0]:
-                from archimede_sim.metrics import touchdown_time
-
-                try:
-                    g = rover.ground.gravity
-                    shift = touchdown_time(band.t, band.mean, g) - touchdown_time(reference.t, reference.z, g)
-                    aligned = (reference.t + shift, reference.z)
-                except ValueError:
-                    aligned = None
-            plots.plot_band(args.out / "preload_band.png", band.t, band.mean, band.std,
-                            samples=band.samples, reference=aligned,
-                            title=f"left pin under preload uncertainty ({band.samples.shape[0]} drops)")
+            _plot_band(args.out, band, reference, rover.ground.gravity)
     write_json(args.out / "sweep.json", results)
     if "grid" in results:
         best = results["grid"]["best"]

@@ -102,13 +102,21 @@ def preload_sample(index: int, seed: int, settings: RunSettings, t_common) -> di
 
 # ------------------------------------------------------------------ the cluster
 
+class SchedulerError(OSError):
+    """The scheduler given by address cannot be reached."""
+
+
 @contextlib.contextmanager
-def dask_client(workers: int | None = None, scheduler: str | None = None):
+def dask_client(workers: int | None = None, scheduler: str | None = None, connect_timeout: float = 10.0):
     """A distributed Client: to `scheduler` if given, else a LocalCluster of `workers` processes."""
     from distributed import Client, LocalCluster
 
     if scheduler:
-        with Client(scheduler) as client:
+        try:
+            client = Client(scheduler, timeout=connect_timeout)
+        except (OSError, ValueError, TypeError) as exc:
+            raise SchedulerError(f"cannot connect to {scheduler!r}: {exc}") from None
+        with client:
             yield client
         return
     n = workers or os.cpu_count() or 1

@@ -24,6 +24,8 @@ from archimede_sim.terrain import source_terrain_dir
     (["sweep", "--out", "x", "--workers", "0"], "--workers"),
     (["sweep", "--out", "x", "--damping", "0.1,abc"], "--damping"),
     (["sweep", "--out", "x", "--workers", "2", "--scheduler", "tcp://h:1"], "--scheduler"),
+    (["sweep", "--out", "x", "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", "0.5"],
+     "--scheduler: cannot connect to 'tcp://127.0.0.1:1'"),
 ])
 def test_bad_arguments_fail_naming_them(argv, named, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
