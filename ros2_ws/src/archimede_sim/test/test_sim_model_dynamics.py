@@ -47,7 +47,8 @@ def _energy(model, rover, x, contact=False):
     M, _ = model.mass_and_force(x)
     u = x[NDOF:]
     heights = model.mass_centres(x)[:, 2]
-    e = 0.5 * u @ M @ u + rover.ground.gravity * _body_masses(rover) @ heights + _spring_energy(rover, x[7:15])
+    e = 0.5 * u @ M @ u + rover.ground.gravity * _body_masses(rover) @ heights
+    e += _spring_energy(rover, x[7:15])
     return e + (_contact_energy(model, rover, x) if contact else 0.0)
 
 

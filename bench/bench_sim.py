@@ -1,0 +1,170 @@
+"""Simulator benchmark: derivation and build, per-call costs, integrators on the drop, obstacle run.
+
+Run: scripts/run.sh python bench/bench_sim.py   (writes bench/results/sim.json and prints it)
+Every speed figure comes with an in-run baseline (the same M and F through sympy's lambdify with
+CSE and numpy, as a pure-Python implementation would do) so figures can be read as ratios; the
+accuracy of each integrator is the left bogie pin's largest deviation from a tight-tolerance run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
+
+
+def _best(fn, repeat=5, number=1):
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.perf_counter() - t) / number)
+    return best
+
+
+def cold_start(out: dict):
+    """Fresh derivation + code generation, then a compile into an empty cache."""
+    from archimede_sim import derive, model
+
+    with tempfile.TemporaryDirectory() as tmp:
+        figures = derive.generate(Path(tmp) / "archimede_model.c")
+        os.environ["ARCHIMEDE_CACHE"] = tmp
+        t = time.perf_counter()
+        model.build_library()
+        build_s = time.perf_counter() - t
+        del os.environ["ARCHIMEDE_CACHE"]
+    out["cold"] = {"derive_s": figures["derive_s"], "codegen_s": figures["codegen_s"], "build_s": build_s,
+                   "total_s": figures["derive_s"] + figures["codegen_s"] + build_s, "ops": figures["ops"]}
+
+
+def warm_start(out: dict):
+    """A new process that imports the package, finds the cached library and is ready to run."""
+    code = ("import time; t = time.perf_counter(); from archimede_sim.scenarios import drop_model; "
+            "drop_model(); print(time.perf_counter() - t)")
+    t = time.perf_counter()
+    inner = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                 check=True).stdout.strip())
+    out["warm_start"] = {"process_s": time.perf_counter() - t, "import_and_model_s": inner}
+
+
+def per_call(out: dict):
+    import sympy as sm
+
+    from archimede_sim import derive
+    from archimede_sim.scenarios import drop_model
+
+    m, x0 = drop_model()
+    x_air = x0.copy()
+    x_ground = x0.copy()
+    x_ground[2] = 0.2
+    n = 2000
+
+    def c_rhs(x):
+        y = x.copy()
+        return _best(lambda: m.rk4(y, 0.0, n, 1e-9), repeat=5) / (4 * n)
+
+    def c_implicit(x):
+        y = x.copy()
+        return _best(lambda: m.implicit_euler(y, 0.0, n, 1e-9), repeat=5) / n
+
+    calls = {
+        "rhs_no_contact_us": c_rhs(x_air) * 1e6,
+        "rhs_4_wheels_in_contact_us": c_rhs(x_ground) * 1e6,
+        "implicit_euler_step_us": c_implicit(x_ground) * 1e6,
+        "python_wrapper_rhs_us": _best(lambda: m.rhs(0.0, x_ground), number=2000) * 1e6,
+        "python_mass_and_force_us": _best(lambda: m.mass_and_force(x_ground), number=2000) * 1e6,
+    }
+    M, f = m.mass_and_force(x_ground)
+    calls["numpy_solve_23_us"] = _best(lambda: np.linalg.solve(M, f), number=2000) * 1e6
+    # Baseline: the same M and F lambdified with CSE to numpy (a pure-Python implementation).
+    t = time.perf_counter()
+    model, funcs = derive.derive()
+    exprs = derive._plain(funcs["mass_forcing"], model)
+    q = sm.symbols("q[0:23]")
+    u = sm.symbols("u[0:23]")
+    p = sm.symbols(f"p[0:{len(derive.PARAMETERS)}]")
+    mapping = {sm.Symbol(f"q[{i}]", real=True): q[i] for i in range(23)}
+    mapping.update({sm.Symbol(f"u[{i}]", real=True): u[i] for i in range(23)})
+    mapping.update({sm.Symbol(f"p[{i}]", real=True): p[i] for i in range(len(p))})
+    exprs = [e.xreplace(mapping) for e in exprs]
+    fn = sm.lambdify([q, u, p], exprs, modules="numpy", cse=True)
+    calls["baseline_lambdify_build_s"] = time.perf_counter() - t
+    qv, uv, pv = list(x_ground[:23]), list(x_ground[23:]), list(m.p)
+    calls["baseline_lambdify_mass_forcing_us"] = _best(lambda: fn(qv, uv, pv), number=200) * 1e6
+    calls["speedup_rhs_vs_lambdify_mass_forcing"] = (calls["baseline_lambdify_mass_forcing_us"]
+                                                     / calls["rhs_4_wheels_in_contact_us"])
+    out["per_call"] = calls
+
+
+def drop_integrators(out: dict):
+    from archimede_sim.scenarios import run_drop
+
+    reference = run_drop(integrator="dopri5", rtol=1e-8, atol=1e-10)
+    rows = {"reference": {"integrator": "dopri5", "rtol": 1e-8, "atol": 1e-10, "wall_s": reference.wall_s}}
+    cases = [
+        ("rk45", {"rtol": 1e-3}), ("dopri5", {"rtol": 1e-3}), ("dopri5", {"rtol": 1e-4, "atol": 1e-7}),
+        ("radau", {"rtol": 1e-3}), ("implicit_euler", {"step": 1e-4}), ("implicit_euler", {"step": 5e-5}),
+        ("rk4", {"step": 1e-5}),
+    ]
+    for name, kw in cases:
+        result = run_drop(integrator=name, **kw)
+        error = float(np.max(np.abs(result.channels["Bl_z"] - reference.channels["Bl_z"])))
+        label = name + "".join(f"_{k}{v:g}" for k, v in kw.items())
+        rows[label] = {"wall_s": result.wall_s, "real_time_factor": result.real_time_factor,
+                       "left_pin_max_error_m": error, "rhs_evaluations": result.info["rhs_evaluations"],
+                       **kw}
+        print(label, rows[label], flush=True)
+    out["drop_1s_horizontal"] = rows
+
+
+def obstacle(out: dict):
+    from archimede_sim.scenarios import run_obstacle
+
+    rows = {}
+    for name, kw in (("implicit_euler", {}), ("dopri5", {"rtol": 1e-3})):
+        result = run_obstacle(2.0, integrator=name, **kw)
+        rows[name] = {"wall_s": result.wall_s, "sim_s": result.sim_s,
+                      "real_time_factor": result.real_time_factor,
+                      "right_pin_rise_m": float(result.channels["Br_z"].max() - result.channels["Br_z"][0]),
+                      **kw}
+    out["obstacle_2mps"] = rows
+
+
+def real_data(out: dict):
+    from archimede_sim.metrics import drop_indices, load_reference
+    from archimede_sim.scenarios import run_drop
+
+    ref = load_reference(Path(__file__).resolve().parent.parent / "ros2_ws" / "src" / "archimede_sim"
+                         / "archimede_sim" / "data" / "drop-test-experiment" / "pin1_y_proc_valid.csv")
+    rows = {}
+    for label, authors in (("a_nominal", False), ("b_authors_config", True)):
+        for name, kw in (("implicit_euler", {}), ("dopri5", {"rtol": 1e-5, "atol": 1e-8})):
+            result = run_drop(authors_config=authors, integrator=name, duration=1.2, **kw)
+            rows[f"{label}_{name}"] = drop_indices(result.t, result.channels["Bl_z"], ref.t, ref.z).as_dict()
+    rows["paper_sa"] = {"at_rest_error": 0.007, "deflection_error": 0.126}
+    out["real_data_horizontal_drop"] = rows
+
+
+def main() -> int:
+    out: dict = {"machine": {"cpus": os.cpu_count(), "load_average": list(os.getloadavg())}}
+    for step in (cold_start, warm_start, per_call, drop_integrators, obstacle, real_data):
+        t = time.perf_counter()
+        step(out)
+        print(f"{step.__name__}: {time.perf_counter() - t:.1f} s", flush=True)
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(out, indent=2) + "\n")
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
