@@ -20,6 +20,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from archimede_bringup.recording.check import check, errors
 from archimede_bringup.recording.qos import from_yaml
 
 pytestmark = pytest.mark.dds
@@ -332,10 +333,11 @@ def test_sim_time_recording_takes_the_replayed_clock_and_splits_files(recording,
          "--delay", "0.5"], env=ros_env, capture_output=True, text=True, timeout=90)
     assert player.returncode == 0, player.stdout + player.stderr
     time.sleep(0.5)
-    recorder.send_signal(signal.SIGINT)
+    recorder.send_signal(signal.SIGTERM)  # finishes the file like Ctrl-C
     assert recorder.wait(timeout=30) == 0, log.read_text()
     files = sorted(tmp_path.glob("sim_*.mcap"))
     assert len(files) >= 2, log.read_text()
+    assert all(errors(check(f)) == [] for f in files)  # each split file complete, the last one too
     with recording.open("rb") as f:
         stats = make_reader(f).get_summary().statistics
     stamps = []
