@@ -77,7 +77,8 @@ def timeseries_csv(result) -> str:
 def run_summary(result, settings: dict) -> dict:
     return {"wall_s": float(result.wall_s), "sim_s": float(result.sim_s),
             "real_time_factor": float(result.real_time_factor), "integrator": result.integrator,
-            "rtol": float(result.rtol), "atol": float(result.atol), **settings}
+            "rtol": float(result.rtol), "atol": float(result.atol), **settings,
+            "solver": dict(getattr(result, "info", {}) or {})}  # the runner's counts (steps, RHS calls)
 
 
 def write_run(out: Path, result, settings: dict, *, title: str, reference=None,
