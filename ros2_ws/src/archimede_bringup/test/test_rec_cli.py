@@ -24,7 +24,8 @@ def test_record_refuses_bad_options_with_the_reason(argv, fragment, capsys):
     assert fragment in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("extra, existing", [([], "run.mcap"), (["--max-size", "2048"], "run_0.mcap")])
+@pytest.mark.parametrize("extra, existing", [([], "run.mcap"), (["--max-size", "2048"], "run_0.mcap"),
+                                             (["--max-duration", "60"], "run_3.mcap")])
 def test_record_never_overwrites_a_recording(tmp_path, capsys, extra, existing):
     (tmp_path / existing).write_bytes(b"precious")
     assert record_cli.main(["-a", "-o", str(tmp_path / "run.mcap"), *extra]) == 1

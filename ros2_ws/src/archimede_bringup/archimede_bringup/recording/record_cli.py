@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import glob
 import signal
 import sys
 import time
@@ -53,11 +54,12 @@ def main(argv: list[str]) -> int:
     if args.duration is not None and args.duration <= 0:
         parser.error(f"--duration must be positive, got {args.duration}")
     output = args.output or Path(f"archimede_{dt.datetime.now():%Y_%m_%d-%H_%M_%S}.mcap")
-    first = output.with_name(f"{output.stem}_0.mcap") if split.active else output
     if output.suffix != ".mcap":
         parser.error(f"{output}: the output name must end in .mcap")
-    if first.exists():
-        print(f"archimede record: {first}: already exists; not overwriting it", file=sys.stderr)
+    taken = sorted(output.parent.glob(f"{glob.escape(output.stem)}_[0-9]*.mcap")) if split.active else (
+        [output] if output.exists() else [])
+    if taken:
+        print(f"archimede record: {taken[0]}: already exists; not overwriting it", file=sys.stderr)
         return 1
     return _record(args, chosen, split, output, ros_args)
 

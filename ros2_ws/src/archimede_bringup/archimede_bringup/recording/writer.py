@@ -80,7 +80,7 @@ class McapFile:
 
     def __post_init__(self) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream = self.path.open("wb")
+        self._stream = self.path.open("xb")  # never overwrite a recording
         # The library never closes a chunk itself (huge limit): `_close_chunk` does, and syncs.
         self._writer = Writer(self._stream, chunk_size=2**62, compression=self.compression)
         self._writer.start(profile=Profile.ROS2, library=LIBRARY)
