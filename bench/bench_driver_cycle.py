@@ -1,0 +1,114 @@
+"""Driver control-cycle rate against the fake bus (separate process, real pty) at 1 and 4 Mbit/s.
+
+Beside each measured rate: the wire limit, i.e. the cycles per second the bus could carry if it
+did nothing but this cycle's packets back to back (10 bits per byte, return delay 0), and the
+ratio achieved / limit. CPU per cycle is the driver process's own CPU time per cycle.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from archimede_description import load_rover
+from archimede_driver import protocol as p
+from archimede_driver.wheel_driver import (
+    DIAG_EVERY,
+    GOAL_BLOCK,
+    HEALTH_BLOCK,
+    STATE_BLOCK,
+    DriverConfig,
+    WheelDriver,
+)
+
+SECONDS = 3.0
+RESULTS = Path(__file__).resolve().parent / "results" / "bench_driver_cycle.json"
+
+
+def wire_bytes_per_cycle(ids: list[int], fast: bool) -> float:
+    goal = p.sync_write(*GOAL_BLOCK, {i: bytes(GOAL_BLOCK[1]) for i in ids})
+    state_req = p.sync_read(*STATE_BLOCK, ids, fast=fast)
+    n = STATE_BLOCK[1]
+    if fast:
+        state_rep = len(p.encode_fast_status([(i, 0, bytes(n)) for i in ids]))
+    else:
+        state_rep = len(ids) * len(p.encode_status(1, 0, bytes(n)))
+    health = len(p.sync_read(*HEALTH_BLOCK, ids)) + len(ids) * len(
+        p.encode_status(1, 0, bytes(HEALTH_BLOCK[1]))
+    )
+    health += len(p.sync_read(70, 1, ids)) + len(ids) * len(p.encode_status(1, 0, b"\x00"))
+    return len(goal) + len(state_req) + state_rep + health / DIAG_EVERY
+
+
+def measure(rover, baud: int, fast: bool) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        link = Path(tmp) / "opencr"
+        bus = subprocess.Popen(
+            [sys.executable, "-m", "archimede_driver.fakebus_cli", "--link", str(link), "--baud", str(baud)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        try:
+            end = time.monotonic() + 20
+            while not link.exists() and time.monotonic() < end:
+                time.sleep(0.05)
+            driver = WheelDriver(
+                rover, DriverConfig(port=str(link), baudrate=baud, fast_read=fast, rate_hz=1000)
+            )
+            now = time.monotonic()
+            driver.set_command([0.1, 0.1, -0.1, -0.1], [1.0] * 4, now)
+            for _ in range(20):  # connect, configure, warm up
+                driver.step(time.monotonic())
+            assert driver.connected, driver.message
+            cycles, lost = 0, 0
+            t0, c0 = time.perf_counter(), time.process_time()
+            while time.perf_counter() - t0 < SECONDS:
+                now = time.monotonic()
+                driver.set_command([0.1, 0.1, -0.1, -0.1], [1.0] * 4, now)
+                sample = driver.step(now)
+                cycles += 1
+                lost += sample is None or not all(sample.fresh)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            driver.shutdown()
+        finally:
+            bus.terminate()
+            bus.wait(timeout=10)
+    ids = [j.motor_id for j in driver.joints]
+    per_cycle = wire_bytes_per_cycle(ids, fast)
+    limit = baud / (10 * per_cycle)
+    rate = cycles / wall
+    return {
+        "baud": baud,
+        "read": "fast sync read" if fast else "sync read",
+        "wire_bytes_per_cycle": round(per_cycle, 1),
+        "rate_hz": round(rate, 1),
+        "wire_limit_hz": round(limit, 1),
+        "ratio_to_wire_limit": round(rate / limit, 3),
+        "cpu_ms_per_cycle": round(1e3 * cpu / cycles, 3),
+        "cpu_share_of_cycle": round(cpu / wall, 3),
+        "incomplete_cycles": lost,
+        "cycles": cycles,
+    }
+
+
+def main() -> int:
+    rover = load_rover()
+    rows = [measure(rover, baud, fast) for baud in (1_000_000, 4_000_000) for fast in (True, False)]
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps({"seconds_per_case": SECONDS, "cases": rows}, indent=2) + "\n")
+    for r in rows:
+        head = f"{r['baud'] / 1e6:.0f} Mbit/s {r['read']:>15}"
+        limit = f"{r['wire_limit_hz']:7.1f} Hz wire limit ({r['ratio_to_wire_limit']:.2f})"
+        rate = f"{r['rate_hz']:7.1f} Hz of a {limit}"
+        cpu = f"{r['cpu_ms_per_cycle']:.3f} ms CPU/cycle"
+        print(f"{head}: {rate}, {cpu}, {r['incomplete_cycles']} incomplete of {r['cycles']}")
+    print(f"wrote {RESULTS}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
