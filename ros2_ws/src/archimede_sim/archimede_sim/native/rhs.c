@@ -37,6 +37,8 @@ typedef struct {
     const double *heights; /* terrain grid, row j = y0 + j dy */
     int nx, ny;
     double x0, y0, dx, dy, zmax;
+    const double *block_max; /* max height over blocks of block x block cells (row-major) */
+    int block, nbx, nby;
     double tau[8];         /* held motor torques: steer fl..rr, drive fl..rr [N m] */
     long n_rhs;            /* out: right-hand side evaluations */
     /* work */
@@ -68,6 +70,31 @@ static void terrain_at(const am_sim *s, double x, double y, double *h, double *n
     double gy = cy ? ((h01 - h00) * (1 - tx) + (h11 - h10) * tx) / s->dy : 0.0;
     double inv = 1.0 / sqrt(1.0 + gx * gx + gy * gy);
     n[0] = -gx * inv; n[1] = -gy * inv; n[2] = inv;
+}
+
+/* Highest terrain point in the square [x - r, x + r] x [y - r, y + r] (from the block maxima). */
+static double local_zmax(const am_sim *s, double x, double y, double r)
+{
+    if (!s->block_max) return s->zmax;
+    double bx = s->dx * s->block, by = s->dy * s->block;
+    int i0 = (int)floor((x - r - s->x0) / bx), i1 = (int)floor((x + r - s->x0) / bx);
+    int j0 = (int)floor((y - r - s->y0) / by), j1 = (int)floor((y + r - s->y0) / by);
+    /* outside the grid the terrain continues at its edge heights: clamp to the edge blocks */
+    if (i0 < 0) i0 = 0;
+    if (j0 < 0) j0 = 0;
+    if (i1 > s->nbx - 1) i1 = s->nbx - 1;
+    if (j1 > s->nby - 1) j1 = s->nby - 1;
+    if (i0 > s->nbx - 1) i0 = s->nbx - 1;
+    if (j0 > s->nby - 1) j0 = s->nby - 1;
+    if (i1 < 0) i1 = 0;
+    if (j1 < 0) j1 = 0;
+    double z = -INFINITY;
+    for (int j = j0; j <= j1; j++)
+        for (int i = i0; i <= i1; i++) {
+            double v = s->block_max[j * s->nbx + i];
+            if (v > z) z = v;
+        }
+    return z;
 }
 
 /* ------------------------------------------------------------------ friction */
@@ -158,16 +185,17 @@ static void wheel_contact(am_sim *s, const double *wk, const double *u)
     const double *C = wk, *R = wk + 3;
     double e1[3] = {R[1], R[4], R[7]}, e2[3] = {R[2], R[5], R[8]}; /* wheel plane: T.y, T.z */
     double rad = s->radius;
+    double zmax = local_zmax(s, C[0], C[1], rad);
     double A = hypot(e1[2], e2[2]);
     int n = s->n_rim;
     double step = 2.0 * M_PI / n;
     int k0, k1;
     int full = 0;
     if (A < 1e-12) { /* wheel lying flat: rim at constant height */
-        if (C[2] > s->zmax) return;
+        if (C[2] > zmax) return;
         full = 1;
     } else {
-        double c = (s->zmax - C[2]) / (rad * A);
+        double c = (zmax - C[2]) / (rad * A);
         if (c <= -1.0) return;
         if (c >= 1.0) full = 1;
         else {
