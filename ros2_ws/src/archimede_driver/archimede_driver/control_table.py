@@ -159,10 +159,6 @@ _TABLE = [
 ]
 
 REGISTERS: dict[str, Register] = {r.name: r for r in _TABLE}
-BY_ADDRESS: dict[int, Register] = {r.address: r for r in _TABLE}
-# Indirect address 1..20 (168..207) and data (224..243) exist but this stack does not use them.
-INDIRECT_RANGES = ((168, 224), (224, 244), (578, 634), (634, 662))
-
 BAUD_RATES = {
     0: 9600,
     1: 57600,

@@ -59,12 +59,6 @@ class OperatingMode(IntEnum):
 _MODE_CURRENT, _MODE_VELOCITY, _MODE_PWM = 0, 1, 16  # plain ints: enum lookups cost in the hot loop
 _MODE_POSITION, _MODE_EXTENDED_POSITION, _MODE_CURRENT_BASED_POSITION = 3, 4, 5
 
-POSITION_MODES = (
-    OperatingMode.POSITION,
-    OperatingMode.EXTENDED_POSITION,
-    OperatingMode.CURRENT_BASED_POSITION,
-)
-
 
 @dataclass(frozen=True)
 class MotorLimits:

@@ -182,3 +182,14 @@ def test_factory_reset_keeps_id_when_asked(bus):
     write(bus, 4, "return_delay_time", 0)
     status(bus, p.factory_reset(4, 0x02))
     assert read(bus, 4, "return_delay_time") == 250 and read(bus, 4, "id") == 4
+
+
+def test_a_loaded_shaft_draws_current_in_proportion_to_the_load(bus):
+    write(bus, 5, "operating_mode", 1)
+    write(bus, 5, "torque_enable", 1)
+    i = [d.motor_id for d in bus.devices].index(5)
+    bus.plant.load_torque[i] = -2.0  # N m against the motor
+    run_for(bus, 1.5)
+    amps = ct.reg("present_current").to_si(read(bus, 5, "present_current"))
+    assert amps == pytest.approx(2.0 / bus.limits.torque_per_amp, rel=0.1)
+    assert abs(read(bus, 5, "present_velocity")) <= 2  # the velocity loop holds zero speed
