@@ -30,8 +30,8 @@ CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99", "-D_DEFAULT_SOURCE", "-fno-math
 # Penetration p of eq. (7) per contact arc: "centroid" (the paper's Fig. 7 and the authors' code:
 # at the arc's contact centroid, p = R - |centroid - centre|) or "depth" (the arc's deepest point).
 PENETRATION_MEASURES = ("centroid", "depth")
-RIM_SAMPLES = 360
-TERRAIN_BLOCK = 8  # cells per side of the blocks whose maxima bound the contact search  # 1 degree: the contact arc of a resting wheel spans about 30 samples
+RIM_SAMPLES = 360  # 1 degree: the contact arc of a resting wheel spans about 30 samples
+TERRAIN_BLOCK = 8  # cells per side of the blocks whose maxima bound the contact search
 
 STATE_NAMES = [f"{c}" for c in derive.COORDINATES] + [f"{s}" for s in derive.SPEEDS]
 

@@ -3,8 +3,8 @@
 import ctypes
 
 import numpy as np
-from archimede_description import load_rover
 
+from archimede_description import load_rover
 from archimede_sim.model import compiled_motors, load_library
 from archimede_sim.scenarios import _motor_bank
 
