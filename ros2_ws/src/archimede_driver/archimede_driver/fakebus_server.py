@@ -87,6 +87,12 @@ class FakeBusServer:
             self.bus.faults.unplugged = True
             self._close_pty()
 
+    def inject(self, noise: bytes) -> None:
+        """Put raw bytes on the line towards the host (noise, a babbling device)."""
+        with self._lock:
+            if self._master is not None:
+                os.write(self._master, noise)
+
     def replug(self) -> None:
         with self._lock:
             self._open_pty()

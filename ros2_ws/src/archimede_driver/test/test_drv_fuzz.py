@@ -3,8 +3,12 @@
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from archimede_description import load_rover
 from archimede_driver import protocol as p
+from archimede_driver.fakebus import FakeBus
+from archimede_driver.motor_model import MotorLimits
 
+LIMITS = MotorLimits.from_rover(load_rover())
 ids = st.integers(0, p.MAX_ID)
 params = st.binary(max_size=64)
 
@@ -57,3 +61,17 @@ def test_a_flipped_byte_is_never_accepted_silently_as_the_original(data, pos, fl
     except p.DecodeError:
         return
     assert packet != p.Packet(1, p.Instruction.STATUS, data, 0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.sampled_from([0, 1, 5, 0xFE]),
+    st.sampled_from([int(i) for i in p.Instruction] + [0x07, 0x7F]),
+    st.binary(max_size=40),
+)
+def test_the_fake_bus_survives_any_instruction(motor_id, instruction, params):
+    bus = FakeBus([1, 5], 1_000_000, limits=LIMITS, start_time=0.0)
+    packet = p.Packet(motor_id, instruction, params)
+    for reply in bus.handle(packet, 0.01):
+        decoded = p.decode_packet(reply.data)  # whatever it answers is a valid packet
+        assert decoded.is_status

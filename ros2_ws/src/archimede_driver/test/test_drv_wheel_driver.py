@@ -170,3 +170,41 @@ def test_no_port_at_all_is_reported_with_backoff(tmp_path):
     assert driver.step(0.0) is None and driver.step(0.01) is None
     assert driver.status().reconnect_attempts == 1  # the second call waited out the backoff
     assert "absent" in driver.status().message
+
+
+def test_noise_on_the_line_never_crashes_the_driver(bench):
+    import random
+    import threading
+
+    driver, server, _ = bench
+    cycle(driver, 0.1)
+    rng = random.Random(4)
+    stop = threading.Event()
+    pieces = [
+        b"\xff\xff\xfd\x00",
+        b"\xff\xff\xfd\x00\x01\xff\xff",
+        b"\xff\xff\xfd\x00\xfe\x05\x00\x55",
+        b"\xfd\xfd",
+    ]
+
+    def noise():
+        while not stop.is_set():
+            chunk = rng.choice(pieces) + rng.randbytes(rng.randrange(0, 12))
+            server.inject(chunk)
+            time.sleep(0.002)
+
+    thread = threading.Thread(target=noise, daemon=True)
+    thread.start()
+    try:
+        fresh = 0
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            sample = driver.step(time.monotonic())
+            fresh += sample is not None and all(sample.fresh)
+            time.sleep(0.005)
+    finally:
+        stop.set()
+        thread.join()
+    assert driver.client is not None and driver.client.decoder.skipped_bytes > 0
+    assert fresh > 0
+    assert all(cycle(driver, 0.3).fresh)  # and it is all forgotten once the line is clean
