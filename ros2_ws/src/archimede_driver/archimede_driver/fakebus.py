@@ -387,7 +387,8 @@ class FakeBus:
             baud = host_baud or self.baudrate
             devices = self._listening(host_baud)
             for d in devices:
-                d.last_instruction_time = now
+                if packet.id in (d.motor_id, p.BROADCAST_ID):  # what the watchdog counts as contact
+                    d.last_instruction_time = now
             statuses = self._execute(packet, devices)
             replies, t = [], 0.0
             for dev, frame in statuses:

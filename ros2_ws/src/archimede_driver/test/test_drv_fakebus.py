@@ -193,3 +193,16 @@ def test_a_loaded_shaft_draws_current_in_proportion_to_the_load(bus):
     amps = ct.reg("present_current").to_si(read(bus, 5, "present_current"))
     assert amps == pytest.approx(2.0 / bus.limits.torque_per_amp, rel=0.1)
     assert abs(read(bus, 5, "present_velocity")) <= 2  # the velocity loop holds zero speed
+
+
+def test_a_stalled_motor_heats_up_and_shuts_down_on_overheating(bus):
+    write(bus, 6, "temperature_limit", 25)  # at ambient: the first heating trips it
+    write(bus, 6, "operating_mode", 1)
+    write(bus, 6, "torque_enable", 1)
+    i = [d.motor_id for d in bus.devices].index(6)
+    bus.plant.load_torque[i] = -3.0
+    run_for(bus, 1.0)
+    assert read(bus, 6, "hardware_error_status") & HardwareError.OVERHEATING
+    assert read(bus, 6, "torque_enable") == 0
+    assert bus.devices[i].temperature > 25.0
+    assert bus.devices[0].temperature == 25.0  # an idle motor stays at ambient
