@@ -47,7 +47,7 @@ class _Sim(ctypes.Structure):
         ("n_rim", ctypes.c_int), ("centroid_penetration", ctypes.c_int), ("n_contacts", ctypes.c_int),
         ("heights", _dp), ("nx", ctypes.c_int), ("ny", ctypes.c_int),
         ("x0", _d), ("y0", _d), ("dx", _d), ("dy", _d), ("zmax", _d),
-        ("block_max", _dp), ("block", ctypes.c_int), ("nbx", ctypes.c_int), ("nby", ctypes.c_int),
+        ("block_max", _dp), ("block_min", _dp), ("block", ctypes.c_int), ("nbx", ctypes.c_int), ("nby", ctypes.c_int),
         ("tau", _d * 8), ("n_rhs", ctypes.c_long),
         ("mf", _d * (276 + NDOF)), ("L", _d * (NDOF * NDOF)), ("wk", _d * 600), ("Q", _d * NDOF),
         ("D", _d * (NDOF * NDOF)), ("Kb", _d * 8), ("want_jac", ctypes.c_int),
@@ -251,17 +251,20 @@ class Model:
         s.x0, s.y0 = terrain.origin
         s.dx, s.dy = terrain.spacing
         s.zmax = float(self.heights.max())
-        # Block maxima let the contact search skip rim points that cannot reach the local terrain.
+        # Block maxima let the contact search skip rim points that cannot reach the local terrain;
+        # where maxima and minima agree the ground under the wheel is one plane (no grid lookups).
         # Block b covers cells [b*B, (b+1)*B] (its far edge shared with the next block).
         B = TERRAIN_BLOCK
         ny, nx = self.heights.shape
         nby, nbx = max(1, -(-(ny - 1) // B)), max(1, -(-(nx - 1) // B))
-        blocks = np.empty((nby, nbx))
+        hi, lo = np.empty((nby, nbx)), np.empty((nby, nbx))
         for j in range(nby):
             for i in range(nbx):
-                blocks[j, i] = self.heights[j * B:(j + 1) * B + 1, i * B:(i + 1) * B + 1].max()
-        self.block_max = np.ascontiguousarray(blocks)
+                cells = self.heights[j * B:(j + 1) * B + 1, i * B:(i + 1) * B + 1]
+                hi[j, i], lo[j, i] = cells.max(), cells.min()
+        self.block_max, self.block_min = np.ascontiguousarray(hi), np.ascontiguousarray(lo)
         s.block_max = self.block_max.ctypes.data_as(_dp)
+        s.block_min = self.block_min.ctypes.data_as(_dp)
         s.block, s.nbx, s.nby = B, nbx, nby
         self._ptr = ctypes.byref(s)
         self._xdot = np.zeros(NX)

@@ -38,6 +38,7 @@ typedef struct {
     int nx, ny;
     double x0, y0, dx, dy, zmax;
     const double *block_max; /* max height over blocks of block x block cells (row-major) */
+    const double *block_min; /* and min */
     int block, nbx, nby;
     double tau[8];         /* held motor torques: steer fl..rr, drive fl..rr [N m] */
     long n_rhs;            /* out: right-hand side evaluations */
@@ -72,10 +73,10 @@ static void terrain_at(const am_sim *s, double x, double y, double *h, double *n
     n[0] = -gx * inv; n[1] = -gy * inv; n[2] = inv;
 }
 
-/* Highest terrain point in the square [x - r, x + r] x [y - r, y + r] (from the block maxima). */
-static double local_zmax(const am_sim *s, double x, double y, double r)
+/* Highest (returned) and lowest (*zmin) terrain points in the square [x - r, x + r] x [y - r, y + r],
+ * bounded by the block maxima and minima. */
+static double local_zrange(const am_sim *s, double x, double y, double r, double *zmin)
 {
-    if (!s->block_max) return s->zmax;
     double bx = s->dx * s->block, by = s->dy * s->block;
     int i0 = (int)floor((x - r - s->x0) / bx), i1 = (int)floor((x + r - s->x0) / bx);
     int j0 = (int)floor((y - r - s->y0) / by), j1 = (int)floor((y + r - s->y0) / by);
@@ -88,12 +89,14 @@ static double local_zmax(const am_sim *s, double x, double y, double r)
     if (j0 > s->nby - 1) j0 = s->nby - 1;
     if (i1 < 0) i1 = 0;
     if (j1 < 0) j1 = 0;
-    double z = -INFINITY;
+    double z = -INFINITY, lo = INFINITY;
     for (int j = j0; j <= j1; j++)
         for (int i = i0; i <= i1; i++) {
-            double v = s->block_max[j * s->nbx + i];
+            double v = s->block_max[j * s->nbx + i], w = s->block_min[j * s->nbx + i];
             if (v > z) z = v;
+            if (w < lo) lo = w;
         }
+    *zmin = lo;
     return z;
 }
 
@@ -109,8 +112,16 @@ static void makkar(const double *g, double v, double *mu, double *mu_over_v, dou
 }
 
 /* ------------------------------------------------------------------ contact */
-static void add_region(am_sim *s, const double *wk, const double *u, double W2, double W3,
-                       const double *cP, const double *cN)
+/* The generalised speeds a wheel's contact point depends on: the base, the bogie and its own leg. */
+#define NCOLS 11
+static void wheel_columns(int w, int *cols)
+{
+    for (int k = 0; k < 7; k++) cols[k] = k;
+    cols[7] = 7 + 2 * w; cols[8] = 8 + 2 * w; cols[9] = 15 + w; cols[10] = 19 + w;
+}
+
+static void add_region(am_sim *s, const double *wk, const int *cols, const double *u, double W2,
+                       double W3, const double *cP, const double *cN)
 {
     /* W2 = sum w^2, W3 = sum w^3, cP = sum w^2 P, cN = sum w^2 n. Penetration 7/6 W3/W2 is exact for
      * the parabolic depth profile of a circle on a plane and is C1 as samples enter the arc. */
@@ -128,19 +139,21 @@ static void add_region(am_sim *s, const double *wk, const double *u, double W2, 
         pen = a > 1e-4 ? rr * (1.0 - sin(a) / a) : pen / 3.0;
     }
     double r[3] = {c[0] - C[0], c[1] - C[1], c[2] - C[2]};
-    /* contact-point Jacobian Jc = Jv - [r]x Jw (3 x 23) */
-    double Jc[3 * NDOF];
-    for (int k = 0; k < NDOF; k++) {
+    /* contact-point Jacobian Jc = Jv - [r]x Jw, on the wheel's columns only (3 x NCOLS) */
+    double Jc[3 * NCOLS];
+    for (int m = 0; m < NCOLS; m++) {
+        int k = cols[m];
         double w0 = Jw[k], w1 = Jw[NDOF + k], w2 = Jw[2 * NDOF + k];
-        Jc[k] = Jv[k] + (w1 * r[2] - w2 * r[1]);
-        Jc[NDOF + k] = Jv[NDOF + k] + (w2 * r[0] - w0 * r[2]);
-        Jc[2 * NDOF + k] = Jv[2 * NDOF + k] + (w0 * r[1] - w1 * r[0]);
+        Jc[m] = Jv[k] + (w1 * r[2] - w2 * r[1]);
+        Jc[NCOLS + m] = Jv[NDOF + k] + (w2 * r[0] - w0 * r[2]);
+        Jc[2 * NCOLS + m] = Jv[2 * NDOF + k] + (w0 * r[1] - w1 * r[0]);
     }
     double v[3] = {0, 0, 0};
-    for (int k = 0; k < NDOF; k++) {
-        v[0] += Jc[k] * u[k];
-        v[1] += Jc[NDOF + k] * u[k];
-        v[2] += Jc[2 * NDOF + k] * u[k];
+    for (int m = 0; m < NCOLS; m++) {
+        double uk = u[cols[m]];
+        v[0] += Jc[m] * uk;
+        v[1] += Jc[NCOLS + m] * uk;
+        v[2] += Jc[2 * NCOLS + m] * uk;
     }
     double vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2];
     double ramp = 1.0;
@@ -155,8 +168,8 @@ static void add_region(am_sim *s, const double *wk, const double *u, double W2, 
     makkar(s->gam, sp, &mu, &mu_v, &dmu);
     double F[3];
     for (int a = 0; a < 3; a++) F[a] = fn * n[a] - mu_v * fn * vt[a];
-    for (int k = 0; k < NDOF; k++)
-        s->Q[k] += Jc[k] * F[0] + Jc[NDOF + k] * F[1] + Jc[2 * NDOF + k] * F[2];
+    for (int m = 0; m < NCOLS; m++)
+        s->Q[cols[m]] += Jc[m] * F[0] + Jc[NCOLS + m] * F[1] + Jc[2 * NCOLS + m] * F[2];
     s->n_contacts++;
     if (!s->want_jac) return;
     /* K = dF/dv (3x3), then D += Jc^T K Jc */
@@ -171,21 +184,26 @@ static void add_region(am_sim *s, const double *wk, const double *u, double W2, 
             K[3 * a + b] = dfn * n[a] * n[b] - mu * dfn * t[a] * n[b]
                            - fn * (dmu * tt + mu_v * (P[3 * a + b] - tt));
         }
-    double KJ[3 * NDOF];
+    double KJ[3 * NCOLS];
     for (int a = 0; a < 3; a++)
-        for (int k = 0; k < NDOF; k++)
-            KJ[a * NDOF + k] = K[3 * a] * Jc[k] + K[3 * a + 1] * Jc[NDOF + k] + K[3 * a + 2] * Jc[2 * NDOF + k];
-    for (int i = 0; i < NDOF; i++)
-        for (int k = 0; k < NDOF; k++)
-            s->D[i * NDOF + k] += Jc[i] * KJ[k] + Jc[NDOF + i] * KJ[NDOF + k] + Jc[2 * NDOF + i] * KJ[2 * NDOF + k];
+        for (int m = 0; m < NCOLS; m++)
+            KJ[a * NCOLS + m] = K[3 * a] * Jc[m] + K[3 * a + 1] * Jc[NCOLS + m] + K[3 * a + 2] * Jc[2 * NCOLS + m];
+    for (int i = 0; i < NCOLS; i++)
+        for (int m = 0; m < NCOLS; m++)
+            s->D[cols[i] * NDOF + cols[m]] += Jc[i] * KJ[m] + Jc[NCOLS + i] * KJ[NCOLS + m]
+                                              + Jc[2 * NCOLS + i] * KJ[2 * NCOLS + m];
 }
 
-static void wheel_contact(am_sim *s, const double *wk, const double *u)
+static void wheel_contact(am_sim *s, int wheel, const double *wk, const double *u)
 {
+    int cols[NCOLS];
+    wheel_columns(wheel, cols);
     const double *C = wk, *R = wk + 3;
     double e1[3] = {R[1], R[4], R[7]}, e2[3] = {R[2], R[5], R[8]}; /* wheel plane: T.y, T.z */
     double rad = s->radius;
-    double zmax = local_zmax(s, C[0], C[1], rad);
+    double zmin;
+    double zmax = local_zrange(s, C[0], C[1], rad, &zmin);
+    int flat = zmax == zmin; /* one plane under the whole wheel: no grid lookups needed */
     double A = hypot(e1[2], e2[2]);
     int n = s->n_rim;
     double step = 2.0 * M_PI / n;
@@ -223,7 +241,8 @@ static void wheel_contact(am_sim *s, const double *wk, const double *u)
         st = st * cs + ct * sn;
         ct = c_next;
         double h;
-        terrain_at(s, P[i][0], P[i][1], &h, Nn[i]);
+        if (flat) { h = zmax; Nn[i][0] = 0.0; Nn[i][1] = 0.0; Nn[i][2] = 1.0; }
+        else terrain_at(s, P[i][0], P[i][1], &h, Nn[i]);
         d[i] = (h - P[i][2]) * Nn[i][2]; /* depth along the terrain normal */
     }
     int start = 0;
@@ -241,12 +260,12 @@ static void wheel_contact(am_sim *s, const double *wk, const double *u)
             for (int a = 0; a < 3; a++) { cP[a] += w2 * P[i][a]; cN[a] += w2 * Nn[i][a]; }
             open = 1;
         } else if (open) {
-            add_region(s, wk, u, W2, W3, cP, cN);
+            add_region(s, wk, cols, u, W2, W3, cP, cN);
             W2 = W3 = 0; memset(cP, 0, sizeof cP); memset(cN, 0, sizeof cN);
             open = 0;
         }
     }
-    if (open) add_region(s, wk, u, W2, W3, cP, cN);
+    if (open) add_region(s, wk, cols, u, W2, W3, cP, cN);
 }
 
 /* ------------------------------------------------------------------ forces */
@@ -271,7 +290,7 @@ static void applied(am_sim *s, double t, const double *q, const double *u)
     }
     am_wheel_kinematics(q, s->p, s->wk);
     s->n_contacts = 0;
-    for (int w = 0; w < 4; w++) wheel_contact(s, s->wk + w * NWK, u);
+    for (int w = 0; w < 4; w++) wheel_contact(s, w, s->wk + w * NWK, u);
     am_extensions(t, q, u, s->ep, s->Q);
 }
 
