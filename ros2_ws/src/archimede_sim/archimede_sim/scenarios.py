@@ -165,11 +165,9 @@ def run_drop(attitude: str = "horizontal", *, authors_config: bool = False,
 
 
 def _default_obstacle():
-    from pathlib import Path
+    from archimede_sim.terrain import load_terrain, terrain_path
 
-    from archimede_sim.terrain import load_terrain
-
-    return load_terrain(Path(__file__).resolve().parent.parent / "terrains" / "trapezoid_obstacle.json")
+    return load_terrain(terrain_path("trapezoid_obstacle"))
 
 
 def rest_state(model: Model, x_start: float = 0.0) -> np.ndarray:
