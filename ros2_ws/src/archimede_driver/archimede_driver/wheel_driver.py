@@ -26,6 +26,7 @@ DIAG_EVERY = 10  # cycles between health reads
 COMMAND_TIMEOUT = 0.5  # s without a command before the wheels are stopped
 BACKOFF_START, BACKOFF_MAX = 0.1, 2.0  # s between reconnection attempts
 MAX_REBOOTS = 3  # per motor; after that the motor stays safe
+BOOT_PINGS = 20  # pings (each waits a reply timeout) for a rebooted motor to come back
 GOAL_BLOCK = (ct.reg("goal_velocity").address, 16)  # goal velocity, profile acc/vel, goal position
 STATE_BLOCK = (ct.reg("present_current").address, 10)  # present current, velocity, position
 HEALTH_BLOCK = (ct.reg("present_input_voltage").address, 3)  # voltage, temperature
@@ -230,17 +231,19 @@ class WheelDriver:
             lo, hi = sorted((self._ticks(joint, joint.lower), self._ticks(joint, joint.upper)))
             put("min_position_limit", lo)
             put("max_position_limit", hi)
+        else:
+            put("goal_velocity", 0)
         put("bus_watchdog", 0)
-        health = self.health[joint.name]
-        if not health.safe:
-            put("torque_enable", 1)
-            put("bus_watchdog", self.config.watchdog_units)
         if joint.steer:
-            # Hold where the wheel stands until told otherwise.
+            # Hold where the wheel stands (brought inside its limits) from the moment torque is on.
             reg_pos = ct.reg("present_position")
-            ticks = reg_pos.decode(c.read(i, reg_pos.address, 4))
+            ticks = min(max(reg_pos.decode(c.read(i, reg_pos.address, 4)), lo), hi)
+            put("goal_position", ticks)
             k = self.joints.index(joint)
             self._steer_goal[k] = joint.direction * (ticks - units.CENTRE_TICK) * units.RAD_PER_TICK
+        if not self.health[joint.name].safe:
+            put("torque_enable", 1)
+            put("bus_watchdog", self.config.watchdog_units)
 
     # ---- the cycle ---------------------------------------------------------------------------------
     def step(self, now: float) -> JointSample | None:
@@ -358,6 +361,7 @@ class WheelDriver:
                 h.reboots += 1
                 try:
                     self.client.reboot(joint.motor_id)
+                    self._await_boot(joint.motor_id)
                     self._configure_motor(joint)
                     h.hardware_error = 0
                 except (NoReply, StatusError):
@@ -365,6 +369,16 @@ class WheelDriver:
             else:
                 h.safe = True
                 self._torque_off([joint.motor_id])
+
+    def _await_boot(self, motor_id: int) -> None:
+        """A rebooting motor is deaf for a moment; ping until it answers (NoReply if it never does)."""
+        for _ in range(BOOT_PINGS - 1):
+            try:
+                self.client.ping(motor_id)
+                return
+            except NoReply:
+                continue
+        self.client.ping(motor_id)
 
     def _torque_off(self, ids: Sequence[int]) -> None:
         reg = ct.reg("torque_enable")

@@ -208,3 +208,34 @@ def test_noise_on_the_line_never_crashes_the_driver(bench):
     assert driver.client is not None and driver.client.decoder.skipped_bytes > 0
     assert fresh > 0
     assert all(cycle(driver, 0.3).fresh)  # and it is all forgotten once the line is clean
+
+
+def test_steer_direction_and_offset_map_joint_to_motor(tmp_path):
+    from archimede_description import with_overrides
+
+    rover = with_overrides(
+        ROVER, {"motors.wheels.fr.steer_direction": -1, "motors.wheels.fr.steer_offset": 0.1}
+    )
+    bus = FakeBus(range(1, 9), rover.motors.baudrate)
+    with FakeBusServer(bus) as server:
+        driver = WheelDriver(rover, DriverConfig(port=server.path, margin=MARGIN))
+        first = driver.step(time.monotonic())
+        assert first.position[1] == pytest.approx(0.1, abs=0.002)  # shaft at centre = the offset
+        steer = [0.0, 0.4, 0.0, 0.0]
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            driver.set_command(steer, [0.0] * 4, time.monotonic())
+            sample = driver.step(time.monotonic())
+            time.sleep(0.01)
+        i = [d.motor_id for d in bus.devices].index(rover.motors.wheels["fr"].steer_id)
+        # Motor angle = direction * (joint - offset) = -(0.4 - 0.1).
+        assert bus.plant.position[i] == pytest.approx(-0.3, abs=0.01)
+        assert sample.position[1] == pytest.approx(0.4, abs=0.01)
+        lo, hi = (
+            ct.reg(n).to_si(reg(bus, rover.motors.wheels["fr"].steer_id, n))
+            for n in ("min_position_limit", "max_position_limit")
+        )
+        fr = rover.steering.limits["fr"]
+        # Limits are in the homed frame (present = raw + homing offset): -(joint limits), swapped.
+        assert (lo, hi) == pytest.approx((-fr.upper, -fr.lower), abs=2 * ct.reg("goal_position").scale)
+        driver.shutdown()
