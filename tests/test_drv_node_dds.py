@@ -161,6 +161,19 @@ def test_unplugged_port_is_reported_and_recovered(peer):
     assert peer.spin_until(lambda: len(peer.got["joints"]) > n + 5, 5)
 
 
+def test_a_hardware_error_is_reported_and_the_motor_rebooted(peer):
+    peer.fault(fault="hardware_error", id=2, bits=32)  # overload on wheel_fr's drive motor
+
+    def rebooted():
+        for d in peer.got["diag"]:
+            for s in d.status:
+                if s.name == "driver: wheel_fr" and {kv.key: kv.value for kv in s.values}["reboots"] == "1":
+                    return True
+        return False
+
+    assert peer.spin_until(rebooted, 10)
+
+
 def test_stopping_the_node_turns_torque_off(stack, peer):
     node = stack["node"]
     node.terminate()

@@ -221,6 +221,7 @@ class WheelDriver:
             c.write(i, r.address, r.encode(raw))
 
         put("torque_enable", 0)
+        put("bus_watchdog", 0)  # clears a trip (host gone): goal writes are refused until then
         put("return_delay_time", 0)
         mode = OperatingMode.POSITION if joint.steer else OperatingMode.VELOCITY
         put("operating_mode", int(mode))
@@ -233,7 +234,6 @@ class WheelDriver:
             put("max_position_limit", hi)
         else:
             put("goal_velocity", 0)
-        put("bus_watchdog", 0)
         if joint.steer:
             # Hold where the wheel stands (brought inside its limits) from the moment torque is on.
             reg_pos = ct.reg("present_position")

@@ -110,9 +110,9 @@ def test_unplugged_port_is_reported_then_reinitialised(bench):
     cycle(driver, 0.3)
     assert not driver.connected
     assert "port" in driver.status().message
-    # While unplugged, a power cycle loses the motors' RAM: the driver must set them up again.
-    for d in bus.devices:
-        d.reboot()
+    assert reg(bus, ROVER.motors.wheels["fl"].drive_id, "bus_watchdog") == -1  # the host went quiet
+    # A power cycle meanwhile loses a motor's RAM: the driver must set it up again.
+    bus.devices[0].reboot()
     server.replug()
     sample = cycle(driver, 1.0)
     assert driver.connected and all(sample.fresh)
