@@ -8,6 +8,7 @@ ratio achieved / limit. CPU per cycle is the driver process's own CPU time per c
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -42,6 +43,43 @@ def wire_bytes_per_cycle(ids: list[int], fast: bool) -> float:
     )
     health += len(p.sync_read(70, 1, ids)) + len(ids) * len(p.encode_status(1, 0, b"\x00"))
     return len(goal) + len(state_req) + state_rep + health / DIAG_EVERY
+
+
+_ECHO = """
+import os, sys, tty
+master, slave = os.openpty()
+tty.setraw(slave)
+link = sys.argv[1]
+os.symlink(os.ttyname(slave), link + ".tmp")
+os.replace(link + ".tmp", link)
+while True:
+    os.write(master, os.read(master, 4096))
+"""
+
+
+def round_trip_floor(samples: int = 500) -> float:
+    """Median s for 15 bytes to a trivial echo process on a pty and back: the host's own latency."""
+    import serial
+
+    with tempfile.TemporaryDirectory() as tmp:
+        link = Path(tmp) / "echo"
+        echo = subprocess.Popen([sys.executable, "-c", _ECHO, str(link)])
+        try:
+            end = time.monotonic() + 20
+            while not link.exists() and time.monotonic() < end:
+                time.sleep(0.05)
+            port = serial.Serial(str(link), 1_000_000, timeout=1.0)
+            times = []
+            for _ in range(samples):
+                t = time.perf_counter()
+                port.write(bytes(15))
+                port.read(15)
+                times.append(time.perf_counter() - t)
+            port.close()
+        finally:
+            echo.kill()
+            echo.wait()
+    return sorted(times)[len(times) // 2]
 
 
 def measure(rover, baud: int, fast: bool) -> dict:
@@ -97,16 +135,33 @@ def measure(rover, baud: int, fast: bool) -> dict:
 
 def main() -> int:
     rover = load_rover()
+    floor = round_trip_floor()
     rows = [measure(rover, baud, fast) for baud in (1_000_000, 4_000_000) for fast in (True, False)]
+    for r in rows:
+        # What the wire allows once each cycle also pays the host's pty round trip.
+        wire_s = 1.0 / r["wire_limit_hz"]
+        r["wire_plus_round_trip_limit_hz"] = round(1.0 / (wire_s + floor), 1)
+        r["ratio_to_wire_plus_round_trip"] = round(r["rate_hz"] / r["wire_plus_round_trip_limit_hz"], 3)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps({"seconds_per_case": SECONDS, "cases": rows}, indent=2) + "\n")
+    # Other work on the machine slows the fake bus (a Python process) more than the wire would.
+    load = [round(x, 2) for x in os.getloadavg()]
+    summary = {
+        "seconds_per_case": SECONDS,
+        "load_average": load,
+        "cpus": os.cpu_count(),
+        "pty_round_trip_ms": round(1e3 * floor, 3),
+        "cases": rows,
+    }
+    RESULTS.write_text(json.dumps(summary, indent=2) + "\n")
     for r in rows:
         head = f"{r['baud'] / 1e6:.0f} Mbit/s {r['read']:>15}"
         limit = f"{r['wire_limit_hz']:7.1f} Hz wire limit ({r['ratio_to_wire_limit']:.2f})"
         rate = f"{r['rate_hz']:7.1f} Hz of a {limit}"
         cpu = f"{r['cpu_ms_per_cycle']:.3f} ms CPU/cycle"
-        print(f"{head}: {rate}, {cpu}, {r['incomplete_cycles']} incomplete of {r['cycles']}")
-    print(f"wrote {RESULTS}")
+        with_rtt = f"{r['ratio_to_wire_plus_round_trip']:.2f} of wire + round trip"
+        print(f"{head}: {rate}, {with_rtt}, {cpu}, {r['incomplete_cycles']} incomplete of {r['cycles']}")
+    print(f"pty round trip to a trivial echo process: {1e3 * floor:.3f} ms (median)")
+    print(f"load average {load} on {os.cpu_count()} CPUs; wrote {RESULTS}")
     return 0
 
 

@@ -13,6 +13,7 @@ a simulator move the shafts instead of the built-in `MotorPlant`.
 
 from __future__ import annotations
 
+import struct
 import threading
 import time
 from collections.abc import Iterable
@@ -54,6 +55,17 @@ _MODE_RESET_REGISTERS = (
     "profile_acceleration",
     "profile_velocity",
 )
+
+
+_ACCESS = {
+    r.name: (
+        struct.Struct(
+            "<" + {1: "b", 2: "h", 4: "i"}[r.size] if r.signed else "<" + {1: "B", 2: "H", 4: "I"}[r.size]
+        ),
+        r.address,
+    )
+    for r in ct.REGISTERS.values()
+}
 
 
 def wire_time(n_bytes: int, baudrate: int) -> float:
@@ -142,14 +154,14 @@ class FakeDevice:
         self.last_instruction_time = 0.0
         self.temperature = AMBIENT_TEMPERATURE
 
-    # Register access by name, raw values.
+    # Register access by name, raw values (the physics loop does this a lot: struct, not slicing).
     def get(self, name: str) -> int:
-        r = ct.reg(name)
-        return r.decode(self.mem[r.address : r.address + r.size])
+        fmt, address = _ACCESS[name]
+        return fmt.unpack_from(self.mem, address)[0]
 
     def _set(self, name: str, raw: int) -> None:
-        r = ct.reg(name)
-        self.mem[r.address : r.address + r.size] = r.encode(raw)
+        fmt, address = _ACCESS[name]
+        fmt.pack_into(self.mem, address, raw)
 
     @property
     def motor_id(self) -> int:
@@ -256,6 +268,7 @@ class FakeBus:
         self.now = time.monotonic() if start_time is None else start_time
         self.lock = threading.RLock()
         self.instructions_handled = 0
+        self._memory_reset = False
         self._sync_present()
 
     # ---- faults a test or operator raises ----------------------------------------------------
@@ -396,7 +409,9 @@ class FakeBus:
                     len(frame), baud
                 )
                 replies.append(Reply(t, frame, dev.motor_id))
-            self._sync_present()
+            if self._memory_reset:  # a reboot or factory reset wiped the present registers
+                self._memory_reset = False
+                self._sync_present()
             return self.faults.apply(replies)
 
     def _execute(self, packet: p.Packet, devices: list[FakeDevice]) -> list[tuple[FakeDevice, bytes]]:
@@ -456,6 +471,7 @@ class FakeBus:
                 return self._status(dev, inst, p.AccessError.code)
             frame = self._status(dev, inst)
             dev.factory_reset(params[0])
+            self._memory_reset = True
             return frame
         if inst == Instruction.CLEAR:
             if params != p.CLEAR_MAGIC:
@@ -487,6 +503,7 @@ class FakeBus:
     def _reboot(self, dev: FakeDevice) -> None:
         i = self.devices.index(dev)
         dev.reboot()
+        self._memory_reset = True
         self.bank.reset_controller(i)
         self.plant.velocity[i] = 0.0
 
