@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
+SLOW = ("rk45", "radau", "rk4")  # run once
 
 
 def _best(fn, repeat=5, number=1):
@@ -116,7 +117,9 @@ def drop_integrators(out: dict):
         ("rk4", {"step": 1e-5}),
     ]
     for name, kw in cases:
-        result = run_drop(integrator=name, **kw)
+        # best of three: the machine is shared, the minimum is the run least disturbed
+        result = min((run_drop(integrator=name, **kw) for _ in range(1 if name in SLOW else 3)),
+                     key=lambda r: r.wall_s)
         error = float(np.max(np.abs(result.channels["Bl_z"] - reference.channels["Bl_z"])))
         label = name + "".join(f"_{k}{v:g}" for k, v in kw.items())
         rows[label] = {"wall_s": result.wall_s, "real_time_factor": result.real_time_factor,
@@ -130,8 +133,9 @@ def obstacle(out: dict):
     from archimede_sim.scenarios import run_obstacle
 
     rows = {}
-    for name, kw in (("implicit_euler", {}), ("dopri5", {"rtol": 1e-3})):
-        result = run_obstacle(2.0, integrator=name, **kw)
+    for name, kw in (("implicit_euler", {}), ("implicit_euler", {"step": 1e-4}), ("dopri5", {"rtol": 1e-3})):
+        result = min((run_obstacle(2.0, integrator=name, **kw) for _ in range(3)), key=lambda r: r.wall_s)
+        name = name + "".join(f"_{k}{v:g}" for k, v in kw.items())
         rows[name] = {"wall_s": result.wall_s, "sim_s": result.sim_s,
                       "real_time_factor": result.real_time_factor,
                       "right_pin_rise_m": float(result.channels["Br_z"].max() - result.channels["Br_z"][0]),
