@@ -78,6 +78,7 @@ class DriverNode(Node):
             KeyValue(key="cycles", value=str(st.cycles)),
             KeyValue(key="reconnect_attempts", value=str(st.reconnect_attempts)),
             KeyValue(key="corrupt_packets", value=str(st.corrupt_packets)),
+            KeyValue(key="watchdog_trips", value=str(st.watchdog_trips)),
         ]
         array.status.append(bus)
         for joint in self.driver.joints:

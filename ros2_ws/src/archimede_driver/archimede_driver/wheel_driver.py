@@ -117,6 +117,7 @@ class BusStatus:
     timeouts: dict[str, int] = field(default_factory=dict)
     status_errors: dict[str, int] = field(default_factory=dict)
     corrupt_packets: int = 0
+    watchdog_trips: int = 0
 
 
 class WheelDriver:
@@ -142,6 +143,7 @@ class WheelDriver:
         self.message = "not connected yet"
         self._totals = {"timeouts": {}, "status_errors": {}, "corrupt": 0}
         self._alerts: set[str] = set()  # joints whose status carried the alert bit
+        self.watchdog_trips = 0
 
     # ---- commands -------------------------------------------------------------------------------
     def set_command(self, steer_angle: Sequence[float], wheel_rate: Sequence[float], now: float) -> None:
@@ -211,6 +213,8 @@ class WheelDriver:
             if h.responding:
                 self._configure_motor(joint)
         self.client.return_delay = 0.0
+        # Armed only now, all at once: configuring the others takes longer than the watchdog.
+        self._arm_watchdog([j.motor_id for j in self._active()])
 
     def _configure_motor(self, joint: Joint) -> None:
         c, i = self.client, joint.motor_id
@@ -243,7 +247,6 @@ class WheelDriver:
             self._steer_goal[k] = joint.direction * (ticks - units.CENTRE_TICK) * units.RAD_PER_TICK
         if not self.health[joint.name].safe:
             put("torque_enable", 1)
-            put("bus_watchdog", self.config.watchdog_units)
 
     # ---- the cycle ---------------------------------------------------------------------------------
     def step(self, now: float) -> JointSample | None:
@@ -327,11 +330,18 @@ class WheelDriver:
             return
         hw = ct.reg("hardware_error_status")
         volt, temp = ct.reg("present_input_voltage"), ct.reg("present_temperature")
+        wd = ct.reg("bus_watchdog")
         try:
             got = self.client.sync_read(*HEALTH_BLOCK, ids)
             errors = self.client.sync_read(hw.address, 1, ids)
+            watchdogs = self.client.sync_read(wd.address, 1, ids)
         except NoReply:
             return
+        # A stalled host (or a lost bus) tripped the watchdog: the motors stopped and refuse goals.
+        tripped = [i for i, (_, data) in watchdogs.items() if wd.decode(data) == -1]
+        if tripped:
+            self.watchdog_trips += len(tripped)
+            self._arm_watchdog([i for i in tripped if i in {j.motor_id for j in self._active()}])
         for joint in self.joints:
             h = self.health[joint.name]
             if joint.motor_id in got:
@@ -379,6 +389,13 @@ class WheelDriver:
             except NoReply:
                 continue
         self.client.ping(motor_id)
+
+    def _arm_watchdog(self, ids: Sequence[int]) -> None:
+        """Write 0 (clears a trip) then the timeout: motors stop by themselves if the host stalls."""
+        wd = ct.reg("bus_watchdog")
+        if ids:
+            self.client.sync_write(wd.address, 1, {i: wd.encode(0) for i in ids})
+            self.client.sync_write(wd.address, 1, {i: wd.encode(self.config.watchdog_units) for i in ids})
 
     def _torque_off(self, ids: Sequence[int]) -> None:
         reg = ct.reg("torque_enable")
@@ -428,4 +445,5 @@ class WheelDriver:
             timeouts=dict(self._totals["timeouts"]),
             status_errors=dict(self._totals["status_errors"]),
             corrupt_packets=self._totals["corrupt"],
+            watchdog_trips=self.watchdog_trips,
         )

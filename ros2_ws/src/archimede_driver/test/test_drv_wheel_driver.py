@@ -148,7 +148,7 @@ def test_hardware_error_safe_policy_keeps_torque_off(tmp_path):
         driver.shutdown()
 
 
-def test_watchdog_stops_the_motors_when_the_host_goes_quiet(bench):
+def test_watchdog_stops_the_motors_when_the_host_goes_quiet_and_is_rearmed(bench):
     driver, _, bus = bench
     cycle(driver, 0.5)
     time.sleep(0.4)  # the host "dies": no more packets
@@ -156,6 +156,11 @@ def test_watchdog_stops_the_motors_when_the_host_goes_quiet(bench):
     drive = ROVER.motors.wheels["fl"].drive_id
     assert reg(bus, drive, "bus_watchdog") == -1
     assert reg(bus, drive, "goal_velocity") == 0
+    # The host comes back: the driver sees the trip, re-arms the watchdog, and the wheels go again.
+    sample = cycle(driver, 1.0)
+    assert driver.status().watchdog_trips >= 1
+    assert reg(bus, drive, "bus_watchdog") == driver.config.watchdog_units
+    assert sample.velocity[4:] == pytest.approx(RATES, rel=0.05)
 
 
 def test_shutdown_turns_torque_off(bench):
