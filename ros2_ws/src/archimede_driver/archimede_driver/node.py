@@ -85,7 +85,7 @@ class DriverNode(Node):
             h = st.health[joint.name]
             s = DiagnosticStatus(name=f"driver: {joint.name}", hardware_id=f"dynamixel id {joint.motor_id}")
             if not st.connected or not h.responding:
-                s.level, s.message = DiagnosticStatus.ERROR, "not responding"
+                s.level, s.message = DiagnosticStatus.ERROR, h.problem or "not responding"
             elif h.safe:
                 s.level, s.message = (
                     DiagnosticStatus.ERROR,

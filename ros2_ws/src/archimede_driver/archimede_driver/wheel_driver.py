@@ -26,6 +26,7 @@ DIAG_EVERY = 10  # cycles between health reads
 COMMAND_TIMEOUT = 0.5  # s without a command before the wheels are stopped
 BACKOFF_START, BACKOFF_MAX = 0.1, 2.0  # s between reconnection attempts
 MAX_REBOOTS = 3  # per motor; after that the motor stays safe
+RESCAN_EVERY = 100  # cycles between pings of one motor that did not answer (each costs a timeout)
 BOOT_PINGS = 20  # pings (each waits a reply timeout) for a rebooted motor to come back
 GOAL_BLOCK = (ct.reg("goal_velocity").address, 16)  # goal velocity, profile acc/vel, goal position
 STATE_BLOCK = (ct.reg("present_current").address, 10)  # present current, velocity, position
@@ -95,6 +96,7 @@ class MotorHealth:
     responding: bool = False
     reboots: int = 0
     safe: bool = False  # torque held off by policy
+    problem: str = ""  # why it is not responding, for the operator
 
 
 @dataclass
@@ -144,6 +146,7 @@ class WheelDriver:
         self._totals = {"timeouts": {}, "status_errors": {}, "corrupt": 0}
         self._alerts: set[str] = set()  # joints whose status carried the alert bit
         self.watchdog_trips = 0
+        self._rescan_turn = 0
 
     # ---- commands -------------------------------------------------------------------------------
     def set_command(self, steer_angle: Sequence[float], wheel_rate: Sequence[float], now: float) -> None:
@@ -188,6 +191,9 @@ class WheelDriver:
             return False
         self._backoff = BACKOFF_START
         self.message = f"running on {self.config.port} at {self.config.baudrate} bit/s"
+        missing = [j.name for j in self.joints if not self.health[j.name].responding]
+        if missing:
+            self.message += f"; not responding: {', '.join(missing)}"
         return True
 
     def _lose_port(self, now: float, message: str) -> None:
@@ -210,8 +216,12 @@ class WheelDriver:
         for joint in self.joints:
             h = self.health[joint.name]
             h.responding = joint.motor_id in found
+            h.problem = "" if h.responding else "no answer to ping"
             if h.responding:
-                self._configure_motor(joint)
+                try:
+                    self._configure_motor(joint)
+                except (StatusError, NoReply) as err:  # this motor only; the others carry on
+                    h.responding, h.problem = False, f"configuration failed: {err}"
         self.client.return_delay = 0.0
         # Armed only now, all at once: configuring the others takes longer than the watchdog.
         self._arm_watchdog([j.motor_id for j in self._active()])
@@ -236,15 +246,14 @@ class WheelDriver:
             lo, hi = sorted((self._ticks(joint, joint.lower), self._ticks(joint, joint.upper)))
             put("min_position_limit", lo)
             put("max_position_limit", hi)
-        else:
-            put("goal_velocity", 0)
-        if joint.steer:
             # Hold where the wheel stands (brought inside its limits) from the moment torque is on.
             reg_pos = ct.reg("present_position")
             ticks = min(max(reg_pos.decode(c.read(i, reg_pos.address, 4)), lo), hi)
             put("goal_position", ticks)
             k = self.joints.index(joint)
             self._steer_goal[k] = joint.direction * (ticks - units.CENTRE_TICK) * units.RAD_PER_TICK
+        else:
+            put("goal_velocity", 0)
         if not self.health[joint.name].safe:
             put("torque_enable", 1)
 
@@ -258,6 +267,8 @@ class WheelDriver:
             fresh = self._read_state()
             if self.cycles % DIAG_EVERY == 0:
                 self._read_health()
+            if self.cycles % RESCAN_EVERY == RESCAN_EVERY - 1:
+                self._rescan()
             self._handle_hardware_errors()
         except PortError as err:
             self._lose_port(now, f"port lost: {err}; reconnecting")
@@ -379,6 +390,23 @@ class WheelDriver:
             else:
                 h.safe = True
                 self._torque_off([joint.motor_id])
+
+    def _rescan(self) -> None:
+        """Look for one missing motor (round robin): a motor powered late joins when it appears."""
+        missing = [j for j in self.joints if not self.health[j.name].responding]
+        if not missing:
+            return
+        joint = missing[self._rescan_turn % len(missing)]
+        self._rescan_turn += 1
+        h = self.health[joint.name]
+        try:
+            self.client.ping(joint.motor_id)
+            self._configure_motor(joint)
+            self._arm_watchdog([joint.motor_id])
+        except (StatusError, NoReply) as err:
+            h.problem = h.problem if isinstance(err, NoReply) else f"configuration failed: {err}"
+            return
+        h.responding, h.problem = True, ""
 
     def _await_boot(self, motor_id: int) -> None:
         """A rebooting motor is deaf for a moment; ping until it answers (NoReply if it never does)."""

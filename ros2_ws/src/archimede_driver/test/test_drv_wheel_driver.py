@@ -244,3 +244,23 @@ def test_steer_direction_and_offset_map_joint_to_motor(tmp_path):
         # Limits are in the homed frame (present = raw + homing offset): -(joint limits), swapped.
         assert (lo, hi) == pytest.approx((-fr.upper, -fr.lower), abs=2 * ct.reg("goal_position").scale)
         driver.shutdown()
+
+
+def test_a_missing_motor_is_reported_the_others_run_and_it_joins_when_it_appears():
+    bus = FakeBus(range(1, 9), ROVER.motors.baudrate)
+    late = next(d for d in bus.devices if d.motor_id == ROVER.motors.wheels["rl"].drive_id)
+    late._set("baud_rate", ct.baud_code(57600))  # deaf to this bus, as if unpowered
+    with FakeBusServer(bus) as server:
+        driver = WheelDriver(ROVER, DriverConfig(port=server.path, margin=MARGIN))
+        sample = cycle(driver, 0.3)
+        health = driver.status().health
+        assert not health["wheel_rl"].responding and "ping" in health["wheel_rl"].problem
+        assert "wheel_rl" in driver.status().message
+        assert sample.fresh == [True] * 6 + [False, True]
+        late._set("baud_rate", ct.baud_code(ROVER.motors.baudrate))
+        end = time.monotonic() + 5
+        while not all(sample.fresh) and time.monotonic() < end:
+            sample = cycle(driver, 0.2)
+        assert all(sample.fresh)
+        assert late.get("operating_mode") == 1 and late.get("torque_enable") == 1
+        driver.shutdown()
