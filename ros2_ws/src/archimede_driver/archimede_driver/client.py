@@ -9,6 +9,7 @@ as anything but a `CommunicationError` or a `StatusError`.
 
 from __future__ import annotations
 
+import select
 import termios
 import time
 from collections import Counter
@@ -95,9 +96,12 @@ class DynamixelClient:
             if left <= 0.0:
                 break
             try:
-                self.serial.timeout = left
-                chunk = self.serial.read(max(1, self.serial.in_waiting))
-            except (serial.SerialException, OSError, termios.error) as err:
+                # Wait on the descriptor: setting pyserial's timeout would reconfigure the tty.
+                ready, _, _ = select.select([self.serial.fileno()], [], [], left)
+                if not ready:
+                    continue
+                chunk = self.serial.read(max(1, self.serial.in_waiting))  # timeout 0: what is there
+            except (serial.SerialException, OSError, termios.error, ValueError) as err:
                 raise PortError(f"{self.port_name}: read failed: {err}") from err
             for packet in self.decoder.feed(chunk):
                 # A late status to an earlier request can look like this one's: its size gives it away.

@@ -23,6 +23,7 @@ from archimede_driver.protocol import ProtocolError, StatusError
 
 POLICIES = ("reboot", "safe")
 DIAG_EVERY = 10  # cycles between health reads
+LIMIT_TOLERANCE = 1e-9  # rad: rounding in the kinematics is not a limit violation (well under a tick)
 COMMAND_TIMEOUT = 0.5  # s without a command before the wheels are stopped
 BACKOFF_START, BACKOFF_MAX = 0.1, 2.0  # s between reconnection attempts
 MAX_REBOOTS = 3  # per motor; after that the motor stays safe
@@ -158,7 +159,7 @@ class WheelDriver:
         max_rate = self.rover.steering.max_wheel_rate
         for w, angle, rate in zip(WHEELS, steer_angle, wheel_rate, strict=True):
             lim = self.rover.steering.limits[w]
-            if not math.isfinite(angle) or not lim.contains(angle):
+            if not math.isfinite(angle) or not lim.contains(angle, tol=LIMIT_TOLERANCE):
                 raise CommandError(f"steer_{w}: {angle} rad is outside its limits [{lim.lower}, {lim.upper}]")
             if not math.isfinite(rate) or abs(rate) > max_rate:
                 raise CommandError(f"wheel_{w}: {rate} rad/s exceeds the motor limit {max_rate} rad/s")
