@@ -46,7 +46,7 @@ class _Sim(ctypes.Structure):
         ("kg", _d), ("cg", _d), ("sigma", _d), ("damping_depth", _d), ("gam", _d * 6), ("radius", _d),
         ("n_rim", ctypes.c_int), ("centroid_penetration", ctypes.c_int), ("n_contacts", ctypes.c_int),
         ("heights", _dp), ("nx", ctypes.c_int), ("ny", ctypes.c_int),
-        ("x0", _d), ("y0", _d), ("dx", _d), ("dy", _d), ("zmax", _d),
+        ("x0", _d), ("y0", _d), ("dx", _d), ("dy", _d),
         ("block_max", _dp), ("block_min", _dp),
         ("block", ctypes.c_int), ("nbx", ctypes.c_int), ("nby", ctypes.c_int),
         ("tau", _d * 8), ("n_rhs", ctypes.c_long),
@@ -251,7 +251,6 @@ class Model:
         s.ny, s.nx = self.heights.shape
         s.x0, s.y0 = terrain.origin
         s.dx, s.dy = terrain.spacing
-        s.zmax = float(self.heights.max())
         # Block maxima let the contact search skip rim points that cannot reach the local terrain;
         # where maxima and minima agree the ground under the wheel is one plane (no grid lookups).
         # Block b covers cells [b*B, (b+1)*B] (its far edge shared with the next block).

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archimede_sim import derive
 from archimede_sim.integrators import COMPILED_LOOP, Stepper
 from archimede_sim.model import NDOF, NX, STATE_NAMES, Model, compiled_motors
 
@@ -224,4 +223,4 @@ def run_obstacle(speed: float = 1.0, *, overrides=None, integrator="rk45", rtol=
     return result
 
 
-__all__ = ["SimResult", "run_drop", "run_obstacle", "simulate", "drop_model", "drop_state", "derive"]
+__all__ = ["SimResult", "drop_model", "drop_state", "rest_state", "run_drop", "run_obstacle", "simulate"]

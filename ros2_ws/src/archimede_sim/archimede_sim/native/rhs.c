@@ -36,7 +36,7 @@ typedef struct {
     int n_contacts;        /* out: contact regions in the last evaluation */
     const double *heights; /* terrain grid, row j = y0 + j dy */
     int nx, ny;
-    double x0, y0, dx, dy, zmax;
+    double x0, y0, dx, dy;
     const double *block_max; /* max height over blocks of block x block cells (row-major) */
     const double *block_min; /* and min */
     int block, nbx, nby;
