@@ -246,10 +246,12 @@ def encode_fast_status(blocks: Sequence[tuple[int, int, bytes]]) -> bytes:
         raise ValueError("a fast read status needs at least one device")
     length = 1 + sum(4 + len(data) for _, _, data in blocks)
     out = bytearray(HEADER + bytes((BROADCAST_ID, length & 0xFF, length >> 8, Instruction.STATUS)))
+    crc, done = 0, 0
     for motor_id, error, data in blocks:
         out += bytes((error & 0xFF, motor_id)) + bytes(data)
-        crc = crc16(out)
+        crc = crc16(out[done:], crc)  # running CRC: only the new bytes
         out += bytes((crc & 0xFF, crc >> 8))
+        crc, done = crc16(out[-2:], crc), len(out)
     return bytes(out)
 
 
