@@ -21,11 +21,19 @@ from archimede_driver import protocol as p
 from archimede_driver.fakebus import FakeBus, wire_time
 
 IDLE_TICK = 2e-3  # s between motor updates while the line is quiet
+MAX_PHYSICS_LAG = 10e-3  # s the motors may lag behind while the host keeps the line busy
 _SPEEDS = {
     getattr(termios, f"B{rate}"): rate
     for rate in (9600, 57600, 115200, 1000000, 2000000, 3000000, 4000000)
     if hasattr(termios, f"B{rate}")
 }
+
+
+def _readable(fd: int) -> bool:
+    try:
+        return bool(select.select([fd], [], [], 0.0)[0])
+    except (OSError, ValueError):
+        return False
 
 
 def _sleep_until(deadline: float) -> None:
@@ -144,13 +152,12 @@ class FakeBusServer:
                 time.sleep(IDLE_TICK)
                 continue
             now = time.monotonic()
-            if not chunk:
-                self.bus.advance(now)
-                continue
             for packet in self.decoder.feed(chunk):
-                if packet.is_status:
-                    continue
-                self._answer(master, packet, now)
+                if not packet.is_status:
+                    self._answer(master, packet, now)
+            # Physics when the host is not waiting for us, or when it has fallen too far behind.
+            if not _readable(master) or time.monotonic() - self.bus.now > MAX_PHYSICS_LAG:
+                self.bus.advance(time.monotonic())
 
     def _answer(self, master: int, packet: p.Packet, arrived: float) -> None:
         baud = self._host_baud() or self.bus.baudrate
@@ -165,4 +172,3 @@ class FakeBusServer:
                 os.write(master, reply.data)
             except OSError:
                 return
-        self.bus.advance(time.monotonic())
