@@ -26,7 +26,8 @@ from archimede_driver.wheel_driver import (
     WheelDriver,
 )
 
-SECONDS = 3.0
+SECONDS = 1.5
+REPEATS = 3
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_driver_cycle.json"
 
 
@@ -136,7 +137,17 @@ def measure(rover, baud: int, fast: bool) -> dict:
 def main() -> int:
     rover = load_rover()
     floor = round_trip_floor()
-    rows = [measure(rover, baud, fast) for baud in (1_000_000, 4_000_000) for fast in (True, False)]
+    cases = [(baud, fast) for baud in (1_000_000, 4_000_000) for fast in (True, False)]
+    # Interleaved repeats, best kept: other work on a shared machine only ever slows a run down.
+    runs = {case: [measure(rover, *case) for _ in range(1)] for case in cases}
+    for _ in range(REPEATS - 1):
+        for case in cases:
+            runs[case].append(measure(rover, *case))
+    rows = []
+    for case in cases:
+        best = max(runs[case], key=lambda r: r["rate_hz"])
+        best["rate_hz_of_runs"] = sorted(r["rate_hz"] for r in runs[case])
+        rows.append(best)
     for r in rows:
         # What the wire allows once each cycle also pays the host's pty round trip.
         wire_s = 1.0 / r["wire_limit_hz"]
@@ -146,7 +157,8 @@ def main() -> int:
     # Other work on the machine slows the fake bus (a Python process) more than the wire would.
     load = [round(x, 2) for x in os.getloadavg()]
     summary = {
-        "seconds_per_case": SECONDS,
+        "seconds_per_run": SECONDS,
+        "runs_per_case": REPEATS,
         "load_average": load,
         "cpus": os.cpu_count(),
         "pty_round_trip_ms": round(1e3 * floor, 3),
