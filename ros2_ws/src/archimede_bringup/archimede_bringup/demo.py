@@ -32,19 +32,31 @@ STEPS: tuple[Step, ...] = (
          ("kinematics", "solve", "--mode", "SYMMETRIC_ACKERMANN", "--vx", "0.2", "--wz", "0.45")),
     Step("launcher", "start the kinematics node as a process for 3 s and stop it cleanly",
          ("up", "kinematics", "--duration", "3")),
+    Step("sim-drop-authors", "Kane model, horizontal drop in the authors' configuration, against the "
+         "real prototype", ("sim", "drop", "--attitude", "horizontal", "--authors-config",
+                            "--integrator", "implicit_euler", "--duration", "1.2",
+                            "--reference", "{sim_reference}", "--out", "{out}")),
+    Step("sim-drop-nominal", "the same drop with the nominal model (friction on, motors holding)",
+         ("sim", "drop", "--attitude", "horizontal", "--integrator", "implicit_euler",
+          "--duration", "1.2", "--reference", "{sim_reference}", "--out", "{out}")),
+    Step("sim-obstacle", "drive over the paper's trapezoid obstacle at 1 m/s",
+         ("sim", "obstacle", "--speed", "1", "--integrator", "implicit_euler", "--out", "{out}")),
 )
 
 
-def _default_description() -> str:
+def _placeholders(folder: Path) -> dict[str, str]:
     from archimede_description import default_description_path
+    from archimede_sim.cli import default_reference
 
-    return str(default_description_path())
+    return {"out": str(folder), "description": str(default_description_path()),
+            "sim_reference": str(default_reference())}
 
 
 def run_step(step: Step, out: Path) -> tuple[int, float]:
     folder = out / step.name
     folder.mkdir(parents=True, exist_ok=True)
-    argv = [a.format(out=folder, description=_default_description()) for a in step.argv]
+    values = _placeholders(folder)
+    argv = [a.format(**values) for a in step.argv]
     start = time.monotonic()
     with open(folder / "log.txt", "w") as log:
         proc = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", *argv],
