@@ -105,7 +105,7 @@ _TABLE = [
     Register("position_p_gain", 84, 2, R, True, 800, 0, 16383),
     Register("feedforward_2nd_gain", 88, 2, R, True, 0, 0, 16383),
     Register("feedforward_1st_gain", 90, 2, R, True, 0, 0, 16383),
-    Register("bus_watchdog", 98, 1, R, True, 0, -1, 127, units.SECONDS_PER_WATCHDOG_UNIT, True, "s"),
+    Register("bus_watchdog", 98, 1, R, True, 0, 0, 127, units.SECONDS_PER_WATCHDOG_UNIT, True, "s"),
     Register("goal_pwm", 100, 2, R, True, 885, -885, 885, units.DUTY_PER_PWM_UNIT, True),
     Register("goal_current", 102, 2, R, True, 1193, -1193, 1193, _AMP, True, "A"),
     Register("goal_velocity", 104, 4, R, True, 0, -1023, 1023, _RADS, True, "rad/s"),

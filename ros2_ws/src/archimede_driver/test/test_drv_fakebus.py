@@ -103,6 +103,7 @@ def test_bus_watchdog_stops_the_motor_and_locks_goals_until_cleared(bus):
     assert write(bus, 6, "goal_velocity", 50).error == p.DataRangeError.code
     run_for(bus, 1.0)
     assert abs(read(bus, 6, "present_velocity")) <= 1
+    assert write(bus, 6, "bus_watchdog", -1).error == p.DataRangeError.code  # a state, not a setting
     write(bus, 6, "bus_watchdog", 0)
     assert write(bus, 6, "goal_velocity", 50).error == 0
 
