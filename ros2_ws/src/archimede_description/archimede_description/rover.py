@@ -159,6 +159,7 @@ class Motors:
     model_number: int = bounded(ge=0)
     no_load_speed: float = bounded(gt=0.0)
     stall_torque: float = bounded(gt=0.0)
+    stall_current: float = bounded(gt=0.0)
     supply_voltage: float = bounded(gt=0.0)
     baudrate: int = bounded(gt=0)
     wheels: dict[str, WheelMotors]

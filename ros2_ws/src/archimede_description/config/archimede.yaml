@@ -91,6 +91,7 @@ motors:
   model_number: 1020
   no_load_speed: 4.817     # rad/s (46 rpm at 12 V)
   stall_torque: 4.1        # N m at 12 V
+  stall_current: 2.3       # A at stall torque, 12 V [XM]
   supply_voltage: 12.0     # V
   baudrate: 1000000        # bit/s on the Dynamixel bus
   # Per wheel: motor IDs, mirroring (+1 or -1: motor positive = joint positive times direction)

@@ -34,7 +34,6 @@ MAX_CATCH_UP_STEPS = 2000
 AMBIENT_TEMPERATURE = 25.0
 THERMAL_RESISTANCE = 6.0  # K/W (estimate)
 THERMAL_TIME_CONSTANT = 600.0  # s (estimate)
-WINDING_RESISTANCE = 5.2  # ohm: 12 V / 2.3 A at stall
 
 _GOAL_REGISTERS = (
     "goal_pwm",
@@ -57,15 +56,12 @@ _MODE_RESET_REGISTERS = (
 )
 
 
-_ACCESS = {
-    r.name: (
-        struct.Struct(
-            "<" + {1: "b", 2: "h", 4: "i"}[r.size] if r.signed else "<" + {1: "B", 2: "H", 4: "I"}[r.size]
-        ),
-        r.address,
-    )
-    for r in ct.REGISTERS.values()
-}
+def _codec(r: ct.Register) -> struct.Struct:
+    code = {1: "b", 2: "h", 4: "i"}[r.size]
+    return struct.Struct("<" + (code if r.signed else code.upper()))
+
+
+_ACCESS = {r.name: (_codec(r), r.address) for r in ct.REGISTERS.values()}
 
 
 def wire_time(n_bytes: int, baudrate: int) -> float:
@@ -328,8 +324,9 @@ class FakeBus:
                 getattr(b, name)[i] = d.get(name)
 
     def _heat(self, dt: float) -> None:
+        winding_resistance = self.limits.supply_voltage / self.limits.stall_current  # at stall
         for i, d in enumerate(self.devices):
-            power = self.bank.current[i] ** 2 * WINDING_RESISTANCE
+            power = self.bank.current[i] ** 2 * winding_resistance
             target = AMBIENT_TEMPERATURE + power * THERMAL_RESISTANCE
             d.temperature += (target - d.temperature) * min(1.0, dt / THERMAL_TIME_CONSTANT)
             if d.temperature > d.get("temperature_limit"):

@@ -27,8 +27,6 @@ from archimede_driver.units import (
     RAD_S_PER_VELOCITY_UNIT,
 )
 
-# XM430-W350 datasheet: 2.3 A at stall (12 V). A motor fact, not a rover one.
-XM430_STALL_CURRENT = 2.3
 # The firmware's gains fold its sampling period into the I gain; 1 ms is assumed (not published).
 CONTROL_PERIOD = 1e-3
 
@@ -66,8 +64,8 @@ class MotorLimits:
 
     no_load_speed: float  # rad/s at supply voltage
     stall_torque: float  # N m
-    stall_current: float = XM430_STALL_CURRENT  # A at stall torque
-    supply_voltage: float = 12.0  # V
+    stall_current: float  # A at stall torque
+    supply_voltage: float  # V
 
     def __post_init__(self) -> None:
         for name in ("no_load_speed", "stall_torque", "stall_current", "supply_voltage"):
@@ -81,6 +79,7 @@ class MotorLimits:
         return cls(
             no_load_speed=float(m.no_load_speed),
             stall_torque=float(m.stall_torque),
+            stall_current=float(m.stall_current),
             supply_voltage=float(m.supply_voltage),
         )
 

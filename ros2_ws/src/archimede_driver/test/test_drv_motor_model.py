@@ -24,8 +24,10 @@ def test_limits_come_from_the_rover_description():
     rover = load_rover()
     assert LIMITS.no_load_speed == rover.motors.no_load_speed
     assert LIMITS.stall_torque == rover.motors.stall_torque
+    assert LIMITS.stall_current == rover.motors.stall_current
+    assert LIMITS.supply_voltage == rover.motors.supply_voltage
     with pytest.raises(ValueError, match="stall_torque"):
-        MotorLimits(no_load_speed=1.0, stall_torque=-1.0)
+        MotorLimits(no_load_speed=1.0, stall_torque=-1.0, stall_current=1.0, supply_voltage=1.0)
 
 
 def test_no_torque_while_disabled():
