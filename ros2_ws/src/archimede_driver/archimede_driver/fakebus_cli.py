@@ -97,7 +97,12 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    with FakeBusServer(bus, link=args.link) as server:
+    server = FakeBusServer(bus, link=args.link)
+    try:
+        server.start()
+    except OSError as err:
+        parser.error(f"cannot serve on --link {args.link}: {err}")
+    with server:
         print(
             f"fakebus: {len(args.ids)} XM430-W350 (ids {args.ids}) at {args.baud} bit/s on {args.link}"
             f" -> {server.device}",

@@ -71,7 +71,8 @@ class FakeBusServer:
         return self._slave_name
 
     def __enter__(self) -> FakeBusServer:
-        self.start()
+        if self._thread is None:
+            self.start()
         return self
 
     def __exit__(self, *exc) -> None:
