@@ -56,6 +56,9 @@ _MODE_RESET_REGISTERS = (
 )
 
 
+_CONFIGURING = (Instruction.WRITE, Instruction.ACTION, Instruction.BULK_WRITE)
+
+
 def _codec(r: ct.Register) -> struct.Struct:
     code = {1: "b", 2: "h", 4: "i"}[r.size]
     return struct.Struct("<" + (code if r.signed else code.upper()))
@@ -406,7 +409,9 @@ class FakeBus:
                     len(frame), baud
                 )
                 replies.append(Reply(t, frame, dev.motor_id))
-            if self._memory_reset:  # a reboot or factory reset wiped the present registers
+            # Present registers follow at once what a configuration write changed (homing offset,
+            # a reboot or factory reset wiping them); the per-cycle sync write leaves that to the physics.
+            if self._memory_reset or packet.instruction in _CONFIGURING:
                 self._memory_reset = False
                 self._sync_present()
             return self.faults.apply(replies)

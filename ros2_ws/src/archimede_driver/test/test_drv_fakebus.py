@@ -207,3 +207,9 @@ def test_a_stalled_motor_heats_up_and_shuts_down_on_overheating(bus):
     assert read(bus, 6, "torque_enable") == 0
     assert bus.devices[i].temperature > 25.0
     assert bus.devices[0].temperature == 25.0  # an idle motor stays at ambient
+
+
+def test_present_position_follows_a_new_homing_offset_at_once(bus):
+    before = read(bus, 2, "present_position")
+    write(bus, 2, "homing_offset", 100)
+    assert read(bus, 2, "present_position") == before + 100
