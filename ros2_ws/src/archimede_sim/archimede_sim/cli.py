@@ -179,14 +179,15 @@ def _overridden(items: list[str] | None):
 
 def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | None) -> None:
     p.add_argument("--out", required=True, type=Path, help="output folder (created)")
-    from archimede_sim.integrators import INTEGRATORS
+    from archimede_sim.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
 
-    p.add_argument("--integrator", default="rk45", choices=INTEGRATORS,
-                   help="integrator (see docs/sim-model.md; default rk45)")
+    p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=INTEGRATORS,
+                   help=f"integrator (see docs/sim-model.md; default {DEFAULT_INTEGRATOR}; "
+                        "rk45 is the paper's)")
     p.add_argument("--step", type=_positive("--step"),
                    help="step [s] of the fixed-step integrators (default: theirs)")
-    p.add_argument("--rtol", type=_positive("--rtol"), default=1e-3, help="relative tolerance")
-    p.add_argument("--atol", type=_positive("--atol"), default=1e-6, help="absolute tolerance")
+    p.add_argument("--rtol", type=_positive("--rtol"), help="relative tolerance (default: the integrator's)")
+    p.add_argument("--atol", type=_positive("--atol"), help="absolute tolerance (default: the integrator's)")
     p.add_argument("--duration", type=_positive("--duration"), default=duration_default,
                    help="simulated time [s]" + (f" (default {duration_default})" if duration_default else ""))
     p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",

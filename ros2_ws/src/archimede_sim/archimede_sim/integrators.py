@@ -12,7 +12,16 @@ are a zero-order hold, so every integrator stops exactly at each period boundary
   velocity-dependent force (contact damping, friction, joint damping) and of the S-structure springs;
   stable on the stiff regularised friction (wheel-spin eigenvalues near 1e5 1/s) far above the
   explicit step limit. First order. Default step 5e-5 s. The fast choice for the loop.
+- "rosenbrock2": the two-stage Rosenbrock-W method ROS2 (second order, L-stable on the stiff
+  parts its partial Jacobian holds) with error control and a PI step controller, in C, on the same
+  analytic Jacobian and iteration matrix as "implicit_euler". It takes big steps in free flight and
+  at rest and small ones at touchdown and across the preload's kinks. Its own default tolerances
+  (rtol 4e-3, atol 1e-4) meet the drop target (10 x real time, left pin within 0.5 mm). The default
+  of the command line and the sweeps.
 - "rk4": fixed-step classic RK4 in C (explicit: the friction's stiffness needs 1e-5 s steps).
+
+Tolerances left as None take the integrator's default: rtol 1e-3, atol 1e-6 (the paper's) except
+where DEFAULT_TOLERANCES says otherwise.
 """
 
 from __future__ import annotations
@@ -22,22 +31,33 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-INTEGRATORS = ("rk45", "dopri5", "radau", "implicit_euler", "rk4")
+INTEGRATORS = ("rk45", "dopri5", "radau", "implicit_euler", "rosenbrock2", "rk4")
+DEFAULT_INTEGRATOR = "rosenbrock2"
 DEFAULT_STEP = {"implicit_euler": 5e-5, "rk4": 1e-5}
-COMPILED_LOOP = ("dopri5", "implicit_euler", "rk4")  # whole motor loop in C
+DEFAULT_TOLERANCES = {"rosenbrock2": (4e-3, 1e-4)}  # (rtol, atol)
+PAPER_TOLERANCES = (1e-3, 1e-6)
+COMPILED_LOOP = ("dopri5", "implicit_euler", "rosenbrock2", "rk4")  # whole motor loop in C
+
+
+def tolerances(name: str, rtol: float | None, atol: float | None) -> tuple[float, float]:
+    """The (rtol, atol) a run uses: the given ones, else the integrator's defaults."""
+    default_rtol, default_atol = DEFAULT_TOLERANCES.get(name, PAPER_TOLERANCES)
+    return (default_rtol if rtol is None else float(rtol), default_atol if atol is None else float(atol))
 
 
 class Stepper:
     """Advances a model's state in place from t0 to t1 (one control period)."""
 
-    def __init__(self, model, name: str, rtol: float, atol: float, step: float | None = None):
+    def __init__(self, model, name: str, rtol: float | None = None, atol: float | None = None,
+                 step: float | None = None):
         if name not in INTEGRATORS:
             raise ValueError(f"integrator: must be one of {list(INTEGRATORS)}, got {name!r}")
+        rtol, atol = tolerances(name, rtol, atol)
         if not (rtol > 0 and atol > 0):
             raise ValueError(f"rtol and atol must be positive, got rtol={rtol}, atol={atol}")
         self.model, self.name, self.rtol, self.atol = model, name, rtol, atol
         self.step = step if step is not None else DEFAULT_STEP.get(name)
-        self._h = np.array([1e-4])
+        self._h = np.array([1e-4, 1.0])  # step; previous error (PI control)
         self.stats = np.zeros(2, dtype=np.int64)  # accepted, rejected (adaptive C loop)
         self._first_step = None
 
@@ -52,6 +72,8 @@ class Stepper:
         m = self.model
         if self.name == "dopri5":
             m.dopri(x, t0, t1, self._h, self.rtol, self.atol, self.stats)
+        elif self.name == "rosenbrock2":
+            m.rosenbrock2(x, t0, t1, self._h, self.rtol, self.atol, self.stats)
         elif self.name in DEFAULT_STEP:
             n = self.substeps(t1 - t0)
             getattr(m, self.name)(x, t0, n, (t1 - t0) / n)

@@ -95,7 +95,7 @@ def compiled_motors(bank):
     return m
 
 
-C_METHODS = {"dopri5": 0, "implicit_euler": 1, "rk4": 2}
+C_METHODS = {"dopri5": 0, "implicit_euler": 1, "rk4": 2, "rosenbrock2": 3}
 
 
 def cache_dir() -> Path:
@@ -157,6 +157,8 @@ def load_library(extensions: tuple[Extension, ...] = ()) -> ctypes.CDLL:
         lib.am_rk4.restype = ctypes.c_int
         lib.am_implicit_euler.argtypes = [ptr, _dp, _d, ctypes.c_int, _d]
         lib.am_implicit_euler.restype = ctypes.c_int
+        lib.am_rosenbrock2.argtypes = [ptr, _dp, _d, _d, _dp, _d, _d, ctypes.POINTER(ctypes.c_long)]
+        lib.am_rosenbrock2.restype = ctypes.c_int
         lib.am_dopri.argtypes = [ptr, _dp, _d, _d, _dp, _d, _d, _d, ctypes.POINTER(ctypes.c_long)]
         lib.am_dopri.restype = ctypes.c_int
         lib.am_points_many.argtypes = [_dp, _dp, ctypes.c_int, _dp]
@@ -338,6 +340,13 @@ class Model:
         done = self.lib.am_implicit_euler(self._ptr, x.ctypes.data_as(_dp), t, n, h)
         if done != n:
             raise FloatingPointError(f"implicit Euler failed at step {done}")
+
+    def rosenbrock2(self, x: np.ndarray, t0: float, t1: float, h: np.ndarray, rtol: float, atol: float,
+                    stats: np.ndarray) -> None:
+        ok = self.lib.am_rosenbrock2(self._ptr, x.ctypes.data_as(_dp), t0, t1, h.ctypes.data_as(_dp), rtol,
+                                     atol, stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
+        if not ok:
+            raise FloatingPointError(f"Rosenbrock ROS2 failed between t={t0} and {t1}")
 
     def run(self, motors: _Motors, x: np.ndarray, t0: float, n: int, period: float, method: str,
             substeps: int, rtol: float, atol: float, h: np.ndarray, stats: np.ndarray):

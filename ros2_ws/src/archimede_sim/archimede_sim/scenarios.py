@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archimede_sim.integrators import COMPILED_LOOP, Stepper
+from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper
 from archimede_sim.model import NDOF, NX, STATE_NAMES, Model, compiled_motors
 
 CONTROL_PERIOD = 1e-3  # s: the XM430 firmware loop order; torques are held over it
@@ -82,9 +82,9 @@ def _motor_bank(rover, drive_rate: float, steer_on: bool = True, drive_on: bool 
     return bank
 
 
-def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str = "rk45",
-             rtol: float = 1e-3, atol: float = 1e-6, drive_rate: float = 0.0, motors: bool = True,
-             step: float | None = None) -> SimResult:
+def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str = DEFAULT_INTEGRATOR,
+             rtol: float | None = None, atol: float | None = None, drive_rate: float = 0.0,
+             motors: bool = True, step: float | None = None) -> SimResult:
     """Run `model` from x0 for `duration` s, motors in the loop, output every control period."""
     if not duration > 0:
         raise ValueError(f"duration must be positive, got {duration}")
@@ -92,6 +92,7 @@ def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str =
     bank = _motor_bank(model.rover, drive_rate, steer_on=motors and "steer_motors" not in replaced,
                        drive_on=motors and "drive_motors" not in replaced)
     stepper = Stepper(model, integrator, rtol, atol, step)
+    rtol, atol = stepper.rtol, stepper.atol
     n = int(round(duration / CONTROL_PERIOD))
     x = np.array(x0, dtype=np.float64)
     if x.shape != (NX,):
@@ -152,8 +153,8 @@ def drop_model(attitude: str = "horizontal", *, authors_config: bool = False, ov
 
 
 def run_drop(attitude: str = "horizontal", *, authors_config: bool = False,
-             overrides: dict[str, float] | None = None, integrator: str = "rk45",
-             rtol: float = 1e-3, atol: float = 1e-6, duration: float = 1.0,
+             overrides: dict[str, float] | None = None, integrator: str = DEFAULT_INTEGRATOR,
+             rtol: float | None = None, atol: float | None = None, duration: float = 1.0,
              rover=None, extensions=(), extension_values=None, step: float | None = None) -> SimResult:
     """The paper's drop test from Table 2's initial conditions, motors holding."""
     model, x0 = drop_model(attitude, authors_config=authors_config, overrides=overrides, rover=rover,
@@ -180,7 +181,7 @@ def rest_state(model: Model, x_start: float = 0.0) -> np.ndarray:
     return x
 
 
-def run_obstacle(speed: float = 1.0, *, overrides=None, integrator="rk45", rtol=1e-3, atol=1e-6,
+def run_obstacle(speed: float = 1.0, *, overrides=None, integrator=DEFAULT_INTEGRATOR, rtol=None, atol=None,
                  duration: float | None = None, terrain=None, rover=None, extensions=(),
                  extension_values=None, step: float | None = None, settle: float = 0.3) -> SimResult:
     """The paper's case 2: drive straight at `speed` over the obstacle in front of the right wheels.

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from archimede_sim.integrators import DEFAULT_INTEGRATOR
+
 PRELOAD_JOINTS = ("tau_1", "tau_2")
 
 
@@ -34,9 +36,9 @@ class RunSettings:
 
     authors_config: bool = False
     duration: float = 1.0
-    integrator: str = "rk45"
-    rtol: float = 1e-3
-    atol: float = 1e-6
+    integrator: str = DEFAULT_INTEGRATOR
+    rtol: float | None = None   # None: the integrator's default
+    atol: float | None = None
     overrides: dict = field(default_factory=dict)
     step: float | None = None   # fixed-step integrators only; None = their default
 

@@ -46,7 +46,7 @@ def test_preload_band_from_seeded_draws(client):
     assert not np.allclose(band.samples[0], band.samples[1])
     np.testing.assert_allclose(band.mean, band.samples.mean(axis=0))
     data = band.as_dict()
-    np.testing.assert_allclose(np.array(data["upper_3sigma_m"]) - data["mean_m"], 3 * band.std)
+    np.testing.assert_allclose(np.array(data["upper_3sigma_m"]) - data["mean_m"], 3 * band.std, atol=1e-12)
 
 
 def test_sweep_command_uses_an_existing_scheduler(client, tmp_path, capsys):

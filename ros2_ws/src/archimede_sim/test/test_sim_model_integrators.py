@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from archimede_sim.integrators import DEFAULT_TOLERANCES
 from archimede_sim.scenarios import run_drop
 
 DURATION = 0.35  # free fall, impact, deepest deflection and rebound
@@ -24,6 +25,40 @@ def test_left_pin_follows_the_reference(reference, integrator, tolerance):
     assert result.states.shape == (reference.t.size, 46)
     assert len(result.state_names) == 46
     assert result.real_time_factor > 0
+
+
+def test_rosenbrock2_meets_the_drop_target_at_its_default_tolerances(reference):
+    """The default integrator: left pin within 0.5 mm of the reference through impact and rebound,
+    in fewer model evaluations over the whole 1 s drop than implicit Euler at 5e-5 s (about as
+    accurate); tighter tolerances converge on the reference (the error control works)."""
+    result = run_drop(integrator="rosenbrock2", duration=DURATION)
+    error = np.max(np.abs(result.channels["Bl_z"] - reference.channels["Bl_z"]))
+    assert error < 5e-4
+    assert (result.rtol, result.atol) == DEFAULT_TOLERANCES["rosenbrock2"]
+    whole = run_drop(integrator="rosenbrock2")
+    euler = run_drop(integrator="implicit_euler", step=5e-5)
+    assert whole.info["rhs_evaluations"] < euler.info["rhs_evaluations"]
+    tight = run_drop(integrator="rosenbrock2", duration=DURATION, rtol=1e-4, atol=1e-6)
+    assert np.max(np.abs(tight.channels["Bl_z"] - reference.channels["Bl_z"])) < 1e-5
+
+
+def test_rosenbrock2_per_period_path_equals_the_compiled_loop():
+    """Stepper.advance (used when the motor law is not compiled) runs the same integrator, its step
+    carried across periods the same way, as the whole-run C loop."""
+    from archimede_sim.integrators import Stepper
+    from archimede_sim.scenarios import drop_model, simulate
+
+    model, x0 = drop_model()
+    compiled = simulate(model, x0, 0.3, integrator="rosenbrock2", motors=False)
+    model, x0 = drop_model()
+    model.set_torques(np.zeros(4), np.zeros(4))
+    stepper, x = Stepper(model, "rosenbrock2"), x0.copy()
+    for k in range(300):
+        stepper.advance(x, k * 1e-3, (k + 1) * 1e-3)
+    # the period ends differ in the last bit ((k + 1) * T against k * T + T), which the impact
+    # amplifies in the free-spinning wheels' rates, so compare where the pins and G are
+    np.testing.assert_allclose(model.points(x), model.points(compiled.states[-1]), rtol=0, atol=1e-6)
+    assert abs(stepper.stats[0] - compiled.info["accepted_steps"]) < 0.02 * compiled.info["accepted_steps"]
 
 
 def test_bad_solver_settings_are_named():

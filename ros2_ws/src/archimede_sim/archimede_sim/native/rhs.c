@@ -464,6 +464,120 @@ int am_implicit_euler(am_sim *s, double *x, double t, int n, double h)
     return n;
 }
 
+/* Solves W k = r for one Rosenbrock stage, W = I - g J with the partial Jacobian J of the last
+ * evaluation: q rows dq' = T(q) du, u rows M du' = K dq + D du (K: the springs on beta). Eliminating
+ * the q part, (M - g D - g^2 K) ku = Mru + g K rq, kq = rq + g T ku. `lu` is that matrix, factored;
+ * Mru is M r_u; rq is r_q (beta rows used). */
+static void rosenbrock_stage(const double *lu, const int *piv, const double *Kb, const double *q,
+                             double g, const double *Mru, const double *rq, double *kq, double *ku)
+{
+    double Tk[NDOF];
+    memcpy(ku, Mru, NDOF * sizeof(double));
+    for (int j = 0; j < 8; j++) ku[7 + j] += g * Kb[j] * rq[7 + j];
+    lu_apply(lu, piv, ku);
+    am_qdot(q, ku, Tk);
+    for (int i = 0; i < NDOF; i++) kq[i] = rq[i] + g * Tk[i];
+}
+
+/* out = M v for M as a packed lower triangle. */
+static void mass_times(const double *tri, const double *v, double *out)
+{
+    for (int i = 0; i < NDOF; i++) {
+        double sum = 0.0;
+        for (int j = 0; j < NDOF; j++) sum += (j <= i ? tri[i * (i + 1) / 2 + j] : tri[j * (j + 1) / 2 + i]) * v[j];
+        out[i] = sum;
+    }
+}
+
+/* One step of the two-stage Rosenbrock-W method ROS2 (Verwer, Spee, Blom, Hundsdorfer 1999),
+ * gamma = 1 - 1/sqrt(2):
+ *   W k1 = f(y0),  W k2 = f(y0 + h k1) - 2 k1,  y1 = y0 + h (3/2 k1 + 1/2 k2),  W = I - gamma h J.
+ * Second order whatever J is (a W-method: the contact stiffness dF/dq is left out of J), L-stable
+ * in the parts J does hold exactly (friction, contact and joint damping, springs): the stiff ones.
+ * y1 - (y0 + h k1), the embedded first-order solution's difference, is the error estimate (err,
+ * filtered).
+ * Two evaluations and one 23 x 23 factorisation per step. Returns 0 on a singular matrix. */
+static int rosenbrock2_step(am_sim *s, const double *x, double t, double h, double *x1, double *err)
+{
+    const double g = (1.0 - sqrt(0.5)) * h;
+    double A[NDOF * NDOF], Mn[NTRI], Kb[8], Mru[NDOF], rq[NDOF], d[NDOF], y[NX], f1[NX];
+    double kq1[NDOF], ku1[NDOF], kq2[NDOF], ku2[NDOF];
+    int piv[NDOF];
+    const double *q = x, *u = x + NDOF;
+    s->n_rhs++;
+    s->want_jac = 1;
+    am_mass_forcing(q, u, s->p, s->mf);
+    applied(s, t, q, u);
+    s->want_jac = 0;
+    iteration_matrix(s, g, A);
+    if (!lu_factor(A, piv)) return 0;
+    memcpy(Mn, s->mf, sizeof Mn);
+    memcpy(Kb, s->Kb, sizeof Kb);
+    for (int i = 0; i < NDOF; i++) Mru[i] = s->mf[NTRI + i] + s->Q[i];
+    am_qdot(q, u, rq);
+    rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, kq1, ku1);
+    for (int i = 0; i < NDOF; i++) { y[i] = q[i] + h * kq1[i]; y[NDOF + i] = u[i] + h * ku1[i]; }
+    if (!am_rhs(s, t + h, y, f1)) return 0;
+    /* r2 = f(y0 + h k1) - 2 k1; its u part enters multiplied by M(y0) */
+    for (int i = 0; i < NDOF; i++) { rq[i] = f1[i] - 2.0 * kq1[i]; d[i] = f1[NDOF + i] - 2.0 * ku1[i]; }
+    mass_times(Mn, d, Mru);
+    rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, kq2, ku2);
+    for (int i = 0; i < NDOF; i++) {
+        x1[i] = q[i] + h * (1.5 * kq1[i] + 0.5 * kq2[i]);
+        x1[NDOF + i] = u[i] + h * (1.5 * ku1[i] + 0.5 * ku2[i]);
+    }
+    /* The raw estimate h (k1 + k2) / 2 is large on the stiff modes (the embedded solution is not
+     * L-stable), where y1 itself is fine: filter it through W^-1, as Hairer-Wanner's Radau5 does. */
+    for (int i = 0; i < NDOF; i++) { rq[i] = 0.5 * h * (kq1[i] + kq2[i]); d[i] = 0.5 * h * (ku1[i] + ku2[i]); }
+    mass_times(Mn, d, Mru);
+    rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, err, err + NDOF);
+    return 1;
+}
+
+/* ROS2 with error control from t0 to t1 exactly: the difference to its first-order embedded
+ * solution in the RMS norm of dopri5, and a PI step controller (Gustafsson: factor
+ * 0.9 err^-0.35 err_prev^0.2 within [0.2, 5]) because the impacts and the preload's kinks would
+ * otherwise cost many rejected steps. h[0] carries the step and h[1] the previous accepted error
+ * from call to call. stats[0] accepted, stats[1] rejected. Returns 1 on success, 0 on failure. */
+int am_rosenbrock2(am_sim *s, double *x, double t0, double t1, double *h, double rtol, double atol,
+                   long *stats)
+{
+    double x1[NX], e[NX];
+    double t = t0;
+    while (t < t1) {
+        double hh = h[0];
+        int last = 0;
+        if (t + hh >= t1 - 1e-15) { hh = t1 - t; last = 1; }
+        if (!rosenbrock2_step(s, x, t, hh, x1, e)) return 0;
+        double err = 0.0;
+        for (int i = 0; i < NX; i++) {
+            double sc = atol + rtol * fmax(fabs(x[i]), fabs(x1[i]));
+            if (!isfinite(x1[i])) { err = INFINITY; break; }
+            err += (e[i] / sc) * (e[i] / sc);
+        }
+        err = sqrt(err / NX);
+        if (err <= 1.0) {
+            double e_now = fmax(err, 1e-4);
+            double fac = 0.9 * pow(e_now, -0.35) * pow(h[1], 0.2);
+            if (fac > 5.0) fac = 5.0;
+            if (fac < 0.2) fac = 0.2;
+            h[1] = e_now;
+            t = last ? t1 : t + hh;
+            memcpy(x, x1, sizeof x1);
+            stats[0]++;
+            if (!last || fac < 1.0) h[0] = hh * fac;
+            else if (hh * fac > h[0]) h[0] = hh * fac;
+        } else {
+            double fac = isfinite(err) ? 0.9 / sqrt(err) : 0.2;
+            if (fac < 0.2) fac = 0.2;
+            h[0] = hh * fac;
+            stats[1]++;
+            if (h[0] < 1e-12) return 0;
+        }
+    }
+    return 1;
+}
+
 /* Dormand-Prince 5(4) with error control, from t0 to t1 exactly; *h carries the step size from
  * call to call (the motor torques change only between calls). stats[0] accepted, stats[1] rejected.
  * Returns 1 on success, 0 on failure (step underflow or singular mass matrix). */
@@ -575,7 +689,7 @@ void am_motor_torque(am_motors *m, const double *pos, const double *vel, double 
 }
 
 /* The whole run in one call: n periods of the motor loop, each integrated by `method`
- * (0 dopri5, 1 implicit Euler, 2 RK4) with `sub` fixed steps or the adaptive controller.
+ * (0 dopri5, 1 implicit Euler, 2 RK4, 3 ROS2) with `sub` fixed steps or the adaptive controller.
  * Stores the state after every period in out (n x NX) and the contact count in contacts.
  * Returns the number of periods completed. */
 int am_run(am_sim *s, am_motors *m, double *x, double t0, int n, double period, int method, int sub,
@@ -591,6 +705,7 @@ int am_run(am_sim *s, am_motors *m, double *x, double t0, int n, double period, 
         switch (method) {
         case 0: ok = am_dopri(s, x, t, t + period, h, rtol, atol, 1e9, stats); break;
         case 1: ok = am_implicit_euler(s, x, t, sub, period / sub) == sub; break;
+        case 3: ok = am_rosenbrock2(s, x, t, t + period, h, rtol, atol, stats); break;
         default: ok = am_rk4(s, x, t, sub, period / sub) == sub; break;
         }
         if (!ok) return k;
