@@ -53,7 +53,6 @@ class DynamixelClient:
         self.decoder = p.PacketDecoder()
         self.timeouts: Counter[int] = Counter()
         self.status_errors: Counter[int] = Counter()
-        self.transactions = 0
         self.retries = retries
         try:
             self.serial = serial.Serial(port, baudrate, timeout=0, write_timeout=1.0)
@@ -83,7 +82,6 @@ class DynamixelClient:
         self, frame: bytes, ids: Sequence[int], reply_bytes: int, what: str, params: int | None = None
     ) -> dict[int, p.Packet]:
         """Send `frame`, gather one status per id until all came or the deadline passed."""
-        self.transactions += 1
         self._send(frame)
         wanted = set(ids)
         budget = (
@@ -163,7 +161,6 @@ class DynamixelClient:
 
     def sync_write(self, address: int, length: int, data: Mapping[int, bytes]) -> None:
         """No status comes back; the passthrough queues the next packet behind this one."""
-        self.transactions += 1
         self._send(p.sync_write(address, length, data))
 
     def sync_read(
@@ -203,9 +200,3 @@ class DynamixelClient:
             if motor_id in ids:
                 out[motor_id] = (error, data)
         return out
-
-    def bulk_read(self, requests: Sequence[tuple[int, int, int]]) -> dict[int, tuple[int, bytes]]:
-        ids = [r[0] for r in requests]
-        lengths = {r[0]: r[2] for r in requests}
-        got = self._collect(p.bulk_read(requests), ids, sum(11 + r[2] for r in requests), "bulk read")
-        return {i: (pk.error or 0, pk.params) for i, pk in got.items() if len(pk.params) == lengths[i]}

@@ -92,7 +92,6 @@ class Faults:
 
     _pending: list[_Fault] = field(default_factory=list)
     _lock: threading.Lock = field(default_factory=threading.Lock)
-    unplugged: bool = False
 
     def drop(self, count: int = 1, motor_id: int | None = None) -> None:
         self._add(_Fault("drop", motor_id, count))
@@ -266,7 +265,6 @@ class FakeBus:
         self.faults = Faults()
         self.now = time.monotonic() if start_time is None else start_time
         self.lock = threading.RLock()
-        self.instructions_handled = 0
         self._memory_reset = False
         self._sync_present()
 
@@ -396,7 +394,6 @@ class FakeBus:
         with self.lock:
             if advance:
                 self.advance(now)
-            self.instructions_handled += 1
             baud = host_baud or self.baudrate
             devices = self._listening(host_baud)
             for d in devices:

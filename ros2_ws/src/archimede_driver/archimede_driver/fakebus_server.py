@@ -93,7 +93,6 @@ class FakeBusServer:
     def unplug(self) -> None:
         """The USB cable is pulled: the device node disappears and the client's port fails."""
         with self._lock:
-            self.bus.faults.unplugged = True
             self._close_pty()
 
     def inject(self, noise: bytes) -> None:
@@ -105,7 +104,6 @@ class FakeBusServer:
     def replug(self) -> None:
         with self._lock:
             self._open_pty()
-            self.bus.faults.unplugged = False
 
     def _open_pty(self) -> None:
         master, slave = os.openpty()
