@@ -213,3 +213,28 @@ def test_present_position_follows_a_new_homing_offset_at_once(bus):
     before = read(bus, 2, "present_position")
     write(bus, 2, "homing_offset", 100)
     assert read(bus, 2, "present_position") == before + 100
+
+
+def test_a_simulator_can_stand_in_for_the_plant():
+    import numpy as np
+
+    class HeldJoints:
+        """A stand-in simulator: holds its joints where they are and records the motor torques."""
+
+        def __init__(self, n):
+            self.position = np.full(n, 0.5)
+            self.velocity = np.zeros(n)
+            self.torques = []
+
+        def step(self, dt, torque):
+            self.torques.append(np.array(torque))
+            return self.position.copy(), self.velocity.copy()
+
+    sim = HeldJoints(2)
+    bus = FakeBus([1, 2], 1_000_000, plant=sim, start_time=0.0)
+    write(bus, 1, "torque_enable", 1)  # position mode, goal 0 ticks far from the held 0.5 rad
+    run_for(bus, 0.1)
+    assert ct.reg("present_position").to_si(read(bus, 1, "present_position")) == pytest.approx(0.5, abs=0.002)
+    torques = np.array(sim.torques)
+    assert np.all(torques[:, 1] == 0.0)  # torque off: no push
+    assert np.all(torques[-5:, 0] < 0.0)  # pushing back towards the goal, against the held joint
