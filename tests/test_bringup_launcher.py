@@ -104,3 +104,13 @@ def test_unknown_override_names_the_node():
     specs = apply_overrides(PROFILES["hardware"], ["driver.port=/dev/ttyUSB0", "driver.rate_hz=200"])
     assert specs[0].parameters["port"] == "/dev/ttyUSB0"
     assert specs[0].parameters["rate_hz"] == 200
+
+
+def test_processes_stop_in_reverse_start_order(tmp_path):
+    _script(tmp_path, "bus")
+    _script(tmp_path, "driver")
+    proc = _start(tmp_path, "bus", "driver")
+    _wait_for(proc, "driver ready")
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert out.index("driver caught SIGINT") < out.index("bus caught SIGINT")

@@ -32,6 +32,8 @@ STEPS: tuple[Step, ...] = (
          ("kinematics", "solve", "--mode", "SYMMETRIC_ACKERMANN", "--vx", "0.2", "--wz", "0.45")),
     Step("launcher", "start the kinematics node as a process for 3 s and stop it cleanly",
          ("up", "kinematics", "--duration", "3")),
+    Step("fake-hardware", "fake OpenCR bus on a pseudo-terminal, the real driver on it, and the "
+         "kinematics, for 6 s", ("up", "fake", "--duration", "6")),
     Step("sim-drop-authors", "Kane model, horizontal drop in the authors' configuration, against the "
          "real prototype", ("sim", "drop", "--attitude", "horizontal", "--authors-config",
                             "--integrator", "implicit_euler", "--duration", "1.2",

@@ -2,8 +2,8 @@
 
 ros2 launch is not available from PyPI, so this is the launcher: each process in its own process
 group, its output line-prefixed with its name; Ctrl-C (SIGINT) or SIGTERM, or any one process
-exiting, stops all the others (SIGINT, then SIGTERM, then SIGKILL after grace periods) and says
-which process ended and why.
+exiting, stops all the others in reverse start order (SIGINT, then SIGTERM, then SIGKILL after
+grace periods) and says which process ended and why.
 """
 
 from __future__ import annotations
@@ -167,26 +167,30 @@ class Launcher:
             child.buffer = b""
 
     def stop(self) -> None:
-        """SIGINT every live process group, then SIGTERM, then SIGKILL."""
-        for sig, grace in ((signal.SIGINT, GRACE_S), (signal.SIGTERM, GRACE_S), (signal.SIGKILL, 1.0)):
-            live = [c for c in self.children if c.proc.poll() is None]
-            if not live:
-                break
-            for child in live:
-                try:
-                    os.killpg(child.proc.pid, sig)
-                except ProcessLookupError:
-                    pass
-            deadline = time.monotonic() + grace
-            while time.monotonic() < deadline and any(c.proc.poll() is None for c in live):
-                self._pump(0.05)
-            if sig is not signal.SIGINT:
-                for child in live:
-                    if child.proc.poll() is not None:
-                        self.log(f"{child.spec.name} needed {sig.name} to stop")
+        """Stop processes in reverse start order: each gets SIGINT, then SIGTERM, then SIGKILL.
+
+        Reverse order matters: the driver turns the motors' torque off on shutdown, which only
+        reaches the motors while the bus it was started after (e.g. the fake bus) still runs.
+        """
+        for child in reversed(self.children):
+            self._stop_one(child)
         for child in self.children:
             self._drain(child)
             self.log(f"{child.spec.name} {_describe_exit(child.proc.wait())}")
+
+    def _stop_one(self, child: Child) -> None:
+        for sig, grace in ((signal.SIGINT, GRACE_S), (signal.SIGTERM, GRACE_S), (signal.SIGKILL, 1.0)):
+            if child.proc.poll() is not None:
+                return
+            try:
+                os.killpg(child.proc.pid, sig)
+            except ProcessLookupError:
+                return
+            deadline = time.monotonic() + grace
+            while time.monotonic() < deadline and child.proc.poll() is None:
+                self._pump(0.05)
+            if sig is not signal.SIGINT and child.proc.poll() is not None:
+                self.log(f"{child.spec.name} needed {sig.name} to stop")
 
     def run(self, duration: float | None = None) -> int:
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
