@@ -7,21 +7,11 @@ found before a launch, not during one.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 
 from archimede_description import DescriptionError, load_rover
-
-
-def _plain(obj):
-    if dataclasses.is_dataclass(obj):
-        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
-    if isinstance(obj, tuple):
-        return [_plain(v) for v in obj]
-    return obj
+from archimede_description.rover import as_plain
 
 
 def main(argv: list[str]) -> int:
@@ -39,7 +29,7 @@ def main(argv: list[str]) -> int:
     if args.check:
         print(f"{rover.source}: valid")
         return 0
-    data = _plain(rover)
+    data = as_plain(rover)
     if args.key:
         for part in args.key.split("."):
             if not isinstance(data, dict) or part not in data:

@@ -286,7 +286,7 @@ def with_overrides(rover: Rover, overrides: dict[str, object]) -> Rover:
     """
     import dataclasses
 
-    data = _as_plain(rover)
+    data = as_plain(rover)
     for dotted, value in overrides.items():
         node = data
         parts = dotted.split(".")
@@ -301,13 +301,14 @@ def with_overrides(rover: Rover, overrides: dict[str, object]) -> Rover:
     return dataclasses.replace(built, source=f"{rover.source} with {sorted(overrides)}")
 
 
-def _as_plain(obj: object) -> object:
+def as_plain(obj: object) -> object:
+    """The description (or any part of it) as plain dicts, lists and numbers, e.g. for JSON."""
     import dataclasses
 
     if dataclasses.is_dataclass(obj):
-        return {f.name: _as_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {f.name: as_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
     if isinstance(obj, dict):
-        return {k: _as_plain(v) for k, v in obj.items()}
+        return {k: as_plain(v) for k, v in obj.items()}
     if isinstance(obj, tuple):
-        return [_as_plain(v) for v in obj]
+        return [as_plain(v) for v in obj]
     return obj
