@@ -1,0 +1,47 @@
+"""Dependencies run one way: description at the bottom, bringup on top, nothing imports upward.
+
+Reads every import statement of each package's Python sources (tests included) and checks it
+against the allowed layering, so a convenient import across layers fails here, not in review.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "ros2_ws/src"
+OURS = {"archimede_description", "archimede_kinematics", "archimede_driver", "archimede_sim",
+        "archimede_bringup", "archimede_msgs"}
+ALLOWED = {
+    "archimede_description": set(),
+    "archimede_kinematics": {"archimede_description", "archimede_msgs"},
+    "archimede_driver": {"archimede_description", "archimede_msgs"},
+    "archimede_sim": {"archimede_description", "archimede_driver", "archimede_msgs"},
+    "archimede_bringup": OURS - {"archimede_bringup"},
+}
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module.split(".")[0])
+    return names & OURS
+
+
+def test_every_package_is_checked():
+    python_packages = {p.name for p in SRC.iterdir() if (p / "setup.py").is_file()}
+    assert python_packages == set(ALLOWED)
+
+
+def test_no_package_imports_upward():
+    bad = []
+    for package, allowed in ALLOWED.items():
+        for path in sorted((SRC / package).rglob("*.py")):
+            for name in sorted(_imports(path) - allowed - {package}):
+                bad.append(f"{path.relative_to(ROOT)} imports {name}")
+    assert not bad, "imports against the layering:\n" + "\n".join(bad)
