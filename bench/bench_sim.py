@@ -114,7 +114,7 @@ def drop_integrators(out: dict):
     cases = [
         ("rk45", {"rtol": 1e-3}), ("dopri5", {"rtol": 1e-3}), ("dopri5", {"rtol": 1e-4, "atol": 1e-7}),
         ("radau", {"rtol": 1e-3}), ("implicit_euler", {"step": 1e-4}), ("implicit_euler", {"step": 5e-5}),
-        ("rk4", {"step": 1e-5}),
+        ("rosenbrock2", {}), ("rosenbrock2", {"rtol": 1e-3, "atol": 1e-5}), ("rk4", {"step": 1e-5}),
     ]
     for name, kw in cases:
         # best of three: the machine is shared, the minimum is the run least disturbed
@@ -124,21 +124,39 @@ def drop_integrators(out: dict):
         label = name + "".join(f"_{k}{v:g}" for k, v in kw.items())
         rows[label] = {"wall_s": result.wall_s, "real_time_factor": result.real_time_factor,
                        "left_pin_max_error_m": error, "rhs_evaluations": result.info["rhs_evaluations"],
-                       **kw}
+                       "rtol": result.rtol, "atol": result.atol, **kw}
+        if name == "rosenbrock2":
+            rows[label].update(accepted_steps=result.info["accepted_steps"],
+                               rejected_steps=result.info["rejected_steps"])
         print(label, rows[label], flush=True)
+    # The target (10 x real time, 0.5 mm) against the same-run baseline: implicit Euler at 1e-4 s,
+    # interleaved with the default integrator so both see the same machine load.
+    pairs = [(run_drop(integrator="implicit_euler", step=1e-4).wall_s,
+              run_drop(integrator="rosenbrock2").wall_s) for _ in range(5)]
+    rows["rosenbrock2_vs_implicit_euler_1e-4_wall_ratio"] = {
+        "median": float(np.median([r / e for e, r in pairs])), "pairs_s": pairs,
+        "load_average": list(os.getloadavg())}
     out["drop_1s_horizontal"] = rows
+
+
+def _max_deviation(result, reference, channel: str) -> float:
+    return float(np.max(np.abs(result.channels[channel] - reference.channels[channel])))
 
 
 def obstacle(out: dict):
     from archimede_sim.scenarios import run_obstacle
 
-    rows = {}
-    for name, kw in (("implicit_euler", {}), ("implicit_euler", {"step": 1e-4}), ("dopri5", {"rtol": 1e-3})):
+    reference = run_obstacle(2.0, integrator="dopri5", rtol=1e-7, atol=1e-9)
+    rows = {"reference": {"integrator": "dopri5", "rtol": 1e-7, "atol": 1e-9, "wall_s": reference.wall_s}}
+    for name, kw in (("implicit_euler", {}), ("implicit_euler", {"step": 1e-4}), ("rosenbrock2", {}),
+                     ("dopri5", {"rtol": 1e-3})):
         result = min((run_obstacle(2.0, integrator=name, **kw) for _ in range(3)), key=lambda r: r.wall_s)
         name = name + "".join(f"_{k}{v:g}" for k, v in kw.items())
         rows[name] = {"wall_s": result.wall_s, "sim_s": result.sim_s,
                       "real_time_factor": result.real_time_factor,
                       "right_pin_rise_m": float(result.channels["Br_z"].max() - result.channels["Br_z"][0]),
+                      **{f"{pin}_max_error_m": _max_deviation(result, reference, pin)
+                         for pin in ("Bl_z", "Br_z", "G_z")},
                       **kw}
     out["obstacle_2mps"] = rows
 
@@ -151,7 +169,7 @@ def real_data(out: dict):
                          / "archimede_sim" / "data" / "drop-test-experiment" / "pin1_y_proc_valid.csv")
     rows = {}
     for label, authors in (("a_nominal", False), ("b_authors_config", True)):
-        for name, kw in (("implicit_euler", {}), ("dopri5", {"rtol": 1e-5, "atol": 1e-8})):
+        for name, kw in (("rosenbrock2", {}), ("dopri5", {"rtol": 1e-5, "atol": 1e-8})):
             result = run_drop(authors_config=authors, integrator=name, duration=1.2, **kw)
             rows[f"{label}_{name}"] = drop_indices(result.t, result.channels["Bl_z"], ref.t, ref.z).as_dict()
     rows["paper_sa"] = {"at_rest_error": 0.007, "deflection_error": 0.126}
