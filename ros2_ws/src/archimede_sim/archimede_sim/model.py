@@ -26,7 +26,7 @@ NDOF = derive.N_DOF
 NX = 2 * NDOF
 PACKAGE_DIR = Path(__file__).resolve().parent
 RUNTIME_C = PACKAGE_DIR / "native" / "rhs.c"
-CFLAGS = ("-O2", "-shared", "-fPIC", "-std=c99", "-D_DEFAULT_SOURCE", "-fno-math-errno")
+CFLAGS = ("-O3", "-shared", "-fPIC", "-std=c99", "-D_DEFAULT_SOURCE", "-fno-math-errno")
 # Penetration p of eq. (7) per contact arc: "centroid" (the paper's Fig. 7 and the authors' code:
 # at the arc's contact centroid, p = R - |centroid - centre|) or "depth" (the arc's deepest point).
 PENETRATION_MEASURES = ("centroid", "depth")

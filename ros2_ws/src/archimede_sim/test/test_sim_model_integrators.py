@@ -42,6 +42,12 @@ def test_rosenbrock2_meets_the_drop_target_at_its_default_tolerances(reference):
     assert np.max(np.abs(tight.channels["Bl_z"] - reference.channels["Bl_z"])) < 1e-5
 
 
+def test_rosenbrock2_follows_the_skewed_drop():
+    reference = run_drop("skewed", integrator="dopri5", rtol=1e-8, atol=1e-10, duration=DURATION)
+    result = run_drop("skewed", integrator="rosenbrock2", duration=DURATION)
+    assert np.max(np.abs(result.channels["Bl_z"] - reference.channels["Bl_z"])) < 5e-4
+
+
 def test_rosenbrock2_per_period_path_equals_the_compiled_loop():
     """Stepper.advance (used when the motor law is not compiled) runs the same integrator, its step
     carried across periods the same way, as the whole-run C loop."""
