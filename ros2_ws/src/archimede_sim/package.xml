@@ -15,6 +15,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-sympy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- dask.distributed (sweeps) and mujoco (a validation test) come from pip: no rosdep keys -->
   <test_depend>python3-pytest</test_depend>
 
   <export>
