@@ -11,7 +11,7 @@ are a zero-order hold, so every integrator stops exactly at each period boundary
 - "implicit_euler": fixed step, linearly implicit with the analytic Jacobian of every
   velocity-dependent force (contact damping, friction, joint damping) and of the S-structure springs;
   stable on the stiff regularised friction (wheel-spin eigenvalues near 1e5 1/s) far above the
-  explicit step limit. First order. Default step 5e-5 s. The fast choice for the loop.
+  explicit step limit. First order. Default step 5e-5 s; at 1e-4 s the fastest (0.6 mm on the drop).
 - "rosenbrock2": the two-stage Rosenbrock-W method ROS2 (second order, L-stable on the stiff
   parts its partial Jacobian holds) with error control and a PI step controller, in C, on the same
   analytic Jacobian and iteration matrix as "implicit_euler". It takes big steps in free flight and
