@@ -36,11 +36,11 @@ STEPS: tuple[Step, ...] = (
          "kinematics, for 6 s", ("up", "fake", "--duration", "6")),
     Step("sim-drop-authors", "Kane model, horizontal drop in the authors' configuration, against the "
          "real prototype", ("sim", "drop", "--attitude", "horizontal", "--authors-config",
-                            "--integrator", "implicit_euler", "--duration", "1.2",
+                            "--duration", "1.2",
                             "--reference", "{sim_reference}", "--out", "{out}")),
     Step("sim-drop-nominal", "the same drop with the nominal model (friction on, motors holding)",
-         ("sim", "drop", "--attitude", "horizontal", "--integrator", "implicit_euler",
-          "--duration", "1.2", "--reference", "{sim_reference}", "--out", "{out}")),
+         ("sim", "drop", "--attitude", "horizontal", "--duration", "1.2",
+          "--reference", "{sim_reference}", "--out", "{out}")),
     Step("sim-obstacle", "drive over the paper's trapezoid obstacle at 1 m/s",
          ("sim", "obstacle", "--speed", "1", "--integrator", "implicit_euler", "--out", "{out}")),
 )

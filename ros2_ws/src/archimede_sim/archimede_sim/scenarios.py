@@ -22,7 +22,10 @@ CONTROL_PERIOD = 1e-3  # s: the XM430 firmware loop order; torques are held over
 # Table 2: G height [m], pitch chi and roll psi [rad] in the paper's (authors') convention, where chi
 # turns about the rover's right-pointing axis (nose up for chi > 0). In REP 103 (pitch about the
 # left axis, nose down positive) that is pitch = -chi; roll is about the forward axis in both.
-DROP_ATTITUDES = {"horizontal": (0.281, 0.039, 0.0042), "skewed": (0.299, 0.116, -0.0809)}
+DROP_ATTITUDES = {
+    "horizontal": (0.281, 0.039, 0.0042),  # not-rover-data: Table 2 initial conditions
+    "skewed": (0.299, 0.116, -0.0809),
+}
 # The authors' drop script (their public simulator, drop_test_simple_model_interactive.py): ground
 # friction off, module damping 0.01 (tau_1) and 0.005 (tau_2) N m s/rad, initial bogie angle.
 AUTHORS_JOINT_DAMPING = (0.01, 0.005)

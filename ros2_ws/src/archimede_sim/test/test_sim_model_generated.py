@@ -1,4 +1,8 @@
-"""The committed generated C equals a fresh Kane derivation (slow: set ARCHIMEDE_SIM_DERIVE=1)."""
+"""The committed generated C equals a fresh Kane derivation.
+
+The fresh derivation takes about a minute on two cores; `make test` and CI run it. Set
+ARCHIMEDE_SIM_SKIP_DERIVE=1 to skip it in a quick local loop.
+"""
 
 import os
 
@@ -7,8 +11,9 @@ import pytest
 from archimede_sim import derive
 
 
-@pytest.mark.skipif(os.environ.get("ARCHIMEDE_SIM_DERIVE") != "1",
-                    reason="fresh derivation takes about a minute; set ARCHIMEDE_SIM_DERIVE=1")
+@pytest.mark.slow
+@pytest.mark.skipif(os.environ.get("ARCHIMEDE_SIM_SKIP_DERIVE") == "1",
+                    reason="ARCHIMEDE_SIM_SKIP_DERIVE=1 set")
 def test_generated_code_equals_a_fresh_derivation(tmp_path):
     fresh = tmp_path / "archimede_model.c"
     derive.generate(fresh)
