@@ -10,6 +10,9 @@
 #   [KL]  the authors' kinematics library (rover4ws-kinematics): steering end-stops.
 #   [XM]  ROBOTIS XM430-W350 e-manual.
 # Wheel names: fl (front left), fr (front right), rl (rear left), rr (rear right).
+# Axes of the body data (inertias, centre-of-mass offsets, wheel offset): as measured for the
+# authors' simulator, x to the rover's right, y forward, z up (docs/sim-model.md draws them);
+# the stack's interfaces use REP 103 (x forward, y left, z up).
 schema_version: 1
 name: archimede
 
@@ -21,7 +24,7 @@ geometry:
 
 chassis:
   mass: 1.267               # kg, m_R [T1]
-  inertia:                  # kg m^2 about the centre of mass G, body axes (REP 103) [AS]
+  inertia:                  # kg m^2 about the centre of mass G [AS]
     {xx: 0.005611891, yy: 0.00437279, zz: 0.00838309, xy: 0.0, xz: 0.0, yz: 0.0}
 
 bogie:
