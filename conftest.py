@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import random
+import time
 from pathlib import Path
 
 import pytest
@@ -34,3 +35,28 @@ def ros_env() -> dict[str, str]:
 @pytest.fixture(scope="session")
 def repo_root() -> Path:
     return ROOT
+
+
+def _spin_until(executor, predicate, timeout: float, every=None, process=None) -> bool:
+    """Spin an rclpy executor until predicate() holds, calling every() at 20 Hz meanwhile.
+
+    Returns False on timeout. A node process that dies meanwhile fails the test with its output,
+    instead of leaving the test to time out without saying why.
+    """
+    end, next_call = time.monotonic() + timeout, 0.0
+    while time.monotonic() < end:
+        if every is not None and time.monotonic() >= next_call:
+            every()
+            next_call = time.monotonic() + 0.05
+        executor.spin_once(timeout_sec=0.01)
+        if predicate():
+            return True
+        if process is not None:
+            assert process.poll() is None, process.stdout.read()
+    return False
+
+
+@pytest.fixture(scope="session")
+def spin_until():
+    """`spin_until(executor, predicate, timeout, every=None, process=None) -> bool`."""
+    return _spin_until

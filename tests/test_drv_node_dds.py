@@ -70,7 +70,7 @@ def stack(ros_env, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def peer(stack):
+def peer(stack, spin_until):
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from sensor_msgs.msg import JointState
@@ -89,16 +89,7 @@ def peer(stack):
 
     class Peer:
         def spin_until(self, predicate, timeout, every=None):
-            end, next_call = time.monotonic() + timeout, 0.0
-            while time.monotonic() < end:
-                if every is not None and time.monotonic() >= next_call:
-                    every()
-                    next_call = time.monotonic() + 0.05
-                executor.spin_once(timeout_sec=0.01)
-                if predicate():
-                    return True
-                assert stack["node"].poll() is None, stack["node"].stdout.read()
-            return False
+            return spin_until(executor, predicate, timeout, every, stack["node"])
 
         def command(self, steer, rate):
             msg = WheelCommands()

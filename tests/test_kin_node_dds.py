@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -28,7 +27,7 @@ def node_process(ros_env):
 
 
 @pytest.fixture(scope="module")
-def peer(node_process):
+def peer(node_process, spin_until):
     import rclpy
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
@@ -55,18 +54,7 @@ def peer(node_process):
 
     class Peer:
         def spin_until(self, predicate, timeout, every=None):
-            """Spin until predicate() holds; call every() at 20 Hz meanwhile. False on timeout."""
-            end = time.monotonic() + timeout
-            next_call = 0.0
-            while time.monotonic() < end:
-                if every is not None and time.monotonic() >= next_call:
-                    every()
-                    next_call = time.monotonic() + 0.05
-                executor.spin_once(timeout_sec=0.01)
-                if predicate():
-                    return True
-                assert node_process.poll() is None, node_process.stdout.read()
-            return False
+            return spin_until(executor, predicate, timeout, every, node_process)
 
         def twist(self, vx=0.0, vy=0.0, wz=0.0):
             msg = Twist()

@@ -5,14 +5,13 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import time
 
 import pytest
 
 pytestmark = pytest.mark.dds
 
 
-def test_stamped_twist_and_drive_command_move_the_rover(ros_env):
+def test_stamped_twist_and_drive_command_move_the_rover(ros_env, spin_until):
     import rclpy
     from geometry_msgs.msg import TwistStamped
 
@@ -33,17 +32,8 @@ def test_stamped_twist_and_drive_command_move_the_rover(ros_env):
     executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
 
-    def spin_until(predicate, timeout, every):
-        end, next_call = time.monotonic() + timeout, 0.0
-        while time.monotonic() < end:
-            if time.monotonic() >= next_call:
-                every()
-                next_call = time.monotonic() + 0.05
-            executor.spin_once(timeout_sec=0.01)
-            if wheels and predicate():
-                return True
-            assert proc.poll() is None, proc.stdout.read()
-        return False
+    def until(predicate, timeout, every):
+        return spin_until(executor, lambda: bool(wheels) and predicate(), timeout, every, proc)
 
     def stamped():
         msg = TwistStamped()
@@ -60,16 +50,16 @@ def test_stamped_twist_and_drive_command_move_the_rover(ros_env):
         return send
 
     try:
-        assert spin_until(lambda: all(r > 0.5 for r in wheels[-1].wheel_rate), 30, stamped)
+        assert until(lambda: all(r > 0.5 for r in wheels[-1].wheel_rate), 30, stamped)
         assert status[-1].mode == DriveCommand.PARALLEL
         # Stop, then ask for LATERAL through a DriveCommand: the mode changes and the wheels turn across.
-        assert spin_until(lambda: all(r == 0.0 for r in wheels[-1].wheel_rate), 10, lambda: None)
+        assert until(lambda: all(r == 0.0 for r in wheels[-1].wheel_rate), 10, lambda: None)
         def across():
             return (status[-1].mode == DriveCommand.LATERAL
                     and all(abs(abs(a) - math.pi / 2) < 1e-6 for a in wheels[-1].steer_angle)
                     and all(abs(r) > 0.5 for r in wheels[-1].wheel_rate))
 
-        assert spin_until(across, 20, sideways(DriveCommand.LATERAL))
+        assert until(across, 20, sideways(DriveCommand.LATERAL))
     finally:
         executor.shutdown()
         node.destroy_node()
