@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import publish
 
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_kinematics_cli.json"
 BATCH = 5000
@@ -41,9 +42,7 @@ def main() -> dict:
     figures = {"batch_commands": BATCH, "batch_s": batch_s, "batch_commands_per_s": BATCH / batch_s,
                "one_process_per_command_s": per_process,
                "speedup_batch_vs_process_per_command": per_process / (batch_s / BATCH)}
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(figures, indent=2) + "\n")
-    print(json.dumps(figures, indent=2))
+    publish(RESULTS, figures)
     return figures
 
 

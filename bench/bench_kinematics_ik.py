@@ -8,12 +8,12 @@ timed separately because they take the slow path.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from pathlib import Path
 
 import numpy as np
+from _results import publish
 
 from archimede_kinematics.ik import InverseKinematics, Limit
 from archimede_kinematics.model import Twist, default_model
@@ -64,9 +64,7 @@ def main() -> dict:
                 s = _rate(lambda ts, m=mode: [ik.solve(m, t) for t in ts], subset)
                 entry[f"{name}_solves_per_s"] = len(subset) / s
         results["modes"][mode.name] = entry
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
-    print(json.dumps(results, indent=2))
+    publish(RESULTS, results)
     return results
 
 

@@ -9,7 +9,6 @@ kinematics adds on top of DDS and rclpy.
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import rclpy
+from _results import publish
 from geometry_msgs.msg import Twist
 
 from archimede_kinematics import topics
@@ -132,9 +132,7 @@ def main() -> dict:
                          "p99_ms": float(np.percentile(arr, 99) * 1e3), "max_ms": float(arr.max() * 1e3)}
     figures["p50_ratio_vs_relay"] = figures["kinematics"]["p50_ms"] / figures["relay"]["p50_ms"]
     figures["p99_ratio_vs_relay"] = figures["kinematics"]["p99_ms"] / figures["relay"]["p99_ms"]
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(figures, indent=2) + "\n")
-    print(json.dumps(figures, indent=2))
+    publish(RESULTS, figures)
     return figures
 
 

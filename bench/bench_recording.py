@@ -8,7 +8,6 @@ Writes bench/results/recording.json and prints it.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import random
 import signal
@@ -18,6 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from _results import publish
 from mcap.reader import make_reader
 
 from archimede_bringup.recording.qos import Qos, to_yaml
@@ -125,9 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         "flood_vs_raw_writer": round(dds[-1]["msgs_per_s"] / baseline["msgs_per_s"], 3),
         "lossless_at_offered_hz": [r["offered_hz"] for r in dds[:-1] if r["recorded_fraction"] == 1.0],
     }
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    publish(RESULTS, result)
     return 0
 
 

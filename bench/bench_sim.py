@@ -8,7 +8,6 @@ accuracy of each integrator is the left bogie pin's largest deviation from a tig
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -17,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import publish
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
 SLOW = ("rk45", "radau", "rk4")  # run once
@@ -182,9 +182,7 @@ def main() -> int:
         t = time.perf_counter()
         step(out)
         print(f"{step.__name__}: {time.perf_counter() - t:.1f} s", flush=True)
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(out, indent=2) + "\n")
-    print(json.dumps(out, indent=2))
+    publish(RESULTS, out)
     return 0
 
 
