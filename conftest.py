@@ -8,6 +8,13 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# Property tests explore new random cases on every developer run; CI replays a fixed set, so a
+# landing is never turned red by a case nobody has seen (found cases go in as regressions).
+settings.register_profile("ci", derandomize=True, database=None)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 ROOT = Path(__file__).resolve().parent
 

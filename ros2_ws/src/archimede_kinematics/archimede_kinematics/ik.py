@@ -271,7 +271,9 @@ class InverseKinematics:
                            f"over the drive limit {m.max_wheel_rate:.3f}: "
                            f"all wheels scaled by {1.0 / ratio:.4f}")
         modified = bool(dropped) or _dist2(t, wanted) > (1e-9 * size) ** 2
-        icr = None if abs(t[2]) * self._ell <= 1e-12 * size else (-t[1] / t[2], t[0] / t[2])
+        # Judged on the realised twist, so scaling all wheels never turns a rotation into a translation.
+        realised = math.hypot(t[0], t[1]) + abs(t[2]) * self._ell
+        icr = None if abs(t[2]) * self._ell <= 1e-12 * realised else (-t[1] / t[2], t[0] / t[2])
         return Solution(mode, twist, Twist(*t), tuple(steer), tuple(rate), icr, feasible, modified,
                         limiting, limit, "; ".join(reasons))
 

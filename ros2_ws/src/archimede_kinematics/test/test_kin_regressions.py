@@ -184,3 +184,11 @@ def test_mirror_symmetric_commands_report_the_same_whatever_their_size(twist):
         big = IK.solve(mode, Twist(twist.vx * 9, twist.vy * 9, twist.wz * 9))
         assert big.steer == pytest.approx(small.steer, abs=1e-12)
         assert big.limiting_wheel == small.limiting_wheel or big.limit == Limit.WHEEL_RATE
+
+
+def test_rate_scaling_never_turns_a_near_straight_rotation_into_a_translation():
+    """Found by hypothesis: the straight-line test used the twist before rate scaling."""
+    slow = IK.solve(Mode.CAR_LIKE, Twist(0.25, 0.0, 1e-12))
+    fast = IK.solve(Mode.CAR_LIKE, Twist(0.75, 0.0, 3e-12))
+    assert fast.limit == Limit.WHEEL_RATE
+    assert (slow.icr is None) == (fast.icr is None)
