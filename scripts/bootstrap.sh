@@ -27,6 +27,8 @@ newer() { # newer STAMP INPUT...: true when STAMP is missing or older than any i
 }
 
 if [ ! -x "$VENV/bin/python" ]; then
+  "$PY" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' \
+    || fail "python ($PY is not CPython 3.11, which the ros-jazzy wheels need; set PYTHON=python3.11)"
   step "venv: creating $VENV"
   "$PY" -m venv "$VENV" || fail "venv"
 fi
