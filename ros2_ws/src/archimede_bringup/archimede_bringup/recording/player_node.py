@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -25,6 +26,7 @@ from .ros_qos import to_rclpy
 
 CLOCK_TOPIC = "/clock"
 MAX_SLEEP_NS = 50_000_000  # re-check the stop flag this often while waiting
+ACK_TIMEOUT_NS = 2_000_000_000  # at most this long for reliable subscribers to acknowledge at the end
 
 
 @dataclass(frozen=True)
@@ -90,17 +92,29 @@ class Player:
         if not self._publishers:
             self._node.get_logger().warning("nothing to replay: no selected topic can be published here")
             return 0
-        while not stopped():
-            clock = PlaybackClock(start, time.monotonic_ns(), self._options.rate)
-            self._next_tick = clock.wall_start_ns
-            for message in iter_recording(self._paths, topics=sorted(self._publishers), start_ns=start):
-                if not self._sleep_until(clock.wall_for(message.log_time), clock, stopped):
-                    return self.published
-                self._publishers[message.topic].publish(message.data)
-                self.published += 1
-            if not self._options.loop:
-                break
-        return self.published
+        try:
+            while not stopped():
+                clock = PlaybackClock(start, time.monotonic_ns(), self._options.rate)
+                self._next_tick = clock.wall_start_ns
+                for message in iter_recording(self._paths, topics=sorted(self._publishers), start_ns=start):
+                    if not self._sleep_until(clock.wall_for(message.log_time), clock, stopped):
+                        return self.published
+                    self._publishers[message.topic].publish(message.data)
+                    self.published += 1
+                if not self._options.loop:
+                    break
+            return self.published
+        finally:
+            self._flush()
+
+    def _flush(self) -> None:
+        """Let reliable subscribers acknowledge what was sent before the node goes away.
+
+        Exiting right after the last publish can drop the last messages on their way (rosbag2's
+        --wait-for-all-acked); the wait is bounded so a vanished subscriber cannot hang the player.
+        """
+        for publisher in self._publishers.values():
+            publisher.wait_for_all_acked(Duration(nanoseconds=ACK_TIMEOUT_NS))
 
     def _wait_for_subscribers(self, stopped: Callable[[], bool]) -> None:
         deadline = time.monotonic() + self._options.wait_for_subscribers_s
