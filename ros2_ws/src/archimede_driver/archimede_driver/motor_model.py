@@ -95,7 +95,9 @@ class MotorBank:
     them from the control table). Gains are in control-table units, as the firmware holds them;
     everything else is SI. A zero profile velocity or acceleration means unlimited, as in the
     firmware. After each `torque` call, `current` [A], `duty` [-1, 1], `position_trajectory` [rad]
-    and `velocity_trajectory` [rad/s] hold what the firmware would report.
+    and `velocity_trajectory` [rad/s] hold what the firmware would report, and `torque_cap` [N m]
+    the current limit as a torque (0 when off): a simulator holding `duty` over the period applies
+    clip(stall_torque * (duty - w / no_load_speed), torque_cap) at each instant's speed w.
     """
 
     def __init__(self, limits: MotorLimits, n: int):
@@ -129,6 +131,7 @@ class MotorBank:
         self._last_mode = self.mode.copy()
         self.current = np.zeros(n)
         self.duty = np.zeros(n)
+        self.torque_cap = np.zeros(n)
 
     def reset_controller(self, index) -> None:
         """Forget integrators and profile state (torque off or mode change, as the firmware does)."""
@@ -217,6 +220,7 @@ class MotorBank:
         tau = _clip(tau, tau_cap)
         tau = np.where(active, tau, 0.0)
         self.duty = np.where(active, duty, 0.0)
+        self.torque_cap = np.where(active, tau_cap, 0.0)
         self.current = tau / lim.torque_per_amp
         return tau
 

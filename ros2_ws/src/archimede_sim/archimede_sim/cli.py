@@ -91,8 +91,12 @@ def write_run(out: Path, result, settings: dict, *, title: str, reference=None,
     if reference is not None:
         indices = metrics.drop_indices(result.t, result.channels["Bl_z"], reference.t, reference.z,
                                        gravity=gravity)
+        offset = metrics.marker_offset(result.t, result.channels["Bl_z"], reference.t, reference.z, gravity)
+        marker = metrics.drop_indices(result.t, result.channels["Bl_z"], reference.t, reference.z,
+                                      gravity=gravity, marker_offset=offset)
         summary["reference"] = reference.source
         summary["indices"] = indices.as_dict()
+        summary["indices_marker"] = marker.as_dict()  # the tracked marker, placed by the release heights
         summary["paper_indices"] = PAPER_HORIZONTAL_DROP
         aligned = (reference.t + indices.time_shift, reference.z)
     atomic_write_text(out / "timeseries.csv", timeseries_csv(result))
@@ -383,6 +387,10 @@ def _report(out: Path, summary: dict) -> None:
         idx = summary["indices"]
         line += (f"; at-rest error {idx['at_rest_error'] * 100:+.2f} %, deflection error "
                  f"{idx['deflection_error'] * 100:+.2f} %, RMS {idx['rms'] * 1e3:.2f} mm")
+    if "indices_marker" in summary:
+        idx = summary["indices_marker"]
+        line += (f"; marker {idx['marker_offset'] * 1e3:.1f} mm below B_l (release heights): at-rest "
+                 f"error {idx['at_rest_error'] * 100:+.2f} %, RMS {idx['rms'] * 1e3:.2f} mm")
     print(line)
     print(f"wrote {out / 'timeseries.csv'}, {out / 'summary.json'}, {out / 'plot.png'}")
 

@@ -16,7 +16,7 @@ are a zero-order hold, so every integrator stops exactly at each period boundary
   parts its partial Jacobian holds) with error control and a PI step controller, in C, on the same
   analytic Jacobian and iteration matrix as "implicit_euler". It takes big steps in free flight and
   at rest and small ones at touchdown and across the preload's kinks. Its default tolerances
-  (rtol 1e-3, atol 3e-4) keep the left pin of the horizontal and skewed drops within 0.5 mm of a
+  (rtol 1e-3, atol 1e-4) keep the left pin of the horizontal and skewed drops within 0.5 mm of a
   tight reference at about the cost of implicit Euler at 1e-4 s (docs/sim-model.md). The default
   of the runners, the command line and the sweeps.
 - "rk4": fixed-step classic RK4 in C (explicit: the friction's stiffness needs 1e-5 s steps).
@@ -35,7 +35,7 @@ from scipy.integrate import solve_ivp
 INTEGRATORS = ("rk45", "dopri5", "radau", "implicit_euler", "rosenbrock2", "rk4")
 DEFAULT_INTEGRATOR = "rosenbrock2"
 DEFAULT_STEP = {"implicit_euler": 5e-5, "rk4": 1e-5}
-DEFAULT_TOLERANCES = {"rosenbrock2": (1e-3, 3e-4)}  # (rtol, atol)
+DEFAULT_TOLERANCES = {"rosenbrock2": (1e-3, 1e-4)}  # (rtol, atol)
 PAPER_TOLERANCES = (1e-3, 1e-6)
 COMPILED_LOOP = ("dopri5", "implicit_euler", "rosenbrock2", "rk4")  # whole motor loop in C
 

@@ -9,6 +9,12 @@ The reference (a camera track) and a simulation start their clocks at different 
 camera's near the release, the simulation's at the release pose), so the series are aligned by
 the impact: `touchdown_time` finds in each the first braking from free fall, and the reference is
 shifted so both touchdowns coincide. "t = 1 s" in eq. (10) is then read on the simulation's clock.
+
+The camera tracks a marker "in close proximity to B_l", not B_l itself. `marker_offset` estimates how
+far below the model's B_l that marker sits from the one phase where the rover is a rigid body
+hanging still, before the release: the model's pin height at release against the release height
+of the reference's free-fall arc. Only the at-rest index depends on it (the deflection is a
+difference); `drop_indices(..., marker_offset=...)` reports the indices of the marker.
 """
 
 from __future__ import annotations
@@ -96,19 +102,10 @@ def touchdown_time(t, z, gravity: float | None = None, tolerance: float = BRAKIN
     gravity = _gravity(gravity)
     t = np.asarray(t, dtype=np.float64)
     z = np.asarray(z, dtype=np.float64)
-    if t.shape != z.shape or t.ndim != 1 or t.size < 5:
-        raise ValueError("touchdown_time: t and z must be 1-D series of equal length, at least 5")
-    lowest = int(np.argmin(z))
-    drop = z[0] - z[lowest]
-    if lowest == 0 or drop <= 2 * tolerance:
-        raise ValueError("touchdown_time: the series does not fall")
-    # Samples still hanging before the release (within `tolerance` of the start) stay out of the fit.
-    head = z[:lowest]
-    fit = np.nonzero((head >= z[0] - FREE_FALL_FIT_SHARE * drop) & (head <= z[0] - tolerance))[0]
-    if fit.size < 3:
-        raise ValueError("touchdown_time: too few samples in free fall to fit the ballistic arc")
-    design = np.column_stack([np.ones(fit.size), t[fit]])
-    (a, b), *_ = np.linalg.lstsq(design, z[fit] + 0.5 * gravity * t[fit] ** 2, rcond=None)
+    try:
+        a, b, fit, lowest = _ballistic_fit(t, z, gravity, tolerance)
+    except ValueError as exc:
+        raise ValueError(f"touchdown_time: {exc}") from None
     excess = z - (a + b * t - 0.5 * gravity * t**2)
     after = np.nonzero(excess[: lowest + 1] > tolerance)[0]
     after = after[after > fit[-1]]
@@ -117,6 +114,38 @@ def touchdown_time(t, z, gravity: float | None = None, tolerance: float = BRAKIN
     k = int(after[0])
     e0, e1 = excess[k - 1], excess[k]
     return float(t[k - 1] + (tolerance - e0) / (e1 - e0) * (t[k] - t[k - 1]))
+
+
+def _ballistic_fit(t, z, gravity: float, tolerance: float):
+    """(a, b, fit indices, lowest index) of z = a + b t - g t^2 / 2 over the surely free-fall samples."""
+    t = np.asarray(t, dtype=np.float64)
+    z = np.asarray(z, dtype=np.float64)
+    if t.shape != z.shape or t.ndim != 1 or t.size < 5:
+        raise ValueError("t and z must be 1-D series of equal length, at least 5")
+    lowest = int(np.argmin(z))
+    drop = z[0] - z[lowest]
+    if lowest == 0 or drop <= 2 * tolerance:
+        raise ValueError("the series does not fall")
+    # Samples still hanging before the release (within `tolerance` of the start) stay out of the fit.
+    head = z[:lowest]
+    fit = np.nonzero((head >= z[0] - FREE_FALL_FIT_SHARE * drop) & (head <= z[0] - tolerance))[0]
+    if fit.size < 3:
+        raise ValueError("too few samples in free fall to fit the ballistic arc")
+    design = np.column_stack([np.ones(fit.size), t[fit]])
+    (a, b), *_ = np.linalg.lstsq(design, z[fit] + 0.5 * gravity * t[fit] ** 2, rcond=None)
+    return float(a), float(b), fit, lowest
+
+
+def release_height(t, z, gravity: float | None = None, tolerance: float = BRAKING_TOLERANCE) -> float:
+    """Height at which a falling series was released from rest: the apex of its fitted ballistic arc."""
+    gravity = _gravity(gravity)
+    a, b, _, _ = _ballistic_fit(t, z, gravity, tolerance)
+    return a + b * b / (2.0 * gravity)
+
+
+def marker_offset(t_sim, z_sim, t_ref, z_ref, gravity: float | None = None) -> float:
+    """How far [m] the tracked marker sits below the model's point, from the two release heights."""
+    return release_height(t_sim, z_sim, gravity) - release_height(t_ref, z_ref, gravity)
 
 
 def value_at(t, z, when: float) -> float:
@@ -154,16 +183,21 @@ class DropIndices:
     at_rest_reference: float     # m
     touchdown: float             # s, simulation clock
     touchdown_reference: float   # s, reference's own clock
+    marker_offset: float = 0.0   # m, subtracted from the simulated series before the indices
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
 
 
-def drop_indices(t_sim, z_sim, t_ref, z_ref, *, t_rest: float = 1.0,
-                 gravity: float | None = None) -> DropIndices:
-    """The paper's drop-test indices of a simulated pin height against a reference, aligned by impact."""
+def drop_indices(t_sim, z_sim, t_ref, z_ref, *, t_rest: float = 1.0, gravity: float | None = None,
+                 marker_offset: float = 0.0) -> DropIndices:
+    """The paper's drop-test indices of a simulated pin height against a reference, aligned by impact;
+    with `marker_offset` those of a marker that far below the simulated point."""
     gravity = _gravity(gravity)
+    if not math.isfinite(marker_offset):
+        raise ValueError(f"marker_offset must be finite, got {marker_offset}")
     t_sim = np.asarray(t_sim, dtype=np.float64)
+    z_sim = np.asarray(z_sim, dtype=np.float64) - marker_offset
     t_ref = np.asarray(t_ref, dtype=np.float64)
     touchdown = touchdown_time(t_sim, z_sim, gravity)
     touchdown_ref = touchdown_time(t_ref, z_ref, gravity)
@@ -179,4 +213,4 @@ def drop_indices(t_sim, z_sim, t_ref, z_ref, *, t_rest: float = 1.0,
         rms=rms_error(t_sim, z_sim, t_ref_aligned, z_ref),
         time_shift=shift, deflection=d_sim, deflection_reference=d_ref,
         at_rest=rest_sim, at_rest_reference=rest_ref,
-        touchdown=touchdown, touchdown_reference=touchdown_ref)
+        touchdown=touchdown, touchdown_reference=touchdown_ref, marker_offset=float(marker_offset))

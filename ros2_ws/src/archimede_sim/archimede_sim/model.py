@@ -49,7 +49,8 @@ class _Sim(ctypes.Structure):
         ("x0", _d), ("y0", _d), ("dx", _d), ("dy", _d),
         ("block_max", _dp), ("block_min", _dp),
         ("block", ctypes.c_int), ("nbx", ctypes.c_int), ("nby", ctypes.c_int),
-        ("tau", _d * 8), ("n_rhs", ctypes.c_long),
+        ("duty", _d * 8), ("tau_cap", _d * 8), ("stall_torque", _d), ("no_load_speed", _d),
+        ("n_rhs", ctypes.c_long),
         ("mf", _d * (276 + NDOF)), ("L", _d * (NDOF * NDOF)), ("wk", _d * 600), ("Q", _d * NDOF),
         ("D", _d * (NDOF * NDOF)), ("Kb", _d * 8), ("want_jac", ctypes.c_int),
     ]
@@ -168,8 +169,8 @@ def load_library(extensions: tuple[Extension, ...] = ()) -> ctypes.CDLL:
             fn.argtypes = [_dp, _dp, _dp]
             fn.restype = None
         mptr = ctypes.POINTER(_Motors)
-        lib.am_motor_torque.argtypes = [mptr, _dp, _dp, _d, _dp]
-        lib.am_motor_torque.restype = None
+        lib.am_motor_duty.argtypes = [mptr, _dp, _dp, _d, _dp, _dp]
+        lib.am_motor_duty.restype = None
         lib.am_run.argtypes = [ptr, mptr, _dp, _d, ctypes.c_int, _d, ctypes.c_int, ctypes.c_int, _d, _d, _dp,
                                ctypes.POINTER(ctypes.c_long), _dp, _dp]
         lib.am_run.restype = ctypes.c_int
@@ -245,6 +246,7 @@ class Model:
         for i, v in enumerate(gammas):
             s.gam[i] = float(v)
         s.radius = rover.geometry.wheel_radius
+        s.stall_torque, s.no_load_speed = rover.motors.stall_torque, rover.motors.no_load_speed
         s.n_rim = int(rim_samples)
         if penetration not in PENETRATION_MEASURES:
             raise ValueError(f"penetration: must be one of {PENETRATION_MEASURES}, got {penetration!r}")
@@ -275,10 +277,16 @@ class Model:
         self._x_p = self._x.ctypes.data_as(_dp)
 
     # -- evaluation -------------------------------------------------------------------------
-    def set_torques(self, steer: np.ndarray, drive: np.ndarray) -> None:
-        for k in range(4):
-            self.sim.tau[k] = float(steer[k])
-            self.sim.tau[4 + k] = float(drive[k])
+    def set_motor_drive(self, duty: np.ndarray, torque_cap: np.ndarray) -> None:
+        """Hold the 8 motors' PWM duty [-1, 1] and torque caps [N m] (steer fl..rr, drive fl..rr; a
+        cap of 0 is torque off) until the next call. The shaft torque follows the DC motor's
+        torque-speed line at every evaluation, as MotorBank.torque does at its sampling instant."""
+        duty, torque_cap = np.asarray(duty, dtype=float), np.asarray(torque_cap, dtype=float)
+        if duty.shape != (8,) or torque_cap.shape != (8,):
+            raise ValueError(f"duty and torque_cap need 8 values, got {duty.shape} and {torque_cap.shape}")
+        for k in range(8):
+            self.sim.duty[k] = float(duty[k])
+            self.sim.tau_cap[k] = float(torque_cap[k])
 
     def rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         """x' for scipy. Returns an internal buffer: copy it if you keep it."""

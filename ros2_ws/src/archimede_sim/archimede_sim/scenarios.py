@@ -2,7 +2,8 @@
 
 Each run steps the compiled model one control period at a time: the driver's motor model
 (`archimede_driver.motor_model.MotorBank`, the same as the fake motors) turns the measured joint
-states into output-shaft torques once per period, and the integrator holds them over that period.
+states into a PWM duty once per period, which the integrator holds over that period while the
+motor's torque-speed line (back-EMF) acts continuously, as in the real DC motor.
 Steer motors hold 0 in position mode; drive motors run in velocity mode (0 for drops, the wheel rate
 of the commanded speed for the obstacle run).
 """
@@ -114,8 +115,8 @@ def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str =
         joints = slice(15, 23)
         rates = slice(NDOF + 15, NDOF + 23)
         for k in range(n):
-            tau = bank.torque(x[joints], x[rates], CONTROL_PERIOD)
-            model.set_torques(tau[:4], tau[4:])
+            bank.torque(x[joints], x[rates], CONTROL_PERIOD)
+            model.set_motor_drive(bank.duty, bank.torque_cap)
             stepper.advance(x, k * CONTROL_PERIOD, (k + 1) * CONTROL_PERIOD)
             if not np.all(np.isfinite(x)):
                 raise FloatingPointError(f"state became non-finite at t={(k + 1) * CONTROL_PERIOD:.4f} s")

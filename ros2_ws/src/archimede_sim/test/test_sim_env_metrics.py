@@ -8,6 +8,8 @@ from archimede_sim.metrics import (
     deflection,
     drop_indices,
     load_reference,
+    marker_offset,
+    release_height,
     rms_error,
     touchdown_time,
 )
@@ -71,6 +73,25 @@ def test_indices_follow_equations_10_and_11():
     assert idx.deflection == pytest.approx(deflection(t, z_sim))
     assert idx.deflection_error == pytest.approx(
         (z_sim[t <= 1.0][-1] - z_sim.min()) / (z_ref[t <= 1.0][-1] - z_ref.min()) - 1, abs=1e-3)
+
+
+def test_marker_offset_is_the_difference_of_the_release_heights_and_moves_only_the_rest_index():
+    t_sim = np.arange(0.0, 1.2, 5e-4)
+    z_sim, _ = synthetic_drop(t_sim, z0=0.2816, rest=0.2019)
+    t_ref = np.arange(0.0076, 1.5, 0.0091)
+    z_ref, _ = synthetic_drop(t_ref, release=0.004, z0=0.2760, rest=0.1963)  # 5.6 mm lower, throughout
+    assert release_height(t_sim, z_sim, G) == pytest.approx(0.2816, abs=1e-5)
+    assert release_height(t_ref, z_ref, G) == pytest.approx(0.2760, abs=2e-4)
+    offset = marker_offset(t_sim, z_sim, t_ref, z_ref, G)
+    assert offset == pytest.approx(0.0056, abs=2e-4)
+    raw = drop_indices(t_sim, z_sim, t_ref, z_ref, gravity=G)
+    placed = drop_indices(t_sim, z_sim, t_ref, z_ref, gravity=G, marker_offset=offset)
+    assert raw.at_rest_error == pytest.approx(0.2019 / 0.1963 - 1, abs=1e-3)
+    assert placed.at_rest_error == pytest.approx(0.0, abs=1e-3)
+    assert placed.deflection_error == pytest.approx(raw.deflection_error, abs=1e-12)
+    assert placed.marker_offset == offset
+    with pytest.raises(ValueError, match="marker_offset"):
+        drop_indices(t_sim, z_sim, t_ref, z_ref, gravity=G, marker_offset=float("nan"))
 
 
 def test_rms_on_a_common_time_base():

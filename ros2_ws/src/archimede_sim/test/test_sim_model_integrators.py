@@ -57,7 +57,7 @@ def test_rosenbrock2_per_period_path_equals_the_compiled_loop():
     model, x0 = drop_model()
     compiled = simulate(model, x0, 0.3, integrator="rosenbrock2", motors=False)
     model, x0 = drop_model()
-    model.set_torques(np.zeros(4), np.zeros(4))
+    model.set_motor_drive(np.zeros(8), np.zeros(8))
     stepper, x = Stepper(model, "rosenbrock2"), x0.copy()
     for k in range(300):
         stepper.advance(x, k * 1e-3, (k + 1) * 1e-3)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from archimede_sim.metrics import drop_indices, load_reference
+from archimede_sim.metrics import drop_indices, load_reference, marker_offset
 from archimede_sim.scenarios import run_drop
 
 REFERENCE = (Path(__file__).resolve().parent.parent / "archimede_sim" / "data" / "drop-test-experiment"
@@ -23,24 +23,34 @@ def reference():
 
 @pytest.fixture(scope="module")
 def indices(reference):
+    """Per configuration: the indices of B_l itself and of the marker placed by the release heights."""
     out = {}
     for name, authors in (("a", False), ("b", True)):
-        result = run_drop("horizontal", authors_config=authors, integrator="implicit_euler", duration=1.2)
-        out[name] = drop_indices(result.t, result.channels["Bl_z"], reference.t, reference.z)
+        result = run_drop("horizontal", authors_config=authors, duration=1.2)
+        t, z = result.t, result.channels["Bl_z"]
+        offset = marker_offset(t, z, reference.t, reference.z)
+        out[name] = drop_indices(t, z, reference.t, reference.z)
+        out[name + "_marker"] = drop_indices(t, z, reference.t, reference.z, marker_offset=offset)
     return out
 
 
 def test_authors_configuration_matches_the_prototype(indices):
-    b = indices["b"]
+    b, marker = indices["b"], indices["b_marker"]
     assert abs(b.deflection_error) < 0.15
-    # The paper's own SA model reached 0.7 %; this model settles 1-2 % high (see docs/sim-model.md).
-    assert abs(b.at_rest_error) < 0.025
+    assert marker.deflection_error == pytest.approx(b.deflection_error, abs=1e-9)  # a difference
+    # The filmed marker hangs a few millimetres below the model's B_l before the release; placed
+    # there, the rest height is within 1 % (the paper's SA model: 0.7 %). B_l itself rests high by
+    # about that offset (docs/sim-model.md).
+    assert 0.002 < marker.marker_offset < 0.010
+    assert abs(marker.at_rest_error) < 0.01
+    assert abs(b.at_rest_error) < 0.035
 
 
 def test_nominal_friction_stiffens_the_landing(indices):
     """Friction on locked wheels keeps the legs from splaying: far less deflection than measured,
-    and than the frictionless configuration; the rest height stays within a few per cent."""
+    and than the frictionless configuration; the rest height is the same as (b)'s (legs straight)."""
     a, b = indices["a"], indices["b"]
     assert a.deflection < 0.6 * b.deflection
     assert a.deflection_error < -0.3
-    assert abs(a.at_rest_error) < 0.05
+    assert a.at_rest == pytest.approx(b.at_rest, abs=1e-3)
+    assert abs(indices["a_marker"].at_rest_error) < 0.01

@@ -40,7 +40,11 @@ typedef struct {
     const double *block_max; /* max height over blocks of block x block cells (row-major) */
     const double *block_min; /* and min */
     int block, nbx, nby;
-    double tau[8];         /* held motor torques: steer fl..rr, drive fl..rr [N m] */
+    /* Motors, steer fl..rr then drive fl..rr. The firmware holds its PWM duty over a control
+     * period; the DC motor's back-EMF acts continuously, so the shaft torque
+     * clip(stall (duty - w / w0), cap) is evaluated at every call (cap 0: torque off). */
+    double duty[8], tau_cap[8];
+    double stall_torque, no_load_speed;
     long n_rhs;            /* out: right-hand side evaluations */
     /* work */
     double mf[NTRI + NDOF];
@@ -284,9 +288,16 @@ static void applied(am_sim *s, double t, const double *q, const double *u)
             s->Kb[j] = -(2.0 * s->m0[j] / M_PI) * s->sharpness[j] / (1.0 + fb * fb) - s->k_spring[j];
         }
     }
-    for (int k = 0; k < 4; k++) {
-        s->Q[15 + k] += s->tau[k];
-        s->Q[19 + k] += s->tau[4 + k];
+    for (int k = 0; k < 8; k++) {
+        int j = 15 + k;
+        double cap = s->tau_cap[k];
+        if (cap <= 0.0) continue;
+        double slope = s->stall_torque / s->no_load_speed;
+        double t = s->stall_torque * s->duty[k] - slope * u[j];
+        if (t > cap) t = cap;
+        else if (t < -cap) t = -cap;
+        else if (s->want_jac) s->D[j * NDOF + j] -= slope;
+        s->Q[j] += t;
     }
     am_wheel_kinematics(q, s->p, s->wk);
     s->n_contacts = 0;
@@ -646,8 +657,8 @@ int am_dopri(am_sim *s, double *x, double t0, double t1, double *h, double rtol,
 }
 
 /* ------------------------------------------------------------------ motors and the control loop */
-/* A compiled transcription of archimede_driver.motor_model.MotorBank.torque for the configuration
- * the scenarios use (position mode and velocity mode, unlimited profiles, no feedforward, full
+/* A compiled transcription of archimede_driver.motor_model.MotorBank's firmware loops for the
+ * configuration the scenarios use (position mode and velocity mode, unlimited profiles, no feedforward, full
  * duty); test_sim_model_motors.py checks it against MotorBank itself. All SI at the output shaft. */
 typedef struct {
     int velocity_mode[8];   /* 0: position loop, 1: velocity loop */
@@ -659,10 +670,13 @@ typedef struct {
     double integral[8];     /* controller state, PWM units */
 } am_motors;
 
-void am_motor_torque(am_motors *m, const double *pos, const double *vel, double dt, double *tau)
+/* The firmware's side of MotorBank.torque: the held PWM duty and the torque cap for the next
+ * period (the torque itself follows in applied() from the shaft speed at each instant). */
+void am_motor_duty(am_motors *m, const double *pos, const double *vel, double dt, double *duty,
+                   double *cap)
 {
     for (int k = 0; k < 8; k++) {
-        if (!m->enabled[k]) { tau[k] = 0.0; continue; }
+        if (!m->enabled[k]) { duty[k] = 0.0; cap[k] = 0.0; continue; }
         double pwm;
         if (m->velocity_mode[k]) {
             double e = (m->goal[k] - vel[k]) / m->rad_s_per_unit;
@@ -674,17 +688,15 @@ void am_motor_torque(am_motors *m, const double *pos, const double *vel, double 
             m->integral[k] += m->pos_i[k] / 65536.0 * e * (dt / m->control_period);
             pwm = m->pos_p[k] / 128.0 * e + m->integral[k] + m->pos_d[k] / 16.0 * de;
         }
-        double duty = pwm * m->duty_per_pwm;
-        if (fabs(duty) > 1.0) {
-            duty = duty > 0 ? 1.0 : -1.0;
+        double d = pwm * m->duty_per_pwm;
+        if (fabs(d) > 1.0) {
+            d = d > 0 ? 1.0 : -1.0;
             double lim = 1.0 / m->duty_per_pwm;
             if (m->integral[k] > lim) m->integral[k] = lim;
             if (m->integral[k] < -lim) m->integral[k] = -lim;
         }
-        double t = m->stall_torque * (duty - vel[k] / m->no_load_speed);
-        if (t > m->tau_cap) t = m->tau_cap;
-        if (t < -m->tau_cap) t = -m->tau_cap;
-        tau[k] = t;
+        duty[k] = d;
+        cap[k] = m->tau_cap;
     }
 }
 
@@ -695,12 +707,11 @@ void am_motor_torque(am_motors *m, const double *pos, const double *vel, double 
 int am_run(am_sim *s, am_motors *m, double *x, double t0, int n, double period, int method, int sub,
            double rtol, double atol, double *h, long *stats, double *out, double *contacts)
 {
-    double pos[8], vel[8], tau[8];
+    double pos[8], vel[8];
     for (int k = 0; k < n; k++) {
         double t = t0 + k * period;
         for (int j = 0; j < 8; j++) { pos[j] = x[15 + j]; vel[j] = x[NDOF + 15 + j]; }
-        am_motor_torque(m, pos, vel, period, tau);
-        memcpy(s->tau, tau, sizeof tau);
+        am_motor_duty(m, pos, vel, period, s->duty, s->tau_cap);
         int ok;
         switch (method) {
         case 0: ok = am_dopri(s, x, t, t + period, h, rtol, atol, 1e9, stats); break;
