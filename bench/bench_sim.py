@@ -107,6 +107,7 @@ def per_call(out: dict):
 
 
 def drop_integrators(out: dict):
+    from archimede_sim.integrators import DEFAULT_INTEGRATOR, tolerances
     from archimede_sim.scenarios import run_drop
 
     reference = run_drop(integrator="dopri5", rtol=1e-8, atol=1e-10)
@@ -114,7 +115,8 @@ def drop_integrators(out: dict):
     cases = [
         ("rk45", {"rtol": 1e-3}), ("dopri5", {"rtol": 1e-3}), ("dopri5", {"rtol": 1e-4, "atol": 1e-7}),
         ("radau", {"rtol": 1e-3}), ("implicit_euler", {"step": 1e-4}), ("implicit_euler", {"step": 5e-5}),
-        ("rosenbrock2", {}), ("rosenbrock2", {"rtol": 1e-3, "atol": 1e-5}), ("rk4", {"step": 1e-5}),
+        ("rosenbrock2", {}), ("rosenbrock2", {"rtol": 1e-3, "atol": 3e-4}), ("ros34pw2", {}),
+        ("ros34pw2", {"rtol": 1e-3, "atol": 2e-4}), ("rk4", {"step": 1e-5}),
     ]
     for name, kw in cases:
         # best of three: the machine is shared, the minimum is the run least disturbed
@@ -125,17 +127,24 @@ def drop_integrators(out: dict):
         rows[label] = {"wall_s": result.wall_s, "real_time_factor": result.real_time_factor,
                        "left_pin_max_error_m": error, "rhs_evaluations": result.info["rhs_evaluations"],
                        "rtol": result.rtol, "atol": result.atol, **kw}
-        if name == "rosenbrock2":
+        if name in ("rosenbrock2", "ros34pw2"):
             rows[label].update(accepted_steps=result.info["accepted_steps"],
                                rejected_steps=result.info["rejected_steps"])
         print(label, rows[label], flush=True)
-    # The target (10 x real time, 0.5 mm) against the same-run baseline: implicit Euler at 1e-4 s,
-    # interleaved with the default integrator so both see the same machine load.
-    pairs = [(run_drop(integrator="implicit_euler", step=1e-4).wall_s,
-              run_drop(integrator="rosenbrock2").wall_s) for _ in range(5)]
-    rows["rosenbrock2_vs_implicit_euler_1e-4_wall_ratio"] = {
-        "median": float(np.median([r / e for e, r in pairs])), "pairs_s": pairs,
-        "load_average": list(os.getloadavg())}
+    # The target (10 x real time, 0.5 mm) against same-run baselines: ROS2 and implicit Euler at
+    # 1e-4 s, interleaved with the default integrator so all see the same machine load.
+    runs = [(run_drop(integrator="implicit_euler", step=1e-4).wall_s,
+             run_drop(integrator="rosenbrock2").wall_s, run_drop().wall_s) for _ in range(5)]
+    rows["default_wall_ratios"] = {
+        "integrator": DEFAULT_INTEGRATOR,
+        "vs_implicit_euler_1e-4_median": float(np.median([d / e for e, _, d in runs])),
+        "vs_rosenbrock2_median": float(np.median([d / r for _, r, d in runs])),
+        "runs_s": runs, "load_average": list(os.getloadavg())}
+    # Robustness of the accuracy: the default's tolerances scaled by 0.7, 1 and 1.4 each.
+    rtol, atol = tolerances(DEFAULT_INTEGRATOR, None, None)
+    errors = [_max_deviation(run_drop(rtol=rtol * a, atol=atol * b), reference, "Bl_z")
+              for a in (0.7, 1.0, 1.4) for b in (0.7, 1.0, 1.4)]
+    rows["default_tolerance_neighbourhood"] = {"left_pin_max_error_m": max(errors), "errors_m": errors}
     out["drop_1s_horizontal"] = rows
 
 
@@ -149,7 +158,7 @@ def obstacle(out: dict):
     reference = run_obstacle(2.0, integrator="dopri5", rtol=1e-7, atol=1e-9)
     rows = {"reference": {"integrator": "dopri5", "rtol": 1e-7, "atol": 1e-9, "wall_s": reference.wall_s}}
     for name, kw in (("implicit_euler", {}), ("implicit_euler", {"step": 1e-4}), ("rosenbrock2", {}),
-                     ("dopri5", {"rtol": 1e-3})):
+                     ("ros34pw2", {}), ("dopri5", {"rtol": 1e-3})):
         result = min((run_obstacle(2.0, integrator=name, **kw) for _ in range(3)), key=lambda r: r.wall_s)
         name = name + "".join(f"_{k}{v:g}" for k, v in kw.items())
         rows[name] = {"wall_s": result.wall_s, "sim_s": result.sim_s,
@@ -162,16 +171,21 @@ def obstacle(out: dict):
 
 
 def real_data(out: dict):
-    from archimede_sim.metrics import drop_indices, load_reference
+    from archimede_sim.integrators import DEFAULT_INTEGRATOR
+    from archimede_sim.metrics import drop_indices, load_reference, marker_offset
     from archimede_sim.scenarios import run_drop
 
     ref = load_reference(Path(__file__).resolve().parent.parent / "ros2_ws" / "src" / "archimede_sim"
                          / "archimede_sim" / "data" / "drop-test-experiment" / "pin1_y_proc_valid.csv")
     rows = {}
     for label, authors in (("a_nominal", False), ("b_authors_config", True)):
-        for name, kw in (("rosenbrock2", {}), ("dopri5", {"rtol": 1e-5, "atol": 1e-8})):
+        for name, kw in ((DEFAULT_INTEGRATOR, {}), ("dopri5", {"rtol": 1e-5, "atol": 1e-8})):
             result = run_drop(authors_config=authors, integrator=name, duration=1.2, **kw)
-            rows[f"{label}_{name}"] = drop_indices(result.t, result.channels["Bl_z"], ref.t, ref.z).as_dict()
+            t, z = result.t, result.channels["Bl_z"]
+            rows[f"{label}_{name}"] = drop_indices(t, z, ref.t, ref.z).as_dict()
+            rows[f"{label}_{name}_marker"] = drop_indices(
+                t, z, ref.t, ref.z, marker_offset=marker_offset(t, z, ref.t, ref.z)).as_dict()
+            rows[f"{label}_{name}"]["real_time_factor"] = result.real_time_factor
     rows["paper_sa"] = {"at_rest_error": 0.007, "deflection_error": 0.126}
     out["real_data_horizontal_drop"] = rows
 

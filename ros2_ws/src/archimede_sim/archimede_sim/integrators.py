@@ -15,10 +15,13 @@ are a zero-order hold, so every integrator stops exactly at each period boundary
 - "rosenbrock2": the two-stage Rosenbrock-W method ROS2 (second order, L-stable on the stiff
   parts its partial Jacobian holds) with error control and a PI step controller, in C, on the same
   analytic Jacobian and iteration matrix as "implicit_euler". It takes big steps in free flight and
-  at rest and small ones at touchdown and across the preload's kinks. Its default tolerances
-  (rtol 1e-3, atol 1e-4) keep the left pin of the horizontal and skewed drops within 0.5 mm of a
-  tight reference at about the cost of implicit Euler at 1e-4 s (docs/sim-model.md). The default
-  of the runners, the command line and the sweeps.
+  at rest and small ones at touchdown and across the preload's kinks.
+- "ros34pw2": the four-stage Rosenbrock-W method ROS34PW2 (Rang and Angermann), third order for
+  any Jacobian approximation, L-stable, on the same iteration matrix and controller. Twice ROS2's
+  cost per step, but 2-3 x fewer steps where the legs ring against their preload stops (impacts,
+  the obstacle), and at its default tolerances (rtol 1e-3, atol 3e-4) robustly within 0.5 mm of a
+  tight reference on the drops (docs/sim-model.md). The default of the runners, the command line
+  and the sweeps.
 - "rk4": fixed-step classic RK4 in C (explicit: the friction's stiffness needs 1e-5 s steps).
 
 Tolerances left as None take the integrator's default: rtol 1e-3, atol 1e-6 (the paper's) except
@@ -32,12 +35,12 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-INTEGRATORS = ("rk45", "dopri5", "radau", "implicit_euler", "rosenbrock2", "rk4")
-DEFAULT_INTEGRATOR = "rosenbrock2"
+INTEGRATORS = ("rk45", "dopri5", "radau", "implicit_euler", "rosenbrock2", "ros34pw2", "rk4")
+DEFAULT_INTEGRATOR = "ros34pw2"
 DEFAULT_STEP = {"implicit_euler": 5e-5, "rk4": 1e-5}
-DEFAULT_TOLERANCES = {"rosenbrock2": (1e-3, 1e-4)}  # (rtol, atol)
+DEFAULT_TOLERANCES = {"rosenbrock2": (1e-3, 1e-4), "ros34pw2": (1e-3, 3e-4)}  # (rtol, atol)
 PAPER_TOLERANCES = (1e-3, 1e-6)
-COMPILED_LOOP = ("dopri5", "implicit_euler", "rosenbrock2", "rk4")  # whole motor loop in C
+COMPILED_LOOP = ("dopri5", "implicit_euler", "rosenbrock2", "ros34pw2", "rk4")  # whole motor loop in C
 
 
 def tolerances(name: str, rtol: float | None, atol: float | None) -> tuple[float, float]:
@@ -73,8 +76,8 @@ class Stepper:
         m = self.model
         if self.name == "dopri5":
             m.dopri(x, t0, t1, self._h, self.rtol, self.atol, self.stats)
-        elif self.name == "rosenbrock2":
-            m.rosenbrock2(x, t0, t1, self._h, self.rtol, self.atol, self.stats)
+        elif self.name in ("rosenbrock2", "ros34pw2"):
+            m.rosenbrock(self.name, x, t0, t1, self._h, self.rtol, self.atol, self.stats)
         elif self.name in DEFAULT_STEP:
             n = self.substeps(t1 - t0)
             getattr(m, self.name)(x, t0, n, (t1 - t0) / n)

@@ -96,7 +96,7 @@ def compiled_motors(bank):
     return m
 
 
-C_METHODS = {"dopri5": 0, "implicit_euler": 1, "rk4": 2, "rosenbrock2": 3}
+C_METHODS = {"dopri5": 0, "implicit_euler": 1, "rk4": 2, "rosenbrock2": 3, "ros34pw2": 4}
 
 
 def cache_dir() -> Path:
@@ -158,8 +158,10 @@ def load_library(extensions: tuple[Extension, ...] = ()) -> ctypes.CDLL:
         lib.am_rk4.restype = ctypes.c_int
         lib.am_implicit_euler.argtypes = [ptr, _dp, _d, ctypes.c_int, _d]
         lib.am_implicit_euler.restype = ctypes.c_int
-        lib.am_rosenbrock2.argtypes = [ptr, _dp, _d, _d, _dp, _d, _d, ctypes.POINTER(ctypes.c_long)]
-        lib.am_rosenbrock2.restype = ctypes.c_int
+        for name in ("am_rosenbrock2", "am_ros34pw2"):
+            fn = getattr(lib, name)
+            fn.argtypes = [ptr, _dp, _d, _d, _dp, _d, _d, ctypes.POINTER(ctypes.c_long)]
+            fn.restype = ctypes.c_int
         lib.am_dopri.argtypes = [ptr, _dp, _d, _d, _dp, _d, _d, _d, ctypes.POINTER(ctypes.c_long)]
         lib.am_dopri.restype = ctypes.c_int
         lib.am_points_many.argtypes = [_dp, _dp, ctypes.c_int, _dp]
@@ -349,12 +351,15 @@ class Model:
         if done != n:
             raise FloatingPointError(f"implicit Euler failed at step {done}")
 
-    def rosenbrock2(self, x: np.ndarray, t0: float, t1: float, h: np.ndarray, rtol: float, atol: float,
-                    stats: np.ndarray) -> None:
-        ok = self.lib.am_rosenbrock2(self._ptr, x.ctypes.data_as(_dp), t0, t1, h.ctypes.data_as(_dp), rtol,
-                                     atol, stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
+    def rosenbrock(self, method: str, x: np.ndarray, t0: float, t1: float, h: np.ndarray, rtol: float,
+                   atol: float, stats: np.ndarray) -> None:
+        """Advance x in place from t0 to t1 with the adaptive Rosenbrock-W `method` (rosenbrock2 or
+        ros34pw2); h carries [step, previous error] between calls."""
+        fn = {"rosenbrock2": self.lib.am_rosenbrock2, "ros34pw2": self.lib.am_ros34pw2}[method]
+        ok = fn(self._ptr, x.ctypes.data_as(_dp), t0, t1, h.ctypes.data_as(_dp), rtol, atol,
+                stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
         if not ok:
-            raise FloatingPointError(f"Rosenbrock ROS2 failed between t={t0} and {t1}")
+            raise FloatingPointError(f"Rosenbrock-W {method} failed between t={t0} and {t1}")
 
     def run(self, motors: _Motors, x: np.ndarray, t0: float, n: int, period: float, method: str,
             substeps: int, rtol: float, atol: float, h: np.ndarray, stats: np.ndarray):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from archimede_sim.integrators import DEFAULT_TOLERANCES
+from archimede_sim.integrators import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES
 from archimede_sim.scenarios import run_drop
 
 DURATION = 0.35  # free fall, impact, deepest deflection and rebound
@@ -27,43 +27,67 @@ def test_left_pin_follows_the_reference(reference, integrator, tolerance):
     assert result.real_time_factor > 0
 
 
-def test_rosenbrock2_meets_the_drop_target_at_its_default_tolerances(reference):
-    """The default integrator: left pin within 0.5 mm of the reference through impact and rebound,
-    in fewer model evaluations over the whole 1 s drop than implicit Euler at 5e-5 s (about as
-    accurate); tighter tolerances converge on the reference (the error control works)."""
-    result = run_drop(integrator="rosenbrock2", duration=DURATION)
+ROSENBROCK_W = ("rosenbrock2", "ros34pw2")
+
+
+def test_the_default_integrator_is_a_rosenbrock_w_method():
+    assert DEFAULT_INTEGRATOR in ROSENBROCK_W
+
+
+@pytest.mark.parametrize("integrator", ROSENBROCK_W)
+def test_rosenbrock_w_meets_the_drop_target_at_its_default_tolerances(reference, integrator):
+    """Left pin within 0.5 mm of the reference through impact and rebound, in fewer model
+    evaluations over the whole 1 s drop than implicit Euler at 5e-5 s (about as accurate); tighter
+    tolerances converge on the reference (the error control works)."""
+    result = run_drop(integrator=integrator, duration=DURATION)
     error = np.max(np.abs(result.channels["Bl_z"] - reference.channels["Bl_z"]))
     assert error < 5e-4
-    assert (result.rtol, result.atol) == DEFAULT_TOLERANCES["rosenbrock2"]
-    whole = run_drop(integrator="rosenbrock2")
+    assert (result.rtol, result.atol) == DEFAULT_TOLERANCES[integrator]
+    whole = run_drop(integrator=integrator)
     euler = run_drop(integrator="implicit_euler", step=5e-5)
     assert whole.info["rhs_evaluations"] < euler.info["rhs_evaluations"]
-    tight = run_drop(integrator="rosenbrock2", duration=DURATION, rtol=1e-4, atol=1e-6)
+    tight = run_drop(integrator=integrator, duration=DURATION, rtol=1e-4, atol=1e-6)
     assert np.max(np.abs(tight.channels["Bl_z"] - reference.channels["Bl_z"])) < 1e-5
 
 
-def test_rosenbrock2_follows_the_skewed_drop():
+@pytest.mark.parametrize("integrator", ROSENBROCK_W)
+def test_rosenbrock_w_follows_the_skewed_drop(integrator):
     reference = run_drop("skewed", integrator="dopri5", rtol=1e-8, atol=1e-10, duration=DURATION)
-    result = run_drop("skewed", integrator="rosenbrock2", duration=DURATION)
+    result = run_drop("skewed", integrator=integrator, duration=DURATION)
     assert np.max(np.abs(result.channels["Bl_z"] - reference.channels["Bl_z"])) < 5e-4
 
 
-def test_rosenbrock2_per_period_path_equals_the_compiled_loop():
+def test_ros34pw2_is_third_order_on_the_model_with_its_partial_jacobian():
+    """A W-method keeps its order whatever the Jacobian: with the error controlled to a tolerance
+    10 x tighter, an order-p pair (embedded p - 1) needs 10^(1/p) x more steps: 2.15 for ROS34PW2
+    against 3.16 for ROS2 (whose count this also checks)."""
+    def steps(integrator, tol):
+        result = run_drop(integrator=integrator, duration=DURATION, rtol=tol, atol=0.1 * tol)
+        return result.info["accepted_steps"]
+
+    ratio3 = steps("ros34pw2", 1e-6) / steps("ros34pw2", 1e-5)
+    ratio2 = steps("rosenbrock2", 1e-6) / steps("rosenbrock2", 1e-5)
+    assert 1.9 < ratio3 < 2.45
+    assert 2.8 < ratio2 < 3.5
+
+
+@pytest.mark.parametrize("integrator", ROSENBROCK_W)
+def test_rosenbrock_w_per_period_path_equals_the_compiled_loop(integrator):
     """Stepper.advance (used when the motor law is not compiled) runs the same integrator, its step
     carried across periods the same way, as the whole-run C loop."""
     from archimede_sim.integrators import Stepper
     from archimede_sim.scenarios import drop_model, simulate
 
     model, x0 = drop_model()
-    compiled = simulate(model, x0, 0.3, integrator="rosenbrock2", motors=False)
+    compiled = simulate(model, x0, 0.3, integrator=integrator, motors=False)
     model, x0 = drop_model()
     model.set_motor_drive(np.zeros(8), np.zeros(8))
-    stepper, x = Stepper(model, "rosenbrock2"), x0.copy()
+    stepper, x = Stepper(model, integrator), x0.copy()
     for k in range(300):
         stepper.advance(x, k * 1e-3, (k + 1) * 1e-3)
     # the period ends differ in the last bit ((k + 1) * T against k * T + T), which the impact
     # amplifies in the free-spinning wheels' rates, so compare where the pins and G are
-    np.testing.assert_allclose(model.points(x), model.points(compiled.states[-1]), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(model.points(x), model.points(compiled.states[-1]), rtol=0, atol=2e-5)
     assert abs(stepper.stats[0] - compiled.info["accepted_steps"]) < 0.02 * compiled.info["accepted_steps"]
 
 

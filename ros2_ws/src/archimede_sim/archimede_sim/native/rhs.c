@@ -550,16 +550,19 @@ static int rosenbrock2_step(am_sim *s, const double *x, double t, double h, doub
  * 0.9 err^-0.35 err_prev^0.2 within [0.2, 5]) because the impacts and the preload's kinks would
  * otherwise cost many rejected steps. h[0] carries the step and h[1] the previous accepted error
  * from call to call. stats[0] accepted, stats[1] rejected. Returns 1 on success, 0 on failure. */
-int am_rosenbrock2(am_sim *s, double *x, double t0, double t1, double *h, double rtol, double atol,
-                   long *stats)
+typedef int (*rosenbrock_step_fn)(am_sim *, const double *, double, double, double *, double *);
+
+static int rosenbrock_adaptive(rosenbrock_step_fn step, double order, am_sim *s, double *x, double t0,
+                               double t1, double *h, double rtol, double atol, long *stats)
 {
     double x1[NX], e[NX];
     double t = t0;
+    const double ka = 0.7 / order, kb = 0.4 / order; /* PI exponents for the error's order */
     while (t < t1) {
         double hh = h[0];
         int last = 0;
         if (t + hh >= t1 - 1e-15) { hh = t1 - t; last = 1; }
-        if (!rosenbrock2_step(s, x, t, hh, x1, e)) return 0;
+        if (!step(s, x, t, hh, x1, e)) return 0;
         double err = 0.0;
         for (int i = 0; i < NX; i++) {
             double sc = atol + rtol * fmax(fabs(x[i]), fabs(x1[i]));
@@ -569,7 +572,7 @@ int am_rosenbrock2(am_sim *s, double *x, double t0, double t1, double *h, double
         err = sqrt(err / NX);
         if (err <= 1.0) {
             double e_now = fmax(err, 1e-4);
-            double fac = 0.9 * pow(e_now, -0.35) * pow(h[1], 0.2);
+            double fac = 0.9 * pow(e_now, -ka) * pow(h[1], kb);
             if (fac > 5.0) fac = 5.0;
             if (fac < 0.2) fac = 0.2;
             h[1] = e_now;
@@ -579,7 +582,7 @@ int am_rosenbrock2(am_sim *s, double *x, double t0, double t1, double *h, double
             if (!last || fac < 1.0) h[0] = hh * fac;
             else if (hh * fac > h[0]) h[0] = hh * fac;
         } else {
-            double fac = isfinite(err) ? 0.9 / sqrt(err) : 0.2;
+            double fac = isfinite(err) ? 0.9 * pow(err, -1.0 / order) : 0.2;
             if (fac < 0.2) fac = 0.2;
             h[0] = hh * fac;
             stats[1]++;
@@ -587,6 +590,88 @@ int am_rosenbrock2(am_sim *s, double *x, double t0, double t1, double *h, double
         }
     }
     return 1;
+}
+
+int am_rosenbrock2(am_sim *s, double *x, double t0, double t1, double *h, double rtol, double atol,
+                   long *stats)
+{
+    return rosenbrock_adaptive(rosenbrock2_step, 2.0, s, x, t0, t1, h, rtol, atol, stats);
+}
+
+/* ROS34PW2 (Rang, Angermann 2005): a four-stage Rosenbrock-W method of order 3 for ANY W (so the
+ * partial Jacobian costs no order), L-stable, stiffly accurate; embedded order 2. In the transformed
+ * variables u_i = sum_j Gamma_ij k_j (no Jacobian-vector products):
+ *   (I - g J) u_i = g [f(y0 + sum_j At_ij u_j) + sum_j C_ij / h u_j],  g = gamma h,
+ *   y1 = y0 + sum_j m_j u_j,
+ * with At = A Gamma^-1, C = diag(1/gamma) - Gamma^-1, m = b Gamma^-1 computed from the published
+ * A, Gamma, b, b^ (test_sim_model_integrators.py checks order 3 with a wrong Jacobian). Four
+ * evaluations and one factorisation per step; the error estimate is filtered as in ROS2 (the
+ * embedded method is not L-stable: R^(inf) = -0.48). */
+static const double RW_GAMMA = 4.3586652150845900e-01;
+static const double RW_AT[4][3] = {{0, 0, 0}, {2.0000000000000004e+00, 0, 0},
+                                   {1.4192173174557652e+00, -2.5923221167296980e-01, 0},
+                                   {4.1847604823191610e+00, -2.8519201735549600e-01, 2.2942803602790423e+00}};
+static const double RW_C[4][3] = {{0, 0, 0}, {-4.5885607205580840e+00, 0, 0},
+                                  {-4.1847604823191610e+00, 2.8519201735549600e-01, 0},
+                                  {-6.3681792001283600e+00, -6.7956209444668370e+00, 2.8700986043310550e+00}};
+static const double RW_ALPHA[4] = {0.0, 8.7173304301691801e-01, 7.3158995778885238e-01, 1.0};
+static const double RW_M[4] = {4.1847604823191630e+00, -2.8519201735549543e-01, 2.2942803602790423e+00, 1.0};
+static const double RW_E[4] = {2.7774994764797034e-01, -1.4032398951759986e+00, 1.7726301276675511e+00, 0.5};
+
+static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x1, double *err)
+{
+    const double g = RW_GAMMA * h;
+    double A[NDOF * NDOF], Mn[NTRI], Kb[8], Mru[NDOF], rq[NDOF], d[NDOF], y[NX], fy[NX];
+    double U[4][NX];
+    int piv[NDOF];
+    const double *q = x, *u = x + NDOF;
+    s->n_rhs++;
+    s->want_jac = 1;
+    am_mass_forcing(q, u, s->p, s->mf);
+    applied(s, t, q, u);
+    s->want_jac = 0;
+    iteration_matrix(s, g, A);
+    if (!lu_factor(A, piv)) return 0;
+    memcpy(Mn, s->mf, sizeof Mn);
+    memcpy(Kb, s->Kb, sizeof Kb);
+    for (int i = 0; i < NDOF; i++) fy[NDOF + i] = 0.0; /* f(y0): u part as M^-1 (F + Q), below */
+    for (int stage = 0; stage < 4; stage++) {
+        if (stage == 0) {
+            am_qdot(q, u, fy);
+            for (int i = 0; i < NDOF; i++) Mru[i] = s->mf[NTRI + i] + s->Q[i]; /* M f_u, exactly */
+            for (int i = 0; i < NDOF; i++) rq[i] = fy[i];
+        } else {
+            for (int i = 0; i < NX; i++) {
+                double acc = x[i];
+                for (int j = 0; j < stage; j++) acc += RW_AT[stage][j] * U[j][i];
+                y[i] = acc;
+            }
+            if (!am_rhs(s, t + RW_ALPHA[stage] * h, y, fy)) return 0;
+            for (int i = 0; i < NX; i++) {
+                double acc = fy[i];
+                for (int j = 0; j < stage; j++) acc += RW_C[stage][j] / h * U[j][i];
+                if (i < NDOF) rq[i] = acc; else d[i - NDOF] = acc;
+            }
+            mass_times(Mn, d, Mru);
+        }
+        rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, U[stage], U[stage] + NDOF);
+        for (int i = 0; i < NX; i++) U[stage][i] *= g;
+    }
+    for (int i = 0; i < NX; i++) {
+        double acc = x[i], e = 0.0;
+        for (int j = 0; j < 4; j++) { acc += RW_M[j] * U[j][i]; e += RW_E[j] * U[j][i]; }
+        x1[i] = acc;
+        if (i < NDOF) rq[i] = e; else d[i - NDOF] = e;
+    }
+    mass_times(Mn, d, Mru);
+    rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, err, err + NDOF);
+    return 1;
+}
+
+int am_ros34pw2(am_sim *s, double *x, double t0, double t1, double *h, double rtol, double atol,
+                long *stats)
+{
+    return rosenbrock_adaptive(rosw34_step, 3.0, s, x, t0, t1, h, rtol, atol, stats);
 }
 
 /* Dormand-Prince 5(4) with error control, from t0 to t1 exactly; *h carries the step size from
@@ -717,6 +802,7 @@ int am_run(am_sim *s, am_motors *m, double *x, double t0, int n, double period, 
         case 0: ok = am_dopri(s, x, t, t + period, h, rtol, atol, 1e9, stats); break;
         case 1: ok = am_implicit_euler(s, x, t, sub, period / sub) == sub; break;
         case 3: ok = am_rosenbrock2(s, x, t, t + period, h, rtol, atol, stats); break;
+        case 4: ok = am_ros34pw2(s, x, t, t + period, h, rtol, atol, stats); break;
         default: ok = am_rk4(s, x, t, sub, period / sub) == sub; break;
         }
         if (!ok) return k;
