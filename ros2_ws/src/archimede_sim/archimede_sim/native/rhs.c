@@ -57,9 +57,12 @@ typedef struct {
 } am_sim;
 
 /* ------------------------------------------------------------------ terrain */
-static void terrain_at(const am_sim *s, double x, double y, double *h, double *n)
+/* Depth of point P below the terrain, measured along the terrain normal, which it writes to n; for
+ * a point above the terrain only the (negative) height difference h - P_z is returned and n is left
+ * alone: most rim samples tested are above the ground and need neither the gradient nor the sqrt. */
+static double terrain_depth(const am_sim *s, const double *P, double *n)
 {
-    double fx = (x - s->x0) / s->dx, fy = (y - s->y0) / s->dy;
+    double fx = (P[0] - s->x0) / s->dx, fy = (P[1] - s->y0) / s->dy;
     int cx = 1, cy = 1; /* 0 when clamped: no slope across that edge */
     double xmax = (double)(s->nx - 1), ymax = (double)(s->ny - 1);
     if (fx < 0.0) { fx = 0.0; cx = 0; } else if (fx > xmax) { fx = xmax; cx = 0; }
@@ -70,11 +73,13 @@ static void terrain_at(const am_sim *s, double x, double y, double *h, double *n
     double tx = fx - i, ty = fy - j;
     const double *r0 = s->heights + (long)j * s->nx + i, *r1 = r0 + s->nx;
     double h00 = r0[0], h10 = r0[1], h01 = r1[0], h11 = r1[1];
-    *h = (h00 * (1 - tx) + h10 * tx) * (1 - ty) + (h01 * (1 - tx) + h11 * tx) * ty;
+    double h = (h00 * (1 - tx) + h10 * tx) * (1 - ty) + (h01 * (1 - tx) + h11 * tx) * ty;
+    if (h <= P[2]) return h - P[2];
     double gx = cx ? ((h10 - h00) * (1 - ty) + (h11 - h01) * ty) / s->dx : 0.0;
     double gy = cy ? ((h01 - h00) * (1 - tx) + (h11 - h10) * tx) / s->dy : 0.0;
     double inv = 1.0 / sqrt(1.0 + gx * gx + gy * gy);
     n[0] = -gx * inv; n[1] = -gy * inv; n[2] = inv;
+    return (h - P[2]) * inv;
 }
 
 /* Highest (returned) and lowest (*zmin) terrain points in the square [x - r, x + r] x [y - r, y + r],
@@ -244,10 +249,8 @@ static void wheel_contact(am_sim *s, int wheel, const double *wk, const double *
         double c_next = ct * cs - st * sn;
         st = st * cs + ct * sn;
         ct = c_next;
-        double h;
-        if (flat) { h = zmax; Nn[i][0] = 0.0; Nn[i][1] = 0.0; Nn[i][2] = 1.0; }
-        else terrain_at(s, P[i][0], P[i][1], &h, Nn[i]);
-        d[i] = (h - P[i][2]) * Nn[i][2]; /* depth along the terrain normal */
+        if (flat) { d[i] = zmax - P[i][2]; Nn[i][0] = 0.0; Nn[i][1] = 0.0; Nn[i][2] = 1.0; }
+        else d[i] = terrain_depth(s, P[i], Nn[i]); /* along the normal; only its sign if < 0 */
     }
     int start = 0;
     if (full) {
