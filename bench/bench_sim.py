@@ -84,6 +84,14 @@ def per_call(out: dict):
         "python_wrapper_rhs_us": _best(lambda: m.rhs(0.0, x_ground), number=2000) * 1e6,
         "python_mass_and_force_us": _best(lambda: m.mass_and_force(x_ground), number=2000) * 1e6,
     }
+    # What an extension costs: the same RHS with a compiled extension (the hub compliance, a spring
+    # and damper on four joints) in the same run.
+    from archimede_sim.extensions import steer_hub_compliance
+
+    m_ext, _ = drop_model(extensions=(steer_hub_compliance(),))
+    y = x_ground.copy()
+    calls["rhs_with_extension_us"] = _best(lambda: m_ext.rk4(y, 0.0, n, 1e-9), repeat=5) / (4 * n) * 1e6
+    calls["extension_overhead_ratio"] = calls["rhs_with_extension_us"] / calls["rhs_4_wheels_in_contact_us"]
     M, f = m.mass_and_force(x_ground)
     calls["numpy_solve_23_us"] = _best(lambda: np.linalg.solve(M, f), number=2000) * 1e6
     # Baseline: the same M and F lambdified with CSE to numpy (a pure-Python implementation).
