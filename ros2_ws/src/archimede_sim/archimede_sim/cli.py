@@ -100,7 +100,8 @@ def write_run(out: Path, result, settings: dict, *, title: str, reference=None,
         summary["paper_indices"] = PAPER_HORIZONTAL_DROP
         aligned = (reference.t + indices.time_shift, reference.z)
     atomic_write_text(out / "timeseries.csv", timeseries_csv(result))
-    plots.plot_run(out / "plot.png", result.t, result.channels, title=title, reference=aligned)
+    plots.plot_run(out / "plot.png", result.t, result.channels, title=title, reference=aligned,
+                   marker_offset=summary.get("indices_marker", {}).get("marker_offset"))
     write_json(out / "summary.json", summary)
     return summary
 

@@ -38,16 +38,20 @@ def _save(plt, fig, path: str | os.PathLike) -> Path:
 
 
 def plot_run(path, t, channels: dict, *, title: str = "", reference=None,
-             reference_label: str = "experiment") -> Path:
+             reference_label: str = "experiment", marker_offset: float | None = None) -> Path:
     """Fig. 11 style: heights of B_l, B_r, G [m] over time, then pitch and roll [deg].
 
     `channels` holds "Bl_z", "Br_z", "G_z", "pitch", "roll" (SI: m, rad) sampled at `t`;
-    `reference` is an optional (t, z) pair for B_l, already on the simulation's clock.
+    `reference` is an optional (t, z) pair for B_l, already on the simulation's clock;
+    `marker_offset` [m] adds the simulated height of a filmed point that far below B_l.
     """
     plt, fig, (top, bottom) = _figure(2, 6.0)
     t = np.asarray(t)
     for key, label, style in (("Bl_z", r"$B_l$", "-"), ("Br_z", r"$B_r$", "--"), ("G_z", "G", ":")):
         top.plot(t, channels[key], style, label=label)
+    if marker_offset is not None:
+        top.plot(t, np.asarray(channels["Bl_z"]) - marker_offset, "-", color="0.55", linewidth=1.0,
+                 label=rf"marker, {marker_offset * 1e3:.1f} mm below $B_l$")
     if reference is not None:
         ref_t, ref_z = (np.asarray(v) for v in reference)
         shown = (ref_t >= t[0]) & (ref_t <= t[-1])  # the reference only over the run's time span

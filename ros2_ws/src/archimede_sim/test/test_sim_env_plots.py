@@ -18,7 +18,7 @@ def test_run_figure_with_a_reference(tmp_path):
     channels = {"Bl_z": 0.2 + 0.01 * np.cos(9 * t), "Br_z": 0.2 + 0.01 * np.sin(9 * t), "G_z": 0.25 + 0 * t,
                 "pitch": 0.03 * t, "roll": -0.01 * t}
     path = plot_run(tmp_path / "out" / "plot.png", t, channels, title="test",
-                    reference=(t[::10], channels["Bl_z"][::10] + 0.001))
+                    reference=(t[::10], channels["Bl_z"][::10] + 0.001), marker_offset=0.006)
     width, height = _png_size(path)
     assert width > 500 and height > 500
     assert sorted(p.name for p in path.parent.iterdir()) == ["plot.png"]
