@@ -42,7 +42,7 @@ STEPS: tuple[Step, ...] = (
          ("sim", "drop", "--attitude", "horizontal", "--duration", "1.2",
           "--reference", "{sim_reference}", "--out", "{out}")),
     Step("sim-obstacle", "drive over the paper's trapezoid obstacle at 1 m/s",
-         ("sim", "obstacle", "--speed", "1", "--integrator", "implicit_euler", "--out", "{out}")),
+         ("sim", "obstacle", "--speed", "1", "--out", "{out}")),
 )
 
 
