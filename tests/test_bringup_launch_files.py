@@ -91,3 +91,16 @@ def test_launch_file_matches_profile(profile, monkeypatch):
 def test_every_launch_file_is_a_profile():
     names = {p.name.removesuffix(".launch.py") for p in LAUNCH_DIR.glob("*.launch.py")}
     assert names == set(PROFILES)
+
+
+def test_sim_profile_serves_its_own_link():
+    """The sim stack's bus link is per user and never the fake stack's, and its driver opens it."""
+    import os
+
+    sim, driver, _ = PROFILES["sim"]
+    link = sim.arguments[sim.arguments.index("--link") + 1]
+    fake_links = {a for s in PROFILES["fake"] for a in s.arguments} | {s.parameters.get("port") for s in
+                                                                       PROFILES["fake"]}
+    assert link not in fake_links
+    assert str(os.getuid()) in link
+    assert driver.parameters["port"] == link

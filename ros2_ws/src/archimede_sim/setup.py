@@ -23,5 +23,5 @@ setup(
     maintainer_email="archimede-stack@users.noreply.github.com",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["sim_serve = archimede_sim.cli:serve_main"]},
 )

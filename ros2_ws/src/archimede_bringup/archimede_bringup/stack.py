@@ -6,9 +6,12 @@ full ROS 2 install (ros2 launch), and a test keeps the two equivalent.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 FAKE_PORT = "/tmp/archimede-fakebus"
+# Per user, and apart from the fake profile's, so a sim and a fake stack (or two users) can coexist.
+SIM_PORT = f"/tmp/archimede-simbus-{os.getuid()}"
 HARDWARE_PORT = "/dev/ttyACM0"
 
 
@@ -42,6 +45,14 @@ PROFILES: dict[str, tuple[ProcessSpec, ...]] = {
         ProcessSpec("fakebus", "archimede_driver", "fakebus", arguments=("--link", FAKE_PORT),
                     ros=False, settle_s=1.0),
         _driver(FAKE_PORT),
+        _kinematics(),
+    ),
+    # The same driver and kinematics, the fake bus's motors moving the simulated rover (ground
+    # truth on /ground_truth/odom and /imu). The link appears once the rover has settled.
+    "sim": (
+        ProcessSpec("sim", "archimede_sim", "sim_serve", arguments=("--link", SIM_PORT),
+                    ros=False, settle_s=3.0),
+        _driver(SIM_PORT),
         _kinematics(),
     ),
     # A real OpenCR in USB-to-Dynamixel passthrough on the serial port.

@@ -120,6 +120,19 @@ def _positive(name: str):
     return parse
 
 
+def _finite(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        return value
+
+    return parse
+
+
 def _speed(text: str) -> float:
     try:
         value = float(text)
@@ -201,7 +214,7 @@ def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | No
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="archimede sim", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True, metavar="{drop,obstacle,sweep,terrains}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{drop,obstacle,sweep,terrains,serve}")
 
     drop = sub.add_parser("drop", help="the paper's drop test (Table 2 initial conditions)")
     drop.add_argument("--attitude", choices=("horizontal", "skewed"), default="horizontal")
@@ -240,10 +253,88 @@ def build_parser() -> argparse.ArgumentParser:
 
     terrains = sub.add_parser("terrains", help="regenerate the shipped terrain files")
     terrains.add_argument("--out", type=Path, help="folder (default: the package's terrains/)")
+
+    serve = sub.add_parser("serve", help="the simulated rover behind a fake bus on a pseudo-terminal, "
+                                         "ground truth on ROS 2 (docs/sim-closed-loop.md)")
+    serve.add_argument("--link", required=True, help="path to make a symlink to the pseudo-terminal")
+    serve.add_argument("--terrain", default="flat",
+                       help="a shipped terrain's name or a terrain JSON file (default: flat)")
+    serve.add_argument("--x", type=_finite("--x"), default=0.0, help="start x of G in the terrain [m]")
+    serve.add_argument("--y", type=_finite("--y"), default=0.0, help="start y of G in the terrain [m]")
+    serve.add_argument("--rate", type=_positive("--rate"), default=50.0,
+                       help="ground-truth and IMU publishing rate [Hz] (default 50)")
+    from archimede_sim.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
+
+    serve.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=INTEGRATORS,
+                       help=f"integrator (default {DEFAULT_INTEGRATOR})")
     return parser
 
 
 # ------------------------------------------------------------------ commands
+
+def _serve_terrain(spec: str):
+    """A shipped terrain by name, else a terrain file."""
+    from archimede_sim.terrain import Terrain, TerrainError, load_terrain, terrain_path
+
+    if spec == "flat":
+        return Terrain.flat()
+    path = Path(spec)
+    try:
+        return load_terrain(path if path.suffix == ".json" or path.exists() else terrain_path(spec))
+    except (TerrainError, OSError) as exc:
+        raise UsageError(f"--terrain {spec!r}: {exc}") from None
+
+
+def cmd_serve(args) -> int:
+    """FakeBus(plant=SimPlant) behind the fake bus's pty server, and the ground-truth node, until
+    SIGINT or SIGTERM. The link appears only once the rover has settled, so a driver that opens it
+    talks to a ready simulator."""
+    import signal
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from archimede_driver.fakebus_server import FakeBusServer
+    from archimede_sim.node import GroundTruthNode
+    from archimede_sim.plant import sim_bus
+
+    terrain = _serve_terrain(args.terrain)
+    try:
+        bus = sim_bus(terrain=terrain, start_xy=(args.x, args.y), integrator=args.integrator)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = GroundTruthNode(bus.plant, bus, rate_hz=args.rate)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    server = FakeBusServer(bus, link=args.link)
+    try:
+        server.start()
+    except OSError as exc:
+        raise UsageError(f"cannot serve on --link {args.link}: {exc}") from None
+    try:
+        with server:
+            ids = [d.motor_id for d in bus.devices]
+            print(f"sim serve: {len(ids)} simulated XM430-W350 (ids {ids}) at {bus.baudrate} bit/s on "
+                  f"{args.link} -> {server.device}; rover on {terrain.name or args.terrain} at "
+                  f"({args.x}, {args.y}) m, {args.integrator}", flush=True)
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=0.1)
+    finally:
+        plant = bus.plant
+        torque_on = sum(1 for d in bus.devices if d.torque_on)
+        print(f"sim serve: stopped at sim time {plant.sim_time:.3f} s, {plant.skipped_s:.3f} s skipped "
+              f"behind real time, {torque_on} motors with torque on", flush=True)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
 
 def _load_reference(path: Path | None):
     if path is None:
@@ -396,6 +487,11 @@ def _report(out: Path, summary: dict) -> None:
     print(f"wrote {out / 'timeseries.csv'}, {out / 'summary.json'}, {out / 'plot.png'}")
 
 
+def serve_main(argv: list[str] | None = None) -> int:
+    """The `sim_serve` executable the launcher starts: `archimede sim serve` by another name."""
+    return main(["serve", *(sys.argv[1:] if argv is None else argv)])
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -403,7 +499,8 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse has printed the message naming the argument
         return int(exc.code or 0)
-    commands = {"drop": cmd_drop, "obstacle": cmd_obstacle, "sweep": cmd_sweep, "terrains": cmd_terrains}
+    commands = {"drop": cmd_drop, "obstacle": cmd_obstacle, "sweep": cmd_sweep, "terrains": cmd_terrains,
+                "serve": cmd_serve}
     try:
         return commands[args.command](args)
     except UsageError as exc:
