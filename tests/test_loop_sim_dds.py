@@ -1,0 +1,192 @@
+"""The closed loop in real processes: /cmd_vel -> kinematics -> driver -> pty -> sim serve -> back.
+
+The sim profile's driver and kinematics (their parameters from archimede_bringup.stack) run on a
+`sim serve` process over a real pseudo-terminal and real DDS; the test only talks ROS topics and
+judges the simulated rover by its ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+
+import pytest
+
+from archimede_bringup.launcher import ros_value
+from archimede_bringup.stack import PROFILES
+from archimede_description import load_rover
+
+pytestmark = pytest.mark.dds
+
+ROVER = load_rover()
+SPEED = 0.2  # m/s forward
+DRIVE_S = 3.0
+TURN_RATE = 0.3  # rad/s, in place
+TURN_S = 3.0
+ODOM_TOLERANCE = (0.05, 0.01)  # kinematics odometry against ground truth: 5 % of the distance + 1 cm
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.send_signal(2)  # SIGINT, as the launcher stops its children
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.stdout.read() if proc.stdout else ""
+
+
+def _node_command(spec, link) -> list[str]:
+    module = {"driver_node": "archimede_driver.node", "kinematics_node": "archimede_kinematics.node"}
+    params = dict(spec.parameters)
+    if "port" in params:
+        params["port"] = str(link)
+        params["reply_margin"] = 0.1  # a loaded test machine answers late (as in test_drv_node_dds)
+    cmd = [sys.executable, "-m", module[spec.executable], "--ros-args", "-r", f"__node:={spec.name}"]
+    for key, value in params.items():
+        cmd += ["-p", f"{key}:={ros_value(value)}"]
+    return cmd
+
+
+@pytest.fixture(scope="module")
+def loop(ros_env, tmp_path_factory):
+    link = tmp_path_factory.mktemp("loop") / "simbus"
+    sim_spec, driver_spec, kinematics_spec = PROFILES["sim"]
+    sim = subprocess.Popen([sys.executable, "-m", "archimede_sim.cli", "serve", "--link", str(link),
+                            "--rate", "100"], env=ros_env, stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True)
+    procs = {"sim": sim}
+    end = time.monotonic() + 60
+    while not link.exists() and time.monotonic() < end and sim.poll() is None:
+        time.sleep(0.05)
+    assert link.exists(), _stop(sim)
+    for spec in (driver_spec, kinematics_spec):
+        procs[spec.name] = subprocess.Popen(_node_command(spec, link), env=ros_env, stdout=subprocess.PIPE,
+                                            stderr=subprocess.STDOUT, text=True)
+    yield procs
+    for name in ("kinematics", "driver", "sim"):
+        _stop(procs[name])
+
+
+@pytest.fixture(scope="module")
+def peer(loop, spin_until):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import Imu, JointState
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("loop_test_peer", context=ctx)
+    got = {"truth": [], "odom": [], "joints": [], "imu": [], "sim_diag": []}
+    node.create_subscription(Odometry, "/ground_truth/odom", got["truth"].append, 50)
+    node.create_subscription(Odometry, "/odom", got["odom"].append, 50)
+    node.create_subscription(JointState, "/joint_states", got["joints"].append, 50)
+    node.create_subscription(Imu, "/imu", got["imu"].append, 50)
+
+    def on_diag(msg):
+        for s in msg.status:
+            if s.name == "sim: plant":
+                got["sim_diag"].append({kv.key: kv.value for kv in s.values} | {"level": s.level})
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    pub = node.create_publisher(Twist, "/cmd_vel", 10)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+
+    class Peer:
+        def spin_until(self, predicate, timeout, every=None):
+            return spin_until(executor, predicate, timeout, every, loop["sim"])
+
+        def drive(self, vx, wz, seconds):
+            """Publish the twist at 20 Hz for `seconds` (the command's length, not an assertion)."""
+            msg = Twist()
+            msg.linear.x, msg.angular.z = float(vx), float(wz)
+            end = time.monotonic() + seconds
+            self.spin_until(lambda: time.monotonic() >= end, seconds + 1.0, every=lambda: pub.publish(msg))
+
+        def settle(self):
+            """Wait (no command) until the ground truth says the rover stands still."""
+            def still():
+                t = got["truth"][-1].twist.twist
+                return abs(t.linear.x) < 0.005 and abs(t.angular.z) < 0.005
+            assert self.spin_until(still, 10), "the rover did not come to rest"
+
+    p = Peer()
+    p.got = got
+    ready = lambda: got["truth"] and got["joints"] and got["odom"]  # noqa: E731
+    assert p.spin_until(ready, 40), "no ground truth, /joint_states or /odom from the loop"
+    yield p
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def _yaw(pose) -> float:
+    q = pose.orientation
+    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def test_at_rest_the_imu_reads_gravity_up(peer):
+    assert peer.spin_until(lambda: len(peer.got["imu"]) > 5, 5)
+    imu = peer.got["imu"][-1]
+    a = imu.linear_acceleration
+    assert a.z == pytest.approx(ROVER.ground.gravity, rel=0.02) and math.hypot(a.x, a.y) < 0.05
+    q = imu.orientation
+    assert math.isclose(q.x**2 + q.y**2 + q.z**2 + q.w**2, 1.0, abs_tol=1e-9)
+    assert imu.header.frame_id == "base_link" and imu.linear_acceleration_covariance[0] > 0.0
+
+
+def test_driving_forward_moves_the_simulated_rover_by_v_t_and_odometry_agrees(peer):
+    got = peer.got
+    truth0, odom0 = got["truth"][-1], got["odom"][-1]
+    peer.drive(SPEED, 0.0, DRIVE_S)
+    truth1, odom1, joints = got["truth"][-1], got["odom"][-1], got["joints"][-1]
+    elapsed = _stamp(truth1) - _stamp(truth0)
+    p0, p1 = truth0.pose.pose.position, truth1.pose.pose.position
+    dx, dy = p1.x - p0.x, p1.y - p0.y
+    # Wheels spin up in a fraction of a second: most of v t, never more than it.
+    assert 0.75 * SPEED * elapsed < dx < 1.05 * SPEED * elapsed, f"moved {dx:.3f} m in {elapsed:.2f} s"
+    assert abs(dy) < 0.05 * dx and abs(_yaw(truth1.pose.pose) - _yaw(truth0.pose.pose)) < 0.05
+    rates = dict(zip(joints.name, joints.velocity, strict=True))
+    for w in ("fl", "fr", "rl", "rr"):
+        assert rates[f"wheel_{w}"] == pytest.approx(SPEED / ROVER.geometry.wheel_radius, rel=0.05)
+    assert truth1.twist.twist.linear.x == pytest.approx(SPEED, rel=0.1)
+    odom_dx = odom1.pose.pose.position.x - odom0.pose.pose.position.x
+    rel, absolute = ODOM_TOLERANCE
+    assert abs(odom_dx - dx) <= rel * dx + absolute, f"odometry {odom_dx:.3f} m, ground truth {dx:.3f} m"
+    peer.settle()
+
+
+def test_an_in_place_rotation_turns_the_ground_truth_yaw_the_commanded_way(peer):
+    got = peer.got
+    truth0, odom0 = got["truth"][-1], got["odom"][-1]
+    peer.drive(0.0, TURN_RATE, TURN_S)
+    truth1, odom1 = got["truth"][-1], got["odom"][-1]
+    elapsed = _stamp(truth1) - _stamp(truth0)
+    turned = _yaw(truth1.pose.pose) - _yaw(truth0.pose.pose)
+    # The wheels first steer to the in-place angles, then the rover turns at about the commanded rate.
+    assert 0.5 * TURN_RATE * elapsed < turned < 1.05 * TURN_RATE * elapsed, f"turned {turned:.3f} rad"
+    p0, p1 = truth0.pose.pose.position, truth1.pose.pose.position
+    assert math.hypot(p1.x - p0.x, p1.y - p0.y) < 0.05, "an in-place turn should not travel"
+    odom_turned = _yaw(odom1.pose.pose) - _yaw(odom0.pose.pose)
+    assert odom_turned == pytest.approx(turned, rel=0.15)
+    peer.settle()
+
+
+def test_stopping_the_driver_turns_every_simulated_motor_off(loop, peer):
+    got = peer.got
+    assert peer.spin_until(lambda: len(got["sim_diag"]) >= 2, 5)
+    assert got["sim_diag"][-1]["motors_torque_on"] == "8"
+    assert float(got["sim_diag"][-1]["sim_time_s"]) > DRIVE_S + TURN_S
+    _stop(loop["driver"])
+    n = len(got["sim_diag"])
+    off = lambda: len(got["sim_diag"]) > n and got["sim_diag"][-1]["motors_torque_on"] == "0"  # noqa: E731
+    assert peer.spin_until(off, 5), got["sim_diag"][-1]
