@@ -20,8 +20,10 @@ are a zero-order hold, so every integrator stops exactly at each period boundary
   any Jacobian approximation, L-stable, on the same iteration matrix and controller. Twice ROS2's
   cost per step, but 2-3 x fewer steps where the legs ring against their preload stops (impacts,
   the obstacle), and at its default tolerances (rtol 1e-3, atol 3e-4) robustly within 0.5 mm of a
-  tight reference on the drops (docs/sim-model.md). The default of the runners, the command line
-  and the sweeps.
+  tight reference on the drops (docs/sim-model.md). Where the control period rather than the error
+  bounds the step (free flight, rest, rolling on flat ground) it advances the period by one
+  error-controlled ROS2 step instead, at half the cost (redone by ROS34PW2 if that misses the
+  tolerance). The default of the runners, the command line and the sweeps.
 - "rk4": fixed-step classic RK4 in C (explicit: the friction's stiffness needs 1e-5 s steps).
 
 Tolerances left as None take the integrator's default: rtol 1e-3, atol 1e-6 (the paper's) except
@@ -62,7 +64,7 @@ class Stepper:
         self.model, self.name, self.rtol, self.atol = model, name, rtol, atol
         self.step = step if step is not None else DEFAULT_STEP.get(name)
         self._h = np.array([1e-4, 1.0])  # step; previous error (PI control)
-        self.stats = np.zeros(2, dtype=np.int64)  # accepted, rejected (adaptive C loop)
+        self.stats = np.zeros(3, dtype=np.int64)  # accepted, rejected, ros34pw2 periods taken by ROS2
         self._first_step = None
 
     def substeps(self, period: float) -> int:

@@ -129,6 +129,8 @@ def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str =
                 "pitch": states[:, 4].copy(), "roll": states[:, 5].copy(), "contacts": contacts}
     info = {"rhs_evaluations": model.n_rhs - rhs0, "accepted_steps": int(stepper.stats[0]),
             "rejected_steps": int(stepper.stats[1]), "compiled_loop": motors is not None}
+    if integrator == "ros34pw2":
+        info["ros2_periods"] = int(stepper.stats[2])
     return SimResult(t, states, list(STATE_NAMES), channels, wall, n * CONTROL_PERIOD, integrator,
                      rtol, atol, info)
 

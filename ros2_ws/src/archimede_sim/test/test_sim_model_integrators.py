@@ -71,6 +71,18 @@ def test_ros34pw2_is_third_order_on_the_model_with_its_partial_jacobian():
     assert 2.8 < ratio2 < 3.5
 
 
+def test_ros34pw2_hands_the_quiet_periods_to_one_ros2_step(reference):
+    """In free fall and at rest the control period, not the error, bounds the step: those periods go
+    to a single error-controlled ROS2 step (half the evaluations); the impact does not."""
+    result = run_drop(integrator="ros34pw2")
+    quiet = result.info["ros2_periods"]
+    assert 500 < quiet < 1000
+    # the other periods (the impact and the legs' ringing) took several ROS34PW2 steps each
+    assert result.info["accepted_steps"] - quiet > 2 * (1000 - quiet)
+    short = run_drop(integrator="ros34pw2", duration=DURATION)
+    assert np.max(np.abs(short.channels["Bl_z"] - reference.channels["Bl_z"])) < 5e-4
+
+
 @pytest.mark.parametrize("integrator", ROSENBROCK_W)
 def test_rosenbrock_w_per_period_path_equals_the_compiled_loop(integrator):
     """Stepper.advance (used when the motor law is not compiled) runs the same integrator, its step

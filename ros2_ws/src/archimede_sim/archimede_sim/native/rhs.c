@@ -553,6 +553,18 @@ static int rosenbrock2_step(am_sim *s, const double *x, double t, double h, doub
  * 0.9 err^-0.35 err_prev^0.2 within [0.2, 5]) because the impacts and the preload's kinks would
  * otherwise cost many rejected steps. h[0] carries the step and h[1] the previous accepted error
  * from call to call. stats[0] accepted, stats[1] rejected. Returns 1 on success, 0 on failure. */
+/* The RMS error norm of dopri5: e scaled by atol + rtol max(|x|, |x1|); infinite if x1 is not finite. */
+static double error_norm(const double *x, const double *x1, const double *e, double rtol, double atol)
+{
+    double err = 0.0;
+    for (int i = 0; i < NX; i++) {
+        double sc = atol + rtol * fmax(fabs(x[i]), fabs(x1[i]));
+        if (!isfinite(x1[i])) return INFINITY;
+        err += (e[i] / sc) * (e[i] / sc);
+    }
+    return sqrt(err / NX);
+}
+
 typedef int (*rosenbrock_step_fn)(am_sim *, const double *, double, double, double *, double *);
 
 static int rosenbrock_adaptive(rosenbrock_step_fn step, double order, am_sim *s, double *x, double t0,
@@ -566,13 +578,7 @@ static int rosenbrock_adaptive(rosenbrock_step_fn step, double order, am_sim *s,
         int last = 0;
         if (t + hh >= t1 - 1e-15) { hh = t1 - t; last = 1; }
         if (!step(s, x, t, hh, x1, e)) return 0;
-        double err = 0.0;
-        for (int i = 0; i < NX; i++) {
-            double sc = atol + rtol * fmax(fabs(x[i]), fabs(x1[i]));
-            if (!isfinite(x1[i])) { err = INFINITY; break; }
-            err += (e[i] / sc) * (e[i] / sc);
-        }
-        err = sqrt(err / NX);
+        double err = error_norm(x, x1, e, rtol, atol);
         if (err <= 1.0) {
             double e_now = fmax(err, 1e-4);
             double fac = 0.9 * pow(e_now, -ka) * pow(h[1], kb);
@@ -671,9 +677,22 @@ static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x
     return 1;
 }
 
+/* ROS34PW2 over [t0, t1], except where the control period rather than the error limits the step
+ * (free flight, rest, rolling on flat ground: the carried step h[0] spans the whole period): there one
+ * ROS2 step over the period, error-controlled to the same tolerance, does at half the cost; if it
+ * misses the tolerance the period is redone by ROS34PW2. stats[2] counts the ROS2 periods. */
 int am_ros34pw2(am_sim *s, double *x, double t0, double t1, double *h, double rtol, double atol,
                 long *stats)
 {
+    if (h[0] >= t1 - t0) {
+        double x1[NX], e[NX];
+        if (rosenbrock2_step(s, x, t0, t1 - t0, x1, e) && error_norm(x, x1, e, rtol, atol) <= 1.0) {
+            memcpy(x, x1, sizeof x1);
+            stats[0]++;
+            stats[2]++;
+            return 1;
+        }
+    }
     return rosenbrock_adaptive(rosw34_step, 3.0, s, x, t0, t1, h, rtol, atol, stats);
 }
 
