@@ -8,6 +8,8 @@ the loop runs in real time behind a serial line, so there is no /clock. It does 
 
 from __future__ import annotations
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -48,7 +50,7 @@ class GroundTruthNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0 / rate_hz, self._publish)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
-        self._last_diag = (0.0, 0.0)  # (sim time, wall stepping s) at the last diagnostics
+        self._last_diag = (0.0, 0.0, 0.0, time.monotonic())  # sim time, stepping wall and CPU s, clock
 
     def _publish(self) -> None:
         gt = self.plant.ground_truth
@@ -80,9 +82,10 @@ class GroundTruthNode(Node):
 
     def _publish_diagnostics(self) -> None:
         plant = self.plant
-        sim_t, wall = plant.sim_time, plant.wall_stepping_s
-        d_sim, d_wall = sim_t - self._last_diag[0], wall - self._last_diag[1]
-        self._last_diag = (sim_t, wall)
+        sample = (plant.sim_time, plant.wall_stepping_s, plant.cpu_stepping_s, time.monotonic())
+        d_sim, d_wall, d_cpu, d_now = (a - b for a, b in zip(sample, self._last_diag, strict=True))
+        self._last_diag = sample
+        sim_t = sample[0]
         torque_on = sum(1 for d in self.bus.devices if d.torque_on)
         status = DiagnosticStatus(name="sim: plant", hardware_id="archimede_sim")
         if plant.skipped_s > 0.0 or plant.torque_mismatches:
@@ -93,7 +96,11 @@ class GroundTruthNode(Node):
             status.level, status.message = DiagnosticStatus.OK, "in real time"
         values = {
             "sim_time_s": f"{sim_t:.6f}",
+            # Sim seconds per wall second spent stepping the model, and that stepping's share of a core.
             "real_time_factor": f"{d_sim / d_wall:.3f}" if d_wall > 0.0 else "inf",
+            "stepping_core_share": f"{d_wall / d_now:.4f}" if d_now > 0.0 else "0",
+            # The same per CPU second of the stepping thread: without the waits for the GIL.
+            "cpu_real_time_factor": f"{d_sim / d_cpu:.3f}" if d_cpu > 0.0 else "inf",
             "skipped_s": f"{plant.skipped_s:.6f}",
             "torque_mismatches": str(plant.torque_mismatches),
             "motors_torque_on": str(torque_on),

@@ -106,7 +106,7 @@ class SimPlant:
     position / velocity: the shafts in the bus's motor order [rad, rad/s], refreshed by each step
     (the bus may write them, as it does for a reboot or a multi-turn clear, but the simulated
     joints decide). Diagnostics: `sim_time`, `skipped_s` (bus time the plant did not simulate
-    because it ran behind real time), `torque_mismatches`, `wall_stepping_s`.
+    because it ran behind real time), `torque_mismatches`, `wall_stepping_s`, `cpu_stepping_s`.
     """
 
     def __init__(self, ids: Iterable[int], *, rover=None, terrain: Terrain | None = None,
@@ -138,6 +138,7 @@ class SimPlant:
         self.skipped_s = 0.0
         self.torque_mismatches = 0
         self.wall_stepping_s = 0.0
+        self.cpu_stepping_s = 0.0  # this thread's CPU time in those steps (excludes waits for the GIL)
         self._clock = clock
         self._debt = 0.0  # wall s spent stepping minus sim s stepped, floored at -MAX_BURST_S
         self._bank = None
@@ -187,7 +188,7 @@ class SimPlant:
         self.model.set_motor_drive(duty, cap)
         n = max(1, math.ceil(dt / CONTROL_PERIOD - 1e-9))
         h = dt / n
-        start = self._clock()
+        start, cpu_start = self._clock(), time.thread_time()
         t = self.sim_time
         for k in range(n):
             t1 = self.sim_time + (k + 1) * h
@@ -197,6 +198,7 @@ class SimPlant:
             raise FloatingPointError(f"the simulated rover's state became non-finite at t={t:.4f} s")
         wall = self._clock() - start
         self.wall_stepping_s += wall
+        self.cpu_stepping_s += time.thread_time() - cpu_start
         self._debt = max(self._debt + min(wall, MAX_COUNTED_STALL * dt) - dt, -MAX_BURST_S)
         self.sim_time = t
         u = self.x[NDOF:NDOF + 3]
