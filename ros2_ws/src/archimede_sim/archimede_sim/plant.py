@@ -147,7 +147,7 @@ class SimPlant:
         self.position = np.zeros(len(self.ids))
         self.velocity = np.zeros(len(self.ids))
         self._sync_shafts()
-        self._truth = self._ground_truth()
+        self._snapshot = (self.sim_time, self.x.copy(), self._accel.copy())
 
     def attach(self, bank) -> None:
         """Take duty and torque cap from this MotorBank (the bus's) at every step."""
@@ -157,8 +157,9 @@ class SimPlant:
 
     @property
     def ground_truth(self) -> GroundTruth:
-        """The latest state, safe to read from another thread (replaced whole after each step)."""
-        return self._truth
+        """The latest state, safe to read from another thread: built on reading from a snapshot the
+        stepping thread replaces whole after each step (steps outnumber readers ten to one)."""
+        return self._ground_truth(self._snapshot)
 
     def sim_drive(self) -> tuple[np.ndarray, np.ndarray]:
         """The bank's duty and torque cap in the sim's motor order and joint directions; motors the
@@ -205,7 +206,7 @@ class SimPlant:
         self._accel = (u - self._last_u) / dt
         self._last_u = u.copy()
         self._sync_shafts()
-        self._truth = self._ground_truth()
+        self._snapshot = (t, self.x.copy(), self._accel.copy())
         return self.position.copy(), self.velocity.copy()
 
     def _cross_check(self, torque: np.ndarray) -> None:
@@ -222,15 +223,16 @@ class SimPlant:
         self.position[:] = self.direction * (joints - self.offset)
         self.velocity[:] = self.direction * rates
 
-    def _ground_truth(self) -> GroundTruth:
-        x = self.x
+    @staticmethod
+    def _ground_truth(snapshot) -> GroundTruth:
+        t, x, accel = snapshot
         yaw, pitch, roll = (float(v) for v in x[3:6])
         body_v = rotation_zyx(yaw, pitch, roll).T @ x[NDOF:NDOF + 3]
         return GroundTruth(
-            time=self.sim_time, position=tuple(float(v) for v in x[0:3]), yaw=yaw, pitch=pitch, roll=roll,
+            time=t, position=tuple(float(v) for v in x[0:3]), yaw=yaw, pitch=pitch, roll=roll,
             quaternion=quaternion_zyx(yaw, pitch, roll), linear_velocity=tuple(float(v) for v in body_v),
             angular_velocity=tuple(float(v) for v in x[NDOF + 3:NDOF + 6]),
-            acceleration=tuple(float(v) for v in self._accel),
+            acceleration=tuple(float(v) for v in accel),
             joint_position=tuple(float(v) for v in x[MOTOR_Q]),
             joint_velocity=tuple(float(v) for v in x[MOTOR_U]))
 
