@@ -134,6 +134,12 @@ def _stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
+def _truth_at(got, stamp: float):
+    """The ground-truth sample published nearest to `stamp` (both are stamped with wall time), so
+    odometry is judged against the rover at the same instant, whatever the delivery delays."""
+    return min(got["truth"], key=lambda m: abs(_stamp(m) - stamp))
+
+
 def test_at_rest_the_imu_reads_gravity_up(peer):
     assert peer.spin_until(lambda: len(peer.got["imu"]) > 5, 5)
     imu = peer.got["imu"][-1]
@@ -160,8 +166,11 @@ def test_driving_forward_moves_the_simulated_rover_by_v_t_and_odometry_agrees(pe
         assert rates[f"wheel_{w}"] == pytest.approx(SPEED / ROVER.geometry.wheel_radius, rel=0.05)
     assert truth1.twist.twist.linear.x == pytest.approx(SPEED, rel=0.1)
     odom_dx = odom1.pose.pose.position.x - odom0.pose.pose.position.x
+    truth_dx = (_truth_at(got, _stamp(odom1)).pose.pose.position.x
+                - _truth_at(got, _stamp(odom0)).pose.pose.position.x)
     rel, absolute = ODOM_TOLERANCE
-    assert abs(odom_dx - dx) <= rel * dx + absolute, f"odometry {odom_dx:.3f} m, ground truth {dx:.3f} m"
+    assert abs(odom_dx - truth_dx) <= rel * truth_dx + absolute, (
+        f"odometry {odom_dx:.3f} m, ground truth {truth_dx:.3f} m over the same stamps")
     peer.settle()
 
 
@@ -177,7 +186,9 @@ def test_an_in_place_rotation_turns_the_ground_truth_yaw_the_commanded_way(peer)
     p0, p1 = truth0.pose.pose.position, truth1.pose.pose.position
     assert math.hypot(p1.x - p0.x, p1.y - p0.y) < 0.05, "an in-place turn should not travel"
     odom_turned = _yaw(odom1.pose.pose) - _yaw(odom0.pose.pose)
-    assert odom_turned == pytest.approx(turned, rel=0.15)
+    truth_turned = (_yaw(_truth_at(got, _stamp(odom1)).pose.pose)
+                    - _yaw(_truth_at(got, _stamp(odom0)).pose.pose))
+    assert odom_turned == pytest.approx(truth_turned, rel=0.15)
     peer.settle()
 
 
