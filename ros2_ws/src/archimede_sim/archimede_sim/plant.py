@@ -26,13 +26,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from archimede_description import WHEELS
+from archimede_description.names import steer_joint
+from archimede_sim.derive import COORDINATES
 from archimede_sim.friction import makkar_gammas
 from archimede_sim.integrators import DEFAULT_INTEGRATOR, Stepper
 from archimede_sim.model import NDOF, Model
 from archimede_sim.scenarios import CONTROL_PERIOD, rest_state, simulate
 from archimede_sim.terrain import Terrain
 
-STEER_Q = 15  # index of steer_fl in the coordinates (derive.COORDINATES); steer fl..rr, then wheel fl..rr
+STEER_Q = COORDINATES.index(steer_joint(WHEELS[0]))  # steer fl..rr, then wheel fl..rr, as the motors
 MOTOR_Q = slice(STEER_Q, STEER_Q + 8)
 MOTOR_U = slice(NDOF + STEER_Q, NDOF + STEER_Q + 8)
 SETTLE_S = 0.3  # s on the ground, motors holding, before the bus takes over
@@ -123,13 +125,10 @@ class SimPlant:
         x0, y0 = (float(v) for v in start_xy)
         if not (math.isfinite(x0) and math.isfinite(y0)):
             raise ValueError(f"start position must be finite, got {start_xy!r}")
-        xmin, xmax, ymin, ymax = terrain.bounds
-        if terrain.name != "flat" and not (xmin <= x0 <= xmax and ymin <= y0 <= ymax):
-            raise ValueError(f"start ({x0}, {y0}) is outside the terrain [{xmin}, {xmax}] x [{ymin}, {ymax}]")
         self.model = Model(rover, terrain, gammas=tuple(float(g) for g in makkar_gammas(rover.friction)))
         x = rest_state(self.model, x0)
         x[1] = y0
-        x[2] += float(terrain.height(x0, y0)) - float(np.max(self.model.heights))
+        x[2] += self._clearance(x)
         if settle > 0.0:
             x = simulate(self.model, x, settle, integrator=integrator).states[-1].copy()
         self.x = x
@@ -148,6 +147,14 @@ class SimPlant:
         self.velocity = np.zeros(len(self.ids))
         self._sync_shafts()
         self._snapshot = (self.sim_time, self.x.copy(), self._accel.copy())
+
+    def _clearance(self, x: np.ndarray) -> float:
+        """How far to lower (or raise) the rover so its wheel touching the terrain highest just
+        touches it: on a slope no wheel starts inside the ground, the others drop while settling."""
+        centres = self.model.wheel_kinematics(x)[:, 0:3]
+        bottoms = centres[:, 2] - self.rover.geometry.wheel_radius
+        ground = np.asarray(self.model.terrain.height(centres[:, 0], centres[:, 1]), dtype=float)
+        return float(np.max(ground - bottoms)) + 1e-4
 
     def attach(self, bank) -> None:
         """Take duty and torque cap from this MotorBank (the bus's) at every step."""

@@ -168,3 +168,10 @@ def test_ground_truth_starts_at_the_odom_origin_and_the_accelerometer_reads_grav
     assert np.allclose(pose.position, 0.0, atol=1e-3)
     assert np.allclose(pose.quaternion, (0.0, 0.0, 0.0, 1.0), atol=1e-3)
     assert frame.specific_force(gt) == pytest.approx((0.0, 0.0, ROVER.ground.gravity), abs=0.05)
+
+
+def test_the_motor_slice_is_the_models_steer_then_drive_joints():
+    from archimede_description import JOINT_NAMES
+    from archimede_sim.derive import COORDINATES
+
+    assert tuple(COORDINATES[MOTOR_Q]) == JOINT_NAMES
