@@ -48,10 +48,11 @@ PROFILES: dict[str, tuple[ProcessSpec, ...]] = {
         _kinematics(),
     ),
     # The same driver and kinematics, the fake bus's motors moving the simulated rover (ground
-    # truth on /ground_truth/odom and /imu). The link appears once the rover has settled.
+    # truth on /ground_truth/odom and /imu). The link appears once the rover has settled, about
+    # 2 s after start on an idle machine; a driver started before it retries until it is there.
     "sim": (
         ProcessSpec("sim", "archimede_sim", "sim_serve", arguments=("--link", SIM_PORT),
-                    ros=False, settle_s=3.0),
+                    ros=False, settle_s=4.0),
         _driver(SIM_PORT),
         _kinematics(),
     ),

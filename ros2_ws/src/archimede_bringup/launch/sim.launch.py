@@ -34,4 +34,4 @@ def generate_launch_description():
         parameters=[{"mode": "GENERAL_ACKERMANN", "rate_hz": 50.0, "cmd_timeout": 0.5}],
     )
     # The simulator settles the rover and builds its model before it creates the link.
-    return LaunchDescription([sim, TimerAction(period=3.0, actions=[driver, kinematics])])
+    return LaunchDescription([sim, TimerAction(period=4.0, actions=[driver, kinematics])])
