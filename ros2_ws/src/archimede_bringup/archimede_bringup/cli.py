@@ -15,6 +15,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "up": ("archimede_bringup.launcher", "start the stack's nodes as processes from a launch description"),
     "demo": ("archimede_bringup.demo", "run what the stack can do end to end, writing plots and JSON"),
     "describe": ("archimede_bringup.describe", "print or check the rover description in use"),
+    "drive": ("archimede_bringup.drive", "teleoperate over /cmd_vel for a set time; report where it went"),
     "record": ("archimede_bringup.recording.record_cli", "record topics to a rosbag2-compatible MCAP file"),
     "replay": ("archimede_bringup.recording.replay_cli", "replay an MCAP recording onto its topics"),
     "bag": ("archimede_bringup.recording.bag_cli", "inspect, check or recover an MCAP recording"),

@@ -1,13 +1,18 @@
 """`archimede demo`: run what the stack can do end to end, one named step after another.
 
 Each step is an `archimede` subcommand run as its own process, as a user would run it, writing
-into its own folder under --out. The first failing step stops the demo and is named.
+into its own folder under --out; a step may keep other subcommands running beside it (the stack,
+a recorder), stopped with Ctrl-C's signal when it ends. The first failing step stops the demo and
+is named.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -20,6 +25,10 @@ class Step:
     name: str
     what: str
     argv: tuple[str, ...]  # arguments of `archimede`; "{out}" becomes the step's folder
+    beside: tuple[tuple[str, ...], ...] = ()  # commands running while argv runs, started first
+
+
+STOP_TIMEOUT_S = 20.0  # for a command beside a step to exit after SIGINT
 
 
 STEPS: tuple[Step, ...] = (
@@ -43,6 +52,15 @@ STEPS: tuple[Step, ...] = (
           "--reference", "{sim_reference}", "--out", "{out}")),
     Step("sim-obstacle", "drive over the paper's trapezoid obstacle at 1 m/s",
          ("sim", "obstacle", "--speed", "1", "--out", "{out}")),
+    Step("closed-loop", "teleoperate the simulated rover over /cmd_vel through the real driver and a "
+         "pty bus, recording every topic to MCAP: odometry against ground truth",
+         ("drive", "--vx", "0.2", "--wz", "0.1", "--duration", "3", "--wait", "60", "--report",
+          "--ground-truth", "--out", "{out}/drive.json"),
+         beside=(("record", "-a", "-o", "{out}/closed-loop.mcap"), ("up", "sim"))),
+    Step("recording", "read the closed loop's recording back: topics, types, counts",
+         ("bag", "info", "{demo}/closed-loop/closed-loop.mcap")),
+    Step("recording-check", "validate the recording against the MCAP ros2 profile and rosbag2's needs",
+         ("bag", "check", "{demo}/closed-loop/closed-loop.mcap")),
 )
 
 
@@ -50,23 +68,65 @@ def _placeholders(folder: Path) -> dict[str, str]:
     from archimede_description import default_description_path
     from archimede_sim.cli import default_reference
 
-    return {"out": str(folder), "description": str(default_description_path()),
+    return {"out": str(folder), "demo": str(folder.parent), "description": str(default_description_path()),
             "sim_reference": str(default_reference())}
+
+
+def _archimede(argv: list[str], log, prefix: str) -> tuple[subprocess.Popen, object]:
+    """Start `archimede argv` in its own process group; its output goes to the terminal and log."""
+    import threading
+
+    proc = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+    def pump():
+        for line in proc.stdout:
+            log.write(f"{prefix}{line}")
+            print(f"  {prefix}{line.rstrip()}", flush=True)
+
+    thread = threading.Thread(target=pump, daemon=True)
+    thread.start()
+    return proc, thread
+
+
+def _stop(proc: subprocess.Popen) -> int:
+    """SIGINT (as Ctrl-C), then SIGTERM, then SIGKILL, to the command's process group."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        if proc.poll() is not None:
+            break
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            proc.wait(timeout=STOP_TIMEOUT_S if sig == signal.SIGINT else 5.0)
+        except subprocess.TimeoutExpired:
+            continue
+    return proc.wait()
 
 
 def run_step(step: Step, out: Path) -> tuple[int, float]:
     folder = out / step.name
+    shutil.rmtree(folder, ignore_errors=True)  # a step's outputs are its own run's only
     folder.mkdir(parents=True, exist_ok=True)
     values = _placeholders(folder)
-    argv = [a.format(**values) for a in step.argv]
     start = time.monotonic()
     with open(folder / "log.txt", "w") as log:
-        proc = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", *argv],
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        for line in proc.stdout:
-            log.write(line)
-            print(f"  [{step.name}] {line.rstrip()}", flush=True)
-        code = proc.wait()
+        beside = [_archimede([a.format(**values) for a in argv], log, f"[{step.name}:{argv[0]}] ")
+                  for argv in step.beside]
+        try:
+            proc, pump = _archimede([a.format(**values) for a in step.argv], log, f"[{step.name}] ")
+            code = proc.wait()
+            pump.join()
+        finally:
+            # in reverse start order: the stack stops before the recorder that records it
+            stopped = [(argv[0], _stop(p), t)
+                       for argv, (p, t) in reversed(list(zip(step.beside, beside, strict=True)))]
+        for name, beside_code, thread in stopped:
+            thread.join(timeout=5.0)
+            if beside_code not in (0, -signal.SIGINT, 130) and code == 0:
+                print(f"  [{step.name}] '{name}' beside the step exited with code {beside_code}", flush=True)
+                code = 1
     return code, time.monotonic() - start
 
 

@@ -1,0 +1,201 @@
+"""`archimede drive`: teleoperate over topics for a set time, and say where the rover went.
+
+Publishes geometry_msgs/Twist on /cmd_vel at --rate for --duration, then a zero twist, after
+waiting up to --wait s for a subscriber (the kinematics node), so no command goes into the void.
+With --report it also waits for the driver (/joint_states), follows the kinematics' /odom and,
+when a simulator runs, its /ground_truth/odom, and prints (and with --out writes) where each was
+when driving started and after the rover stopped: odometry against ground truth is the closed
+loop's end-to-end check. Both odometries start at the origin facing +x (docs/sim-closed-loop.md),
+so their displacements compare directly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ODOM_TOPIC = "/odom"
+JOINT_STATES_TOPIC = "/joint_states"
+GROUND_TRUTH_TOPIC = "/ground_truth/odom"
+CMD_VEL_TOPIC = "/cmd_vel"
+SETTLE_S = 1.0  # s after the zero twist before the end poses are taken: the rover stops
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    x: float    # m
+    y: float    # m
+    yaw: float  # rad
+
+
+def yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Heading of a quaternion (rotation about z of its Z-Y-X decomposition)."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def displacement(start: Pose2D, end: Pose2D) -> dict[str, float]:
+    """Travel from start to end: straight-line distance [m] and heading change [rad] in (-pi, pi]."""
+    turn = math.remainder(end.yaw - start.yaw, 2.0 * math.pi)
+    return {"dx": end.x - start.x, "dy": end.y - start.y,
+            "distance": math.hypot(end.x - start.x, end.y - start.y), "yaw_change": turn}
+
+
+def report(commanded: dict, odom: tuple[Pose2D, Pose2D] | None,
+           truth: tuple[Pose2D, Pose2D] | None) -> dict:
+    """The summary: what was commanded, what odometry and ground truth (if any) saw, and their ratio."""
+    out: dict = {"commanded": commanded, "odom": None, "ground_truth": None}
+    if odom is not None:
+        out["odom"] = {"start": vars(odom[0]), "end": vars(odom[1]), **displacement(*odom)}
+    if truth is not None:
+        out["ground_truth"] = {"start": vars(truth[0]), "end": vars(truth[1]), **displacement(*truth)}
+    if odom is not None and truth is not None and out["ground_truth"]["distance"] > 0.0:
+        out["odom_over_ground_truth_distance"] = out["odom"]["distance"] / out["ground_truth"]["distance"]
+    return out
+
+
+def _finite(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        return value
+    return parse
+
+
+def _positive(name: str):
+    finite = _finite(name)
+
+    def parse(text: str) -> float:
+        value = finite(text)
+        if value <= 0.0:
+            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text!r}")
+        return value
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="archimede drive", description=__doc__.split("\n\n")[0])
+    p.add_argument("--vx", type=_finite("--vx"), default=0.0, help="forward speed [m/s]")
+    p.add_argument("--vy", type=_finite("--vy"), default=0.0, help="leftward speed [m/s]")
+    p.add_argument("--wz", type=_finite("--wz"), default=0.0, help="turn rate, counter-clockwise [rad/s]")
+    p.add_argument("--duration", type=_positive("--duration"), required=True, help="seconds to drive")
+    p.add_argument("--rate", type=_positive("--rate"), default=20.0, help="command rate [Hz]")
+    p.add_argument("--wait", type=_positive("--wait"), default=10.0,
+                   help="seconds to wait for a /cmd_vel subscriber (and, with --report, for /odom)")
+    p.add_argument("--report", action="store_true", help="report odometry and ground truth travel")
+    p.add_argument("--ground-truth", action="store_true",
+                   help=f"with --report, wait for {GROUND_TRUTH_TOPIC} (a simulator) and fail without it")
+    p.add_argument("--out", type=Path, help="also write the report as JSON here")
+    return p
+
+
+class _Follower:
+    """The latest pose on an Odometry topic."""
+
+    def __init__(self, node, topic: str):
+        from nav_msgs.msg import Odometry
+
+        self.latest: Pose2D | None = None
+        node.create_subscription(Odometry, topic, self._on, 10)
+
+    def _on(self, msg) -> None:
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        self.latest = Pose2D(p.x, p.y, yaw_of(q.x, q.y, q.z, q.w))
+
+
+def _spin_for(node, executor, seconds: float, until=lambda: False) -> bool:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if until():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return until()
+
+
+def run(args) -> int:
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from rclpy.executors import SingleThreadedExecutor
+
+    rclpy.init()
+    node = rclpy.create_node("archimede_drive")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        pub = node.create_publisher(Twist, CMD_VEL_TOPIC, 10)
+        odom = _Follower(node, ODOM_TOPIC) if args.report else None
+        truth = _Follower(node, GROUND_TRUTH_TOPIC) if args.report else None
+        if not _spin_for(node, executor, args.wait, lambda: pub.get_subscription_count() > 0):
+            print(f"archimede drive: nothing subscribes to {CMD_VEL_TOPIC} after {args.wait:g} s "
+                  "(is the stack up? ./archimede up ...)", file=sys.stderr)
+            return 1
+        if odom is not None:
+            from sensor_msgs.msg import JointState
+
+            joints = []
+            node.create_subscription(JointState, JOINT_STATES_TOPIC, joints.append, 10)
+            for what, ready in ((f"joint states on {JOINT_STATES_TOPIC} (is a driver up?)", lambda: joints),
+                                (f"odometry on {ODOM_TOPIC}", lambda: odom.latest is not None)):
+                if not _spin_for(node, executor, args.wait, ready):
+                    print(f"archimede drive: no {what} after {args.wait:g} s", file=sys.stderr)
+                    return 1
+            if args.ground_truth:
+                if not _spin_for(node, executor, args.wait, lambda: truth.latest is not None):
+                    print(f"archimede drive: no ground truth on {GROUND_TRUTH_TOPIC} after {args.wait:g} s "
+                          "(is a simulator up? ./archimede up sim)", file=sys.stderr)
+                    return 1
+            else:  # take it if a simulator is already talking
+                _spin_for(node, executor, 0.5, lambda: truth.latest is not None)
+        starts = (odom.latest, truth.latest) if odom is not None else (None, None)
+        command = Twist()
+        command.linear.x, command.linear.y, command.angular.z = args.vx, args.vy, args.wz
+        period = 1.0 / args.rate
+        t0 = time.monotonic()
+        sent = 0
+        while time.monotonic() - t0 < args.duration:
+            pub.publish(command)
+            sent += 1
+            _spin_for(node, executor, max(0.0, t0 + sent * period - time.monotonic()))
+        for _ in range(3):
+            pub.publish(Twist())
+            _spin_for(node, executor, period)
+        print(f"sent {sent} commands in {time.monotonic() - t0:.2f} s, then zero", flush=True)
+        if odom is None:
+            return 0
+        _spin_for(node, executor, SETTLE_S)
+        commanded = {"vx": args.vx, "vy": args.vy, "wz": args.wz, "duration": args.duration}
+        odom_pair = (starts[0], odom.latest)
+        truth_pair = (starts[1], truth.latest) if starts[1] is not None and truth.latest is not None else None
+        summary = report(commanded, odom_pair, truth_pair)
+        text = json.dumps(summary, indent=2)
+        print(text)
+        if args.out is not None:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(text + "\n")
+        return 0
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(argv: list[str]) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.ground_truth and not args.report:
+        parser.error("--ground-truth needs --report")
+    try:
+        return run(args)
+    except KeyboardInterrupt:
+        return 130
+
+
+__all__ = ["Pose2D", "displacement", "main", "report", "yaw_of"]
