@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from archimede_bringup.launcher import ros_value
@@ -26,6 +27,8 @@ DRIVE_S = 3.0
 TURN_RATE = 0.3  # rad/s, in place
 TURN_S = 3.0
 ODOM_TOLERANCE = (0.05, 0.01)  # kinematics odometry against ground truth: 5 % of the distance + 1 cm
+LANDING_S = 0.5  # s to wait after a drive for messages still in flight
+STEADY_MARGIN_S = 0.1  # s before the commands end: the rover is still at speed
 
 
 def _stop(proc: subprocess.Popen) -> str:
@@ -82,7 +85,7 @@ def peer(loop, spin_until):
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("loop_test_peer", context=ctx)
-    got = {"truth": [], "odom": [], "joints": [], "imu": [], "sim_diag": []}
+    got = {"truth": [], "odom": [], "joints": [], "imu": [], "sim_diag": [], "watchdog_trips": {}}
     node.create_subscription(Odometry, "/ground_truth/odom", got["truth"].append, 50)
     node.create_subscription(Odometry, "/odom", got["odom"].append, 50)
     node.create_subscription(JointState, "/joint_states", got["joints"].append, 50)
@@ -90,8 +93,11 @@ def peer(loop, spin_until):
 
     def on_diag(msg):
         for s in msg.status:
+            values = {kv.key: kv.value for kv in s.values}
             if s.name == "sim: plant":
-                got["sim_diag"].append({kv.key: kv.value for kv in s.values} | {"level": s.level})
+                got["sim_diag"].append(values | {"level": s.level})
+            elif "watchdog_trips" in values:  # the driver's per-motor status
+                got["watchdog_trips"][s.name] = int(values["watchdog_trips"])
 
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
     pub = node.create_publisher(Twist, "/cmd_vel", 10)
@@ -134,10 +140,45 @@ def _stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def _truth_at(got, stamp: float):
-    """The ground-truth sample published nearest to `stamp` (both are stamped with wall time), so
-    odometry is judged against the rover at the same instant, whatever the delivery delays."""
-    return min(got["truth"], key=lambda m: abs(_stamp(m) - stamp))
+def _at(messages, stamp: float, within: float = 0.3):
+    """The message stamped nearest to `stamp` (every stamp here is wall time), for values that hold
+    steady around it (rates at cruise); a loaded 2-core machine delays a publisher by 0.1 s at times."""
+    nearest = min(messages, key=lambda m: abs(_stamp(m) - stamp))
+    assert abs(_stamp(nearest) - stamp) < within, f"no sample within {within} s of {stamp:.3f}"
+    return nearest
+
+
+def _dense_instant(streams, latest: float, earliest: float, near: float = 0.02) -> float:
+    """The latest wall time <= `latest` at which every stream has samples within `near` s on both
+    sides: a publisher on a loaded 2-core machine sometimes pauses for a few tenths of a second, and
+    interpolating across such a pause while the rover changes speed would misplace it."""
+    stamps = [np.sort([_stamp(m) for m in stream]) for stream in streams]
+    t = latest
+    while t >= earliest:
+        if all(np.any((s >= t - near) & (s <= t)) and np.any((s >= t) & (s <= t + near)) for s in stamps):
+            return t
+        t -= 0.005
+    raise AssertionError(f"no instant in [{earliest:.3f}, {latest:.3f}] with every stream sampled around it")
+
+
+def _pose_at(messages, stamp: float) -> tuple[float, float, float]:
+    """(x, y, yaw) of an Odometry stream at wall time `stamp`, interpolated between the samples around
+    it, so two streams from different processes compare at the same instant whatever gaps either has."""
+    t = np.array([_stamp(m) for m in messages])
+    assert t[0] <= stamp <= t[-1], f"{stamp:.3f} is outside the stream's [{t[0]:.3f}, {t[-1]:.3f}]"
+    x = [m.pose.pose.position.x for m in messages]
+    y = [m.pose.pose.position.y for m in messages]
+    yaw = np.unwrap([_yaw(m.pose.pose) for m in messages])
+    return float(np.interp(stamp, t, x)), float(np.interp(stamp, t, y)), float(np.interp(stamp, t, yaw))
+
+
+def _drive_window(peer, vx, wz, seconds):
+    """Drive, then let in-flight messages land; returns the wall times the commands started and ended."""
+    start = time.time()
+    peer.drive(vx, wz, seconds)
+    end = time.time()
+    peer.spin_until(lambda: False, LANDING_S)
+    return start, end
 
 
 def test_at_rest_the_imu_reads_gravity_up(peer):
@@ -152,43 +193,48 @@ def test_at_rest_the_imu_reads_gravity_up(peer):
 
 def test_driving_forward_moves_the_simulated_rover_by_v_t_and_odometry_agrees(peer):
     got = peer.got
-    truth0, odom0 = got["truth"][-1], got["odom"][-1]
-    peer.drive(SPEED, 0.0, DRIVE_S)
-    truth1, odom1, joints = got["truth"][-1], got["odom"][-1], got["joints"][-1]
-    elapsed = _stamp(truth1) - _stamp(truth0)
-    p0, p1 = truth0.pose.pose.position, truth1.pose.pose.position
-    dx, dy = p1.x - p0.x, p1.y - p0.y
+    start, end = _drive_window(peer, SPEED, 0.0, DRIVE_S)
+    streams = (got["truth"], got["odom"])
+    t0 = _dense_instant(streams, start, start - 1.0)  # at rest before the commands
+    t1 = _dense_instant(streams, end - STEADY_MARGIN_S, end - 1.0)  # at cruise, before they end
+    (x0, y0, yaw0), (x1, y1, yaw1) = _pose_at(got["truth"], t0), _pose_at(got["truth"], t1)
+    dx, dy = x1 - x0, y1 - y0
     # Wheels spin up in a fraction of a second: most of v t, never more than it.
-    assert 0.75 * SPEED * elapsed < dx < 1.05 * SPEED * elapsed, f"moved {dx:.3f} m in {elapsed:.2f} s"
-    assert abs(dy) < 0.05 * dx and abs(_yaw(truth1.pose.pose) - _yaw(truth0.pose.pose)) < 0.05
-    rates = dict(zip(joints.name, joints.velocity, strict=True))
+    driven = t1 - start  # at rest before the commands, so the pose at t0 is the pose at start
+    assert 0.75 * SPEED * driven < dx < 1.05 * SPEED * driven, f"moved {dx:.3f} m in {driven:.2f} s"
+    assert abs(dy) < 0.05 * dx and abs(yaw1 - yaw0) < 0.05
+    # At cruise (the last second of the drive), as medians: a 2-core machine that holds the driver
+    # back past the bus watchdog (100 ms) makes the motors stop for a moment, as real ones would.
+    cruise = [m for m in got["joints"] if t1 - 1.0 <= _stamp(m) <= t1]
+    names = cruise[0].name
     for w in ("fl", "fr", "rl", "rr"):
-        assert rates[f"wheel_{w}"] == pytest.approx(SPEED / ROVER.geometry.wheel_radius, rel=0.05)
-    assert truth1.twist.twist.linear.x == pytest.approx(SPEED, rel=0.1)
-    odom_dx = odom1.pose.pose.position.x - odom0.pose.pose.position.x
-    truth_dx = (_truth_at(got, _stamp(odom1)).pose.pose.position.x
-                - _truth_at(got, _stamp(odom0)).pose.pose.position.x)
+        k = list(names).index(f"wheel_{w}")
+        rate = float(np.median([m.velocity[k] for m in cruise]))
+        assert rate == pytest.approx(SPEED / ROVER.geometry.wheel_radius, rel=0.05)
+    speed = np.median([m.twist.twist.linear.x for m in got["truth"] if t1 - 1.0 <= _stamp(m) <= t1])
+    assert speed == pytest.approx(SPEED, rel=0.1)
+    odom_dx = _pose_at(got["odom"], t1)[0] - _pose_at(got["odom"], t0)[0]
     rel, absolute = ODOM_TOLERANCE
-    assert abs(odom_dx - truth_dx) <= rel * truth_dx + absolute, (
-        f"odometry {odom_dx:.3f} m, ground truth {truth_dx:.3f} m over the same stamps")
+    assert abs(odom_dx - dx) <= rel * dx + absolute, (
+        f"odometry {odom_dx:.3f} m, ground truth {dx:.3f} m between the same instants; watchdog trips "
+        f"{got['watchdog_trips']}" )
     peer.settle()
 
 
 def test_an_in_place_rotation_turns_the_ground_truth_yaw_the_commanded_way(peer):
     got = peer.got
-    truth0, odom0 = got["truth"][-1], got["odom"][-1]
-    peer.drive(0.0, TURN_RATE, TURN_S)
-    truth1, odom1 = got["truth"][-1], got["odom"][-1]
-    elapsed = _stamp(truth1) - _stamp(truth0)
-    turned = _yaw(truth1.pose.pose) - _yaw(truth0.pose.pose)
+    start, end = _drive_window(peer, 0.0, TURN_RATE, TURN_S)
+    streams = (got["truth"], got["odom"])
+    t0 = _dense_instant(streams, start, start - 1.0)
+    t1 = _dense_instant(streams, end - STEADY_MARGIN_S, end - 1.0)
+    (x0, y0, yaw0), (x1, y1, yaw1) = _pose_at(got["truth"], t0), _pose_at(got["truth"], t1)
+    turned = yaw1 - yaw0
     # The wheels first steer to the in-place angles, then the rover turns at about the commanded rate.
-    assert 0.5 * TURN_RATE * elapsed < turned < 1.05 * TURN_RATE * elapsed, f"turned {turned:.3f} rad"
-    p0, p1 = truth0.pose.pose.position, truth1.pose.pose.position
-    assert math.hypot(p1.x - p0.x, p1.y - p0.y) < 0.05, "an in-place turn should not travel"
-    odom_turned = _yaw(odom1.pose.pose) - _yaw(odom0.pose.pose)
-    truth_turned = (_yaw(_truth_at(got, _stamp(odom1)).pose.pose)
-                    - _yaw(_truth_at(got, _stamp(odom0)).pose.pose))
-    assert odom_turned == pytest.approx(truth_turned, rel=0.15)
+    driven = t1 - start
+    assert 0.5 * TURN_RATE * driven < turned < 1.05 * TURN_RATE * driven, f"turned {turned:.3f} rad"
+    assert math.hypot(x1 - x0, y1 - y0) < 0.05, "an in-place turn should not travel"
+    odom_turned = _pose_at(got["odom"], t1)[2] - _pose_at(got["odom"], t0)[2]
+    assert odom_turned == pytest.approx(turned, rel=0.15)
     peer.settle()
 
 

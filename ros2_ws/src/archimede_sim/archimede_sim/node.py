@@ -1,7 +1,8 @@
 """The simulator's ROS 2 shell: ground truth and the IMU out, nothing in.
 
 Runs in the `sim serve` process next to the fake bus; it only reads `SimPlant.ground_truth`
-(replaced whole by the bus thread after every step) and publishes it, stamped with wall time:
+(replaced whole by the bus thread after every step) and publishes it, stamped with the wall time
+the state was brought up to date:
 the loop runs in real time behind a serial line, so there is no /clock. It does not publish
 /tf odom -> base_link; the kinematics' odometry owns that transform.
 """
@@ -13,6 +14,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.time import Time
 from sensor_msgs.msg import Imu
 
 from archimede_description.names import FRAME_BASE, FRAME_ODOM
@@ -55,7 +57,9 @@ class GroundTruthNode(Node):
     def _publish(self) -> None:
         gt = self.plant.ground_truth
         pose = self.frame.base_link(gt)
-        stamp = self.get_clock().now().to_msg()
+        # Stamped when the state was brought up to date, not when published: a bus thread held back
+        # by a loaded machine leaves the snapshot older than the timer's tick.
+        stamp = Time(nanoseconds=int(gt.wall_time * 1e9)).to_msg()
         odom = Odometry()
         odom.header.stamp, odom.header.frame_id, odom.child_frame_id = stamp, FRAME_ODOM, FRAME_BASE
         p, q = odom.pose.pose.position, odom.pose.pose.orientation

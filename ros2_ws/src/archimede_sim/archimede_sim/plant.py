@@ -54,6 +54,7 @@ class GroundTruth:
     acceleration of G over the last step."""
 
     time: float
+    wall_time: float  # s, time.time() when the bus brought the state up to date: its ROS stamp
     position: tuple[float, float, float]
     yaw: float
     pitch: float
@@ -146,7 +147,7 @@ class SimPlant:
         self.position = np.zeros(len(self.ids))
         self.velocity = np.zeros(len(self.ids))
         self._sync_shafts()
-        self._snapshot = (self.sim_time, self.x.copy(), self._accel.copy())
+        self._snapshot = (self.sim_time, self.x.copy(), self._accel.copy(), time.time())
 
     def _clearance(self, x: np.ndarray) -> float:
         """How far to lower (or raise) the rover so its wheel touching the terrain highest just
@@ -213,7 +214,7 @@ class SimPlant:
         self._accel = (u - self._last_u) / dt
         self._last_u = u.copy()
         self._sync_shafts()
-        self._snapshot = (t, self.x.copy(), self._accel.copy())
+        self._snapshot = (t, self.x.copy(), self._accel.copy(), time.time())
         return self.position.copy(), self.velocity.copy()
 
     def _cross_check(self, torque: np.ndarray) -> None:
@@ -232,11 +233,11 @@ class SimPlant:
 
     @staticmethod
     def _ground_truth(snapshot) -> GroundTruth:
-        t, x, accel = snapshot
+        t, x, accel, wall = snapshot
         yaw, pitch, roll = (float(v) for v in x[3:6])
         body_v = rotation_zyx(yaw, pitch, roll).T @ x[NDOF:NDOF + 3]
         return GroundTruth(
-            time=t, position=tuple(float(v) for v in x[0:3]), yaw=yaw, pitch=pitch, roll=roll,
+            time=t, wall_time=wall, position=tuple(float(v) for v in x[0:3]), yaw=yaw, pitch=pitch, roll=roll,
             quaternion=quaternion_zyx(yaw, pitch, roll), linear_velocity=tuple(float(v) for v in body_v),
             angular_velocity=tuple(float(v) for v in x[NDOF + 3:NDOF + 6]),
             acceleration=tuple(float(v) for v in accel),
