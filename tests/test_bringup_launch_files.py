@@ -93,14 +93,15 @@ def test_every_launch_file_is_a_profile():
     assert names == set(PROFILES)
 
 
-def test_sim_profile_serves_its_own_link():
-    """The sim stack's bus link is per user and never the fake stack's, and its driver opens it."""
+@pytest.mark.parametrize("profile, other", [("sim", "fake"), ("fake", "sim")])
+def test_each_bus_profile_serves_its_own_per_user_link(profile, other):
+    """A bus stack's link is per user and never the other stack's, and its driver opens it."""
     import os
 
-    sim, driver, _ = PROFILES["sim"]
-    link = sim.arguments[sim.arguments.index("--link") + 1]
-    fake_links = {a for s in PROFILES["fake"] for a in s.arguments} | {s.parameters.get("port") for s in
-                                                                       PROFILES["fake"]}
-    assert link not in fake_links
+    bus, driver, _ = PROFILES[profile]
+    link = bus.arguments[bus.arguments.index("--link") + 1]
+    other_links = {a for s in PROFILES[other] for a in s.arguments} | {s.parameters.get("port") for s in
+                                                                        PROFILES[other]}
+    assert link not in other_links
     assert str(os.getuid()) in link
     assert driver.parameters["port"] == link

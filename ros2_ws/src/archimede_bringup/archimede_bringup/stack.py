@@ -9,8 +9,8 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 
-FAKE_PORT = "/tmp/archimede-fakebus"
-# Per user, and apart from the fake profile's, so a sim and a fake stack (or two users) can coexist.
+FAKE_PORT = f"/tmp/archimede-fakebus-{os.getuid()}"
+# Per user, and the sim apart from the fake, so a sim and a fake stack (or two users) can coexist.
 SIM_PORT = f"/tmp/archimede-simbus-{os.getuid()}"
 HARDWARE_PORT = "/dev/ttyACM0"
 

@@ -3,13 +3,15 @@
 Equivalent to `./archimede up fake` (a test compares this file with archimede_bringup.stack).
 """
 
+import os
+
 from launch import LaunchDescription
 from launch.actions import ExecuteProcess, TimerAction
 from launch.substitutions import PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackagePrefix
 
-FAKE_PORT = "/tmp/archimede-fakebus"
+FAKE_PORT = f"/tmp/archimede-fakebus-{os.getuid()}"  # per user: two users' stacks never share a link
 
 
 def generate_launch_description():
