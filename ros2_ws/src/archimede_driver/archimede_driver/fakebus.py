@@ -13,6 +13,7 @@ a simulator move the shafts instead of the built-in `MotorPlant`.
 
 from __future__ import annotations
 
+import math
 import struct
 import threading
 import time
@@ -28,7 +29,7 @@ from archimede_driver.motor_model import MotorBank, MotorLimits, MotorPlant, Ope
 from archimede_driver.protocol import HardwareError, Instruction
 
 BITS_PER_BYTE = 10  # start + 8 data + stop
-PHYSICS_STEP = 2e-3
+PHYSICS_STEP = 2e-3  # s between firmware updates of the default plant (a plant may ask for its own)
 MAX_CATCH_UP_STEPS = 2000
 # Thermal model of the motor: resistive heating against a first-order loss to ambient.
 AMBIENT_TEMPERATURE = 25.0
@@ -248,8 +249,12 @@ class FakeBus:
         limits: MotorLimits | None = None,
         plant=None,
         start_time: float | None = None,
+        physics_step: float = PHYSICS_STEP,
     ):
         ids = list(ids)
+        if not (math.isfinite(physics_step) and physics_step > 0.0):
+            raise ValueError(f"physics_step must be a positive number of seconds, got {physics_step!r}")
+        self.physics_step = float(physics_step)
         if not ids or len(set(ids)) != len(ids):
             raise ValueError(f"motor ids must be distinct and non-empty, got {ids}")
         code = ct.baud_code(baudrate)
@@ -285,17 +290,17 @@ class FakeBus:
             span = now - self.now
             if span <= 0.0:
                 return
-            steps = int(span / PHYSICS_STEP)
+            steps = int(span / self.physics_step)
             if steps == 0:
                 return
             # A bus left alone for long only simulates its last moments: the motors settle anyway.
             n = min(steps, MAX_CATCH_UP_STEPS)
             self._load_goals()
             for _ in range(n):
-                tau = self.bank.torque(self.plant.position, self.plant.velocity, PHYSICS_STEP)
-                self.plant.step(PHYSICS_STEP, tau)
+                tau = self.bank.torque(self.plant.position, self.plant.velocity, self.physics_step)
+                self.plant.step(self.physics_step, tau)
             self._heat(span)
-            self.now += steps * PHYSICS_STEP
+            self.now += steps * self.physics_step
             self._check_watchdogs()
             self._sync_present()
 

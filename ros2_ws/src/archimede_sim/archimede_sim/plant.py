@@ -296,13 +296,15 @@ class OdomFrame:
 
 def sim_bus(ids: Iterable[int] = range(1, 9), baudrate: int | None = None, start_time: float | None = None,
             **plant_options):
-    """A FakeBus whose motors move the simulated rover: the plant built, the bus built on it, the
-    bus's MotorBank attached. Returns the bus (its plant is `bus.plant`)."""
+    """A FakeBus whose motors move the simulated rover: the plant built, the bus built on it with
+    its firmware loops updated every control period (as the offline runs do), the bus's MotorBank
+    attached. Returns the bus (its plant is `bus.plant`)."""
     from archimede_driver.fakebus import FakeBus
     from archimede_driver.motor_model import MotorLimits
 
     plant = SimPlant(ids, **plant_options)
     bus = FakeBus(plant.ids, baudrate or plant.rover.motors.baudrate,
-                  limits=MotorLimits.from_rover(plant.rover), plant=plant, start_time=start_time)
+                  limits=MotorLimits.from_rover(plant.rover), plant=plant, start_time=start_time,
+                  physics_step=CONTROL_PERIOD)
     plant.attach(bus.bank)
     return bus

@@ -118,6 +118,21 @@ def test_torque_off_applies_no_torque(bus):
     assert [bus.plant.model.sim.tau_cap[k] for k in range(8)] == [0.0] * 8
 
 
+def test_the_bus_runs_its_firmware_loops_every_control_period_and_the_plant_follows_it():
+    """Behind the simulator the firmware updates its duty each 1 ms control period, as the offline
+    runs do (the default free-shaft plant keeps its coarser step); the plant covers the bus's time."""
+    from archimede_driver.fakebus import FakeBus
+    from archimede_sim.scenarios import CONTROL_PERIOD
+
+    bus = sim_bus(start_time=0.0, settle=0.0)
+    assert bus.physics_step == CONTROL_PERIOD
+    assert FakeBus(start_time=0.0).physics_step == PHYSICS_STEP
+    run_for(bus, 0.05)
+    assert bus.plant.sim_time == pytest.approx(bus.now, abs=1e-9)
+    with pytest.raises(ValueError, match="physics_step"):
+        FakeBus(start_time=0.0, physics_step=0.0)
+
+
 def test_step_covers_exactly_dt():
     bus = sim_bus(start_time=0.0, settle=0.0)
     plant = bus.plant
