@@ -15,6 +15,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,8 +75,6 @@ def _placeholders(folder: Path) -> dict[str, str]:
 
 def _archimede(argv: list[str], log, prefix: str) -> tuple[subprocess.Popen, object]:
     """Start `archimede argv` in its own process group; its output goes to the terminal and log."""
-    import threading
-
     proc = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", *argv], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
 

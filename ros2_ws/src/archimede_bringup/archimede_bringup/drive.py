@@ -19,6 +19,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from archimede_description.arguments import finite_number, positive_number
+
 ODOM_TOPIC = "/odom"
 JOINT_STATES_TOPIC = "/joint_states"
 GROUND_TRUTH_TOPIC = "/ground_truth/odom"
@@ -58,37 +60,15 @@ def report(commanded: dict, odom: tuple[Pose2D, Pose2D] | None,
     return out
 
 
-def _finite(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
-        return value
-    return parse
-
-
-def _positive(name: str):
-    finite = _finite(name)
-
-    def parse(text: str) -> float:
-        value = finite(text)
-        if value <= 0.0:
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text!r}")
-        return value
-    return parse
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="archimede drive", description=__doc__.split("\n\n")[0])
-    p.add_argument("--vx", type=_finite("--vx"), default=0.0, help="forward speed [m/s]")
-    p.add_argument("--vy", type=_finite("--vy"), default=0.0, help="leftward speed [m/s]")
-    p.add_argument("--wz", type=_finite("--wz"), default=0.0, help="turn rate, counter-clockwise [rad/s]")
-    p.add_argument("--duration", type=_positive("--duration"), required=True, help="seconds to drive")
-    p.add_argument("--rate", type=_positive("--rate"), default=20.0, help="command rate [Hz]")
-    p.add_argument("--wait", type=_positive("--wait"), default=10.0,
+    p.add_argument("--vx", type=finite_number("--vx"), default=0.0, help="forward speed [m/s]")
+    p.add_argument("--vy", type=finite_number("--vy"), default=0.0, help="leftward speed [m/s]")
+    p.add_argument("--wz", type=finite_number("--wz"), default=0.0,
+                   help="turn rate, counter-clockwise [rad/s]")
+    p.add_argument("--duration", type=positive_number("--duration"), required=True, help="seconds to drive")
+    p.add_argument("--rate", type=positive_number("--rate"), default=20.0, help="command rate [Hz]")
+    p.add_argument("--wait", type=positive_number("--wait"), default=10.0,
                    help="seconds to wait for a /cmd_vel subscriber (and, with --report, for /odom)")
     p.add_argument("--report", action="store_true", help="report odometry and ground truth travel")
     p.add_argument("--ground-truth", action="store_true",
@@ -111,7 +91,7 @@ class _Follower:
         self.latest = Pose2D(p.x, p.y, yaw_of(q.x, q.y, q.z, q.w))
 
 
-def _spin_for(node, executor, seconds: float, until=lambda: False) -> bool:
+def _spin_for(executor, seconds: float, until=lambda: False) -> bool:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         if until():
@@ -133,7 +113,7 @@ def run(args) -> int:
         pub = node.create_publisher(Twist, CMD_VEL_TOPIC, 10)
         odom = _Follower(node, ODOM_TOPIC) if args.report else None
         truth = _Follower(node, GROUND_TRUTH_TOPIC) if args.report else None
-        if not _spin_for(node, executor, args.wait, lambda: pub.get_subscription_count() > 0):
+        if not _spin_for(executor, args.wait, lambda: pub.get_subscription_count() > 0):
             print(f"archimede drive: nothing subscribes to {CMD_VEL_TOPIC} after {args.wait:g} s "
                   "(is the stack up? ./archimede up ...)", file=sys.stderr)
             return 1
@@ -144,16 +124,16 @@ def run(args) -> int:
             node.create_subscription(JointState, JOINT_STATES_TOPIC, joints.append, 10)
             for what, ready in ((f"joint states on {JOINT_STATES_TOPIC} (is a driver up?)", lambda: joints),
                                 (f"odometry on {ODOM_TOPIC}", lambda: odom.latest is not None)):
-                if not _spin_for(node, executor, args.wait, ready):
+                if not _spin_for(executor, args.wait, ready):
                     print(f"archimede drive: no {what} after {args.wait:g} s", file=sys.stderr)
                     return 1
             if args.ground_truth:
-                if not _spin_for(node, executor, args.wait, lambda: truth.latest is not None):
+                if not _spin_for(executor, args.wait, lambda: truth.latest is not None):
                     print(f"archimede drive: no ground truth on {GROUND_TRUTH_TOPIC} after {args.wait:g} s "
                           "(is a simulator up? ./archimede up sim)", file=sys.stderr)
                     return 1
             else:  # take it if a simulator is already talking
-                _spin_for(node, executor, 0.5, lambda: truth.latest is not None)
+                _spin_for(executor, 0.5, lambda: truth.latest is not None)
         starts = (odom.latest, truth.latest) if odom is not None else (None, None)
         command = Twist()
         command.linear.x, command.linear.y, command.angular.z = args.vx, args.vy, args.wz
@@ -163,14 +143,14 @@ def run(args) -> int:
         while time.monotonic() - t0 < args.duration:
             pub.publish(command)
             sent += 1
-            _spin_for(node, executor, max(0.0, t0 + sent * period - time.monotonic()))
+            _spin_for(executor, max(0.0, t0 + sent * period - time.monotonic()))
         for _ in range(3):
             pub.publish(Twist())
-            _spin_for(node, executor, period)
+            _spin_for(executor, period)
         print(f"sent {sent} commands in {time.monotonic() - t0:.2f} s, then zero", flush=True)
         if odom is None:
             return 0
-        _spin_for(node, executor, SETTLE_S)
+        _spin_for(executor, SETTLE_S)
         commanded = {"vx": args.vx, "vy": args.vy, "wz": args.wz, "duration": args.duration}
         odom_pair = (starts[0], odom.latest)
         truth_pair = (starts[1], truth.latest) if starts[1] is not None and truth.latest is not None else None

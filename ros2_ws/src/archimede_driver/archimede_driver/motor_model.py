@@ -87,6 +87,12 @@ class MotorLimits:
     def torque_per_amp(self) -> float:
         return self.stall_torque / self.stall_current
 
+    def shaft_torque(self, duty, velocity, cap):
+        """The DC motor's torque-speed line at PWM `duty` and shaft `velocity` [rad/s], limited to
+        +-`cap` [N m]: what the firmware's duty gives at any instant (the simulator evaluates it
+        continuously, MotorBank once per step)."""
+        return _clip(self.stall_torque * (duty - velocity / self.no_load_speed), cap)
+
 
 class MotorBank:
     """N XM430 controllers, vectorised: goal registers in, output-shaft torque out.
@@ -211,13 +217,12 @@ class MotorBank:
             _clip(self._integral, cap / DUTY_PER_PWM_UNIT),
             self._integral,
         )
-        tau = lim.stall_torque * (duty - velocity / lim.no_load_speed)
         current_modes = (mode == _MODE_CURRENT) | (mode == _MODE_CURRENT_BASED_POSITION)
         amp_cap = np.where(
             current_modes, np.minimum(self.current_limit, np.abs(self.goal_current)), self.current_limit
         )
         tau_cap = amp_cap * lim.torque_per_amp
-        tau = _clip(tau, tau_cap)
+        tau = lim.shaft_torque(duty, velocity, tau_cap)
         tau = np.where(active, tau, 0.0)
         self.duty = np.where(active, duty, 0.0)
         self.torque_cap = np.where(active, tau_cap, 0.0)

@@ -17,12 +17,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import math
 import os
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from archimede_description.arguments import finite_number, positive_number
 
 CHANNELS = ("Bl_z", "Br_z", "G_z", "pitch", "roll")
 OBSTACLE_SPEEDS = (0.34, 1.0, 2.0)   # m/s, the paper's case 2
@@ -108,31 +109,6 @@ def write_run(out: Path, result, settings: dict, *, title: str, reference=None,
 
 # ------------------------------------------------------------------ argument parsing
 
-def _positive(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (math.isfinite(value) and value > 0.0):
-            raise argparse.ArgumentTypeError(f"{name} must be a positive number, got {text!r}")
-        return value
-    return parse
-
-
-def _finite(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
-        return value
-
-    return parse
-
-
 def _speed(text: str) -> float:
     try:
         value = float(text)
@@ -148,7 +124,7 @@ def _float_list(name: str):
     def parse(text: str) -> tuple[float, ...]:
         values = []
         for part in text.split(","):
-            values.append(_positive(name)(part.strip()))
+            values.append(positive_number(name)(part.strip()))
         return tuple(values)
     return parse
 
@@ -202,11 +178,13 @@ def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | No
     p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=INTEGRATORS,
                    help=f"integrator (see docs/sim-model.md; default {DEFAULT_INTEGRATOR}; "
                         "rk45 is the paper's)")
-    p.add_argument("--step", type=_positive("--step"),
+    p.add_argument("--step", type=positive_number("--step"),
                    help="step [s] of the fixed-step integrators (default: theirs)")
-    p.add_argument("--rtol", type=_positive("--rtol"), help="relative tolerance (default: the integrator's)")
-    p.add_argument("--atol", type=_positive("--atol"), help="absolute tolerance (default: the integrator's)")
-    p.add_argument("--duration", type=_positive("--duration"), default=duration_default,
+    p.add_argument("--rtol", type=positive_number("--rtol"),
+                   help="relative tolerance (default: the integrator's)")
+    p.add_argument("--atol", type=positive_number("--atol"),
+                   help="absolute tolerance (default: the integrator's)")
+    p.add_argument("--duration", type=positive_number("--duration"), default=duration_default,
                    help="simulated time [s]" + (f" (default {duration_default})" if duration_default else ""))
     p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
                    help="override a rover-description number by its dotted key (repeatable)")
@@ -246,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", type=_count("--workers"),
                        help="LocalCluster workers (default: all cores)")
     where.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
-    sweep.add_argument("--connect-timeout", type=_positive("--connect-timeout"), default=10.0,
+    sweep.add_argument("--connect-timeout", type=positive_number("--connect-timeout"), default=10.0,
                        help="seconds to wait for --scheduler (default 10)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_solver_options(sweep, 1.0)
@@ -259,9 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--link", required=True, help="path to make a symlink to the pseudo-terminal")
     serve.add_argument("--terrain", default="flat",
                        help="a shipped terrain's name or a terrain JSON file (default: flat)")
-    serve.add_argument("--x", type=_finite("--x"), default=0.0, help="start x of G in the terrain [m]")
-    serve.add_argument("--y", type=_finite("--y"), default=0.0, help="start y of G in the terrain [m]")
-    serve.add_argument("--rate", type=_positive("--rate"), default=50.0,
+    serve.add_argument("--x", type=finite_number("--x"), default=0.0, help="start x of G in the terrain [m]")
+    serve.add_argument("--y", type=finite_number("--y"), default=0.0, help="start y of G in the terrain [m]")
+    serve.add_argument("--rate", type=positive_number("--rate"), default=50.0,
                        help="ground-truth and IMU publishing rate [Hz] (default 50)")
     from archimede_sim.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
 

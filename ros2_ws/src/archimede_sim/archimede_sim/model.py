@@ -221,6 +221,7 @@ class Model:
         self.rover = rover
         self.extensions = tuple(extensions)
         self.lib = load_library(self.extensions)
+        self._rosenbrock = {"rosenbrock2": self.lib.am_rosenbrock2, "ros34pw2": self.lib.am_ros34pw2}
         self.p = model_parameters(rover)
         self.ep = np.array(parameter_vector(self.extensions, extension_values) or [0.0])
         self.extension_names = [f"{e.name}.{p}" for e in self.extensions for p in e.parameters]
@@ -355,9 +356,8 @@ class Model:
                    atol: float, stats: np.ndarray) -> None:
         """Advance x in place from t0 to t1 with the adaptive Rosenbrock-W `method` (rosenbrock2 or
         ros34pw2); h carries [step, previous error] between calls."""
-        fn = {"rosenbrock2": self.lib.am_rosenbrock2, "ros34pw2": self.lib.am_ros34pw2}[method]
-        ok = fn(self._ptr, x.ctypes.data_as(_dp), t0, t1, h.ctypes.data_as(_dp), rtol, atol,
-                stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
+        ok = self._rosenbrock[method](self._ptr, x.ctypes.data_as(_dp), t0, t1, h.ctypes.data_as(_dp),
+                                      rtol, atol, stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
         if not ok:
             raise FloatingPointError(f"Rosenbrock-W {method} failed between t={t0} and {t1}")
 

@@ -219,9 +219,7 @@ class SimPlant:
 
     def _cross_check(self, torque: np.ndarray) -> None:
         """The torque the bus computed must be the bank's duty law at our shaft speed."""
-        lim = self._bank.limits
-        expected = np.clip(lim.stall_torque * (self._bank.duty - self.velocity / lim.no_load_speed),
-                           -self._bank.torque_cap, self._bank.torque_cap)
+        expected = self._bank.limits.shaft_torque(self._bank.duty, self.velocity, self._bank.torque_cap)
         if np.any(np.abs(expected - torque) > TORQUE_CHECK_TOL):
             self.torque_mismatches += 1
 

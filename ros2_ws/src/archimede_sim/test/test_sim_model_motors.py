@@ -5,7 +5,7 @@ import ctypes
 import numpy as np
 
 from archimede_description import load_rover
-from archimede_sim.model import NDOF, NX, compiled_motors, load_library
+from archimede_sim.model import NDOF, compiled_motors, load_library
 from archimede_sim.scenarios import _motor_bank, drop_model
 
 _dp = ctypes.POINTER(ctypes.c_double)
@@ -56,7 +56,6 @@ def test_held_duty_gives_motor_bank_torque_at_every_shaft_speed():
         _, f_on = model.mass_and_force(y)
         assert np.allclose(f_on[joints] - f_off[joints], tau, rtol=1e-10, atol=1e-12)
         assert np.allclose(np.delete(f_on - f_off, joints), 0.0)
-    assert y.shape == (NX,)
 
 
 def test_unsupported_motor_settings_fall_back_to_motor_bank():

@@ -503,6 +503,25 @@ static void mass_times(const double *tri, const double *v, double *out)
     }
 }
 
+/* What every Rosenbrock-W step starts with: M, F + Q and their partial Jacobian at x, the iteration
+ * matrix for g = gamma h factored into A / piv, and copies of M (packed) and the spring slopes, since
+ * the stages' evaluations overwrite the work arrays. Returns 0 on a singular matrix. */
+static int rosenbrock_setup(am_sim *s, const double *x, double t, double g, double *A, int *piv,
+                            double *Mn, double *Kb)
+{
+    const double *q = x, *u = x + NDOF;
+    s->n_rhs++;
+    s->want_jac = 1;
+    am_mass_forcing(q, u, s->p, s->mf);
+    applied(s, t, q, u);
+    s->want_jac = 0;
+    iteration_matrix(s, g, A);
+    if (!lu_factor(A, piv)) return 0;
+    memcpy(Mn, s->mf, NTRI * sizeof(double));
+    memcpy(Kb, s->Kb, 8 * sizeof(double));
+    return 1;
+}
+
 /* One step of the two-stage Rosenbrock-W method ROS2 (Verwer, Spee, Blom, Hundsdorfer 1999),
  * gamma = 1 - 1/sqrt(2):
  *   W k1 = f(y0),  W k2 = f(y0 + h k1) - 2 k1,  y1 = y0 + h (3/2 k1 + 1/2 k2),  W = I - gamma h J.
@@ -518,15 +537,7 @@ static int rosenbrock2_step(am_sim *s, const double *x, double t, double h, doub
     double kq1[NDOF], ku1[NDOF], kq2[NDOF], ku2[NDOF];
     int piv[NDOF];
     const double *q = x, *u = x + NDOF;
-    s->n_rhs++;
-    s->want_jac = 1;
-    am_mass_forcing(q, u, s->p, s->mf);
-    applied(s, t, q, u);
-    s->want_jac = 0;
-    iteration_matrix(s, g, A);
-    if (!lu_factor(A, piv)) return 0;
-    memcpy(Mn, s->mf, sizeof Mn);
-    memcpy(Kb, s->Kb, sizeof Kb);
+    if (!rosenbrock_setup(s, x, t, g, A, piv, Mn, Kb)) return 0;
     for (int i = 0; i < NDOF; i++) Mru[i] = s->mf[NTRI + i] + s->Q[i];
     am_qdot(q, u, rq);
     rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, kq1, ku1);
@@ -634,22 +645,14 @@ static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x
     double U[4][NX];
     int piv[NDOF];
     const double *q = x, *u = x + NDOF;
-    s->n_rhs++;
-    s->want_jac = 1;
-    am_mass_forcing(q, u, s->p, s->mf);
-    applied(s, t, q, u);
-    s->want_jac = 0;
-    iteration_matrix(s, g, A);
-    if (!lu_factor(A, piv)) return 0;
-    memcpy(Mn, s->mf, sizeof Mn);
-    memcpy(Kb, s->Kb, sizeof Kb);
-    for (int i = 0; i < NDOF; i++) fy[NDOF + i] = 0.0; /* f(y0): u part as M^-1 (F + Q), below */
+    if (!rosenbrock_setup(s, x, t, g, A, piv, Mn, Kb)) return 0;
     for (int stage = 0; stage < 4; stage++) {
-        if (stage == 0) {
-            am_qdot(q, u, fy);
-            for (int i = 0; i < NDOF; i++) Mru[i] = s->mf[NTRI + i] + s->Q[i]; /* M f_u, exactly */
-            for (int i = 0; i < NDOF; i++) rq[i] = fy[i];
+        if (stage == 0) { /* f(y0): q part T(q) u, u part M f_u = F + Q exactly */
+            am_qdot(q, u, rq);
+            for (int i = 0; i < NDOF; i++) Mru[i] = s->mf[NTRI + i] + s->Q[i];
         } else {
+            double c[3];
+            for (int j = 0; j < stage; j++) c[j] = RW_C[stage][j] / h;
             for (int i = 0; i < NX; i++) {
                 double acc = x[i];
                 for (int j = 0; j < stage; j++) acc += RW_AT[stage][j] * U[j][i];
@@ -658,7 +661,7 @@ static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x
             if (!am_rhs(s, t + RW_ALPHA[stage] * h, y, fy)) return 0;
             for (int i = 0; i < NX; i++) {
                 double acc = fy[i];
-                for (int j = 0; j < stage; j++) acc += RW_C[stage][j] / h * U[j][i];
+                for (int j = 0; j < stage; j++) acc += c[j] * U[j][i];
                 if (i < NDOF) rq[i] = acc; else d[i - NDOF] = acc;
             }
             mass_times(Mn, d, Mru);
