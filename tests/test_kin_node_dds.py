@@ -64,7 +64,9 @@ def peer(node_process, spin_until):
     p = Peer()
     p.got, p.node, p.pubs, p.client, p.executor, p.SetMode, p.JointState = (
         got, node, pubs, client, executor, SetMode, JointState)
-    assert p.spin_until(lambda: len(got["wheels"]) > 3, 30), "no /wheel_commands from the node"
+    # Every stream the tests index: a subscription can be matched a little after another.
+    ready = lambda: len(got["wheels"]) > 3 and got["status"]  # noqa: E731
+    assert p.spin_until(ready, 30), "no /wheel_commands or status from the node"
     yield p
     executor.shutdown()
     node.destroy_node()

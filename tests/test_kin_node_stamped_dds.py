@@ -33,7 +33,8 @@ def test_stamped_twist_and_drive_command_move_the_rover(ros_env, spin_until):
     executor.add_node(node)
 
     def until(predicate, timeout, every):
-        return spin_until(executor, lambda: bool(wheels) and predicate(), timeout, every, proc)
+        # Both topics: the status subscription may be matched a little after the wheel commands'.
+        return spin_until(executor, lambda: bool(wheels) and bool(status) and predicate(), timeout, every, proc)
 
     def stamped():
         msg = TwistStamped()
