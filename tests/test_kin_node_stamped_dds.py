@@ -34,7 +34,8 @@ def test_stamped_twist_and_drive_command_move_the_rover(ros_env, spin_until):
 
     def until(predicate, timeout, every):
         # Both topics: the status subscription may be matched a little after the wheel commands'.
-        return spin_until(executor, lambda: bool(wheels) and bool(status) and predicate(), timeout, every, proc)
+        ready = lambda: bool(wheels) and bool(status) and predicate()  # noqa: E731
+        return spin_until(executor, ready, timeout, every, proc)
 
     def stamped():
         msg = TwistStamped()

@@ -192,7 +192,8 @@ def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | No
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="archimede sim", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True, metavar="{drop,obstacle,sweep,terrains,serve}")
+    sub = parser.add_subparsers(dest="command", required=True,
+                                metavar="{drop,obstacle,sweep,fidelity,terrains,serve}")
 
     drop = sub.add_parser("drop", help="the paper's drop test (Table 2 initial conditions)")
     drop.add_argument("--attitude", choices=("horizontal", "skewed"), default="horizontal")
@@ -228,6 +229,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="seconds to wait for --scheduler (default 10)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_solver_options(sweep, 1.0)
+
+    from archimede_sim import fidelity_cli  # its module imports this one's helpers
+
+    fidelity_cli.add_parser(sub, _add_solver_options)
 
     terrains = sub.add_parser("terrains", help="regenerate the shipped terrain files")
     terrains.add_argument("--out", type=Path, help="folder (default: the package's terrains/)")
@@ -477,8 +482,10 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse has printed the message naming the argument
         return int(exc.code or 0)
-    commands = {"drop": cmd_drop, "obstacle": cmd_obstacle, "sweep": cmd_sweep, "terrains": cmd_terrains,
-                "serve": cmd_serve}
+    from archimede_sim.fidelity_cli import cmd_fidelity
+
+    commands = {"drop": cmd_drop, "obstacle": cmd_obstacle, "sweep": cmd_sweep, "fidelity": cmd_fidelity,
+                "terrains": cmd_terrains, "serve": cmd_serve}
     try:
         return commands[args.command](args)
     except UsageError as exc:

@@ -13,6 +13,9 @@ Writing one: `body` is C code run at every right-hand-side evaluation with these
   rl, rr), IDX_WHEEL (19), IDX_PHI (6). A joint torque tau on joint coordinate i is simply
   Q[i] += tau (the coordinates are relative joint angles). An extension may also replace an actuator
   (`replaces` = ("steer_motors",) or ("drive_motors",)): the runner then leaves those motors off.
+Stiff terms (a steep friction curve, a hard spring) should also give their slopes to the stiff
+integrators, or those take tiny steps: ADD_DQDU(i, d) adds d = dQ[i]/du[i], ADD_DQDBETA(j, d) adds
+d = dQ[IDX_BETA + j]/dbeta_j (j = 0..7); both do nothing in evaluations that need no Jacobian.
 
 Example: `steer_hub_compliance()` below, tested in test_sim_model_extensions.py.
 """
@@ -26,10 +29,13 @@ _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 ACTUATORS = ("steer_motors", "drive_motors")
 
 PRELUDE = """
+#include <math.h>
 #define IDX_PHI 6
 #define IDX_BETA 7
 #define IDX_STEER 15
 #define IDX_WHEEL 19
+#define ADD_DQDU(i, d) do { if (D) D[(i) * 23 + (i)] += (d); } while (0)
+#define ADD_DQDBETA(j, d) do { if (Kb) Kb[j] += (d); } while (0)
 """
 
 
@@ -66,11 +72,13 @@ def c_source(extensions: tuple[Extension, ...]) -> str:
         decls = "".join(f"    const double {p} = ep[{i}];\n" for i, p in enumerate(ext.parameters))
         parts.append(
             f"static void ext_{ext.name}(double t, const double *q, const double *u, const double *ep,"
-            f" double *Q)\n{{\n{decls}    (void)t; (void)q; (void)u; (void)ep;\n{ext.body}\n}}\n")
-        calls.append(f"    ext_{ext.name}(t, q, u, ep + {offset}, Q);")
+            f" double *Q, double *D, double *Kb)\n{{\n{decls}"
+            f"    (void)t; (void)q; (void)u; (void)ep; (void)D; (void)Kb;\n{ext.body}\n}}\n")
+        calls.append(f"    ext_{ext.name}(t, q, u, ep + {offset}, Q, D, Kb);")
         offset += len(ext.parameters)
     parts.append("void am_extensions(double t, const double *q, const double *u, const double *ep,"
-                 " double *Q)\n{\n    (void)t; (void)q; (void)u; (void)ep; (void)Q;\n"
+                 " double *Q, double *D, double *Kb)\n{\n"
+                 "    (void)t; (void)q; (void)u; (void)ep; (void)Q; (void)D; (void)Kb;\n"
                  + "\n".join(calls) + "\n}\n")
     return "\n".join(parts)
 
@@ -113,4 +121,72 @@ def wheel_rate_servo(rate: float, gain: float = 1.0) -> Extension:
         body=("    for (int k = 0; k < 4; k++)\n"
               "        Q[IDX_WHEEL + k] += gain * (rate - u[IDX_WHEEL + k]);"),
         doc="ideal wheel-rate servo [rad/s, N m s/rad]",
+    )
+
+
+def drive_train_play(gap: float = 0.1, stiffness: float = 1.0, damping: float = 0.01,
+                     torque_limit: float = 1.0) -> Extension:
+    """The drive train as play and a torsional spring to the held motor shaft, in place of the drive
+    motors' stiff velocity loop: within +-gap [rad] the wheel turns freely, beyond it the gear train
+    winds up (stiffness, damping), never past the motor's torque_limit. The paper (Section 4) names
+    wheel-axle play; with it the feet can roll instead of being braced by friction in a drop."""
+    return Extension(
+        name="drive_train_play",
+        parameters={"gap": gap, "stiffness": stiffness, "damping": damping, "torque_limit": torque_limit},
+        replaces=("drive_motors",),
+        body=("    for (int k = 0; k < 4; k++) {\n"
+              "        const int i = IDX_WHEEL + k;\n"
+              "        double wind = q[i] > gap ? q[i] - gap : (q[i] < -gap ? q[i] + gap : 0.0);\n"
+              "        double tau = -stiffness * wind - damping * u[i];\n"
+              "        if (tau > torque_limit) tau = torque_limit;\n"
+              "        else if (tau < -torque_limit) tau = -torque_limit;\n"
+              "        else ADD_DQDU(i, -damping);\n"
+              "        Q[i] += tau;\n"
+              "    }"),
+        doc="drive-train play and wind-up [rad, N m/rad, N m s/rad, N m]",
+    )
+
+
+def module_joint_friction(torque: float = 0.1, smoothing: float = 0.05) -> Extension:
+    """Dry friction in the eight module hinges: torque [N m] opposing the joint rate, smoothed over
+    `smoothing` [rad/s] (tanh). Viscous c_q alone lets a leg ring for several periods; a hinge with
+    dry friction stops in a few."""
+    return Extension(
+        name="module_joint_friction",
+        parameters={"torque": torque, "smoothing": smoothing},
+        body=("    for (int j = 0; j < 8; j++) {\n"
+              "        const int i = IDX_BETA + j;\n"
+              "        double th = tanh(u[i] / smoothing);\n"
+              "        Q[i] -= torque * th;\n"
+              "        ADD_DQDU(i, -torque * (1.0 - th * th) / smoothing);\n"
+              "    }"),
+        doc="module-hinge dry friction [N m, rad/s]",
+    )
+
+
+def s_structure_backlash(preloads, stiffness: float, sharpness: float, gap: float = 0.0) -> Extension:
+    """Backlash in the S-structures: each module joint turns freely through +-gap [rad] before its
+    preloaded spring (eq. 1) engages, the built-in law shifted outwards by the gap. Written as the
+    difference to the built-in law, so the description's springs stay the one source; `preloads`
+    are the eight m0 [N m] in joint order (fl1, fl2, ..., rr2), `stiffness` and `sharpness` eq. 1's."""
+    preloads = [float(m) for m in preloads]
+    if len(preloads) != 8:
+        raise ValueError(f"s_structure_backlash: needs 8 preloads, got {len(preloads)}")
+    parameters = {"gap": gap, "stiffness": stiffness, "sharpness": sharpness}
+    parameters.update({f"m0_{j}": m for j, m in enumerate(preloads)})
+    names = ", ".join(f"m0_{j}" for j in range(8))
+    return Extension(
+        name="s_structure_backlash",
+        parameters=parameters,
+        body=(f"    const double m0[8] = {{{names}}};\n"
+              "    for (int j = 0; j < 8; j++) {\n"
+              "        const double b = q[IDX_BETA + j], a = 2.0 * m0[j] / M_PI;\n"
+              "        const double e = b > gap ? b - gap : (b < -gap ? b + gap : 0.0);\n"
+              "        const double fb = sharpness * b, fe = sharpness * e;\n"
+              "        Q[IDX_BETA + j] += (a * atan(fb) + stiffness * b) - (a * atan(fe) + stiffness * e);\n"
+              "        double slope = (a * sharpness / (1.0 + fb * fb) + stiffness);\n"
+              "        if (e != 0.0) slope -= a * sharpness / (1.0 + fe * fe) + stiffness;\n"
+              "        ADD_DQDBETA(j, slope);\n"
+              "    }"),
+        doc="S-structure backlash [rad] (preloads, stiffness and sharpness from the description)",
     )

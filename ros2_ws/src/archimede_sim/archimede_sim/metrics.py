@@ -81,7 +81,7 @@ def load_reference(path: str | os.PathLike, column: str = "Smoothed") -> Referen
     return ReferenceSeries(t_arr, z_arr, str(p))
 
 
-def _gravity(gravity: float | None) -> float:
+def resolve_gravity(gravity: float | None) -> float:
     """The given g, else the rover description's (the value the simulation used)."""
     if gravity is not None:
         return float(gravity)
@@ -99,7 +99,7 @@ def touchdown_time(t, z, gravity: float | None = None, tolerance: float = BRAKIN
     fixed threshold delays the detection by about the same for any two similar drops, which is
     what the alignment needs.
     """
-    gravity = _gravity(gravity)
+    gravity = resolve_gravity(gravity)
     t = np.asarray(t, dtype=np.float64)
     z = np.asarray(z, dtype=np.float64)
     try:
@@ -138,7 +138,7 @@ def _ballistic_fit(t, z, gravity: float, tolerance: float):
 
 def release_height(t, z, gravity: float | None = None, tolerance: float = BRAKING_TOLERANCE) -> float:
     """Height at which a falling series was released from rest: the apex of its fitted ballistic arc."""
-    gravity = _gravity(gravity)
+    gravity = resolve_gravity(gravity)
     a, b, _, _ = _ballistic_fit(t, z, gravity, tolerance)
     return a + b * b / (2.0 * gravity)
 
@@ -193,7 +193,7 @@ def drop_indices(t_sim, z_sim, t_ref, z_ref, *, t_rest: float = 1.0, gravity: fl
                  marker_offset: float = 0.0) -> DropIndices:
     """The paper's drop-test indices of a simulated pin height against a reference, aligned by impact;
     with `marker_offset` those of a marker that far below the simulated point."""
-    gravity = _gravity(gravity)
+    gravity = resolve_gravity(gravity)
     if not math.isfinite(marker_offset):
         raise ValueError(f"marker_offset must be finite, got {marker_offset}")
     t_sim = np.asarray(t_sim, dtype=np.float64)

@@ -112,30 +112,49 @@ def _sources(extensions: tuple[Extension, ...]) -> dict[str, str]:
             "extensions.c": c_source(extensions)}
 
 
-def build_library(extensions: tuple[Extension, ...] = ()) -> Path:
-    """Compile the model for this structure unless the cache already holds it; returns the .so path."""
-    sources = _sources(extensions)
+def _digest(*parts: str) -> str:
     digest = hashlib.sha256()
-    for name in sorted(sources):
-        digest.update(name.encode() + b"\0" + sources[name].encode() + b"\0")
+    for part in parts:
+        digest.update(part.encode() + b"\0")
     digest.update(" ".join(CFLAGS).encode())
-    key = digest.hexdigest()[:20]
-    target = cache_dir() / "sim" / f"archimede_model_{key}.so"
+    return digest.hexdigest()[:20]
+
+
+def _run_gcc(args: list[str]) -> None:
+    result = subprocess.run(["gcc", *args], capture_output=True, text=True)
+    if result.returncode != 0:
+        raise RuntimeError(f"compiling the model failed:\n{result.stderr[-4000:]}")
+
+
+def _object(name: str, text: str) -> Path:
+    """One source compiled to a cached object file. The generated model (seconds of gcc) is compiled
+    once, so a new extension costs only its own small file and a link: trying candidate physics by
+    the dozen stays cheap."""
+    target = cache_dir() / "sim" / "obj" / f"{Path(name).stem}_{_digest(name, text)}.o"
     if target.is_file():
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        paths = []
-        for name, text in sources.items():
-            path = Path(tmp) / name
-            path.write_text(text)
-            paths.append(str(path))
+        src = Path(tmp) / name
+        src.write_text(text)
         out = Path(tmp) / target.name
-        cmd = ["gcc", *CFLAGS, "-o", str(out), *paths, "-lm"]
-        result = subprocess.run(cmd, capture_output=True, text=True)
-        if result.returncode != 0:
-            raise RuntimeError(f"compiling the model failed:\n{result.stderr[-4000:]}")
+        _run_gcc([*CFLAGS, "-c", "-o", str(out), str(src)])
         os.replace(out, target)  # atomic: concurrent builders (sweep workers) never see half a file
+    return target
+
+
+def build_library(extensions: tuple[Extension, ...] = ()) -> Path:
+    """Link the model for this structure unless the cache already holds it; returns the .so path."""
+    sources = _sources(extensions)
+    key = _digest(*(f"{name}\0{sources[name]}" for name in sorted(sources)))
+    target = cache_dir() / "sim" / f"archimede_model_{key}.so"
+    if target.is_file():
+        return target
+    objects = [str(_object(name, text)) for name, text in sorted(sources.items())]
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        out = Path(tmp) / target.name
+        _run_gcc([*CFLAGS, "-o", str(out), *objects, "-lm"])
+        os.replace(out, target)
     return target
 
 
@@ -313,6 +332,18 @@ class Model:
         self.lib.am_mass_and_force(self._ptr, t, x.ctypes.data_as(_dp), M.ctypes.data_as(_dp),
                                    f.ctypes.data_as(_dp))
         return M, f
+
+    def force_slopes(self, x: np.ndarray, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """The analytic slopes the stiff integrators put in their iteration matrix: D = dQ/du
+        (23 x 23; damping, friction, contact, motors, extensions) and dQ[beta_j]/dbeta_j (8;
+        the S-structure springs and extensions), at state x."""
+        self.sim.want_jac = 1
+        try:
+            self.mass_and_force(x, t)
+            return (np.ctypeslib.as_array(self.sim.D).reshape(NDOF, NDOF).copy(),
+                    np.ctypeslib.as_array(self.sim.Kb).copy())
+        finally:
+            self.sim.want_jac = 0
 
     def points(self, X: np.ndarray) -> np.ndarray:
         """(n, 3, 3): G, B_l, B_r positions for each state row of X."""

@@ -43,3 +43,72 @@ def test_compliant_hub_lets_the_wheels_turn_on_impact():
     soft = run_drop(integrator="implicit_euler", duration=0.3, extensions=(steer_hub_compliance(0.5, 0.005),))
     steer = slice(15, 19)
     assert np.abs(soft.states[:, steer]).max() > 10 * np.abs(stiff.states[:, steer]).max()
+
+
+def _force_difference(extension, values, x):
+    """Q with the extension minus Q without, the extension's slopes as the model reports them, and a
+    function giving the same slopes by central differences of that force difference."""
+    rover = load_rover()
+    flat = Terrain.flat(-10.0, half_size=1.0)  # far below: no contact
+    plain, ext = Model(rover, flat), Model(rover, flat, extensions=(extension,), extension_values=values)
+    (_, f0), (_, f1) = plain.mass_and_force(x), ext.mass_and_force(x)
+    (d0, k0), (d1, k1) = plain.force_slopes(x), ext.force_slopes(x)
+
+    def numeric(index, h=1e-7):
+        xp, xm = x.copy(), x.copy()
+        xp[index] += h
+        xm[index] -= h
+        diff = lambda y: ext.mass_and_force(y)[1] - plain.mass_and_force(y)[1]  # noqa: E731
+        return (diff(xp) - diff(xm)) / (2 * h)
+
+    return f1 - f0, d1 - d0, k1 - k0, numeric
+
+
+def test_drive_train_play_is_free_inside_the_gap_and_winds_up_beyond_it():
+    from archimede_sim.extensions import drive_train_play
+
+    x = np.zeros(NX)
+    x[19:23] = [0.05, -0.05, 0.3, -0.4]          # two wheels inside a 0.1 rad gap, two beyond
+    x[NDOF + 19:NDOF + 23] = [1.0, -2.0, 0.5, 0.0]
+    values = {"drive_train_play.gap": 0.1, "drive_train_play.stiffness": 2.0,
+              "drive_train_play.damping": 0.03, "drive_train_play.torque_limit": 0.5}
+    dq, dd, _, numeric = _force_difference(drive_train_play(), values, x)
+    wind = np.array([0.0, 0.0, 0.2, -0.3])
+    expected = np.clip(-2.0 * wind - 0.03 * x[NDOF + 19:NDOF + 23], -0.5, 0.5)
+    assert np.allclose(dq[19:23], expected, atol=1e-12)
+    assert np.allclose(np.delete(dq, range(19, 23)), 0.0, atol=1e-12)
+    for k in range(4):  # the slope the integrators see equals the force's own
+        assert dd[19 + k, 19 + k] == pytest.approx(numeric(NDOF + 19 + k)[19 + k], abs=1e-6)
+
+
+def test_module_joint_friction_opposes_the_hinge_rate_with_its_slope():
+    from archimede_sim.extensions import module_joint_friction
+
+    x = np.zeros(NX)
+    x[NDOF + 7:NDOF + 15] = np.linspace(-0.2, 0.2, 8)
+    values = {"module_joint_friction.torque": 0.3, "module_joint_friction.smoothing": 0.05}
+    dq, dd, _, numeric = _force_difference(module_joint_friction(), values, x)
+    assert np.allclose(dq[7:15], -0.3 * np.tanh(x[NDOF + 7:NDOF + 15] / 0.05), atol=1e-12)
+    for j in range(8):
+        assert dd[7 + j, 7 + j] == pytest.approx(numeric(NDOF + 7 + j)[7 + j], rel=1e-5)
+
+
+def test_s_structure_backlash_frees_the_joint_inside_the_gap_and_shifts_the_spring_beyond():
+    from archimede_description import WHEELS
+    from archimede_sim.extensions import s_structure_backlash
+
+    rover = load_rover()
+    ss = rover.s_structure
+    m0 = [getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
+    ext_def = s_structure_backlash(m0, ss.stiffness, ss.sharpness)
+    gap = 0.01
+    x = np.zeros(NX)
+    x[7:15] = [0.005, -0.004, 0.03, -0.05, 0.0, 0.009, -0.02, 0.1]
+    dq, _, dk, numeric = _force_difference(ext_def, {"s_structure_backlash.gap": gap}, x)
+    beta = x[7:15]
+    e = np.sign(beta) * np.maximum(np.abs(beta) - gap, 0.0)
+    law = lambda b: -(2 * np.asarray(m0) / np.pi) * np.arctan(ss.sharpness * b) - ss.stiffness * b  # noqa: E731
+    assert np.allclose(dq[7:15], law(e) - law(beta), atol=1e-9)  # the law shifted out by the gap
+    assert np.allclose(np.delete(dq, range(7, 15)), 0.0, atol=1e-12)
+    for j in range(8):
+        assert dk[j] == pytest.approx(numeric(7 + j, h=1e-9)[7 + j], rel=1e-3, abs=1e-2)

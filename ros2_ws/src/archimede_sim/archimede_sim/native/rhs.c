@@ -21,7 +21,8 @@ void am_mass_forcing(const double *q, const double *u, const double *p, double *
 void am_qdot(const double *q, const double *u, double *out);
 void am_wheel_kinematics(const double *q, const double *p, double *out);
 void am_points(const double *q, const double *p, double *out);
-void am_extensions(double t, const double *q, const double *u, const double *ep, double *Q);
+void am_extensions(double t, const double *q, const double *u, const double *ep, double *Q, double *D,
+                   double *Kb);
 
 typedef struct {
     const double *p;       /* generated-model parameters */
@@ -305,7 +306,7 @@ static void applied(am_sim *s, double t, const double *q, const double *u)
     am_wheel_kinematics(q, s->p, s->wk);
     s->n_contacts = 0;
     for (int w = 0; w < 4; w++) wheel_contact(s, w, s->wk + w * NWK, u);
-    am_extensions(t, q, u, s->ep, s->Q);
+    am_extensions(t, q, u, s->ep, s->Q, s->want_jac ? s->D : NULL, s->want_jac ? s->Kb : NULL);
 }
 
 /* Cholesky of the packed lower triangle into s->L; returns 0 if M is not positive definite. */

@@ -1,0 +1,149 @@
+"""Candidate physics for the fidelity tool: what the model may have left out, each with the
+parameters a fit may vary and the range it may vary them over.
+
+Two kinds, so that a diagnosis can tell them apart: an EXTENSION adds physics the model does not
+have (the paper's Section 4 names wheel-axle play, steering-hub compliance and S-structure
+backlash); a DESCRIPTION candidate re-tunes a number the model already has (the module damping
+c_q). Missing physics is only named when it explains more of the difference than re-tuning does.
+
+Ranges are physical, not convenient: a drive-train gap beyond 0.6 rad (34 degrees) or a
+backlash beyond 0.03 rad would be visible on the prototype by hand.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from archimede_sim import extensions as ext
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One fitted number: its bounds, whether it varies over decades (log), and the coarse values
+    a diagnosis tries first."""
+
+    name: str
+    low: float
+    high: float
+    scan: tuple[float, ...]
+    log: bool = False
+    unit: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.low < self.high:
+            raise ValueError(f"parameter {self.name}: low {self.low} must be below high {self.high}")
+        if self.log and self.low <= 0:
+            raise ValueError(f"parameter {self.name}: a log-scaled range must be positive")
+        for v in self.scan:
+            if not self.low <= v <= self.high:
+                raise ValueError(f"parameter {self.name}: scan value {v} outside [{self.low}, {self.high}]")
+
+    def from_unit(self, s: float) -> float:
+        """The value at s in [0, 1] of the (log-)range: the fit works in that cube."""
+        s = min(max(float(s), 0.0), 1.0)
+        if self.log:
+            return math.exp(math.log(self.low) + s * (math.log(self.high) - math.log(self.low)))
+        return self.low + s * (self.high - self.low)
+
+    def to_unit(self, value: float) -> float:
+        if self.log:
+            return (math.log(value) - math.log(self.low)) / (math.log(self.high) - math.log(self.low))
+        return (value - self.low) / (self.high - self.low)
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What a candidate at given values asks of a run."""
+
+    extensions: tuple[ext.Extension, ...] = ()
+    extension_values: dict[str, float] = field(default_factory=dict)
+    overrides: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    name: str
+    kind: str                    # "extension" (new physics) or "description" (re-tuned number)
+    physics: str                 # one sentence: what it is and what it would change
+    parameters: tuple[Parameter, ...]
+    setup: Callable[[object, dict[str, float]], Setup]  # (rover, values) -> Setup
+
+    def values(self, unit_point) -> dict[str, float]:
+        return {p.name: p.from_unit(s) for p, s in zip(self.parameters, unit_point, strict=True)}
+
+    def scan_points(self) -> list[dict[str, float]]:
+        """The coarse grid: every combination of the parameters' scan values."""
+        points = [{}]
+        for p in self.parameters:
+            points = [{**pt, p.name: v} for pt in points for v in p.scan]
+        return points
+
+
+def _drive_train_play(rover, values):
+    e = ext.drive_train_play(torque_limit=rover.motors.stall_torque)
+    return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+
+
+def _steer_hub(rover, values):
+    e = ext.steer_hub_compliance()
+    return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+
+
+def _backlash(rover, values):
+    from archimede_description import WHEELS
+
+    ss = rover.s_structure
+    preloads = [getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
+    e = ext.s_structure_backlash(preloads, ss.stiffness, ss.sharpness)
+    return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+
+
+def _joint_friction(rover, values):
+    e = ext.module_joint_friction()
+    return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+
+
+def _module_damping(rover, values):
+    return Setup(overrides={"s_structure.damping": values["damping"]})
+
+
+CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
+    Candidate("drive_train_play", "extension",
+              "play and wind-up in each drive train (paper Section 4: wheel-axle play): a wheel held by "
+              "its drive motor still turns a little on its axle, so a foot on the ground can roll instead "
+              "of being braced by friction, and the wheel's inertia no longer turns rigidly with its leg",
+              (Parameter("gap", 0.0, 0.6, (0.05, 0.2, 0.5), unit="rad"),
+               Parameter("stiffness", 0.05, 20.0, (0.3, 3.0), log=True, unit="N m/rad")),
+              _drive_train_play),
+    Candidate("steer_hub_compliance", "extension",
+              "a torsional spring-damper at each steering hub in place of the stiff steer loop (paper "
+              "Section 4: the wheels turned about their steer axes on impact)",
+              (Parameter("stiffness", 0.1, 50.0, (0.3, 2.0, 10.0), log=True, unit="N m/rad"),),
+              _steer_hub),
+    Candidate("s_structure_backlash", "extension",
+              "a free gap in each S-structure before its preloaded spring engages (paper Section 4: "
+              "S-structure backlash): the legs start folding under a lighter load",
+              (Parameter("gap", 0.0, 0.03, (0.002, 0.005, 0.01), unit="rad"),),
+              _backlash),
+    Candidate("module_joint_friction", "extension",
+              "dry friction in the eight module hinges: a folding leg loses energy at a constant torque, "
+              "so it stops ringing in a few periods instead of decaying geometrically",
+              (Parameter("torque", 0.0, 0.5, (0.05, 0.15, 0.3), unit="N m"),),
+              _joint_friction),
+    Candidate("module_damping", "description",
+              "the module joints' viscous damping c_q (s_structure.damping) re-tuned: no new physics",
+              (Parameter("damping", 1e-3, 1.0, (0.003, 0.03, 0.3), log=True, unit="N m s/rad"),),
+              _module_damping),
+)}
+
+
+def select(names: list[str] | None) -> list[Candidate]:
+    """The named candidates (all when None); an unknown name fails naming it and the known ones."""
+    if not names:
+        return list(CANDIDATES.values())
+    unknown = [n for n in names if n not in CANDIDATES]
+    if unknown:
+        raise KeyError(f"unknown candidate {unknown[0]!r}; known: {', '.join(CANDIDATES)}")
+    return [CANDIDATES[n] for n in names]
