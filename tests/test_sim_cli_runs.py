@@ -87,3 +87,23 @@ def test_obstacle_run_on_a_given_terrain_lifts_the_right_side(tmp_path):
     assert x[-1] - x[0] > 0.15                                  # it drove forward
     bl, br = table[:, header.index("Bl_z")], table[:, header.index("Br_z")]
     assert np.max(br - bl) - (br[0] - bl[0]) > 0.005            # the right wheels climbed the step
+
+
+def test_fidelity_names_the_missing_physics_and_writes_its_report(tmp_path):
+    """`sim fidelity` on the real drop with two candidates and a small budget: it writes its report
+    and figure, its verdict is one of the candidates, and the fitted model is no worse."""
+    out = tmp_path / "fid"
+    result = _sim("fidelity", "--out", str(out), "--candidates", "drive_train_play,module_damping",
+                  "--rounds", "1", "--budget", "4", "--quiet")
+    assert result.returncode == 0, result.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["fidelity.json", "fidelity.png"]
+    assert (out / "fidelity.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = json.loads((out / "fidelity.json").read_text())
+    (first,) = report["rounds"]
+    assert first["verdict"]["candidate"] in ("drive_train_play", "module_damping")
+    assert [p["phase"] for p in first["location"]["phases"]] == [
+        "free fall", "compression", "rebound", "settling", "rest"]
+    assert report["final"]["rms"] <= report["baseline"]["rms"]
+    assert report["runs"] == sum(len(c["trials"]) for c in first["candidates"]) + 1 + (
+        first["fit"]["runs"] if first["fit"] else 0)
+    assert "which:" in result.stdout and "with the fitted physics" in result.stdout

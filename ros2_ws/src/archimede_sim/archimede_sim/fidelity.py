@@ -15,11 +15,12 @@ What is compared: the recording from its impact on (compression, rebound, settli
 the candidates' physics acts. Before the impact only gravity acts on the rover, so a difference in
 free fall is a property of the measurement (its time base, the camera's scale), not of the model:
 `locate` reports it separately (the recording's apparent gravity), and no fit may chase it.
-Why the time shift is fitted: the recording's clock starts near the release, and its impact is
-detected from the braking it shows; a bias of that detection of a few ms is not physics either.
-The shift is fitted within SHIFT_SEARCH of the impact alignment for every run and reported; the
-vertical offset between the filmed marker and the model's pin comes from the release heights
-(metrics.marker_offset).
+Why the time shift is fitted, and only a little: the recording's impact is detected from the
+braking it shows, which a camera places only to within a frame. So the shift may move within one
+frame interval of the impact alignment (9.1 ms for the prototype's 110 frames/s), for every run,
+and is reported. A wider search would let the shift hide real timing errors of the model (a
+compression that is too fast) instead of showing them. The vertical offset between the filmed
+marker and the model's pin comes from the release heights (metrics.marker_offset).
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ import numpy as np
 from archimede_sim import metrics
 from archimede_sim.candidates import Candidate
 
-SHIFT_SEARCH = 0.03      # s: the fitted time shift stays within this of the impact alignment
 SHIFT_GRID = 0.0005      # s: grid step of the shift search before its parabolic refinement
 SETTLE_BAND = 0.002      # m: settled once within this of the rest height for good (or 5 % of the deflection)
 REST_SHARE = 0.2         # the last 20 % of the window gives the rest height
@@ -133,7 +133,7 @@ class Comparison:
 def compare(t_sim, z_sim, t_ref, z_ref, *, window_end: float, phases: list[Phase] | None = None,
             gravity: float | None = None, fit_shift: bool = True) -> Comparison:
     """The simulation against the recording on the recording's samples up to `window_end` of the
-    simulation clock, the shift fitted within SHIFT_SEARCH of the impact alignment (or that
+    simulation clock, the shift fitted within one recording frame of the impact alignment (or that
     alignment alone with fit_shift=False)."""
     t_sim, z_sim = np.asarray(t_sim, dtype=float), np.asarray(z_sim, dtype=float)
     t_ref, z_ref = np.asarray(t_ref, dtype=float), np.asarray(z_ref, dtype=float)
@@ -147,7 +147,8 @@ def compare(t_sim, z_sim, t_ref, z_ref, *, window_end: float, phases: list[Phase
 
     shift = impact
     if fit_shift:
-        grid = impact + np.arange(-SHIFT_SEARCH, SHIFT_SEARCH + 1e-12, SHIFT_GRID)
+        frame = float(np.median(np.diff(t_ref)))
+        grid = impact + np.arange(-frame, frame + 1e-12, SHIFT_GRID)
         costs = np.array([cost(s) for s in grid])
         k = int(np.argmin(costs))
         shift = float(grid[k])

@@ -21,6 +21,11 @@ from archimede_sim.terrain import source_terrain_dir
     (["drop", "--out", "x", "--set", "s_structure.damping"], "--set: expected key=value"),
     (["drop", "--out", "x", "--reference", "no/such/file.csv"], "--reference: cannot read"),
     (["obstacle", "--speed", "1", "--out", "x", "--terrain", "no/such.json"], "--terrain: cannot read"),
+    (["fidelity", "--out", "x", "--candidates", "drive_train_play,bogus"],
+     "--candidates: unknown candidate 'bogus'"),
+    (["fidelity", "--out", "x", "--rounds", "0"], "--rounds"),
+    (["fidelity", "--out", "x", "--budget", "many"], "--budget"),
+    (["fidelity", "--out", "x", "--reference", "no/such/file.csv"], "--reference: cannot read"),
     (["sweep", "--out", "x", "--workers", "0"], "--workers"),
     (["sweep", "--out", "x", "--damping", "0.1,abc"], "--damping"),
     (["sweep", "--out", "x", "--workers", "2", "--scheduler", "tcp://h:1"], "--scheduler"),
@@ -74,3 +79,14 @@ def test_a_failed_write_keeps_the_previous_file_and_leaves_no_temporary(tmp_path
         atomic_write_text(target, '{"new": "a longer document"}\n')
     assert target.read_text() == '{"old": true}\n'
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
+
+
+def test_fidelity_refuses_a_recording_that_does_not_fall(tmp_path, capsys, monkeypatch):
+    """A well-formed recording of a rover that never drops: the tool names the reference and why."""
+    monkeypatch.chdir(tmp_path)
+    flat = tmp_path / "still.csv"
+    flat.write_text("Time,Amplitude,Smoothed\n" + "".join(f"{0.01 * k:.2f},0.2,0.2\n" for k in range(50)))
+    assert main(["fidelity", "--out", "x", "--reference", str(flat), "--candidates", "module_damping"]) == 2
+    err = capsys.readouterr().err
+    assert "--reference: " in err and "does not fall" in err
+    assert not (tmp_path / "x").exists()

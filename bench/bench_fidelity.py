@@ -1,0 +1,126 @@
+"""What the fidelity tool costs, and what its parts buy, each against a baseline measured in this run.
+
+Run: scripts/run.sh python bench/bench_fidelity.py   (writes bench/results/fidelity.json, prints it)
+
+  build        a cold model build (generated code compiled, then linked) against adding one new
+               extension to a warm cache (its small file compiled and linked);
+  overhead     the 1 s nominal drop with a zero-force extension compiled in, against without;
+  slopes       the drop with module-hinge dry friction (0.2 N m, steep at 0.05 rad/s) whose slope
+               reaches the stiff integrator's iteration matrix, against the same force without it;
+  real drop    the whole `sim fidelity` loop on the prototype's drop, nominal and authors' configs:
+               runs, wall time, RMS and the paper's deflection and at-rest errors before and after.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from _results import publish
+
+from archimede_description import load_rover
+from archimede_sim import candidates as C
+from archimede_sim import fidelity as F
+from archimede_sim import metrics, model
+from archimede_sim.cli import default_reference
+from archimede_sim.extensions import Extension, module_joint_friction
+from archimede_sim.scenarios import run_drop
+
+RESULTS = Path(__file__).resolve().parent / "results" / "fidelity.json"
+REPEATS = 5
+
+
+def _timed(fn, repeats=REPEATS):
+    walls, out = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        walls.append(time.perf_counter() - start)
+    return statistics.median(walls), out
+
+
+def bench_build() -> dict:
+    previous = os.environ.get("ARCHIMEDE_CACHE")
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["ARCHIMEDE_CACHE"] = cache
+        try:
+            start = time.perf_counter()
+            model.build_library(())
+            cold = time.perf_counter() - start
+            probe = Extension(name="bench_probe", body="    Q[0] += 0.0 * t;")
+            start = time.perf_counter()
+            model.build_library((probe,))
+            extension = time.perf_counter() - start
+        finally:
+            if previous is None:
+                os.environ.pop("ARCHIMEDE_CACHE")
+            else:
+                os.environ["ARCHIMEDE_CACHE"] = previous
+    return {"cold_build_s": cold, "new_extension_build_s": extension, "ratio": extension / cold}
+
+
+def bench_overhead() -> dict:
+    zero = module_joint_friction(0.0)
+    run_drop(extensions=(zero,))  # build and warm
+    base, plain = _timed(lambda: run_drop())
+    ext, with_zero = _timed(lambda: run_drop(extensions=(zero,)))
+    same = float(np.max(np.abs(plain.channels["Bl_z"] - with_zero.channels["Bl_z"])))
+    return {"drop_wall_s": base, "drop_with_zero_extension_wall_s": ext, "ratio": ext / base,
+            "max_pin_difference_m": same}
+
+
+def bench_slopes() -> dict:
+    with_slope = module_joint_friction()
+    without = Extension(name="friction_no_slope", parameters=dict(with_slope.parameters),
+                        body=with_slope.body.replace("ADD_DQDU", "(void)"))
+    values = {"torque": 0.2, "smoothing": 0.05}
+    a = {f"module_joint_friction.{k}": v for k, v in values.items()}
+    b = {f"friction_no_slope.{k}": v for k, v in values.items()}
+    run_drop(extensions=(with_slope,), extension_values=a)
+    run_drop(extensions=(without,), extension_values=b)
+    w1, r1 = _timed(lambda: run_drop(extensions=(with_slope,), extension_values=a), 3)
+    w0, r0 = _timed(lambda: run_drop(extensions=(without,), extension_values=b), 3)
+    return {"with_slope_wall_s": w1, "without_slope_wall_s": w0, "speedup": w0 / w1,
+            "with_slope_steps": r1.info["accepted_steps"] + r1.info["rejected_steps"],
+            "without_slope_steps": r0.info["accepted_steps"] + r0.info["rejected_steps"],
+            "max_pin_difference_m": float(np.max(np.abs(r1.channels["Bl_z"] - r0.channels["Bl_z"])))}
+
+
+def bench_real(authors_config: bool) -> dict:
+    rover = load_rover()
+    ref = metrics.load_reference(default_reference())
+    g = rover.ground.gravity
+    run = F.drop_runner(authors_config=authors_config, duration=1.0)
+    start = time.perf_counter()
+    t, z = run(C.Setup())
+    offset = metrics.marker_offset(t, z, ref.t, ref.z, g)
+    evaluator = F.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
+                            phases=F.drop_phases(ref.t, ref.z, g), gravity=g)
+    baseline, rounds = F.improve(evaluator, list(C.CANDIDATES.values()), rounds=2, budget=40)
+    wall = time.perf_counter() - start
+    final = next((r.fit.comparison for r in reversed(rounds) if r.fit), baseline)
+    before, after = F.indices(baseline, ref.t, ref.z, g), F.indices(final, ref.t, ref.z, g)
+    return {"runs": evaluator.runs, "wall_s": wall, "runs_per_s": evaluator.runs / wall,
+            "added": {r.fit.candidate: r.fit.values for r in rounds if r.fit},
+            "verdicts": [r.verdict["text"] for r in rounds],
+            "rms_before_m": baseline.rms, "rms_after_m": final.rms, "rms_ratio": final.rms / baseline.rms,
+            "deflection_error_before": before["deflection_error"],
+            "deflection_error_after": after["deflection_error"],
+            "at_rest_error_before": before["at_rest_error"], "at_rest_error_after": after["at_rest_error"]}
+
+
+def main() -> None:
+    figures = {"build": bench_build(), "overhead": bench_overhead(), "slopes": bench_slopes()}
+    if default_reference() is not None:
+        figures["real_drop_nominal"] = bench_real(False)
+        figures["real_drop_authors_config"] = bench_real(True)
+    figures["load_average"] = os.getloadavg()
+    publish(RESULTS, figures)
+
+
+if __name__ == "__main__":
+    main()
