@@ -4,7 +4,8 @@ parameters a fit may vary and the range it may vary them over.
 Two kinds, so that a diagnosis can tell them apart: an EXTENSION adds physics the model does not
 have (the paper's Section 4 names wheel-axle play, steering-hub compliance and S-structure
 backlash); a DESCRIPTION candidate re-tunes a number the model already has (the module damping
-c_q). Missing physics is only named when it explains more of the difference than re-tuning does.
+c_q, the preload sharpness f). Missing physics is only named when it explains more of the
+difference than re-tuning does.
 
 Ranges are physical, not convenient: a drive-train gap beyond 0.6 rad (34 degrees) or a
 backlash beyond 0.03 rad would be visible on the prototype by hand.
@@ -109,6 +110,10 @@ def _module_damping(rover, values):
     return Setup(overrides={"s_structure.damping": values["damping"]})
 
 
+def _preload_sharpness(rover, values):
+    return Setup(overrides={"s_structure.sharpness": values["sharpness"]})
+
+
 CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
     Candidate("drive_train_play", "extension",
               "play and wind-up in each drive train (paper Section 4: wheel-axle play): a wheel held by "
@@ -136,6 +141,11 @@ CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
               "the module joints' viscous damping c_q (s_structure.damping) re-tuned: no new physics",
               (Parameter("damping", 1e-3, 1.0, (0.003, 0.03, 0.3), log=True, unit="N m s/rad"),),
               _module_damping),
+    Candidate("preload_sharpness", "description",
+              "the S-structures' preload sharpness f (s_structure.sharpness) re-tuned: the paper's own "
+              "knob for a preload that engages smoothly (backlash, elastic cables), no new physics",
+              (Parameter("sharpness", 30.0, 3.0e4, (100.0, 1000.0, 3000.0), log=True, unit="1/rad"),),
+              _preload_sharpness),
 )}
 
 

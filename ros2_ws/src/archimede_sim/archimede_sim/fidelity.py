@@ -36,8 +36,10 @@ from archimede_sim import metrics
 from archimede_sim.candidates import Candidate
 
 SHIFT_GRID = 0.0005      # s: grid step of the shift search before its parabolic refinement
+IMPACT_SPEED_WINDOW = 0.03  # s before the impact whose samples give the falling speed
 SETTLE_BAND = 0.002      # m: settled once within this of the rest height for good (or 5 % of the deflection)
 REST_SHARE = 0.2         # the last 20 % of the window gives the rest height
+IMPACT_SPEED_MISMATCH = 0.05  # 5 % apart at the impact gets a finding
 FREE_FALL_MISMATCH = 0.02  # a recording whose free fall is 2 % off g gets a finding
 PHASES = ("free fall", "compression", "rebound", "settling", "rest")
 
@@ -71,9 +73,27 @@ def drop_phases(t, z, gravity: float | None = None) -> list[Phase]:
             for name, a, b in zip(PHASES, bounds[:-1], bounds[1:], strict=True)]
 
 
-def drop_features(t, z, phases: list[Phase]) -> dict[str, float]:
-    """What a modeller reads off a drop, on the series' own clock: deflection (rest minus lowest),
-    time from impact to the lowest point, first rebound above rest, settling time after impact."""
+def impact_speed(t, z, touchdown: float, guard: float, gravity: float | None = None) -> float:
+    """Falling speed [m/s] `guard` s before the detected impact (the braking starts a little before
+    it is detected), from the samples of the IMPACT_SPEED_WINDOW ending there (z + g t^2 / 2 is
+    linear in free fall, its slope the speed at t = 0). Two series are compared at the same guard,
+    the coarser one's sample interval: not extrapolated to the detected impact, whose lag differs
+    between a stiff model and a soft prototype."""
+    g = metrics.resolve_gravity(gravity)
+    t, z = np.asarray(t, dtype=float), np.asarray(z, dtype=float)
+    end = touchdown - guard
+    m = (t >= end - IMPACT_SPEED_WINDOW) & (t <= end)
+    if m.sum() < 2:
+        raise ValueError(f"fewer than 2 samples in the {IMPACT_SPEED_WINDOW * 1e3:.0f} ms before the impact")
+    slope = np.polyfit(t[m], z[m] + 0.5 * g * t[m] ** 2, 1)[0]
+    return float(-(slope - g * end))
+
+
+def drop_features(t, z, phases: list[Phase], guard: float, gravity: float | None = None) -> dict[str, float]:
+    """What a modeller reads off a drop, on the series' own clock: the falling speed `guard` s before
+    the impact,
+    deflection (rest minus lowest), time from impact to the lowest point, first rebound above rest,
+    settling time after impact."""
     t, z = np.asarray(t, dtype=float), np.asarray(z, dtype=float)
     by = {p.name: p for p in phases}
     rest = float(np.median(z[t >= t[0] + (1 - REST_SHARE) * (t[-1] - t[0])]))
@@ -81,7 +101,8 @@ def drop_features(t, z, phases: list[Phase]) -> dict[str, float]:
     after = z[lowest:]
     rising = np.nonzero(np.diff(after) < 0)[0]
     peak = float(after[int(rising[0])]) if rising.size else float(after.max())
-    return {"rest_height": rest, "deflection": rest - float(z[lowest]),
+    return {"impact_speed": impact_speed(t, z, by["compression"].start, guard, gravity),
+            "rest_height": rest, "deflection": rest - float(z[lowest]),
             "impact_to_lowest": float(t[lowest]) - by["compression"].start,
             "rebound_above_rest": peak - rest,
             "settling_time": by["rest"].start - by["compression"].start}
@@ -224,11 +245,13 @@ def locate(t_sim, z_sim, t_ref, z_ref, *, window_end: float, gravity: float | No
     worst = max(rows, key=lambda r: r["share"])
     ref_phases = comp.phases
     ref_keep = np.asarray(t_ref) <= window_end - comp.shift
-    f_ref = drop_features(np.asarray(t_ref)[ref_keep], np.asarray(z_ref)[ref_keep], ref_phases)
+    frame = float(np.median(np.diff(np.asarray(t_ref, dtype=float))))
+    f_ref = drop_features(np.asarray(t_ref)[ref_keep], np.asarray(z_ref)[ref_keep], ref_phases, frame,
+                          gravity)
     sim_keep = np.asarray(t_sim) <= window_end
     ts, zs = np.asarray(t_sim)[sim_keep], np.asarray(z_sim)[sim_keep]
     sim_phases = drop_phases(ts, zs, gravity)
-    f_sim = drop_features(ts, zs, sim_phases)
+    f_sim = drop_features(ts, zs, sim_phases, frame, gravity)
     features = {k: {"simulated": f_sim[k], "recorded": f_ref[k], "difference": f_sim[k] - f_ref[k]}
                 for k in f_ref}
     g = metrics.resolve_gravity(gravity)
@@ -245,6 +268,14 @@ def locate(t_sim, z_sim, t_ref, z_ref, *, window_end: float, gravity: float | No
                         f"against {g:.2f} ({(g_ref / g - 1.0) * 100:+.0f} %), so its time base or scale is "
                         f"off there (the measurement, not the rover; free-fall RMS {ff['rms'] * 1e3:.1f} mm, "
                         "left out of every fit)")
+    v = features["impact_speed"]
+    if abs(v["difference"]) > IMPACT_SPEED_MISMATCH * v["simulated"]:
+        energy = v["recorded"] ** 2 / v["simulated"] ** 2
+        findings.append(f"a frame before the impact the recording falls at {v['recorded']:.2f} m/s, "
+                        f"the model at {v['simulated']:.2f} m/s ({energy * 100:.0f} % of the model's "
+                        "kinetic energy): "
+                        "the drops start differently (the release mechanism, the initial conditions), "
+                        "which no rover physics after the impact fixes")
     d = features["deflection"]
     if abs(d["difference"]) > 0.1 * d["recorded"]:
         findings.append(f"the model's impact deflection is {d['simulated'] * 1e3:.1f} mm against the "

@@ -47,6 +47,17 @@ def test_phases_of_a_drop_follow_its_shape():
     assert by["rest"].start > by["rebound"].end
 
 
+def test_impact_speed_is_the_falling_speed_just_before_the_braking():
+    t = np.arange(0.0, 1.5, FRAME)
+    for touchdown in (0.1, 0.12):
+        z = _synthetic_drop(t, touchdown=touchdown)
+        speed = F.impact_speed(t, z, touchdown + 0.005, 0.009, G)
+        assert speed == pytest.approx(G * (touchdown - 0.004), rel=0.01)
+        phases = F.drop_phases(t, z, G)
+        features = F.drop_features(t, z, phases, FRAME, G)
+        assert features["impact_speed"] == pytest.approx(G * (phases[1].start - FRAME), rel=0.01)
+
+
 def test_compare_recovers_a_known_clock_shift_and_ignores_free_fall():
     t_sim = np.arange(0.0, 1.2, 1e-3)
     z_sim = _synthetic_drop(t_sim)
