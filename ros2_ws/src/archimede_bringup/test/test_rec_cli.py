@@ -42,9 +42,12 @@ def test_record_names_an_output_it_cannot_write(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, fragment", [
-    (["x.mcap", "--rate", "0"], "must be positive"),
+    (["x.mcap", "--rate", "0"], "--rate must be positive"),
+    (["x.mcap", "--rate", "inf"], "--rate must be finite"),
     (["x.mcap", "--remap", "/a=/b"], "is not OLD:=NEW"),
-    (["x.mcap", "--start-offset", "-2"], "must not be negative"),
+    (["x.mcap", "--start-offset", "-2"], "--start-offset must not be negative"),
+    (["x.mcap", "--delay", "nan"], "--delay must be finite"),
+    (["x.mcap", "--clock", "fast"], "--clock must be a number"),
 ])
 def test_replay_refuses_bad_options(argv, fragment, capsys):
     with pytest.raises(SystemExit):

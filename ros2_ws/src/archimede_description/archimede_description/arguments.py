@@ -36,3 +36,16 @@ def positive_number(name: str) -> Callable[[str], float]:
         return value
 
     return parse
+
+
+def non_negative_number(name: str) -> Callable[[str], float]:
+    """A parser for option `name` that accepts a finite float of zero or more."""
+    finite = finite_number(name)
+
+    def parse(text: str) -> float:
+        value = finite(text)
+        if value < 0.0:
+            raise argparse.ArgumentTypeError(f"{name} must not be negative, got {text!r}")
+        return value
+
+    return parse
