@@ -24,7 +24,8 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="archimede replay", description=__doc__.split(":", 1)[1].strip())
     p.add_argument("files", type=Path, nargs="+", metavar="FILE",
                    help="recording (.mcap); several files of a split recording play as one")
-    p.add_argument("-r", "--rate", type=positive_number("--rate"), default=1.0, help="playback speed factor (default 1)")
+    p.add_argument("-r", "--rate", type=positive_number("--rate"), default=1.0,
+                   help="playback speed factor (default 1)")
     p.add_argument("-l", "--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="replay only these topics")
     p.add_argument("--start-offset", type=non_negative_number("--start-offset"), default=0.0, metavar="S",
@@ -35,7 +36,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="publish topic OLD under the name NEW")
     p.add_argument("-d", "--delay", type=non_negative_number("--delay"), default=0.0, metavar="S",
                    help="wait S seconds before playing")
-    p.add_argument("--wait-for-subscribers", type=non_negative_number("--wait-for-subscribers"), default=0.0, metavar="S",
+    p.add_argument("--wait-for-subscribers", type=non_negative_number("--wait-for-subscribers"), default=0.0,
+                   metavar="S",
                    help="first wait up to S seconds until every topic has a subscriber")
     return p
 
