@@ -100,7 +100,7 @@ def bench_real(authors_config: bool) -> dict:
     offset = metrics.marker_offset(t, z, ref.t, ref.z, g)
     evaluator = F.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
                             phases=F.drop_phases(ref.t, ref.z, g), gravity=g)
-    baseline, rounds = F.improve(evaluator, list(C.CANDIDATES.values()), rounds=2, budget=40)
+    baseline, rounds = F.improve(evaluator, list(C.CANDIDATES.values()), rounds=3, budget=40)
     wall = time.perf_counter() - start
     final = next((r.fit.comparison for r in reversed(rounds) if r.fit), baseline)
     before, after = F.indices(baseline, ref.t, ref.z, g), F.indices(final, ref.t, ref.z, g)

@@ -3,8 +3,8 @@ parameters a fit may vary and the range it may vary them over.
 
 Two kinds, so that a diagnosis can tell them apart: an EXTENSION adds physics the model does not
 have (the paper's Section 4 names wheel-axle play, steering-hub compliance and S-structure
-backlash); a DESCRIPTION candidate re-tunes a number the model already has (the module damping
-c_q, the preload sharpness f). Missing physics is only named when it explains more of the
+backlash); a DESCRIPTION candidate re-tunes numbers the model already has (the module damping
+c_q, the preloads m0, the preload sharpness f). Missing physics is only named when it explains more of the
 difference than re-tuning does.
 
 Ranges are physical, not convenient: a drive-train gap beyond 0.6 rad (34 degrees) or a
@@ -110,6 +110,14 @@ def _module_damping(rover, values):
     return Setup(overrides={"s_structure.damping": values["damping"]})
 
 
+def _preload_scale(rover, values):
+    from archimede_description import WHEELS
+
+    pre = rover.s_structure.preload
+    return Setup(overrides={f"s_structure.preload.{w}.{tau}.m0": getattr(pre[w], tau).m0 * values["scale"]
+                            for w in WHEELS for tau in ("tau_1", "tau_2")})
+
+
 def _preload_sharpness(rover, values):
     return Setup(overrides={"s_structure.sharpness": values["sharpness"]})
 
@@ -141,6 +149,11 @@ CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
               "the module joints' viscous damping c_q (s_structure.damping) re-tuned: no new physics",
               (Parameter("damping", 1e-3, 1.0, (0.003, 0.03, 0.3), log=True, unit="N m s/rad"),),
               _module_damping),
+    Candidate("preload_scale", "description",
+              "the eight S-structure preloads m0 (s_structure.preload) scaled together: the paper measured "
+              "them with some uncertainty, and a leg folds under a load the preload sets, no new physics",
+              (Parameter("scale", 0.5, 1.2, (0.6, 0.75, 0.9), unit="1"),),
+              _preload_scale),
     Candidate("preload_sharpness", "description",
               "the S-structures' preload sharpness f (s_structure.sharpness) re-tuned: the paper's own "
               "knob for a preload that engages smoothly (backlash, elastic cables), no new physics",

@@ -37,8 +37,10 @@ from archimede_sim.candidates import Candidate
 
 SHIFT_GRID = 0.0005      # s: grid step of the shift search before its parabolic refinement
 IMPACT_SPEED_WINDOW = 0.03  # s before the impact whose samples give the falling speed
+EARLY_WINDOW = 0.04  # s after the impact over which the early braking is averaged
 SETTLE_BAND = 0.002      # m: settled once within this of the rest height for good (or 5 % of the deflection)
 REST_SHARE = 0.2         # the last 20 % of the window gives the rest height
+EARLY_MISMATCH = 2.0  # m/s^2 apart in early braking (and half the recording's) gets a finding
 IMPACT_SPEED_MISMATCH = 0.05  # 5 % apart at the impact gets a finding
 FREE_FALL_MISMATCH = 0.02  # a recording whose free fall is 2 % off g gets a finding
 PHASES = ("free fall", "compression", "rebound", "settling", "rest")
@@ -91,7 +93,7 @@ def impact_speed(t, z, touchdown: float, guard: float, gravity: float | None = N
 
 def drop_features(t, z, phases: list[Phase], guard: float, gravity: float | None = None) -> dict[str, float]:
     """What a modeller reads off a drop, on the series' own clock: the falling speed `guard` s before
-    the impact,
+    the impact, the mean deceleration [m/s^2] over the EARLY_WINDOW after it,
     deflection (rest minus lowest), time from impact to the lowest point, first rebound above rest,
     settling time after impact."""
     t, z = np.asarray(t, dtype=float), np.asarray(z, dtype=float)
@@ -101,7 +103,12 @@ def drop_features(t, z, phases: list[Phase], guard: float, gravity: float | None
     after = z[lowest:]
     rising = np.nonzero(np.diff(after) < 0)[0]
     peak = float(after[int(rising[0])]) if rising.size else float(after.max())
-    return {"impact_speed": impact_speed(t, z, by["compression"].start, guard, gravity),
+    impact = by["compression"].start
+    rate = np.gradient(z, t)
+    early = (float(np.interp(impact + EARLY_WINDOW, t, rate)) - float(np.interp(impact, t, rate)))
+    early /= EARLY_WINDOW
+    return {"impact_speed": impact_speed(t, z, impact, guard, gravity),
+            "early_deceleration": early,
             "rest_height": rest, "deflection": rest - float(z[lowest]),
             "impact_to_lowest": float(t[lowest]) - by["compression"].start,
             "rebound_above_rest": peak - rest,
@@ -273,9 +280,14 @@ def locate(t_sim, z_sim, t_ref, z_ref, *, window_end: float, gravity: float | No
         energy = v["recorded"] ** 2 / v["simulated"] ** 2
         findings.append(f"a frame before the impact the recording falls at {v['recorded']:.2f} m/s, "
                         f"the model at {v['simulated']:.2f} m/s ({energy * 100:.0f} % of the model's "
-                        "kinetic energy): "
-                        "the drops start differently (the release mechanism, the initial conditions), "
-                        "which no rover physics after the impact fixes")
+                        "kinetic energy): the drops start differently (the release mechanism, the "
+                        "initial conditions), or the braking is detected later in one of them")
+    e = features["early_deceleration"]
+    if abs(e["difference"]) > max(EARLY_MISMATCH, 0.5 * abs(e["recorded"])):
+        findings.append(f"over the first {EARLY_WINDOW * 1e3:.0f} ms after the impact the model brakes at "
+                        f"{e['simulated']:.1f} m/s^2 on average, the prototype at {e['recorded']:.1f}: "
+                        + ("the prototype's pin keeps falling almost freely at first"
+                           if e["recorded"] < e["simulated"] else "the prototype brakes harder at first"))
     d = features["deflection"]
     if abs(d["difference"]) > 0.1 * d["recorded"]:
         findings.append(f"the model's impact deflection is {d['simulated'] * 1e3:.1f} mm against the "
@@ -422,23 +434,24 @@ def diagnose(evaluator: Evaluator, candidates: list[Candidate], baseline: Compar
 
 
 def verdict(scores: list[CandidateScore]) -> dict:
-    """Which physics the model left out: the best extension, if it explains more than the best
-    re-tuned description number; else the finding that re-tuning suffices."""
-    physics = [s for s in scores if s.kind == "extension"]
-    tuning = [s for s in scores if s.kind == "description"]
-    best_physics = physics[0] if physics else None
-    best_tuning = tuning[0] if tuning else None
-    if best_physics and (best_tuning is None or best_physics.explained > best_tuning.explained):
-        text = (f"left out: {best_physics.name} ({best_physics.physics}); it explains "
-                f"{best_physics.explained * 100:.0f} % of the squared difference (grid, then a short fit)")
-        if best_tuning is not None:
-            text += (f", re-tuning {best_tuning.name} only {best_tuning.explained * 100:.0f} %")
-        return {"candidate": best_physics.name, "kind": "extension", "text": text}
-    if best_tuning is not None:
-        return {"candidate": best_tuning.name, "kind": "description",
-                "text": f"no candidate physics beats re-tuning {best_tuning.name} "
-                        f"({best_tuning.explained * 100:.0f} % of the squared difference)"}
-    return {"candidate": None, "kind": None, "text": "no candidates tried"}
+    """What the model needs most: the candidate explaining the most. New physics is named as left
+    out only when it beats every re-tuning of what the model already has; when a re-tuning wins,
+    that is the verdict, and new physics is looked for again on top of it in the next round."""
+    if not scores:
+        return {"candidate": None, "kind": None, "text": "no candidates tried"}
+    best = max(scores, key=lambda s: s.explained)
+    others = [s for s in scores if s.kind != best.kind]
+    rival = max(others, key=lambda s: s.explained) if others else None
+    share = f"{best.explained * 100:.0f} % of the squared difference (grid, then a short fit)"
+    if best.kind == "extension":
+        text = f"left out: {best.name} ({best.physics}); it explains {share}"
+        if rival is not None:
+            text += f", the best re-tuning ({rival.name}) {rival.explained * 100:.0f} %"
+    else:
+        text = f"re-tune: {best.name} ({best.physics}); it explains {share}"
+        if rival is not None:
+            text += f", the best new physics ({rival.name}) {rival.explained * 100:.0f} %"
+    return {"candidate": best.name, "kind": best.kind, "text": text}
 
 
 @dataclass
@@ -498,7 +511,8 @@ def _fmt(values: dict[str, float]) -> str:
 
 # ------------------------------------------------------------------ the whole loop
 
-MIN_EXPLAINED = 0.1  # a round's best extension must explain at least this share of what is left
+MIN_EXPLAINED = 0.1  # a round's best candidate must explain at least this share of what is left
+RESOLUTION = 3e-4    # m: the default integrator's accuracy on the drop (bench_sim); below it, stop
 
 
 @dataclass
@@ -521,32 +535,28 @@ def indices(comp: Comparison, t_ref, z_ref, gravity: float | None = None) -> dic
     return metrics.drop_indices(comp.t_series, comp.z_series, t_ref, z_ref, gravity=gravity).as_dict()
 
 
-def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 2, budget: int = 40,
+def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 3, budget: int = 40,
             progress: Callable[[str], None] | None = None) -> tuple[Comparison, list[Round]]:
-    """Rounds of locate, diagnose and fit, each adding the physics it names to the model the next
-    round starts from (earlier fits stay fixed: a greedy forward selection). Stops when no
-    extension explains MIN_EXPLAINED of what is left, or when re-tuning explains more than any.
-    Returns the untouched model's comparison and the rounds."""
+    """Rounds of locate, diagnose and fit, each adding what its verdict names (new physics or a
+    re-tuned number) to the model the next round starts from; earlier fits stay fixed (a greedy
+    forward selection). Stops when the model matches within RESOLUTION (what is left is the
+    integrator's, and any candidate would fit that), or when nothing explains MIN_EXPLAINED of what
+    is left. Returns the untouched model's comparison and the rounds."""
     baseline = evaluator.compare()
     current = baseline
     done: list[Round] = []
     remaining = list(candidates)
     for _ in range(rounds):
-        if not any(c.kind == "extension" for c in remaining):
+        if not remaining or current.rms < RESOLUTION:
             break
         location = locate(current.t_series, current.z_series, evaluator.t_ref, evaluator.z_ref,
                           window_end=evaluator.window_end, gravity=evaluator.gravity)
         scores = diagnose(evaluator, remaining, current, location.worst_phase, progress)
         said = verdict(scores)
-        chosen = next((s for s in scores if s.name == said["candidate"]), None)
-        if chosen is None or said["kind"] != "extension" or chosen.explained < MIN_EXPLAINED:
-            if chosen is not None and said["kind"] == "extension":
-                tuning = next((s for s in scores if s.kind == "description"), None)
-                text = (f"stopped: the best extension ({chosen.name}) explains only "
-                        f"{chosen.explained * 100:.0f} % of what is left")
-                if tuning is not None:
-                    text += f"; re-tuning {tuning.name} {tuning.explained * 100:.0f} %"
-                said = {**said, "text": text}
+        chosen = next(s for s in scores if s.name == said["candidate"])
+        if chosen.explained < MIN_EXPLAINED:
+            said = {**said, "text": f"stopped: the best candidate ({chosen.name}) explains only "
+                                    f"{chosen.explained * 100:.0f} % of what is left"}
             done.append(Round(location, scores, said, None))
             break
         cand = next(c for c in remaining if c.name == chosen.name)

@@ -34,8 +34,8 @@ def add_parser(sub, add_solver_options) -> None:
     p.add_argument("--authors-config", action="store_true",
                    help="start from the authors' drop-script configuration")
     p.add_argument("--candidates", help=f"comma-separated candidates (default all: {', '.join(CANDIDATES)})")
-    p.add_argument("--rounds", type=_count("--rounds"), default=2,
-                   help="locate-diagnose-fit rounds, each adding one extension (default 2)")
+    p.add_argument("--rounds", type=_count("--rounds"), default=3,
+                   help="locate-diagnose-fit rounds, each adding one candidate (default 3)")
     p.add_argument("--budget", type=_count("--budget"), default=40, help="runs per fit (default 40)")
     p.add_argument("--quiet", action="store_true", help="no line per run")
     add_solver_options(p, 1.0)

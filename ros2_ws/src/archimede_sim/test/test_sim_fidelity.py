@@ -56,6 +56,12 @@ def test_impact_speed_is_the_falling_speed_just_before_the_braking():
         phases = F.drop_phases(t, z, G)
         features = F.drop_features(t, z, phases, FRAME, G)
         assert features["impact_speed"] == pytest.approx(G * (phases[1].start - FRAME), rel=0.01)
+        # The early braking: the rate's change over the window after the detected impact.
+        fine = np.arange(0.0, 1.5, 1e-5)
+        rate = np.gradient(_synthetic_drop(fine, touchdown=touchdown), fine)
+        td = phases[1].start
+        truth = (np.interp(td + F.EARLY_WINDOW, fine, rate) - np.interp(td, fine, rate)) / F.EARLY_WINDOW
+        assert features["early_deceleration"] == pytest.approx(truth, rel=0.15)
 
 
 def test_compare_recovers_a_known_clock_shift_and_ignores_free_fall():
@@ -124,7 +130,7 @@ def test_known_missing_physics_is_named_and_its_parameters_recovered(rover):
 
 def test_when_re_tuning_explains_the_difference_no_missing_physics_is_claimed(rover):
     """A 'recording' of the model itself with only its module damping changed: re-tuning c_q must
-    win, and the verdict must say so rather than name an extension."""
+    win and be fitted back, and no extension may be claimed in any round."""
     run = F.drop_runner(duration=1.0)
     t, z = run(C.Setup(overrides={"s_structure.damping": 0.2}))
     t_rec = np.arange(0.0076, 1.3, FRAME)
@@ -132,29 +138,34 @@ def test_when_re_tuning_explains_the_difference_no_missing_physics_is_claimed(ro
     evaluator = F.Evaluator(run, rover, t_rec, z_rec, window_end=1.0, offset=0.0,
                             phases=F.drop_phases(t_rec, z_rec, G), gravity=G)
     baseline, rounds = F.improve(evaluator, C.select(["module_damping", "steer_hub_compliance"]), rounds=2,
-                                 budget=5)
-    assert rounds[0].verdict["kind"] == "description" and rounds[0].fit is None
-    assert "re-tuning module_damping" in rounds[0].verdict["text"]
+                                 budget=10)
+    assert rounds[0].verdict["kind"] == "description"
+    assert "re-tune: module_damping" in rounds[0].verdict["text"]
+    assert rounds[0].fit.values["damping"] == pytest.approx(0.2, rel=0.1)
+    assert all(r.fit is None for r in rounds if r.verdict["kind"] == "extension")
 
 
 @pytest.mark.skipif(default_reference() is None, reason="this install carries no experiment copy")
-def test_on_the_real_drop_the_tool_names_drive_train_play_and_the_fit_improves(rover):
-    """The nominal model against the prototype's drop: friction on wheels held rigidly braces the
-    legs (deflection -62 %). The tool must find the difference after the impact, name the play in
-    the drive train, and its fit must improve both the RMS and the paper's deflection index."""
+def test_on_the_real_drop_the_tool_re_tunes_the_preloads_then_names_the_drive_train(rover):
+    """The nominal model against the prototype's drop: held wheels and friction brace the legs
+    (deflection -62 %). The tool must find the difference after the impact, re-tune the preloads
+    first (they set the load a leg folds under), then name the drive train as missing physics, and
+    the two together must bring the RMS and the paper's deflection index well down while the rest
+    height stays within 1 %."""
     ref = metrics.load_reference(default_reference())
     run = F.drop_runner(duration=1.0)
     t, z = run(C.Setup())
     offset = metrics.marker_offset(t, z, ref.t, ref.z, G)
     evaluator = F.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
                             phases=F.drop_phases(ref.t, ref.z, G), gravity=G)
-    baseline, rounds = F.improve(evaluator, list(C.CANDIDATES.values()), rounds=1, budget=10)
-    (first,) = rounds
+    baseline, rounds = F.improve(evaluator, list(C.CANDIDATES.values()), rounds=2, budget=12)
+    first, second = rounds
     assert first.location.worst_phase in ("compression", "rebound")
     assert any("too stiff at impact" in f for f in first.location.findings)
-    assert first.verdict["candidate"] == "drive_train_play"
+    assert (first.verdict["candidate"], first.verdict["kind"]) == ("preload_scale", "description")
+    assert (second.verdict["candidate"], second.verdict["kind"]) == ("drive_train_play", "extension")
     before = F.indices(baseline, ref.t, ref.z, G)
-    after = F.indices(first.fit.comparison, ref.t, ref.z, G)
-    assert before["deflection_error"] < -0.5
-    assert abs(after["deflection_error"]) < 0.5 * abs(before["deflection_error"])
-    assert first.fit.rms_after < 0.7 * baseline.rms
+    after = F.indices(second.fit.comparison, ref.t, ref.z, G)
+    assert before["deflection_error"] < -0.5 and abs(after["deflection_error"]) < 0.25
+    assert abs(after["at_rest_error"]) < 0.01
+    assert second.fit.rms_after < 0.35 * baseline.rms
