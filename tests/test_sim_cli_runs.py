@@ -107,3 +107,12 @@ def test_fidelity_names_the_missing_physics_and_writes_its_report(tmp_path):
     assert report["runs"] == sum(len(c["trials"]) for c in first["candidates"]) + 1 + (
         first["fit"]["runs"] if first["fit"] else 0)
     assert "which:" in result.stdout and "with the fitted physics" in result.stdout
+    # The fitted model, run as a plain drop, gives the report's final indices.
+    drop = tmp_path / "drop"
+    again = _sim("drop", "--fitted", str(out / "fidelity.json"), "--reference", str(_reference_copy()),
+                 "--out", str(drop))
+    assert again.returncode == 0, again.stderr
+    summary = json.loads((drop / "summary.json").read_text())
+    assert summary["fitted"] == report["final"]["fitted"]
+    for key in ("deflection_error", "at_rest_error"):
+        assert summary["indices_marker"][key] == pytest.approx(report["final"]["indices"][key], abs=1e-6)

@@ -62,6 +62,13 @@ class Setup:
     extension_values: dict[str, float] = field(default_factory=dict)
     overrides: dict[str, float] = field(default_factory=dict)
 
+    def plus(self, other: Setup) -> Setup:
+        """Both setups' extensions, values and overrides in one (other's win on a clash)."""
+        names = {e.name for e in self.extensions}
+        return Setup(self.extensions + tuple(e for e in other.extensions if e.name not in names),
+                     {**self.extension_values, **other.extension_values},
+                     {**self.overrides, **other.overrides})
+
 
 @dataclass(frozen=True)
 class Candidate:
@@ -170,3 +177,24 @@ def select(names: list[str] | None) -> list[Candidate]:
     if unknown:
         raise KeyError(f"unknown candidate {unknown[0]!r}; known: {', '.join(CANDIDATES)}")
     return [CANDIDATES[n] for n in names]
+
+
+def fitted_setup(rover, fitted: dict) -> Setup:
+    """The setup of a fidelity report's fitted candidates ({name: {parameter: value}}), checked
+    against the registry: an unknown candidate or parameter, or a value outside its range, fails
+    naming it."""
+    setup = Setup()
+    for name, values in fitted.items():
+        if name not in CANDIDATES:
+            raise ValueError(f"{name}: unknown candidate; known: {', '.join(CANDIDATES)}")
+        cand = CANDIDATES[name]
+        known = {p.name: p for p in cand.parameters}
+        if not isinstance(values, dict) or set(values) != set(known):
+            raise ValueError(f"{name}: needs exactly the parameters {sorted(known)}, got "
+                             f"{sorted(values) if isinstance(values, dict) else values!r}")
+        for key, value in values.items():
+            p = known[key]
+            if not isinstance(value, (int, float)) or not p.low <= value <= p.high:
+                raise ValueError(f"{name}.{key}: must be a number in [{p.low}, {p.high}], got {value!r}")
+        setup = setup.plus(cand.setup(rover, {k: float(v) for k, v in values.items()}))
+    return setup

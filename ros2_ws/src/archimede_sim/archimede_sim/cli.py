@@ -201,6 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="the authors' drop-script configuration "
                            "(friction off, module damping, bogie angle)")
     drop.add_argument("--reference", type=Path, help="Time,Amplitude,Smoothed CSV of the left pin height")
+    drop.add_argument("--fitted", type=Path,
+                      help="a `sim fidelity` report (fidelity.json): run the model with what it fitted")
     _add_solver_options(drop, 1.0)
 
     obstacle = sub.add_parser("obstacle", help="the paper's case 2: driving over the trapezoid")
@@ -337,15 +339,34 @@ def _solver_kwargs(args) -> dict:
     return kwargs
 
 
+def _load_fitted(path: Path | None, rover):
+    """The setup a fidelity report fitted (candidates.fitted_setup), or an empty one."""
+    from archimede_sim.candidates import Setup, fitted_setup
+
+    if path is None:
+        return Setup(), {}
+    try:
+        fitted = json.loads(path.read_text())["final"]["fitted"]
+        return fitted_setup(rover, fitted), fitted
+    except OSError as exc:
+        raise UsageError(f"--fitted: cannot read {path}: {exc.strerror}") from None
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError):
+        raise UsageError(f"--fitted: {path} is not a `sim fidelity` report (no final.fitted)") from None
+    except ValueError as exc:
+        raise UsageError(f"--fitted: {path}: {exc}") from None
+
+
 def cmd_drop(args) -> int:
     overrides, rover = _overridden(args.overrides)
     reference = _load_reference(args.reference)
+    base, fitted = _load_fitted(args.fitted, rover)
     from archimede_sim.scenarios import run_drop
 
-    result = run_drop(args.attitude, authors_config=args.authors_config, overrides=overrides or None,
-                      duration=args.duration, **_solver_kwargs(args))
+    result = run_drop(args.attitude, authors_config=args.authors_config,
+                      overrides={**base.overrides, **overrides} or None, extensions=base.extensions,
+                      extension_values=base.extension_values, duration=args.duration, **_solver_kwargs(args))
     settings = {"scenario": "drop", "attitude": args.attitude, "authors_config": args.authors_config,
-                "duration": args.duration, "step": args.step, "overrides": overrides}
+                "duration": args.duration, "step": args.step, "overrides": overrides, "fitted": fitted}
     label = " (authors' configuration)" if args.authors_config else ""
     summary = write_run(args.out, result, settings, title=f"{args.attitude} drop{label}", reference=reference,
                         gravity=rover.ground.gravity)

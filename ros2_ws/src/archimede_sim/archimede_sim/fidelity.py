@@ -343,15 +343,6 @@ class CandidateScore:
                 "trials": [asdict(tr) for tr in self.trials]}
 
 
-def combine(base, extra):
-    """One setup with both setups' extensions, values and overrides (extra wins on a clash)."""
-    from archimede_sim.candidates import Setup
-
-    names = {e.name for e in base.extensions}
-    return Setup(base.extensions + tuple(e for e in extra.extensions if e.name not in names),
-                 {**base.extension_values, **extra.extension_values}, {**base.overrides, **extra.overrides})
-
-
 class Evaluator:
     """Runs the model (its base setup plus a candidate at values) and compares the run with the
     recording; counts runs and their wall time."""
@@ -370,7 +361,7 @@ class Evaluator:
     def setup(self, candidate: Candidate | None, values: dict[str, float] | None):
         if candidate is None:
             return self.base
-        return combine(self.base, candidate.setup(self.rover, values))
+        return self.base.plus(candidate.setup(self.rover, values))
 
     def compare(self, candidate: Candidate | None = None,
                 values: dict[str, float] | None = None) -> Comparison:

@@ -53,6 +53,7 @@ def _candidates(spec: str | None):
 
 def cmd_fidelity(args) -> int:
     from archimede_sim import fidelity, metrics, plots
+    from archimede_sim.candidates import Setup
 
     candidates = _candidates(args.candidates)
     overrides, rover = _overridden(args.overrides)
@@ -65,11 +66,9 @@ def cmd_fidelity(args) -> int:
                                     duration=args.duration, solver=_solver_kwargs(args))
 
     def run(setup):  # the command line's --set overrides under every candidate's
-        return base_run(fidelity.combine(type(setup)(overrides=dict(overrides)), setup))
+        return base_run(Setup(overrides=dict(overrides)).plus(setup))
 
     start = time.perf_counter()
-    from archimede_sim.candidates import Setup
-
     t, z = run(Setup())
     try:
         offset = metrics.marker_offset(t, z, reference.t, reference.z, gravity)
@@ -93,7 +92,7 @@ def cmd_fidelity(args) -> int:
                      "indices": fidelity.indices(baseline, reference.t, reference.z, gravity)},
         "rounds": [r.as_dict() for r in rounds],
         "final": {"rms": final.rms, "shift": final.shift,
-                  "extensions": {r.fit.candidate: r.fit.values for r in rounds if r.fit},
+                  "fitted": {r.fit.candidate: r.fit.values for r in rounds if r.fit},
                   "indices": fidelity.indices(final, reference.t, reference.z, gravity),
                   "phases": final.phase_errors()},
         "runs": evaluator.runs, "wall_s": wall, "run_wall_s": evaluator.wall_s,

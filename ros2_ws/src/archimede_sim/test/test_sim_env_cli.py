@@ -26,6 +26,7 @@ from archimede_sim.terrain import source_terrain_dir
     (["fidelity", "--out", "x", "--rounds", "0"], "--rounds"),
     (["fidelity", "--out", "x", "--budget", "many"], "--budget"),
     (["fidelity", "--out", "x", "--reference", "no/such/file.csv"], "--reference: cannot read"),
+    (["drop", "--out", "x", "--fitted", "no/such/fidelity.json"], "--fitted: cannot read"),
     (["sweep", "--out", "x", "--workers", "0"], "--workers"),
     (["sweep", "--out", "x", "--damping", "0.1,abc"], "--damping"),
     (["sweep", "--out", "x", "--workers", "2", "--scheduler", "tcp://h:1"], "--scheduler"),
@@ -90,3 +91,38 @@ def test_fidelity_refuses_a_recording_that_does_not_fall(tmp_path, capsys, monke
     err = capsys.readouterr().err
     assert "--reference: " in err and "does not fall" in err
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(("report", "named"), [
+    ({"final": {}}, "is not a `sim fidelity` report"),
+    ({"final": {"fitted": {"bogus": {"x": 1.0}}}}, "bogus: unknown candidate"),
+    ({"final": {"fitted": {"preload_scale": {"scale": 3.0}}}}, "preload_scale.scale: must be a number in"),
+    ({"final": {"fitted": {"preload_scale": {"factor": 0.8}}}},
+     "preload_scale: needs exactly the parameters"),
+])
+def test_drop_refuses_a_bad_fitted_report_naming_what_is_wrong(report, named, tmp_path, capsys,
+                                                               monkeypatch):
+    import json
+
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "fidelity.json"
+    path.write_text(json.dumps(report))
+    assert main(["drop", "--out", "x", "--fitted", str(path)]) == 2
+    assert named in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_a_fitted_report_becomes_the_same_extensions_and_overrides():
+    from archimede_description import WHEELS
+    from archimede_sim.candidates import fitted_setup
+
+    rover = load_rover()
+    setup = fitted_setup(rover, {"preload_scale": {"scale": 0.8},
+                                 "drive_train_play": {"gap": 0.1, "stiffness": 2.0}})
+    pre = rover.s_structure.preload
+    scaled = {f"s_structure.preload.{w}.{tau}.m0": pytest.approx(getattr(pre[w], tau).m0 * 0.8)
+              for w in WHEELS for tau in ("tau_1", "tau_2")}
+    assert setup.overrides == scaled
+    assert [e.name for e in setup.extensions] == ["drive_train_play"]
+    assert setup.extension_values["drive_train_play.gap"] == 0.1
+    assert setup.extension_values["drive_train_play.stiffness"] == 2.0
