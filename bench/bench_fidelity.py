@@ -25,7 +25,7 @@ from _results import publish
 from archimede_description import load_rover
 from archimede_sim import candidates as C
 from archimede_sim import fidelity as F
-from archimede_sim import metrics, model
+from archimede_sim import identify, metrics, model
 from archimede_sim.cli import default_reference
 from archimede_sim.extensions import Extension, module_joint_friction
 from archimede_sim.scenarios import run_drop
@@ -98,9 +98,9 @@ def bench_real(authors_config: bool) -> dict:
     start = time.perf_counter()
     t, z = run(C.Setup())
     offset = metrics.marker_offset(t, z, ref.t, ref.z, g)
-    evaluator = F.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
+    evaluator = identify.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
                             phases=F.drop_phases(ref.t, ref.z, g), gravity=g)
-    baseline, rounds = F.improve(evaluator, list(C.CANDIDATES.values()), rounds=3, budget=40)
+    baseline, rounds = identify.improve(evaluator, list(C.CANDIDATES.values()), rounds=3, budget=40)
     wall = time.perf_counter() - start
     final = next((r.fit.comparison for r in reversed(rounds) if r.fit), baseline)
     before, after = F.indices(baseline, ref.t, ref.z, g), F.indices(final, ref.t, ref.z, g)

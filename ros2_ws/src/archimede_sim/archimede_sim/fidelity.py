@@ -1,15 +1,10 @@
-"""Fidelity: where a simulated drop and a real recording differ, which physics the model left out,
-and how much a fit of that physics improves the match.
+"""Fidelity, part one: where a simulated drop and a real recording differ.
 
-Three steps, each a pure function of arrays and a run function (no files, no plotting):
-  locate    split the recording into the phases of a drop (free fall, compression, rebound,
-            settling, rest) and say how much of the squared difference each holds, with the
-            features a modeller reads first (depth, timing, rebound, settling time);
-  diagnose  try every candidate (archimede_sim.candidates) on a coarse grid and rank them by how
-            much of the difference each explains; missing physics is named only when it beats
-            re-tuning a number the model already has;
-  fit       fit the chosen candidate's parameters (bounded Nelder-Mead in the unit cube of their
-            ranges) and compare before and after, phase by phase.
+`locate` splits the recording into the phases of a drop (free fall, compression, rebound, settling,
+rest), says how much of the squared difference each holds, and reads off the features a modeller
+looks at first (falling speed before the impact, early braking, deflection, timing, rebound,
+settling time, the free fall's apparent gravity), in words. Pure functions of arrays; which
+physics is missing, and its fit, are in archimede_sim.identify.
 
 What is compared: the recording from its impact on (compression, rebound, settling, rest), where
 the candidates' physics acts. Before the impact only gravity acts on the rover, so a difference in
@@ -26,14 +21,12 @@ marker and the model's pin comes from the release heights (metrics.marker_offset
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from archimede_sim import metrics
-from archimede_sim.candidates import Candidate
 
 SHIFT_GRID = 0.0005      # s: grid step of the shift search before its parabolic refinement
 IMPACT_SPEED_WINDOW = 0.03  # s before the impact whose samples give the falling speed
@@ -204,8 +197,6 @@ def drop_runner(*, attitude: str = "horizontal", authors_config: bool = False, d
     return run
 
 
-# ------------------------------------------------------------------ locate
-
 def apparent_gravity(t, z, phases: list[Phase]) -> float:
     """The acceleration [m/s^2] a free ballistic fit (a + b t - g t^2 / 2, g free) gives over the
     recording's free fall: the description's g if its clock and scale are right. Fitted on the
@@ -307,253 +298,6 @@ def locate(t_sim, z_sim, t_ref, z_ref, *, window_end: float, gravity: float | No
     return Location(comp, rows, features, worst["phase"], findings)
 
 
-# ------------------------------------------------------------------ diagnose and fit
-
-@dataclass
-class Trial:
-    values: dict[str, float]
-    rms: float
-    shift: float
-    wall_s: float
-
-
-@dataclass
-class CandidateScore:
-    name: str
-    kind: str
-    physics: str
-    trials: list[Trial]
-    baseline_rms: float
-    worst_phase: str
-    worst_phase_rms: tuple[float, float] = (0.0, 0.0)  # baseline, best trial
-
-    @property
-    def best(self) -> Trial:
-        return min(self.trials, key=lambda tr: tr.rms)
-
-    @property
-    def explained(self) -> float:
-        """Share of the baseline's mean squared difference the best trial removes."""
-        return 1.0 - (self.best.rms / self.baseline_rms) ** 2
-
-    def as_dict(self) -> dict:
-        return {"name": self.name, "kind": self.kind, "physics": self.physics,
-                "explained": self.explained, "best": asdict(self.best),
-                "worst_phase": self.worst_phase, "worst_phase_rms": list(self.worst_phase_rms),
-                "trials": [asdict(tr) for tr in self.trials]}
-
-
-class Evaluator:
-    """Runs the model (its base setup plus a candidate at values) and compares the run with the
-    recording; counts runs and their wall time."""
-
-    def __init__(self, run: RunFunction, rover, t_ref, z_ref, *, window_end: float, offset: float,
-                 phases: list[Phase], gravity: float | None = None):
-        from archimede_sim.candidates import Setup
-
-        self.run, self.rover = run, rover
-        self.t_ref, self.z_ref = np.asarray(t_ref, dtype=float), np.asarray(z_ref, dtype=float)
-        self.window_end, self.offset, self.phases, self.gravity = window_end, offset, phases, gravity
-        self.base = Setup()
-        self.runs = 0
-        self.wall_s = 0.0
-
-    def setup(self, candidate: Candidate | None, values: dict[str, float] | None):
-        if candidate is None:
-            return self.base
-        return self.base.plus(candidate.setup(self.rover, values))
-
-    def compare(self, candidate: Candidate | None = None,
-                values: dict[str, float] | None = None) -> Comparison:
-        start = time.perf_counter()
-        try:
-            t, z = self.run(self.setup(candidate, values))
-        finally:
-            self.runs += 1
-            self.wall_s += time.perf_counter() - start
-        return compare(np.asarray(t), np.asarray(z) - self.offset, self.t_ref, self.z_ref,
-                       window_end=self.window_end, phases=self.phases, gravity=self.gravity)
-
-    def trial(self, candidate: Candidate, values: dict[str, float]) -> tuple[Trial, Comparison | None]:
-        start = time.perf_counter()
-        try:
-            comp = self.compare(candidate, values)
-        except (FloatingPointError, ValueError):  # a run that blows up or never falls: worst possible
-            return Trial(dict(values), math.inf, math.nan, time.perf_counter() - start), None
-        return Trial(dict(values), comp.rms, comp.shift, time.perf_counter() - start), comp
-
-
-def _phase_rms(comp: Comparison, phase: str) -> float:
-    return next(r["rms"] for r in comp.phase_errors() if r["phase"] == phase)
-
-
-REFINE_BUDGET = 8  # runs: the best extension and the best re-tuning are each refined this far
-
-
-def diagnose(evaluator: Evaluator, candidates: list[Candidate], baseline: Comparison,
-             worst_phase: str, progress: Callable[[str], None] | None = None,
-             refine_budget: int = REFINE_BUDGET) -> list[CandidateScore]:
-    """Every candidate on its coarse grid, then the best of each kind (extension, description)
-    refined by a short fit, so that a grid which happens to miss a number the model already has
-    cannot make new physics look necessary; ranked, most explained first."""
-    scores, comps = [], {}
-    for cand in candidates:
-        trials = []
-        for values in cand.scan_points():
-            tr, comp = evaluator.trial(cand, values)
-            trials.append(tr)
-            if comp is not None and (cand.name not in comps or comp.rms < comps[cand.name].rms):
-                comps[cand.name] = comp
-            if progress:
-                progress(f"{cand.name} {_fmt(values)}: RMS {tr.rms * 1e3:.2f} mm")
-        scores.append(CandidateScore(cand.name, cand.kind, cand.physics, trials, baseline.rms, worst_phase))
-    by_name = {c.name: c for c in candidates}
-    for kind in ("extension", "description"):
-        top = max((s for s in scores if s.kind == kind), key=lambda s: s.explained, default=None)
-        if top is None or refine_budget < 1 or not math.isfinite(top.best.rms):
-            continue
-        refined = fit(evaluator, by_name[top.name], top.best.values, baseline.rms, budget=refine_budget,
-                      progress=progress)
-        top.trials.extend(refined.history)
-        if refined.comparison is not None and refined.rms_after < comps[top.name].rms:
-            comps[top.name] = refined.comparison
-    for score in scores:
-        comp = comps.get(score.name)
-        score.worst_phase_rms = (_phase_rms(baseline, worst_phase),
-                                 _phase_rms(comp, worst_phase) if comp is not None else math.inf)
-    return sorted(scores, key=lambda s: -s.explained)
-
-
-def verdict(scores: list[CandidateScore]) -> dict:
-    """What the model needs most: the candidate explaining the most. New physics is named as left
-    out only when it beats every re-tuning of what the model already has; when a re-tuning wins,
-    that is the verdict, and new physics is looked for again on top of it in the next round."""
-    if not scores:
-        return {"candidate": None, "kind": None, "text": "no candidates tried"}
-    best = max(scores, key=lambda s: s.explained)
-    others = [s for s in scores if s.kind != best.kind]
-    rival = max(others, key=lambda s: s.explained) if others else None
-    share = f"{best.explained * 100:.0f} % of the squared difference (grid, then a short fit)"
-    if best.kind == "extension":
-        text = f"left out: {best.name} ({best.physics}); it explains {share}"
-        if rival is not None:
-            text += f", the best re-tuning ({rival.name}) {rival.explained * 100:.0f} %"
-    else:
-        text = f"re-tune: {best.name} ({best.physics}); it explains {share}"
-        if rival is not None:
-            text += f", the best new physics ({rival.name}) {rival.explained * 100:.0f} %"
-    return {"candidate": best.name, "kind": best.kind, "text": text}
-
-
-@dataclass
-class FitResult:
-    candidate: str
-    values: dict[str, float]
-    rms_before: float
-    rms_after: float
-    runs: int
-    wall_s: float
-    history: list[Trial] = field(default_factory=list)
-    comparison: Comparison | None = None
-
-    def as_dict(self) -> dict:
-        return {"candidate": self.candidate, "values": self.values, "rms_before": self.rms_before,
-                "rms_after": self.rms_after, "runs": self.runs, "wall_s": self.wall_s,
-                "improvement": 1.0 - self.rms_after / self.rms_before}
-
-
-def fit(evaluator: Evaluator, candidate: Candidate, start: dict[str, float], rms_before: float, *,
-        budget: int = 40, progress: Callable[[str], None] | None = None) -> FitResult:
-    """Bounded Nelder-Mead on the RMS over the unit cube of the candidate's ranges, from `start`
-    (a diagnosis's best grid point), at most `budget` runs. Why Nelder-Mead: each run is an
-    adaptive-step simulation whose RMS has small steps in it as step sequences change, which
-    finite-difference gradients would chase; a simplex over a few parameters does not care."""
-    from scipy.optimize import minimize
-
-    if budget < 1:
-        raise ValueError(f"budget must be at least 1 run, got {budget}")
-    history: list[Trial] = []
-    runs0, wall0 = evaluator.runs, evaluator.wall_s
-    best: list = [math.inf, None, None]
-
-    def objective(s):
-        values = candidate.values(s)
-        tr, comp = evaluator.trial(candidate, values)
-        history.append(tr)
-        if tr.rms < best[0]:
-            best[:] = [tr.rms, values, comp]
-        if progress:
-            progress(f"fit {candidate.name} {_fmt(values)}: RMS {tr.rms * 1e3:.3f} mm")
-        return tr.rms * 1e3 if math.isfinite(tr.rms) else 1e6
-
-    x0 = np.array([p.to_unit(start[p.name]) for p in candidate.parameters])
-    n = x0.size
-    simplex = [x0] + [x0 + np.eye(n)[i] * (0.15 if x0[i] < 0.85 else -0.15) for i in range(n)]
-    minimize(objective, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * n,
-             options={"maxfev": budget, "xatol": 0.005, "fatol": 0.005,
-                      "initial_simplex": np.clip(np.array(simplex), 0.0, 1.0)})
-    return FitResult(candidate.name, best[1] or dict(start), rms_before, best[0],
-                     evaluator.runs - runs0, evaluator.wall_s - wall0, history, best[2])
-
-
-def _fmt(values: dict[str, float]) -> str:
-    return " ".join(f"{k}={v:.4g}" for k, v in values.items())
-
-
-# ------------------------------------------------------------------ the whole loop
-
-MIN_EXPLAINED = 0.1  # a round's best candidate must explain at least this share of what is left
-RESOLUTION = 3e-4    # m: the default integrator's accuracy on the drop (bench_sim); below it, stop
-
-
-@dataclass
-class Round:
-    """One locate -> diagnose -> fit pass, on top of what earlier rounds added."""
-
-    location: Location
-    scores: list[CandidateScore]
-    verdict: dict
-    fit: FitResult | None
-
-    def as_dict(self) -> dict:
-        return {"location": self.location.as_dict(), "verdict": self.verdict,
-                "candidates": [s.as_dict() for s in self.scores],
-                "fit": self.fit.as_dict() if self.fit else None}
-
-
 def indices(comp: Comparison, t_ref, z_ref, gravity: float | None = None) -> dict[str, float]:
     """The paper's drop indices (eq. 10, 11, RMS; impact-aligned) of a compared run's marker series."""
     return metrics.drop_indices(comp.t_series, comp.z_series, t_ref, z_ref, gravity=gravity).as_dict()
-
-
-def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 3, budget: int = 40,
-            progress: Callable[[str], None] | None = None) -> tuple[Comparison, list[Round]]:
-    """Rounds of locate, diagnose and fit, each adding what its verdict names (new physics or a
-    re-tuned number) to the model the next round starts from; earlier fits stay fixed (a greedy
-    forward selection). Stops when the model matches within RESOLUTION (what is left is the
-    integrator's, and any candidate would fit that), or when nothing explains MIN_EXPLAINED of what
-    is left. Returns the untouched model's comparison and the rounds."""
-    baseline = evaluator.compare()
-    current = baseline
-    done: list[Round] = []
-    remaining = list(candidates)
-    for _ in range(rounds):
-        if not remaining or current.rms < RESOLUTION:
-            break
-        location = locate(current.t_series, current.z_series, evaluator.t_ref, evaluator.z_ref,
-                          window_end=evaluator.window_end, gravity=evaluator.gravity)
-        scores = diagnose(evaluator, remaining, current, location.worst_phase, progress)
-        said = verdict(scores)
-        chosen = next(s for s in scores if s.name == said["candidate"])
-        if chosen.explained < MIN_EXPLAINED:
-            said = {**said, "text": f"stopped: the best candidate ({chosen.name}) explains only "
-                                    f"{chosen.explained * 100:.0f} % of what is left"}
-            done.append(Round(location, scores, said, None))
-            break
-        cand = next(c for c in remaining if c.name == chosen.name)
-        result = fit(evaluator, cand, chosen.best.values, current.rms, budget=budget, progress=progress)
-        done.append(Round(location, scores, said, result))
-        evaluator.base = evaluator.setup(cand, result.values)
-        current = result.comparison
-        remaining = [c for c in remaining if c.name != cand.name]
-    return baseline, done

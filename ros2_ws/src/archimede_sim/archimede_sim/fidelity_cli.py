@@ -1,4 +1,4 @@
-"""`archimede sim fidelity`: the thin shell around archimede_sim.fidelity for the drop test.
+"""`archimede sim fidelity`: the thin shell around archimede_sim.fidelity and .identify for the drop test.
 
 Outputs in --out DIR (each written atomically):
   fidelity.json  the baseline's location (phases, features, findings), every round's candidates
@@ -52,7 +52,7 @@ def _candidates(spec: str | None):
 
 
 def cmd_fidelity(args) -> int:
-    from archimede_sim import fidelity, metrics, plots
+    from archimede_sim import fidelity, identify, metrics, plots
     from archimede_sim.candidates import Setup
 
     candidates = _candidates(args.candidates)
@@ -75,10 +75,10 @@ def cmd_fidelity(args) -> int:
         phases = fidelity.drop_phases(reference.t, reference.z, gravity)
     except ValueError as exc:
         raise UsageError(f"--reference: {exc}") from None
-    evaluator = fidelity.Evaluator(run, rover, reference.t, reference.z, window_end=args.duration,
+    evaluator = identify.Evaluator(run, rover, reference.t, reference.z, window_end=args.duration,
                                    offset=offset, phases=phases, gravity=gravity)
     progress = None if args.quiet else (lambda line: print(f"  {line}", flush=True))
-    baseline, rounds = fidelity.improve(evaluator, candidates, rounds=args.rounds, budget=args.budget,
+    baseline, rounds = identify.improve(evaluator, candidates, rounds=args.rounds, budget=args.budget,
                                         progress=progress)
     wall = time.perf_counter() - start
     final = next((r.fit.comparison for r in reversed(rounds) if r.fit), baseline)

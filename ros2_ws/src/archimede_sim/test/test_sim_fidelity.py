@@ -9,7 +9,7 @@ import pytest
 from archimede_description import load_rover
 from archimede_sim import candidates as C
 from archimede_sim import fidelity as F
-from archimede_sim import metrics
+from archimede_sim import identify, metrics
 from archimede_sim.cli import default_reference
 
 G = 9.81
@@ -115,10 +115,10 @@ def test_known_missing_physics_is_named_and_its_parameters_recovered(rover):
     z_rec = np.interp(t_rec - 0.004, t, z) - 0.006 + noise
     offset = metrics.marker_offset(*run(C.Setup()), t_rec, z_rec, G)
     assert offset == pytest.approx(0.006, abs=5e-4)
-    evaluator = F.Evaluator(run, rover, t_rec, z_rec, window_end=1.0, offset=offset,
+    evaluator = identify.Evaluator(run, rover, t_rec, z_rec, window_end=1.0, offset=offset,
                             phases=F.drop_phases(t_rec, z_rec, G), gravity=G)
     names = ["steer_hub_compliance", "drive_train_play", "s_structure_backlash", "module_damping"]
-    baseline, rounds = F.improve(evaluator, C.select(names), rounds=1, budget=25)
+    baseline, rounds = identify.improve(evaluator, C.select(names), rounds=1, budget=25)
     (first,) = rounds
     assert first.verdict["candidate"] == "drive_train_play" and first.verdict["kind"] == "extension"
     assert [s.name for s in first.scores][0] == "drive_train_play"
@@ -135,9 +135,9 @@ def test_when_re_tuning_explains_the_difference_no_missing_physics_is_claimed(ro
     t, z = run(C.Setup(overrides={"s_structure.damping": 0.2}))
     t_rec = np.arange(0.0076, 1.3, FRAME)
     z_rec = np.interp(t_rec, t, z)
-    evaluator = F.Evaluator(run, rover, t_rec, z_rec, window_end=1.0, offset=0.0,
+    evaluator = identify.Evaluator(run, rover, t_rec, z_rec, window_end=1.0, offset=0.0,
                             phases=F.drop_phases(t_rec, z_rec, G), gravity=G)
-    baseline, rounds = F.improve(evaluator, C.select(["module_damping", "steer_hub_compliance"]), rounds=2,
+    baseline, rounds = identify.improve(evaluator, C.select(["module_damping", "steer_hub_compliance"]), rounds=2,
                                  budget=10)
     assert rounds[0].verdict["kind"] == "description"
     assert "re-tune: module_damping" in rounds[0].verdict["text"]
@@ -156,9 +156,9 @@ def test_on_the_real_drop_the_tool_re_tunes_the_preloads_then_names_the_drive_tr
     run = F.drop_runner(duration=1.0)
     t, z = run(C.Setup())
     offset = metrics.marker_offset(t, z, ref.t, ref.z, G)
-    evaluator = F.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
+    evaluator = identify.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
                             phases=F.drop_phases(ref.t, ref.z, G), gravity=G)
-    baseline, rounds = F.improve(evaluator, list(C.CANDIDATES.values()), rounds=2, budget=12)
+    baseline, rounds = identify.improve(evaluator, list(C.CANDIDATES.values()), rounds=2, budget=12)
     first, second = rounds
     assert first.location.worst_phase in ("compression", "rebound")
     assert any("too stiff at impact" in f for f in first.location.findings)
