@@ -137,8 +137,8 @@ def test_when_re_tuning_explains_the_difference_no_missing_physics_is_claimed(ro
     z_rec = np.interp(t_rec, t, z)
     evaluator = identify.Evaluator(run, rover, t_rec, z_rec, window_end=1.0, offset=0.0,
                             phases=F.drop_phases(t_rec, z_rec, G), gravity=G)
-    baseline, rounds = identify.improve(evaluator, C.select(["module_damping", "steer_hub_compliance"]), rounds=2,
-                                 budget=10)
+    names = ["module_damping", "steer_hub_compliance"]
+    baseline, rounds = identify.improve(evaluator, C.select(names), rounds=2, budget=10)
     assert rounds[0].verdict["kind"] == "description"
     assert "re-tune: module_damping" in rounds[0].verdict["text"]
     assert rounds[0].fit.values["damping"] == pytest.approx(0.2, rel=0.1)
