@@ -52,7 +52,7 @@ STEPS: tuple[Step, ...] = (
          ("sim", "drop", "--attitude", "horizontal", "--duration", "1.2",
           "--reference", "{sim_reference}", "--out", "{out}")),
     Step("fidelity", "where the nominal drop differs from the prototype's, which physics the model "
-         "left out, fitted: two rounds", ("sim", "fidelity", "--reference", "{sim_reference}", "--quiet",
+         "left out, fitted round by round", ("sim", "fidelity", "--reference", "{sim_reference}", "--quiet",
                                            "--out", "{out}")),
     Step("sim-obstacle", "drive over the paper's trapezoid obstacle at 1 m/s",
          ("sim", "obstacle", "--speed", "1", "--out", "{out}")),
