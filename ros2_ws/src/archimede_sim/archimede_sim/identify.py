@@ -89,7 +89,7 @@ class Evaluator:
         start = time.perf_counter()
         try:
             comp = self.compare(candidate, values)
-        except (FloatingPointError, ValueError):  # a run that blows up or never falls: worst possible
+        except FloatingPointError:  # a run the integrator cannot carry through: the worst possible
             return Trial(dict(values), math.inf, math.nan, time.perf_counter() - start), None
         return Trial(dict(values), comp.rms, comp.shift, time.perf_counter() - start), comp
 

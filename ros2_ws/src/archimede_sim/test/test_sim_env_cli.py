@@ -126,3 +126,22 @@ def test_a_fitted_report_becomes_the_same_extensions_and_overrides():
     assert [e.name for e in setup.extensions] == ["drive_train_play"]
     assert setup.extension_values["drive_train_play.gap"] == 0.1
     assert setup.extension_values["drive_train_play.stiffness"] == 2.0
+
+
+def test_json_outputs_are_strict_json_with_null_for_non_finite_numbers(tmp_path):
+    import json
+    import math
+
+    import numpy as np
+
+    from archimede_sim.cli import write_json
+
+    report = {"rms": math.inf, "shift": float("nan"), "ok": 1.5, "trials": [{"rms": np.float64("nan")}],
+              "array": np.array([1.0, np.inf])}
+    path = write_json(tmp_path / "r.json", report)
+
+    def refuse(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    data = json.loads(path.read_text(), parse_constant=refuse)
+    assert data == {"rms": None, "shift": None, "ok": 1.5, "trials": [{"rms": None}], "array": [1.0, None]}
