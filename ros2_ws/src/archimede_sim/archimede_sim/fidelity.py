@@ -152,10 +152,9 @@ class Comparison:
 
 
 def compare(t_sim, z_sim, t_ref, z_ref, *, window_end: float, phases: list[Phase] | None = None,
-            gravity: float | None = None, fit_shift: bool = True) -> Comparison:
+            gravity: float | None = None) -> Comparison:
     """The simulation against the recording on the recording's samples up to `window_end` of the
-    simulation clock, the shift fitted within one recording frame of the impact alignment (or that
-    alignment alone with fit_shift=False)."""
+    simulation clock, the shift fitted within one recording frame of the impact alignment."""
     t_sim, z_sim = np.asarray(t_sim, dtype=float), np.asarray(z_sim, dtype=float)
     t_ref, z_ref = np.asarray(t_ref, dtype=float), np.asarray(z_ref, dtype=float)
     phases = phases if phases is not None else drop_phases(t_ref, z_ref, gravity)
@@ -166,18 +165,16 @@ def compare(t_sim, z_sim, t_ref, z_ref, *, window_end: float, phases: list[Phase
         m = (tt >= t_sim[0]) & (tt <= min(window_end, t_sim[-1])) & (t_ref >= phases[1].start)
         return float(np.mean((np.interp(tt[m], t_sim, z_sim) - z_ref[m]) ** 2)) if m.any() else math.inf
 
-    shift = impact
-    if fit_shift:
-        frame = float(np.median(np.diff(t_ref)))
-        grid = impact + np.arange(-frame, frame + 1e-12, SHIFT_GRID)
-        costs = np.array([cost(s) for s in grid])
-        k = int(np.argmin(costs))
-        shift = float(grid[k])
-        if 0 < k < grid.size - 1:  # parabola through the three best: sub-grid shift
-            c0, c1, c2 = costs[k - 1], costs[k], costs[k + 1]
-            denom = c0 - 2 * c1 + c2
-            if denom > 0:
-                shift += 0.5 * SHIFT_GRID * (c0 - c2) / denom
+    frame = float(np.median(np.diff(t_ref)))
+    grid = impact + np.arange(-frame, frame + 1e-12, SHIFT_GRID)
+    costs = np.array([cost(s) for s in grid])
+    k = int(np.argmin(costs))
+    shift = float(grid[k])
+    if 0 < k < grid.size - 1:  # parabola through the three best: sub-grid shift
+        c0, c1, c2 = costs[k - 1], costs[k], costs[k + 1]
+        denom = c0 - 2 * c1 + c2
+        if denom > 0:
+            shift += 0.5 * SHIFT_GRID * (c0 - c2) / denom
     tt = t_ref + shift
     m = (tt >= t_sim[0]) & (tt <= min(window_end, t_sim[-1]))
     return Comparison(t_ref[m], z_ref[m], np.interp(tt[m], t_sim, z_sim), shift, impact, phases, t_sim, z_sim)
@@ -240,62 +237,67 @@ def locate(t_sim, z_sim, t_ref, z_ref, *, window_end: float, gravity: float | No
     """Where the simulation and the recording differ, and how, in a modeller's words."""
     comp = compare(t_sim, z_sim, t_ref, z_ref, window_end=window_end, gravity=gravity)
     rows = comp.phase_errors()
-    worst = max(rows, key=lambda r: r["share"])
-    ref_phases = comp.phases
-    ref_keep = np.asarray(t_ref) <= window_end - comp.shift
-    frame = float(np.median(np.diff(np.asarray(t_ref, dtype=float))))
-    f_ref = drop_features(np.asarray(t_ref)[ref_keep], np.asarray(z_ref)[ref_keep], ref_phases, frame,
-                          gravity)
+    worst = max(rows[1:], key=lambda r: r["share"])  # free fall is outside the comparison
+    t_ref, z_ref = np.asarray(t_ref, dtype=float), np.asarray(z_ref, dtype=float)
+    ref_keep = t_ref <= window_end - comp.shift
+    frame = float(np.median(np.diff(t_ref)))
+    f_ref = drop_features(t_ref[ref_keep], z_ref[ref_keep], comp.phases, frame, gravity)
     sim_keep = np.asarray(t_sim) <= window_end
     ts, zs = np.asarray(t_sim)[sim_keep], np.asarray(z_sim)[sim_keep]
-    sim_phases = drop_phases(ts, zs, gravity)
-    f_sim = drop_features(ts, zs, sim_phases, frame, gravity)
+    f_sim = drop_features(ts, zs, drop_phases(ts, zs, gravity), frame, gravity)
     features = {k: {"simulated": f_sim[k], "recorded": f_ref[k], "difference": f_sim[k] - f_ref[k]}
                 for k in f_ref}
     g = metrics.resolve_gravity(gravity)
-    g_ref = apparent_gravity(t_ref, z_ref, ref_phases)
+    g_ref = apparent_gravity(t_ref, z_ref, comp.phases)
     features["free_fall_gravity"] = {"simulated": g, "recorded": g_ref, "difference": g - g_ref}
     end = min(worst["end"] + comp.shift, window_end)
     findings = [f"{worst['share'] * 100:.0f} % of the squared difference is in the {worst['phase']} "
                 f"phase ({worst['start'] + comp.shift:.3f}-{end:.3f} s on the simulation clock, "
                 f"RMS {worst['rms'] * 1e3:.1f} mm)"]
+    findings += _findings(features, free_fall_rms=rows[0]["rms"])
+    return Location(comp, rows, features, worst["phase"], findings)
+
+
+def _findings(features: dict[str, dict[str, float]], free_fall_rms: float) -> list[str]:
+    """The features' differences worth a sentence, each against its threshold."""
+    out = []
+    ff = features["free_fall_gravity"]
+    g, g_ref = ff["simulated"], ff["recorded"]
     if abs(g_ref / g - 1.0) > FREE_FALL_MISMATCH:
-        ff = rows[0]
-        findings.append(f"the recording's free fall is not ballistic at g: a free fit gives {g_ref:.2f} "
-                        "m/s^2 "
-                        f"against {g:.2f} ({(g_ref / g - 1.0) * 100:+.0f} %), so its time base or scale is "
-                        f"off there (the measurement, not the rover; free-fall RMS {ff['rms'] * 1e3:.1f} mm, "
-                        "left out of every fit)")
+        out.append(f"the recording's free fall is not ballistic at g: a free fit gives {g_ref:.2f} m/s^2 "
+                   f"against {g:.2f} ({(g_ref / g - 1.0) * 100:+.0f} %), so its time base or scale is off "
+                   f"there (the measurement, not the rover; free-fall RMS {free_fall_rms * 1e3:.1f} mm, "
+                   "left out of every fit)")
     v = features["impact_speed"]
     if abs(v["difference"]) > IMPACT_SPEED_MISMATCH * v["simulated"]:
         energy = v["recorded"] ** 2 / v["simulated"] ** 2
-        findings.append(f"a frame before the impact the recording falls at {v['recorded']:.2f} m/s, "
-                        f"the model at {v['simulated']:.2f} m/s ({energy * 100:.0f} % of the model's "
-                        "kinetic energy): the drops start differently (the release mechanism, the "
-                        "initial conditions), or the braking is detected later in one of them")
+        out.append(f"a frame before the impact the recording falls at {v['recorded']:.2f} m/s, the model "
+                   f"at {v['simulated']:.2f} m/s ({energy * 100:.0f} % of the model's kinetic energy): the "
+                   "drops start differently (the release mechanism, the initial conditions), or the "
+                   "braking is detected later in one of them")
     e = features["early_deceleration"]
     if abs(e["difference"]) > max(EARLY_MISMATCH, 0.5 * abs(e["recorded"])):
-        findings.append(f"over the first {EARLY_WINDOW * 1e3:.0f} ms after the impact the model brakes at "
-                        f"{e['simulated']:.1f} m/s^2 on average, the prototype at {e['recorded']:.1f}: "
-                        + ("the prototype's pin keeps falling almost freely at first"
-                           if e["recorded"] < e["simulated"] else "the prototype brakes harder at first"))
+        out.append(f"over the first {EARLY_WINDOW * 1e3:.0f} ms after the impact the model brakes at "
+                   f"{e['simulated']:.1f} m/s^2 on average, the prototype at {e['recorded']:.1f}: "
+                   + ("the prototype's pin keeps falling almost freely at first"
+                      if e["recorded"] < e["simulated"] else "the prototype brakes harder at first"))
     d = features["deflection"]
     if abs(d["difference"]) > 0.1 * d["recorded"]:
-        findings.append(f"the model's impact deflection is {d['simulated'] * 1e3:.1f} mm against the "
-                        f"prototype's {d['recorded'] * 1e3:.1f} mm: "
-                        + ("too stiff at impact" if d["difference"] < 0 else "too soft at impact"))
+        out.append(f"the model's impact deflection is {d['simulated'] * 1e3:.1f} mm against the "
+                   f"prototype's {d['recorded'] * 1e3:.1f} mm: "
+                   + ("too stiff at impact" if d["difference"] < 0 else "too soft at impact"))
     s = features["settling_time"]
     if s["simulated"] > 1.5 * s["recorded"] + 0.02:
-        findings.append(f"the model settles in {s['simulated']:.2f} s after impact against "
-                        f"{s['recorded']:.2f} s: it loses energy too slowly after the impact")
+        out.append(f"the model settles in {s['simulated']:.2f} s after impact against "
+                   f"{s['recorded']:.2f} s: it loses energy too slowly after the impact")
     elif s["recorded"] > 1.5 * s["simulated"] + 0.02:
-        findings.append(f"the model settles in {s['simulated']:.2f} s after impact against "
-                        f"{s['recorded']:.2f} s: it loses energy too fast")
+        out.append(f"the model settles in {s['simulated']:.2f} s after impact against "
+                   f"{s['recorded']:.2f} s: it loses energy too fast")
     r = features["rebound_above_rest"]
     if abs(r["difference"]) > max(0.002, 0.3 * abs(r["recorded"])):
-        findings.append(f"its first rebound rises {r['simulated'] * 1e3:.1f} mm above rest against "
-                        f"{r['recorded'] * 1e3:.1f} mm")
-    return Location(comp, rows, features, worst["phase"], findings)
+        out.append(f"its first rebound rises {r['simulated'] * 1e3:.1f} mm above rest against "
+                   f"{r['recorded'] * 1e3:.1f} mm")
+    return out
 
 
 def indices(comp: Comparison, t_ref, z_ref, gravity: float | None = None) -> dict[str, float]:
