@@ -1,9 +1,10 @@
-"""`archimede sim`: drop and obstacle runs and the Section 3.5 sweeps, written to a folder.
+"""`archimede sim`: drop and obstacle runs, the Section 3.5 sweeps, the fidelity tool, to a folder.
 
 The thin shell around the runners (`archimede_sim.scenarios`), the indices (`metrics`), the
-figures (`plots`) and the studies (`sweep`): it parses and checks the arguments, runs, and writes
-every output atomically (a temporary file renamed into place), so an interrupted run leaves
-either the previous file or none, never a truncated one.
+figures (`plots`) and the studies (`sweep`; the fidelity tool's shell is fidelity_cli): it
+parses and checks the arguments, runs, and writes every output atomically (a temporary file
+renamed into place), so an interrupted run leaves either the previous file or none, never a
+truncated one.
 
 Outputs of `drop` and `obstacle` in --out DIR:
   timeseries.csv  t, Bl_z, Br_z, G_z, pitch, roll, then every state by name (SI units)
