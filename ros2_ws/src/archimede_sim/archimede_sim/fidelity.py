@@ -120,6 +120,7 @@ class Comparison:
     phases: list[Phase]
     t_series: np.ndarray | None = None  # the whole simulated series (simulation clock)
     z_series: np.ndarray | None = None
+    holdout_from: float | None = None   # recording clock: samples from here on are held out of the cost
 
     @property
     def residual(self) -> np.ndarray:
@@ -127,12 +128,22 @@ class Comparison:
 
     @property
     def fitted(self) -> np.ndarray:
-        """The samples the cost uses: from the impact on (see the module docstring)."""
-        return self.t_ref >= self.phases[1].start
+        """The samples the cost uses: from the impact on (see the module docstring), up to the
+        held-out part if there is one."""
+        m = self.t_ref >= self.phases[1].start
+        return m & (self.t_ref < self.holdout_from) if self.holdout_from is not None else m
 
     @property
     def rms(self) -> float:
         return float(np.sqrt(np.mean(self.residual[self.fitted] ** 2)))
+
+    @property
+    def holdout_rms(self) -> float | None:
+        """RMS over the held-out samples, which no fit has seen (None without a held-out part)."""
+        if self.holdout_from is None:
+            return None
+        m = self.t_ref >= self.holdout_from
+        return float(np.sqrt(np.mean(self.residual[m] ** 2))) if m.any() else None
 
     def phase_errors(self) -> list[dict]:
         """Per phase: samples, RMS [m], share of the fitted squared difference (free fall: outside
@@ -152,9 +163,11 @@ class Comparison:
 
 
 def compare(t_sim, z_sim, t_ref, z_ref, *, window_end: float, phases: list[Phase] | None = None,
-            gravity: float | None = None) -> Comparison:
+            gravity: float | None = None, holdout_from: float | None = None) -> Comparison:
     """The simulation against the recording on the recording's samples up to `window_end` of the
-    simulation clock, the shift fitted within one recording frame of the impact alignment."""
+    simulation clock, the shift fitted within one recording frame of the impact alignment; with
+    `holdout_from` (recording clock) the samples from there on stay out of the cost and the shift
+    and are reported apart."""
     t_sim, z_sim = np.asarray(t_sim, dtype=float), np.asarray(z_sim, dtype=float)
     t_ref, z_ref = np.asarray(t_ref, dtype=float), np.asarray(z_ref, dtype=float)
     phases = phases if phases is not None else drop_phases(t_ref, z_ref, gravity)
@@ -163,6 +176,8 @@ def compare(t_sim, z_sim, t_ref, z_ref, *, window_end: float, phases: list[Phase
     def cost(shift: float) -> float:
         tt = t_ref + shift
         m = (tt >= t_sim[0]) & (tt <= min(window_end, t_sim[-1])) & (t_ref >= phases[1].start)
+        if holdout_from is not None:
+            m &= t_ref < holdout_from
         return float(np.mean((np.interp(tt[m], t_sim, z_sim) - z_ref[m]) ** 2)) if m.any() else math.inf
 
     frame = float(np.median(np.diff(t_ref)))
@@ -177,7 +192,8 @@ def compare(t_sim, z_sim, t_ref, z_ref, *, window_end: float, phases: list[Phase
             shift += 0.5 * SHIFT_GRID * (c0 - c2) / denom
     tt = t_ref + shift
     m = (tt >= t_sim[0]) & (tt <= min(window_end, t_sim[-1]))
-    return Comparison(t_ref[m], z_ref[m], np.interp(tt[m], t_sim, z_sim), shift, impact, phases, t_sim, z_sim)
+    return Comparison(t_ref[m], z_ref[m], np.interp(tt[m], t_sim, z_sim), shift, impact, phases, t_sim, z_sim,
+                      holdout_from)
 
 
 def drop_runner(*, attitude: str = "horizontal", authors_config: bool = False, duration: float = 1.0,
@@ -233,11 +249,15 @@ class Location:
                 "features": self.features, "worst_phase": self.worst_phase, "findings": self.findings}
 
 
-def locate(t_sim, z_sim, t_ref, z_ref, *, window_end: float, gravity: float | None = None) -> Location:
-    """Where the simulation and the recording differ, and how, in a modeller's words."""
-    comp = compare(t_sim, z_sim, t_ref, z_ref, window_end=window_end, gravity=gravity)
+def locate(t_sim, z_sim, t_ref, z_ref, *, window_end: float, gravity: float | None = None,
+           holdout_from: float | None = None) -> Location:
+    """Where the simulation and the recording differ, and how, in a modeller's words (the held-out
+    part, if any, is left out of the shares: a fit must not be steered by it)."""
+    comp = compare(t_sim, z_sim, t_ref, z_ref, window_end=window_end, gravity=gravity,
+                   holdout_from=holdout_from)
     rows = comp.phase_errors()
-    worst = max(rows[1:], key=lambda r: r["share"])  # free fall is outside the comparison
+    compared = [r for r in rows[1:] if holdout_from is None or r["start"] < holdout_from]
+    worst = max(compared, key=lambda r: r["share"])  # free fall (and a held-out part) are outside
     t_ref, z_ref = np.asarray(t_ref, dtype=float), np.asarray(z_ref, dtype=float)
     ref_keep = t_ref <= window_end - comp.shift
     frame = float(np.median(np.diff(t_ref)))

@@ -37,6 +37,9 @@ def add_parser(sub, add_solver_options) -> None:
     p.add_argument("--rounds", type=_count("--rounds"), default=3,
                    help="locate-diagnose-fit rounds, each adding one candidate (default 3)")
     p.add_argument("--budget", type=_count("--budget"), default=40, help="runs per fit (default 40)")
+    p.add_argument("--holdout", choices=("rebound", "settling", "rest"),
+                   help="hold the recording out of every fit from this phase on, and report how well "
+                        "the fitted model predicts it")
     p.add_argument("--quiet", action="store_true", help="no line per run")
     add_solver_options(p, 1.0)
 
@@ -75,8 +78,12 @@ def cmd_fidelity(args) -> int:
         phases = fidelity.drop_phases(reference.t, reference.z, gravity)
     except ValueError as exc:
         raise UsageError(f"--reference: {exc}") from None
+    holdout_from = next((p.start for p in phases if p.name == args.holdout), None)
+    if holdout_from is not None and holdout_from >= args.duration:
+        raise UsageError(f"--holdout {args.holdout}: that phase starts at {holdout_from:.3f} s, after the "
+                         f"{args.duration} s window")
     evaluator = identify.Evaluator(run, rover, reference.t, reference.z, window_end=args.duration,
-                                   offset=offset, phases=phases, gravity=gravity)
+                                   offset=offset, phases=phases, gravity=gravity, holdout_from=holdout_from)
     progress = None if args.quiet else (lambda line: print(f"  {line}", flush=True))
     baseline, rounds = identify.improve(evaluator, candidates, rounds=args.rounds, budget=args.budget,
                                         progress=progress)
@@ -86,12 +93,13 @@ def cmd_fidelity(args) -> int:
         "settings": {"reference": str(reference_path), "attitude": args.attitude,
                      "authors_config": args.authors_config, "window_end": args.duration,
                      "candidates": [c.name for c in candidates], "rounds": args.rounds, "budget": args.budget,
+                     "holdout": args.holdout, "holdout_from": holdout_from,
                      "overrides": overrides, **_solver_kwargs(args)},
         "marker_offset": offset,
-        "baseline": {"rms": baseline.rms, "shift": baseline.shift,
+        "baseline": {"rms": baseline.rms, "shift": baseline.shift, "holdout_rms": baseline.holdout_rms,
                      "indices": fidelity.indices(baseline, reference.t, reference.z, gravity)},
         "rounds": [r.as_dict() for r in rounds],
-        "final": {"rms": final.rms, "shift": final.shift,
+        "final": {"rms": final.rms, "shift": final.shift, "holdout_rms": final.holdout_rms,
                   "fitted": {r.fit.candidate: r.fit.values for r in rounds if r.fit},
                   "indices": fidelity.indices(final, reference.t, reference.z, gravity),
                   "phases": final.phase_errors()},
@@ -130,6 +138,10 @@ def _print_report(report: dict, rounds) -> None:
     print(f"with the fitted physics: RMS {report['final']['rms'] * 1e3:.2f} mm, deflection error "
           f"{f['deflection_error'] * 100:+.1f} %, at-rest error {f['at_rest_error'] * 100:+.2f} % "
           f"({report['runs']} runs, {report['wall_s']:.1f} s)")
+    held, held_before = report["final"]["holdout_rms"], report["baseline"]["holdout_rms"]
+    if held is not None:
+        print(f"held out from the {report['settings']['holdout']} phase on (no fit saw it): RMS "
+              f"{held_before * 1e3:.2f} -> {held * 1e3:.2f} mm")
 
 
 __all__ = ["add_parser", "cmd_fidelity"]

@@ -61,10 +61,11 @@ class Evaluator:
     recording; counts runs and their wall time."""
 
     def __init__(self, run: RunFunction, rover, t_ref, z_ref, *, window_end: float, offset: float,
-                 phases: list[Phase], gravity: float | None = None):
+                 phases: list[Phase], gravity: float | None = None, holdout_from: float | None = None):
         self.run, self.rover = run, rover
         self.t_ref, self.z_ref = np.asarray(t_ref, dtype=float), np.asarray(z_ref, dtype=float)
         self.window_end, self.offset, self.phases, self.gravity = window_end, offset, phases, gravity
+        self.holdout_from = holdout_from
         self.base = Setup()
         self.runs = 0
         self.wall_s = 0.0
@@ -83,7 +84,8 @@ class Evaluator:
             self.runs += 1
             self.wall_s += time.perf_counter() - start
         return compare(np.asarray(t), np.asarray(z) - self.offset, self.t_ref, self.z_ref,
-                       window_end=self.window_end, phases=self.phases, gravity=self.gravity)
+                       window_end=self.window_end, phases=self.phases, gravity=self.gravity,
+                       holdout_from=self.holdout_from)
 
     def trial(self, candidate: Candidate, values: dict[str, float]) -> tuple[Trial, Comparison | None]:
         start = time.perf_counter()
@@ -170,7 +172,8 @@ class FitResult:
     def as_dict(self) -> dict:
         return {"candidate": self.candidate, "values": self.values, "rms_before": self.rms_before,
                 "rms_after": self.rms_after, "runs": self.runs, "wall_s": self.wall_s,
-                "improvement": 1.0 - self.rms_after / self.rms_before}
+                "improvement": 1.0 - self.rms_after / self.rms_before,
+                "holdout_rms_after": self.comparison.holdout_rms if self.comparison else None}
 
 
 def fit(evaluator: Evaluator, candidate: Candidate, start: dict[str, float], rms_before: float, *,
@@ -247,7 +250,8 @@ def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 
         if not remaining or current.rms < RESOLUTION:
             break
         location = locate(current.t_series, current.z_series, evaluator.t_ref, evaluator.z_ref,
-                          window_end=evaluator.window_end, gravity=evaluator.gravity)
+                          window_end=evaluator.window_end, gravity=evaluator.gravity,
+                          holdout_from=evaluator.holdout_from)
         scores = diagnose(evaluator, remaining, current, location.worst_phase, progress)
         said = verdict(scores)
         chosen = next(s for s in scores if s.name == said["candidate"])

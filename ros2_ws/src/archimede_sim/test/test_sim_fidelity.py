@@ -79,6 +79,18 @@ def test_compare_recovers_a_known_clock_shift_and_ignores_free_fall():
     assert comp2.phase_errors()[0]["rms"] > 0.003
 
 
+def test_a_held_out_part_stays_out_of_the_cost_and_is_reported_apart():
+    t_sim = np.arange(0.0, 1.2, 1e-3)
+    z_sim = _synthetic_drop(t_sim)
+    t_ref = np.arange(0.004, 1.3, FRAME)
+    z_ref = _synthetic_drop(t_ref) + np.where(t_ref >= 0.5, 0.003, 0.0)  # differs only after 0.5 s
+    phases = F.drop_phases(t_ref, _synthetic_drop(t_ref), G)
+    held = F.compare(t_sim, z_sim, t_ref, z_ref, window_end=1.0, phases=phases, gravity=G, holdout_from=0.5)
+    assert held.rms < 2e-4 and held.holdout_rms == pytest.approx(0.003, rel=0.05)
+    whole = F.compare(t_sim, z_sim, t_ref, z_ref, window_end=1.0, phases=phases, gravity=G)
+    assert whole.rms > 1e-3 and whole.holdout_rms is None
+
+
 def test_apparent_gravity_sees_a_recording_with_a_wrong_time_base():
     t = np.arange(0.0, 1.5, FRAME)
     z = _synthetic_drop(t)
