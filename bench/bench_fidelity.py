@@ -90,7 +90,7 @@ def bench_slopes() -> dict:
             "max_pin_difference_m": float(np.max(np.abs(r1.channels["Bl_z"] - r0.channels["Bl_z"])))}
 
 
-def bench_real(authors_config: bool) -> dict:
+def bench_real(authors_config: bool, holdout: str | None = None) -> dict:
     rover = load_rover()
     ref = metrics.load_reference(default_reference())
     g = rover.ground.gravity
@@ -98,8 +98,10 @@ def bench_real(authors_config: bool) -> dict:
     start = time.perf_counter()
     t, z = run(C.Setup())
     offset = metrics.marker_offset(t, z, ref.t, ref.z, g)
+    phases = F.drop_phases(ref.t, ref.z, g)
+    holdout_from = next((p.start for p in phases if p.name == holdout), None)
     evaluator = identify.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
-                            phases=F.drop_phases(ref.t, ref.z, g), gravity=g)
+                                   phases=phases, gravity=g, holdout_from=holdout_from)
     baseline, rounds = identify.improve(evaluator, list(C.CANDIDATES.values()), rounds=3, budget=40)
     wall = time.perf_counter() - start
     final = next((r.fit.comparison for r in reversed(rounds) if r.fit), baseline)
@@ -110,7 +112,9 @@ def bench_real(authors_config: bool) -> dict:
             "rms_before_m": baseline.rms, "rms_after_m": final.rms, "rms_ratio": final.rms / baseline.rms,
             "deflection_error_before": before["deflection_error"],
             "deflection_error_after": after["deflection_error"],
-            "at_rest_error_before": before["at_rest_error"], "at_rest_error_after": after["at_rest_error"]}
+            "at_rest_error_before": before["at_rest_error"], "at_rest_error_after": after["at_rest_error"],
+            "holdout": holdout, "holdout_rms_before_m": baseline.holdout_rms,
+            "holdout_rms_after_m": final.holdout_rms}
 
 
 def main() -> None:
@@ -118,6 +122,8 @@ def main() -> None:
     if default_reference() is not None:
         figures["real_drop_nominal"] = bench_real(False)
         figures["real_drop_authors_config"] = bench_real(True)
+        # Fitted on the impact and rebound only: how well does it predict settling and rest?
+        figures["real_drop_nominal_holdout_settling"] = bench_real(False, "settling")
     figures["load_average"] = os.getloadavg()
     publish(RESULTS, figures)
 
