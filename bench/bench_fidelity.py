@@ -104,10 +104,10 @@ def bench_real(authors_config: bool, holdout: str | None = None) -> dict:
                                    phases=phases, gravity=g, holdout_from=holdout_from)
     baseline, rounds = identify.improve(evaluator, list(C.CANDIDATES.values()), rounds=3, budget=40)
     wall = time.perf_counter() - start
-    final = next((r.fit.comparison for r in reversed(rounds) if r.fit), baseline)
+    final, fitted = identify.outcome(baseline, rounds)
     before, after = F.indices(baseline, ref.t, ref.z, g), F.indices(final, ref.t, ref.z, g)
     return {"runs": evaluator.runs, "wall_s": wall, "runs_per_s": evaluator.runs / wall,
-            "added": {r.fit.candidate: r.fit.values for r in rounds if r.fit},
+            "added": fitted,
             "verdicts": [r.verdict["text"] for r in rounds],
             "rms_before_m": baseline.rms, "rms_after_m": final.rms, "rms_ratio": final.rms / baseline.rms,
             "deflection_error_before": before["deflection_error"],

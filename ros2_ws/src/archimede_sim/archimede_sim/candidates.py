@@ -108,6 +108,15 @@ def _backlash(rover, values):
     return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
 
 
+def _preload_rate(rover, values):
+    from archimede_description import WHEELS
+
+    ss = rover.s_structure
+    preloads = [getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
+    e = ext.preload_rate_softening(preloads, ss.sharpness)
+    return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+
+
 def _joint_friction(rover, values):
     e = ext.module_joint_friction()
     return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
@@ -147,6 +156,12 @@ CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
               "S-structure backlash): the legs start folding under a lighter load",
               (Parameter("gap", 0.0, 0.03, (0.002, 0.005, 0.01), unit="rad"),),
               _backlash),
+    Candidate("preload_rate_softening", "extension",
+              "the S-structure preload reaching the joint only as fast as its elastic cable stretches "
+              "(paper Section 3.5: elastic cables, a cable loop, backlash): a leg folding fast at "
+              "impact meets little of its preload, a leg at rest all of it",
+              (Parameter("rate", 0.1, 30.0, (0.5, 1.5, 5.0), log=True, unit="rad/s"),),
+              _preload_rate),
     Candidate("module_joint_friction", "extension",
               "dry friction in the eight module hinges: a folding leg loses energy at a constant torque, "
               "so it stops ringing in a few periods instead of decaying geometrically",

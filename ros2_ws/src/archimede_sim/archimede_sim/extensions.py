@@ -190,3 +190,33 @@ def s_structure_backlash(preloads, stiffness: float, sharpness: float, gap: floa
               "    }"),
         doc="S-structure backlash [rad] (preloads, stiffness and sharpness from the description)",
     )
+
+
+def preload_rate_softening(preloads, sharpness: float, rate: float = 1.0) -> Extension:
+    """The S-structures' preload reaching the joint only as fast as its elastic cable stretches
+    (paper Section 3.5: elastic steel cables, a cable loop, backlash make the preload engage
+    smoothly). A series-elastic cable would need a state of its own; this is its quasi-static
+    stand-in: of the preload torque (eq. 1's atan term) a share w^2 / (1 + w^2) is missing while
+    the joint turns at w = beta' / rate, so a leg folding fast at impact meets little of its
+    preload, and a leg at rest all of it (the rest height is unchanged). `preloads` are the eight
+    m0 [N m] in joint order, `sharpness` eq. 1's f, `rate` [rad/s]."""
+    preloads = [float(m) for m in preloads]
+    if len(preloads) != 8:
+        raise ValueError(f"preload_rate_softening: needs 8 preloads, got {len(preloads)}")
+    parameters = {"rate": rate, "sharpness": sharpness}
+    parameters.update({f"m0_{j}": m for j, m in enumerate(preloads)})
+    names = ", ".join(f"m0_{j}" for j in range(8))
+    return Extension(
+        name="preload_rate_softening",
+        parameters=parameters,
+        body=(f"    const double m0[8] = {{{names}}};\n"
+              "    for (int j = 0; j < 8; j++) {\n"
+              "        const int i = IDX_BETA + j;\n"
+              "        const double a = 2.0 * m0[j] / M_PI, fb = sharpness * q[i], w = u[i] / rate;\n"
+              "        const double pre = a * atan(fb), missing = w * w / (1.0 + w * w);\n"
+              "        Q[i] += pre * missing;\n"
+              "        ADD_DQDBETA(j, a * sharpness / (1.0 + fb * fb) * missing);\n"
+              "        ADD_DQDU(i, pre * 2.0 * w / ((1.0 + w * w) * (1.0 + w * w)) / rate);\n"
+              "    }"),
+        doc="S-structure preload engaging at a finite rate [rad/s] (preloads and f from the description)",
+    )

@@ -88,7 +88,7 @@ def cmd_fidelity(args) -> int:
     baseline, rounds = identify.improve(evaluator, candidates, rounds=args.rounds, budget=args.budget,
                                         progress=progress)
     wall = time.perf_counter() - start
-    final = next((r.fit.comparison for r in reversed(rounds) if r.fit), baseline)
+    final, fitted = identify.outcome(baseline, rounds)
     report = {
         "settings": {"reference": str(reference_path), "attitude": args.attitude,
                      "authors_config": args.authors_config, "window_end": args.duration,
@@ -100,7 +100,7 @@ def cmd_fidelity(args) -> int:
                      "indices": fidelity.indices(baseline, reference.t, reference.z, gravity)},
         "rounds": [r.as_dict() for r in rounds],
         "final": {"rms": final.rms, "shift": final.shift, "holdout_rms": final.holdout_rms,
-                  "fitted": {r.fit.candidate: r.fit.values for r in rounds if r.fit},
+                  "fitted": fitted,
                   "indices": fidelity.indices(final, reference.t, reference.z, gravity),
                   "phases": final.phase_errors()},
         "runs": evaluator.runs, "wall_s": wall, "run_wall_s": evaluator.wall_s,
@@ -110,7 +110,7 @@ def cmd_fidelity(args) -> int:
     series = [("model as described", baseline.t_series, baseline.z_series, baseline.shift)]
     added = []
     for r in rounds:
-        if r.fit:
+        if r.adopted:
             added.append(r.fit.candidate)
             c = r.fit.comparison
             series.append(("+ " + " + ".join(added), c.t_series, c.z_series, c.shift))

@@ -228,11 +228,19 @@ class Round:
     scores: list[CandidateScore]
     verdict: dict
     fit: FitResult | None
+    adopted: bool = False  # the fit became part of the model the next round starts from
 
     def as_dict(self) -> dict:
         return {"location": self.location.as_dict(), "verdict": self.verdict,
                 "candidates": [s.as_dict() for s in self.scores],
-                "fit": self.fit.as_dict() if self.fit else None}
+                "fit": self.fit.as_dict() if self.fit else None, "adopted": self.adopted}
+
+
+def outcome(baseline: Comparison, rounds: list[Round]) -> tuple[Comparison, dict[str, dict[str, float]]]:
+    """The model the rounds ended with: its comparison, and what was fitted into it (by candidate)."""
+    adopted = [r for r in rounds if r.adopted]
+    final = adopted[-1].fit.comparison if adopted else baseline
+    return final, {r.fit.candidate: r.fit.values for r in adopted}
 
 
 def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 3, budget: int = 40,
@@ -240,8 +248,10 @@ def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 
     """Rounds of locate, diagnose and fit, each adding what its verdict names (new physics or a
     re-tuned number) to the model the next round starts from; earlier fits stay fixed (a greedy
     forward selection). Stops when the model matches within RESOLUTION (what is left is the
-    integrator's, and any candidate would fit that), or when nothing explains MIN_EXPLAINED of what
-    is left. Returns the untouched model's comparison and the rounds."""
+    integrator's, and any candidate would fit that), when nothing explains MIN_EXPLAINED of what
+    is left, or, with a held-out part, when a fit makes the held-out part worse (it is then
+    reported and not adopted: it fits the seen part at the unseen part's cost). Returns the
+    untouched model's comparison and the rounds."""
     baseline = evaluator.compare()
     current = baseline
     done: list[Round] = []
@@ -262,7 +272,15 @@ def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 
             break
         cand = next(c for c in remaining if c.name == chosen.name)
         result = fit(evaluator, cand, chosen.best.values, current.rms, budget=budget, progress=progress)
-        done.append(Round(location, scores, said, result))
+        held, held_now = result.comparison.holdout_rms, current.holdout_rms
+        if held is not None and held_now is not None and held > held_now:
+            said = {**said, "text": f"rejected: {cand.name} fits the seen part better (RMS "
+                                    f"{current.rms * 1e3:.2f} -> {result.rms_after * 1e3:.2f} mm) but "
+                                    f"predicts the held-out part worse ({held_now * 1e3:.2f} -> "
+                                    f"{held * 1e3:.2f} mm)"}
+            done.append(Round(location, scores, said, result))
+            break
+        done.append(Round(location, scores, said, result, adopted=True))
         evaluator.base = evaluator.setup(cand, result.values)
         current = result.comparison
         remaining = [c for c in remaining if c.name != cand.name]

@@ -157,27 +157,83 @@ def test_when_re_tuning_explains_the_difference_no_missing_physics_is_claimed(ro
     assert all(r.fit is None for r in rounds if r.verdict["kind"] == "extension")
 
 
-@pytest.mark.skipif(default_reference() is None, reason="this install carries no experiment copy")
-def test_on_the_real_drop_the_tool_re_tunes_the_preloads_then_names_the_drive_train(rover):
-    """The nominal model against the prototype's drop: held wheels and friction brace the legs
-    (deflection -62 %). The tool must find the difference after the impact, re-tune the preloads
-    first (they set the load a leg folds under), then name the drive train as missing physics, and
-    the two together must bring the RMS and the paper's deflection index well down while the rest
-    height stays within 1 %."""
+@pytest.fixture(scope="module")
+def real_drop(rover):
+    """An evaluator factory for the nominal model against the prototype's drop."""
+    if default_reference() is None:
+        pytest.skip("this install carries no experiment copy")
     ref = metrics.load_reference(default_reference())
     run = F.drop_runner(duration=1.0)
     t, z = run(C.Setup())
     offset = metrics.marker_offset(t, z, ref.t, ref.z, G)
-    evaluator = identify.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
-                            phases=F.drop_phases(ref.t, ref.z, G), gravity=G)
-    baseline, rounds = identify.improve(evaluator, list(C.CANDIDATES.values()), rounds=2, budget=12)
-    first, second = rounds
+    phases = F.drop_phases(ref.t, ref.z, G)
+
+    def evaluator(holdout: str | None = None):
+        holdout_from = next((p.start for p in phases if p.name == holdout), None)
+        return identify.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset, phases=phases,
+                                  gravity=G, holdout_from=holdout_from)
+
+    return ref, evaluator
+
+
+def test_on_the_real_drop_the_tool_names_a_preload_that_engages_late(real_drop):
+    """The nominal model against the prototype's drop (deflection -62 %). The tool must find the
+    difference after the impact, name the late-engaging preload as the physics left out (it beats
+    every re-tuning, the preload scale included), and its one fitted rate must bring the RMS and
+    the paper's deflection index well down while leaving the rest height where it was."""
+    ref, evaluator = real_drop
+    baseline, rounds = identify.improve(evaluator(), list(C.CANDIDATES.values()), rounds=2, budget=12)
+    first = rounds[0]
     assert first.location.worst_phase in ("compression", "rebound")
     assert any("too stiff at impact" in f for f in first.location.findings)
-    assert (first.verdict["candidate"], first.verdict["kind"]) == ("preload_scale", "description")
-    assert (second.verdict["candidate"], second.verdict["kind"]) == ("drive_train_play", "extension")
-    before = F.indices(baseline, ref.t, ref.z, G)
-    after = F.indices(second.fit.comparison, ref.t, ref.z, G)
-    assert before["deflection_error"] < -0.5 and abs(after["deflection_error"]) < 0.25
-    assert abs(after["at_rest_error"]) < 0.01
-    assert second.fit.rms_after < 0.35 * baseline.rms
+    assert (first.verdict["candidate"], first.verdict["kind"]) == ("preload_rate_softening", "extension")
+    rival = max((s for s in first.scores if s.kind == "description"), key=lambda s: s.explained)
+    assert rival.name == "preload_scale" and rival.explained < first.scores[0].explained
+    final, fitted = identify.outcome(baseline, rounds)
+    before, after = F.indices(baseline, ref.t, ref.z, G), F.indices(final, ref.t, ref.z, G)
+    assert before["deflection_error"] < -0.5 and abs(after["deflection_error"]) < 0.2
+    assert abs(after["at_rest_error"] - before["at_rest_error"]) < 0.002
+    assert final.rms < 0.25 * baseline.rms and "preload_rate_softening" in fitted
+
+
+def test_a_fit_that_predicts_the_held_out_part_worse_is_not_adopted(real_drop):
+    """Fitted on the impact and rebound only, every adopted round must predict the unseen settling
+    and rest at least as well as the model before it, and a round that does not is reported, not
+    adopted. On the prototype the late-engaging preload predicts the unseen part better than the
+    model as described."""
+    ref, evaluator = real_drop
+    candidates = list(C.CANDIDATES.values())
+    baseline, rounds = identify.improve(evaluator("settling"), candidates, rounds=3, budget=12)
+    held = baseline.holdout_rms
+    for r in rounds:
+        if r.fit is None:
+            continue
+        if r.adopted:
+            assert r.fit.comparison.holdout_rms <= held
+            held = r.fit.comparison.holdout_rms
+        else:
+            assert r.fit.comparison.holdout_rms > held and r.verdict["text"].startswith("rejected")
+    final, fitted = identify.outcome(baseline, rounds)
+    assert "preload_rate_softening" in fitted and final.holdout_rms < baseline.holdout_rms
+
+
+def test_a_fit_the_held_out_part_contradicts_is_rejected(rover):
+    """A 'recording' whose seen part (impact, rebound) comes from the model with its damping at
+    0.3 N m s/rad and whose held-out part (settling, rest) from the model as described: fitting
+    c_q to the seen part must make the held-out part worse, so the fit is reported, not adopted."""
+    run = F.drop_runner(duration=1.0)
+    t0, z0 = run(C.Setup())
+    t1, z1 = run(C.Setup(overrides={"s_structure.damping": 0.3}))
+    t_rec = np.arange(0.0076, 1.3, FRAME)
+    phases = F.drop_phases(t_rec, np.interp(t_rec, t0, z0), G)
+    split = next(p.start for p in phases if p.name == "settling")
+    z_rec = np.where(t_rec < split, np.interp(t_rec, t1, z1), np.interp(t_rec, t0, z0))
+    evaluator = identify.Evaluator(run, rover, t_rec, z_rec, window_end=1.0, offset=0.0, phases=phases,
+                                   gravity=G, holdout_from=split)
+    baseline, rounds = identify.improve(evaluator, C.select(["module_damping"]), rounds=1, budget=10)
+    (only,) = rounds
+    assert only.fit is not None and not only.adopted
+    assert only.fit.rms_after < baseline.rms and only.fit.comparison.holdout_rms > baseline.holdout_rms
+    assert only.verdict["text"].startswith("rejected: module_damping")
+    final, fitted = identify.outcome(baseline, rounds)
+    assert final is baseline and fitted == {}

@@ -112,3 +112,24 @@ def test_s_structure_backlash_frees_the_joint_inside_the_gap_and_shifts_the_spri
     assert np.allclose(np.delete(dq, range(7, 15)), 0.0, atol=1e-12)
     for j in range(8):
         assert dk[j] == pytest.approx(numeric(7 + j, h=1e-9)[7 + j], rel=1e-3, abs=1e-2)
+
+
+def test_preload_rate_softening_removes_the_preload_share_of_a_fast_joint_only():
+    from archimede_description import WHEELS
+    from archimede_sim.extensions import preload_rate_softening
+
+    rover = load_rover()
+    ss = rover.s_structure
+    m0 = np.array([getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")])
+    x = np.zeros(NX)
+    x[7:15] = [0.01, -0.02, 0.0005, 0.03, -0.001, 0.2, -0.05, 0.0]
+    x[NDOF + 7:NDOF + 15] = [0.0, 0.5, -2.0, 4.0, 0.1, -0.3, 10.0, 1.0]
+    dq, dd, dk, numeric = _force_difference(preload_rate_softening(m0, ss.sharpness),
+                                            {"preload_rate_softening.rate": 2.0}, x)
+    w = x[NDOF + 7:NDOF + 15] / 2.0
+    pre = (2 * m0 / np.pi) * np.arctan(ss.sharpness * x[7:15])
+    assert np.allclose(dq[7:15], pre * w**2 / (1 + w**2), atol=1e-12)  # at rest (w = 0) nothing
+    assert dq[7] == 0.0 and np.allclose(np.delete(dq, range(7, 15)), 0.0, atol=1e-12)
+    for j in range(8):
+        assert dk[j] == pytest.approx(numeric(7 + j, h=1e-9)[7 + j], rel=1e-3, abs=1e-2)
+        assert dd[7 + j, 7 + j] == pytest.approx(numeric(NDOF + 7 + j)[7 + j], rel=1e-4, abs=1e-9)
