@@ -60,6 +60,9 @@ def cmd_fidelity(args) -> int:
 
     candidates = _candidates(args.candidates)
     overrides, rover = _overridden(args.overrides)
+    if args.reference is None and args.attitude != "horizontal":
+        raise UsageError(f"--reference: needed for a {args.attitude} drop (the package's recording is the "
+                         "horizontal one)")
     reference_path = args.reference or default_reference()
     if reference_path is None:
         raise UsageError("--reference: needed (this install carries no experiment copy)")

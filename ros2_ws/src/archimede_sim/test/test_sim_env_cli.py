@@ -25,6 +25,7 @@ from archimede_sim.terrain import source_terrain_dir
      "--candidates: unknown candidate 'bogus'"),
     (["fidelity", "--out", "x", "--rounds", "0"], "--rounds"),
     (["fidelity", "--out", "x", "--holdout", "landing"], "--holdout"),
+    (["fidelity", "--out", "x", "--attitude", "skewed"], "--reference: needed for a skewed drop"),
     (["fidelity", "--out", "x", "--holdout", "rest", "--duration", "0.3"],
      "--holdout rest: that phase starts"),
     (["fidelity", "--out", "x", "--budget", "many"], "--budget"),
