@@ -89,37 +89,38 @@ class Candidate:
         return points
 
 
-def _drive_train_play(rover, values):
-    e = ext.drive_train_play(torque_limit=rover.motors.stall_torque)
+def _with(e: ext.Extension, values: dict[str, float]) -> Setup:
+    """The extension at the candidate's values (its other parameters at their defaults)."""
     return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+
+
+def _preloads(rover) -> list[float]:
+    """The eight preloads m0 [N m] in module-joint order (fl1, fl2, fr1, ..., rr2)."""
+    from archimede_description import WHEELS
+
+    pre = rover.s_structure.preload
+    return [getattr(pre[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
+
+
+def _drive_train_play(rover, values):
+    return _with(ext.drive_train_play(torque_limit=rover.motors.stall_torque), values)
 
 
 def _steer_hub(rover, values):
-    e = ext.steer_hub_compliance()
-    return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+    return _with(ext.steer_hub_compliance(), values)
 
 
 def _backlash(rover, values):
-    from archimede_description import WHEELS
-
     ss = rover.s_structure
-    preloads = [getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
-    e = ext.s_structure_backlash(preloads, ss.stiffness, ss.sharpness)
-    return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+    return _with(ext.s_structure_backlash(_preloads(rover), ss.stiffness, ss.sharpness), values)
 
 
 def _preload_rate(rover, values):
-    from archimede_description import WHEELS
-
-    ss = rover.s_structure
-    preloads = [getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
-    e = ext.preload_rate_softening(preloads, ss.sharpness)
-    return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+    return _with(ext.preload_rate_softening(_preloads(rover), rover.s_structure.sharpness), values)
 
 
 def _joint_friction(rover, values):
-    e = ext.module_joint_friction()
-    return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
+    return _with(ext.module_joint_friction(), values)
 
 
 def _module_damping(rover, values):

@@ -164,22 +164,29 @@ def module_joint_friction(torque: float = 0.1, smoothing: float = 0.05) -> Exten
     )
 
 
+def _with_preloads(name: str, preloads, parameters: dict[str, float]) -> tuple[dict[str, float], str]:
+    """An S-structure extension's parameters with the eight preloads m0_0..m0_7 added (run-time
+    values, so the description stays their one source), and the C line gathering them as m0[8]."""
+    preloads = [float(m) for m in preloads]
+    if len(preloads) != 8:
+        raise ValueError(f"{name}: needs 8 preloads, got {len(preloads)}")
+    names = ", ".join(f"m0_{j}" for j in range(8))
+    return ({**parameters, **{f"m0_{j}": m for j, m in enumerate(preloads)}},
+            f"    const double m0[8] = {{{names}}};\n")
+
+
 def s_structure_backlash(preloads, stiffness: float, sharpness: float, gap: float = 0.0) -> Extension:
     """Backlash in the S-structures: each module joint turns freely through +-gap [rad] before its
     preloaded spring (eq. 1) engages, the built-in law shifted outwards by the gap. Written as the
     difference to the built-in law, so the description's springs stay the one source; `preloads`
     are the eight m0 [N m] in joint order (fl1, fl2, ..., rr2), `stiffness` and `sharpness` eq. 1's."""
-    preloads = [float(m) for m in preloads]
-    if len(preloads) != 8:
-        raise ValueError(f"s_structure_backlash: needs 8 preloads, got {len(preloads)}")
-    parameters = {"gap": gap, "stiffness": stiffness, "sharpness": sharpness}
-    parameters.update({f"m0_{j}": m for j, m in enumerate(preloads)})
-    names = ", ".join(f"m0_{j}" for j in range(8))
+    parameters, gather = _with_preloads("s_structure_backlash", preloads,
+                                        {"gap": gap, "stiffness": stiffness, "sharpness": sharpness})
     return Extension(
         name="s_structure_backlash",
         parameters=parameters,
-        body=(f"    const double m0[8] = {{{names}}};\n"
-              "    for (int j = 0; j < 8; j++) {\n"
+        body=(gather
+              + "    for (int j = 0; j < 8; j++) {\n"
               "        const double b = q[IDX_BETA + j], a = 2.0 * m0[j] / M_PI;\n"
               "        const double e = b > gap ? b - gap : (b < -gap ? b + gap : 0.0);\n"
               "        const double fb = sharpness * b, fe = sharpness * e;\n"
@@ -200,17 +207,13 @@ def preload_rate_softening(preloads, sharpness: float, rate: float = 1.0) -> Ext
     the joint turns at w = beta' / rate, so a leg folding fast at impact meets little of its
     preload, and a leg at rest all of it (the rest height is unchanged). `preloads` are the eight
     m0 [N m] in joint order, `sharpness` eq. 1's f, `rate` [rad/s]."""
-    preloads = [float(m) for m in preloads]
-    if len(preloads) != 8:
-        raise ValueError(f"preload_rate_softening: needs 8 preloads, got {len(preloads)}")
-    parameters = {"rate": rate, "sharpness": sharpness}
-    parameters.update({f"m0_{j}": m for j, m in enumerate(preloads)})
-    names = ", ".join(f"m0_{j}" for j in range(8))
+    parameters, gather = _with_preloads("preload_rate_softening", preloads,
+                                        {"rate": rate, "sharpness": sharpness})
     return Extension(
         name="preload_rate_softening",
         parameters=parameters,
-        body=(f"    const double m0[8] = {{{names}}};\n"
-              "    for (int j = 0; j < 8; j++) {\n"
+        body=(gather
+              + "    for (int j = 0; j < 8; j++) {\n"
               "        const int i = IDX_BETA + j;\n"
               "        const double a = 2.0 * m0[j] / M_PI, fb = sharpness * q[i], w = u[i] / rate;\n"
               "        const double pre = a * atan(fb), missing = w * w / (1.0 + w * w);\n"
