@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from archimede_sim import extensions as ext
+from archimede_sim.model import joint_preloads
 
 
 @dataclass(frozen=True)
@@ -94,14 +95,6 @@ def _with(e: ext.Extension, values: dict[str, float]) -> Setup:
     return Setup((e,), {f"{e.name}.{k}": v for k, v in values.items()})
 
 
-def _preloads(rover) -> list[float]:
-    """The eight preloads m0 [N m] in module-joint order (fl1, fl2, fr1, ..., rr2)."""
-    from archimede_description import WHEELS
-
-    pre = rover.s_structure.preload
-    return [getattr(pre[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
-
-
 def _drive_train_play(rover, values):
     return _with(ext.drive_train_play(torque_limit=rover.motors.stall_torque), values)
 
@@ -112,11 +105,11 @@ def _steer_hub(rover, values):
 
 def _backlash(rover, values):
     ss = rover.s_structure
-    return _with(ext.s_structure_backlash(_preloads(rover), ss.stiffness, ss.sharpness), values)
+    return _with(ext.s_structure_backlash(joint_preloads(rover), ss.stiffness, ss.sharpness), values)
 
 
 def _preload_rate(rover, values):
-    return _with(ext.preload_rate_softening(_preloads(rover), rover.s_structure.sharpness), values)
+    return _with(ext.preload_rate_softening(joint_preloads(rover), rover.s_structure.sharpness), values)
 
 
 def _joint_friction(rover, values):

@@ -230,6 +230,15 @@ def model_parameters(rover) -> np.ndarray:
     return np.array([float(values[name]) for name in derive.PARAMETERS])
 
 
+def joint_preloads(rover) -> list[float]:
+    """The eight S-structure preloads m0 [N m] in module-joint order (fl1, fl2, fr1, ..., rr2):
+    joint j of wheel w is the description's preload[w].tau_1 (module 1) or tau_2 (module 2)."""
+    from archimede_description import WHEELS
+
+    pre = rover.s_structure.preload
+    return [getattr(pre[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
+
+
 class Model:
     """One rover's numbers bound to the compiled structure. Not thread-safe (one per worker)."""
 
@@ -250,9 +259,7 @@ class Model:
         s.p = self.p.ctypes.data_as(_dp)
         s.ep = self.ep.ctypes.data_as(_dp)
         ss = rover.s_structure
-        from archimede_description import WHEELS
-
-        m0 = [getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
+        m0 = joint_preloads(rover)
         damping = np.full(8, ss.damping) if joint_damping is None else np.asarray(joint_damping, float)
         if damping.shape != (8,):
             raise ValueError(f"joint_damping must have 8 values (fl1..rr2), got shape {damping.shape}")
