@@ -132,8 +132,10 @@ def peer(loop, spin_until):
 
 
 def _yaw(pose) -> float:
+    from archimede_bringup.drive import yaw_of
+
     q = pose.orientation
-    return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+    return yaw_of(q.x, q.y, q.z, q.w)
 
 
 def _stamp(msg) -> float:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import signal
 import subprocess
@@ -19,6 +18,8 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+from archimede_bringup.launcher import stop_group
 
 
 @dataclass(frozen=True)
@@ -92,18 +93,14 @@ def _archimede(argv: list[str], log, prefix: str) -> tuple[subprocess.Popen, obj
 
 
 def _stop(proc: subprocess.Popen) -> int:
-    """SIGINT (as Ctrl-C), then SIGTERM, then SIGKILL, to the command's process group."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        if proc.poll() is not None:
-            break
+    """Stop a command beside a step as the launcher stops its processes (launcher.stop_group)."""
+    def wait(grace: float) -> None:
         try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
-            break
-        try:
-            proc.wait(timeout=STOP_TIMEOUT_S if sig == signal.SIGINT else 5.0)
+            proc.wait(timeout=grace)
         except subprocess.TimeoutExpired:
-            continue
+            pass
+
+    stop_group(proc, (STOP_TIMEOUT_S, 5.0, 5.0), wait)
     return proc.wait()
 
 

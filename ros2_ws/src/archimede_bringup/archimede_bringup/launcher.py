@@ -27,6 +27,26 @@ class LaunchError(RuntimeError):
     """A process cannot be started (missing executable, bad parameter)."""
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
+
+
+def stop_group(proc: subprocess.Popen, graces: tuple[float, float, float], wait) -> signal.Signals | None:
+    """Stop a process started in its own process group: SIGINT (as Ctrl-C), then SIGTERM, then
+    SIGKILL to the group, each followed by `wait(grace)` (which returns early once proc exits).
+    Returns the last signal sent before proc exited, or None if it had exited already."""
+    sent = None
+    for sig, grace in zip(STOP_SIGNALS, graces, strict=True):
+        if proc.poll() is not None:
+            break
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
+        sent = sig
+        wait(grace)
+    return sent
+
+
 def find_executable(package: str, executable: str) -> Path:
     """Where colcon installed a package's console script (<prefix>/lib/<package>/<exe>)."""
     from ament_index_python.packages import PackageNotFoundError, get_package_prefix
@@ -179,18 +199,14 @@ class Launcher:
             self.log(f"{child.spec.name} {_describe_exit(child.proc.wait())}")
 
     def _stop_one(self, child: Child) -> None:
-        for sig, grace in ((signal.SIGINT, GRACE_S), (signal.SIGTERM, GRACE_S), (signal.SIGKILL, 1.0)):
-            if child.proc.poll() is not None:
-                return
-            try:
-                os.killpg(child.proc.pid, sig)
-            except ProcessLookupError:
-                return
+        def wait(grace: float) -> None:  # keep relaying output while it shuts down
             deadline = time.monotonic() + grace
             while time.monotonic() < deadline and child.proc.poll() is None:
                 self._pump(0.05)
-            if sig is not signal.SIGINT and child.proc.poll() is not None:
-                self.log(f"{child.spec.name} needed {sig.name} to stop")
+
+        sent = stop_group(child.proc, (GRACE_S, GRACE_S, 1.0), wait)
+        if sent not in (None, signal.SIGINT) and child.proc.poll() is not None:
+            self.log(f"{child.spec.name} needed {sent.name} to stop")
 
     def run(self, duration: float | None = None) -> int:
         old = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}

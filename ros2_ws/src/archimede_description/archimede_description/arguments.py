@@ -25,27 +25,24 @@ def finite_number(name: str) -> Callable[[str], float]:
     return parse
 
 
-def positive_number(name: str) -> Callable[[str], float]:
-    """A parser for option `name` that accepts a finite float above zero."""
+def _finite_and(name: str, holds: Callable[[float], bool], must: str) -> Callable[[str], float]:
+    """A parser for option `name`: a finite float for which `holds` is true, else "name must ..."."""
     finite = finite_number(name)
 
     def parse(text: str) -> float:
         value = finite(text)
-        if value <= 0.0:
-            raise argparse.ArgumentTypeError(f"{name} must be positive, got {text!r}")
+        if not holds(value):
+            raise argparse.ArgumentTypeError(f"{name} must {must}, got {text!r}")
         return value
 
     return parse
+
+
+def positive_number(name: str) -> Callable[[str], float]:
+    """A parser for option `name` that accepts a finite float above zero."""
+    return _finite_and(name, lambda v: v > 0.0, "be positive")
 
 
 def non_negative_number(name: str) -> Callable[[str], float]:
     """A parser for option `name` that accepts a finite float of zero or more."""
-    finite = finite_number(name)
-
-    def parse(text: str) -> float:
-        value = finite(text)
-        if value < 0.0:
-            raise argparse.ArgumentTypeError(f"{name} must not be negative, got {text!r}")
-        return value
-
-    return parse
+    return _finite_and(name, lambda v: v >= 0.0, "not be negative")

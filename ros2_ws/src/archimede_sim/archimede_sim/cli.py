@@ -376,12 +376,14 @@ def _load_fitted(path: Path | None, rover):
 def cmd_drop(args) -> int:
     overrides, rover = _overridden(args.overrides)
     reference = _load_reference(args.reference)
-    base, fitted = _load_fitted(args.fitted, rover)
+    fitted_model, fitted = _load_fitted(args.fitted, rover)
+    from archimede_sim.candidates import Setup
     from archimede_sim.scenarios import run_drop
 
-    result = run_drop(args.attitude, authors_config=args.authors_config,
-                      overrides={**base.overrides, **overrides} or None, extensions=base.extensions,
-                      extension_values=base.extension_values, duration=args.duration, **_solver_kwargs(args))
+    setup = fitted_model.plus(Setup(overrides=overrides))  # --set on top of what was fitted
+    result = run_drop(args.attitude, authors_config=args.authors_config, overrides=setup.overrides or None,
+                      extensions=setup.extensions, extension_values=setup.extension_values,
+                      duration=args.duration, **_solver_kwargs(args))
     settings = {"scenario": "drop", "attitude": args.attitude, "authors_config": args.authors_config,
                 "duration": args.duration, "step": args.step, "overrides": overrides, "fitted": fitted}
     label = " (authors' configuration)" if args.authors_config else ""

@@ -60,7 +60,7 @@ class _Motors(ctypes.Structure):
     _fields_ = [
         ("velocity_mode", ctypes.c_int * 8), ("enabled", ctypes.c_int * 8), ("goal", _d * 8),
         ("pos_p", _d * 8), ("pos_i", _d * 8), ("pos_d", _d * 8), ("vel_p", _d * 8), ("vel_i", _d * 8),
-        ("stall_torque", _d), ("no_load_speed", _d), ("tau_cap", _d),
+        ("tau_cap", _d),
         ("rad_per_tick", _d), ("rad_s_per_unit", _d), ("duty_per_pwm", _d), ("control_period", _d),
         ("integral", _d * 8),
     ]
@@ -89,7 +89,6 @@ def compiled_motors(bank):
         m.pos_p[k], m.pos_i[k] = bank.position_p_gain[k], bank.position_i_gain[k]
         m.pos_d[k] = bank.position_d_gain[k]
         m.vel_p[k], m.vel_i[k] = bank.velocity_p_gain[k], bank.velocity_i_gain[k]
-    m.stall_torque, m.no_load_speed = lim.stall_torque, lim.no_load_speed
     m.tau_cap = float(bank.current_limit[0]) * lim.torque_per_amp
     m.rad_per_tick, m.rad_s_per_unit = units.RAD_PER_TICK, units.RAD_S_PER_VELOCITY_UNIT
     m.duty_per_pwm, m.control_period = units.DUTY_PER_PWM_UNIT, mm.CONTROL_PERIOD

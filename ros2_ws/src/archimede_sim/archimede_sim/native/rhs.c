@@ -776,7 +776,7 @@ typedef struct {
     int enabled[8];
     double goal[8];         /* rad (position) or rad/s (velocity, already clipped to the limit) */
     double pos_p[8], pos_i[8], pos_d[8], vel_p[8], vel_i[8]; /* control-table gains */
-    double stall_torque, no_load_speed, tau_cap;
+    double tau_cap;         /* N m; the torque-speed line itself is am_sim's */
     double rad_per_tick, rad_s_per_unit, duty_per_pwm, control_period;
     double integral[8];     /* controller state, PWM units */
 } am_motors;
