@@ -103,7 +103,57 @@ def test_unknown_override_names_the_node():
         apply_overrides(PROFILES["hardware"], ["drivr.port=/dev/ttyUSB0"])
     specs = apply_overrides(PROFILES["hardware"], ["driver.port=/dev/ttyUSB0", "driver.rate_hz=200"])
     assert specs[0].parameters["port"] == "/dev/ttyUSB0"
-    assert specs[0].parameters["rate_hz"] == 200
+    assert specs[0].parameters["rate_hz"] == 200.0 and isinstance(specs[0].parameters["rate_hz"], float)
+
+
+@pytest.mark.parametrize("override, complaint", [
+    ("driver.prot=/dev/ttyUSB0", "driver has no parameter 'prot'"),  # a typo is not silently ignored
+    ("driver.rate_hz=fast", "rate_hz must be a number"),
+    ("driver.rate_hz=5000", r"rate_hz must be in \[1, 1000\]"),
+    ("driver.baudrate=12345", "baudrate must be one of"),
+    ("driver.hardware_error_policy=ignore", "hardware_error_policy must be one of"),
+    ("kinematics.cmd_timeout=.nan", "cmd_timeout must be finite"),
+    ("kinematics.use_sim_time=yes please", "use_sim_time must be true or false"),
+    ("sim.lnk=/tmp/x", "sim has no option 'lnk'"),
+    ("sim.x=north", "sim.x must be like 0.0"),
+    ("sim.terrain=[", "the value is not YAML"),
+    ("driver.rate_hz=1" + "0" * 400, "rate_hz"),
+])
+def test_every_override_lands_or_is_refused_by_name(override, complaint):
+    from archimede_bringup.launcher import LaunchError, apply_overrides
+    from archimede_bringup.stack import PROFILES
+
+    with pytest.raises(LaunchError, match=complaint):
+        apply_overrides(PROFILES["sim"], [override])
+
+
+def test_each_launch_takes_a_bus_link_of_its_own_and_the_driver_opens_it():
+    import os
+
+    from archimede_bringup.launcher import apply_overrides, bus_link, resolve_link
+    from archimede_bringup.stack import LINK, PROFILES
+
+    for profile in ("fake", "sim"):
+        bus, driver, _ = resolve_link(PROFILES[profile], bus_link(profile))
+        link = bus.options["link"]
+        assert link != LINK and str(os.getuid()) in link and str(os.getpid()) in link
+        assert profile in link and driver.parameters["port"] == link
+    # A link set by hand is the bus's and the driver's.
+    bus, driver, _ = resolve_link(apply_overrides(PROFILES["sim"], ["sim.link=/tmp/mine"]), bus_link("sim"))
+    assert bus.options["link"] == driver.parameters["port"] == "/tmp/mine"
+
+
+def test_a_second_bus_on_a_link_in_use_fails_naming_it(tmp_path):
+    from archimede_driver.fakebus import FakeBus
+    from archimede_driver.fakebus_server import FakeBusServer, LinkInUse
+
+    link = tmp_path / "bus"
+    with FakeBusServer(FakeBus(range(1, 3)), link=link) as first:
+        target = link.resolve()
+        with pytest.raises(LinkInUse, match=f"{link} is in use by another bus"):
+            FakeBusServer(FakeBus(range(1, 3)), link=link).start()
+        assert link.resolve() == target  # the first keeps its link
+        assert first.path == str(link)
 
 
 def test_processes_stop_in_reverse_start_order(tmp_path):

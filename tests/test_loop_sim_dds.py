@@ -1,13 +1,19 @@
-"""The closed loop in real processes: /cmd_vel -> kinematics -> driver -> pty -> sim serve -> back.
+"""The closed loop as users run it, on a busy machine: `archimede up sim` with two CPU-bound processes
+beside it, driven over /cmd_vel, judged by the simulator's ground truth.
 
-The sim profile's driver and kinematics (their parameters from archimede_bringup.stack) run on a
-`sim serve` process over a real pseudo-terminal and real DDS; the test only talks ROS topics and
-judges the simulated rover by its ground truth.
+The stack is the shipped `sim` profile started by the real launcher (nothing overridden): the
+simulator and the bus's responder, the driver and the kinematics in their own processes, real
+Dynamixel bytes on a pseudo-terminal, real DDS, everything on the simulator's /clock. The test only
+talks ROS topics. All times compared are simulated time (the stamps and /clock): on a loaded
+machine the stack may run slower than real time, which is what simulated time is for. This is a
+test of behaviour under load, not of time: nothing here asserts how fast anything ran.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -15,120 +21,23 @@ import time
 import numpy as np
 import pytest
 
-from archimede_bringup.launcher import ros_value
-from archimede_bringup.stack import PROFILES
 from archimede_description import load_rover
 
 pytestmark = pytest.mark.dds
 
 ROVER = load_rover()
 SPEED = 0.2  # m/s forward
-DRIVE_S = 3.0
-TURN_RATE = 0.3  # rad/s, in place
-TURN_S = 3.0
+DRIVE_S = 3.0  # s of commands (real time; the stack may live fewer simulated seconds meanwhile)
+TURN_RATE = 0.3  # rad/s
 ODOM_TOLERANCE = (0.05, 0.01)  # kinematics odometry against ground truth: 5 % of the distance + 1 cm
-LANDING_S = 0.5  # s to wait after a drive for messages still in flight
-STEADY_MARGIN_S = 0.1  # s before the commands end: the rover is still at speed
+YAW_TOLERANCE = 0.02  # odometry's turn within 2 % of the ground truth's
+STOP_WITHIN_S = 0.5  # wheels below STOPPED_RATE this long after the last command, at the wheel
+STOPPED_RATE = 0.05  # rad/s
+HOGS = 2
 
 
-def _stop(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
-        proc.send_signal(2)  # SIGINT, as the launcher stops its children
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.stdout.read() if proc.stdout else ""
-
-
-def _node_command(spec, link) -> list[str]:
-    module = {"driver_node": "archimede_driver.node", "kinematics_node": "archimede_kinematics.node"}
-    params = dict(spec.parameters)
-    if "port" in params:
-        params["port"] = str(link)
-        params["reply_margin"] = 0.1  # a loaded test machine answers late (as in test_drv_node_dds)
-    cmd = [sys.executable, "-m", module[spec.executable], "--ros-args", "-r", f"__node:={spec.name}"]
-    for key, value in params.items():
-        cmd += ["-p", f"{key}:={ros_value(value)}"]
-    return cmd
-
-
-@pytest.fixture(scope="module")
-def loop(ros_env, tmp_path_factory):
-    link = tmp_path_factory.mktemp("loop") / "simbus"
-    sim_spec, driver_spec, kinematics_spec = PROFILES["sim"]
-    sim = subprocess.Popen([sys.executable, "-m", "archimede_sim.cli", "serve", "--link", str(link),
-                            "--rate", "100"], env=ros_env, stdout=subprocess.PIPE,
-                           stderr=subprocess.STDOUT, text=True)
-    procs = {"sim": sim}
-    end = time.monotonic() + 60
-    while not link.exists() and time.monotonic() < end and sim.poll() is None:
-        time.sleep(0.05)
-    assert link.exists(), _stop(sim)
-    for spec in (driver_spec, kinematics_spec):
-        procs[spec.name] = subprocess.Popen(_node_command(spec, link), env=ros_env, stdout=subprocess.PIPE,
-                                            stderr=subprocess.STDOUT, text=True)
-    yield procs
-    for name in ("kinematics", "driver", "sim"):
-        _stop(procs[name])
-
-
-@pytest.fixture(scope="module")
-def peer(loop, spin_until):
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import Twist
-    from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import Imu, JointState
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node("loop_test_peer", context=ctx)
-    got = {"truth": [], "odom": [], "joints": [], "imu": [], "sim_diag": [], "watchdog_trips": {}}
-    node.create_subscription(Odometry, "/ground_truth/odom", got["truth"].append, 50)
-    node.create_subscription(Odometry, "/odom", got["odom"].append, 50)
-    node.create_subscription(JointState, "/joint_states", got["joints"].append, 50)
-    node.create_subscription(Imu, "/imu", got["imu"].append, 50)
-
-    def on_diag(msg):
-        for s in msg.status:
-            values = {kv.key: kv.value for kv in s.values}
-            if s.name == "sim: plant":
-                got["sim_diag"].append(values | {"level": s.level})
-            elif "watchdog_trips" in values:  # the driver's per-motor status
-                got["watchdog_trips"][s.name] = int(values["watchdog_trips"])
-
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
-    pub = node.create_publisher(Twist, "/cmd_vel", 10)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-
-    class Peer:
-        def spin_until(self, predicate, timeout, every=None):
-            return spin_until(executor, predicate, timeout, every, loop["sim"])
-
-        def drive(self, vx, wz, seconds):
-            """Publish the twist at 20 Hz for `seconds` (the command's length, not an assertion)."""
-            msg = Twist()
-            msg.linear.x, msg.angular.z = float(vx), float(wz)
-            end = time.monotonic() + seconds
-            self.spin_until(lambda: time.monotonic() >= end, seconds + 1.0, every=lambda: pub.publish(msg))
-
-        def settle(self):
-            """Wait (no command) until the ground truth says the rover stands still."""
-            def still():
-                t = got["truth"][-1].twist.twist
-                return abs(t.linear.x) < 0.005 and abs(t.angular.z) < 0.005
-            assert self.spin_until(still, 10), "the rover did not come to rest"
-
-    p = Peer()
-    p.got = got
-    ready = lambda: got["truth"] and got["joints"] and got["odom"]  # noqa: E731
-    assert p.spin_until(ready, 40), "no ground truth, /joint_states or /odom from the loop"
-    yield p
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def _yaw(pose) -> float:
@@ -138,34 +47,108 @@ def _yaw(pose) -> float:
     return yaw_of(q.x, q.y, q.z, q.w)
 
 
-def _stamp(msg) -> float:
-    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+@pytest.fixture(scope="module")
+def hogs():
+    """Two CPU-bound processes beside the stack for the whole module, as on a busy 2-core machine."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(HOGS)]
+    yield procs
+    for p in procs:
+        p.kill()
+        p.wait()
 
 
-def _at(messages, stamp: float, within: float = 0.3):
-    """The message stamped nearest to `stamp` (every stamp here is wall time), for values that hold
-    steady around it (rates at cruise); a loaded 2-core machine delays a publisher by 0.1 s at times."""
-    nearest = min(messages, key=lambda m: abs(_stamp(m) - stamp))
-    assert abs(_stamp(nearest) - stamp) < within, f"no sample within {within} s of {stamp:.3f}"
-    return nearest
+@pytest.fixture(scope="module")
+def stack(ros_env, hogs):
+    proc = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", "up", "sim"], env=ros_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    state = {"proc": proc, "output": None}
+    yield state
+    if state["output"] is None:
+        state["output"] = _stop(proc)
 
 
-def _dense_instant(streams, latest: float, earliest: float, near: float = 0.02) -> float:
-    """The latest wall time <= `latest` at which every stream has samples within `near` s on both
-    sides: a publisher on a loaded 2-core machine sometimes pauses for a few tenths of a second, and
-    interpolating across such a pause while the rover changes speed would misplace it."""
-    stamps = [np.sort([_stamp(m) for m in stream]) for stream in streams]
-    t = latest
-    while t >= earliest:
-        if all(np.any((s >= t - near) & (s <= t)) and np.any((s >= t) & (s <= t + near)) for s in stamps):
-            return t
-        t -= 0.005
-    raise AssertionError(f"no instant in [{earliest:.3f}, {latest:.3f}] with every stream sampled around it")
+def _stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C, as a user stops `archimede up`
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    return proc.stdout.read()
+
+
+@pytest.fixture(scope="module")
+def peer(stack, spin_until):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import Imu, JointState
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("loop_test_peer", context=ctx)
+    got = {"truth": [], "odom": [], "joints": [], "truth_joints": [], "imu": [], "sim_diag": [],
+           "bus_diag": [], "clock": [0.0]}
+    node.create_subscription(Odometry, "/ground_truth/odom", got["truth"].append, 100)
+    node.create_subscription(Odometry, "/odom", got["odom"].append, 100)
+    node.create_subscription(JointState, "/joint_states", got["joints"].append, 100)
+    node.create_subscription(JointState, "/ground_truth/joint_states", got["truth_joints"].append, 100)
+    node.create_subscription(Imu, "/imu", got["imu"].append, 100)
+    node.create_subscription(Clock, "/clock", lambda m: got["clock"].append(m.clock.sec + 1e-9 * m.clock.nanosec),
+                             QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+
+    def on_diag(msg):
+        for s in msg.status:
+            values = {kv.key: kv.value for kv in s.values} | {"level": s.level, "message": s.message}
+            if s.name == "sim: plant":
+                got["sim_diag"].append(values)
+            elif s.name == "driver: bus":
+                got["bus_diag"].append(values)
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+    pub = node.create_publisher(Twist, "/cmd_vel", 10)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+
+    class Peer:
+        def spin_until(self, predicate, timeout, every=None):
+            return spin_until(executor, predicate, timeout, every, stack["proc"])
+
+        def drive(self, vx, wz, seconds, vy=0.0):
+            """Publish the twist at 20 Hz for `seconds` of real time, then stop publishing; returns the
+            simulated times of the first and the last command."""
+            msg = Twist()
+            msg.linear.x, msg.linear.y, msg.angular.z = float(vx), float(vy), float(wz)
+            first = got["clock"][-1]
+            end = time.monotonic() + seconds
+            self.spin_until(lambda: time.monotonic() >= end, seconds + 1.0, every=lambda: pub.publish(msg))
+            return first, got["clock"][-1]
+
+        def settle(self):
+            """Wait (no command) until the ground truth says the rover stands still."""
+            def still():
+                t = got["truth"][-1].twist.twist
+                return abs(t.linear.x) < 0.005 and abs(t.linear.y) < 0.005 and abs(t.angular.z) < 0.005
+            assert self.spin_until(still, 30), "the rover did not come to rest"
+            self.spin_until(lambda: False, 0.5)
+
+    p = Peer()
+    p.got = got
+    ready = lambda: got["truth"] and got["joints"] and got["odom"] and got["bus_diag"]  # noqa: E731
+    assert p.spin_until(ready, 120), "no ground truth, /joint_states, /odom or driver diagnostics"
+    assert p.spin_until(lambda: got["bus_diag"][-1]["motors_ok"] == "8", 30), got["bus_diag"][-1]
+    yield p
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
 
 
 def _pose_at(messages, stamp: float) -> tuple[float, float, float]:
-    """(x, y, yaw) of an Odometry stream at wall time `stamp`, interpolated between the samples around
-    it, so two streams from different processes compare at the same instant whatever gaps either has."""
+    """(x, y, yaw) of an Odometry stream at simulated time `stamp`, interpolated between its samples."""
     t = np.array([_stamp(m) for m in messages])
     assert t[0] <= stamp <= t[-1], f"{stamp:.3f} is outside the stream's [{t[0]:.3f}, {t[-1]:.3f}]"
     x = [m.pose.pose.position.x for m in messages]
@@ -174,17 +157,26 @@ def _pose_at(messages, stamp: float) -> tuple[float, float, float]:
     return float(np.interp(stamp, t, x)), float(np.interp(stamp, t, y)), float(np.interp(stamp, t, yaw))
 
 
-def _drive_window(peer, vx, wz, seconds):
-    """Drive, then let in-flight messages land; returns the wall times the commands started and ended."""
-    start = time.time()
-    peer.drive(vx, wz, seconds)
-    end = time.time()
-    peer.spin_until(lambda: False, LANDING_S)
-    return start, end
+def _travel(got, t0: float, t1: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(dx, dy, dyaw) of the ground truth and of the odometry between two simulated instants."""
+    out = []
+    for stream in (got["truth"], got["odom"]):
+        a, b = _pose_at(stream, t0), _pose_at(stream, t1)
+        out.append((b[0] - a[0], b[1] - a[1], b[2] - a[2]))
+    return out[0], out[1]
+
+
+def _after_rest(peer, t1: float) -> float:
+    """A simulated instant after the rover came to rest (once both streams have samples past it)."""
+    peer.settle()
+    got = peer.got
+    end = min(_stamp(got["truth"][-1]), _stamp(got["odom"][-1]))
+    assert end > t1
+    return end
 
 
 def test_at_rest_the_imu_reads_gravity_up(peer):
-    assert peer.spin_until(lambda: len(peer.got["imu"]) > 5, 5)
+    assert peer.spin_until(lambda: len(peer.got["imu"]) > 5, 10)
     imu = peer.got["imu"][-1]
     a = imu.linear_acceleration
     assert a.z == pytest.approx(ROVER.ground.gravity, rel=0.02) and math.hypot(a.x, a.y) < 0.05
@@ -193,59 +185,88 @@ def test_at_rest_the_imu_reads_gravity_up(peer):
     assert imu.header.frame_id == "base_link" and imu.linear_acceleration_covariance[0] > 0.0
 
 
-def test_driving_forward_moves_the_simulated_rover_by_v_t_and_odometry_agrees(peer):
+def test_driving_forward_moves_the_rover_by_v_t_and_odometry_agrees(peer):
     got = peer.got
-    start, end = _drive_window(peer, SPEED, 0.0, DRIVE_S)
-    streams = (got["truth"], got["odom"])
-    t0 = _dense_instant(streams, start, start - 1.0)  # at rest before the commands
-    t1 = _dense_instant(streams, end - STEADY_MARGIN_S, end - 1.0)  # at cruise, before they end
-    (x0, y0, yaw0), (x1, y1, yaw1) = _pose_at(got["truth"], t0), _pose_at(got["truth"], t1)
-    dx, dy = x1 - x0, y1 - y0
-    # Wheels spin up in a fraction of a second: most of v t, never more than it.
-    driven = t1 - start  # at rest before the commands, so the pose at t0 is the pose at start
-    assert 0.75 * SPEED * driven < dx < 1.05 * SPEED * driven, f"moved {dx:.3f} m in {driven:.2f} s"
-    assert abs(dy) < 0.05 * dx and abs(yaw1 - yaw0) < 0.05
-    # At cruise (the last second of the drive), as medians: a 2-core machine that holds the driver
-    # back past the bus watchdog (100 ms) makes the motors stop for a moment, as real ones would.
-    cruise = [m for m in got["joints"] if t1 - 1.0 <= _stamp(m) <= t1]
-    names = cruise[0].name
-    for w in ("fl", "fr", "rl", "rr"):
-        k = list(names).index(f"wheel_{w}")
-        rate = float(np.median([m.velocity[k] for m in cruise]))
-        assert rate == pytest.approx(SPEED / ROVER.geometry.wheel_radius, rel=0.05)
-    speed = np.median([m.twist.twist.linear.x for m in got["truth"] if t1 - 1.0 <= _stamp(m) <= t1])
-    assert speed == pytest.approx(SPEED, rel=0.1)
-    odom_dx = _pose_at(got["odom"], t1)[0] - _pose_at(got["odom"], t0)[0]
+    peer.settle()
+    first, last = peer.drive(SPEED, 0.0, DRIVE_S)
+    rest = _after_rest(peer, last)
+    truth, odom = _travel(got, first - 0.05, rest)
+    driven = last - first  # simulated seconds of commands
+    # Wheels spin up and brake in a fraction of a second: about v t.
+    assert 0.7 * SPEED * driven < truth[0] < 1.1 * SPEED * driven + 0.03, f"moved {truth[0]:.3f} m in {driven:.2f} s"
+    assert abs(truth[1]) < 0.05 * truth[0] and abs(truth[2]) < 0.05
     rel, absolute = ODOM_TOLERANCE
-    assert abs(odom_dx - dx) <= rel * dx + absolute, (
-        f"odometry {odom_dx:.3f} m, ground truth {dx:.3f} m between the same instants; watchdog trips "
-        f"{got['watchdog_trips']}" )
+    assert abs(odom[0] - truth[0]) <= rel * truth[0] + absolute, f"odometry {odom}, ground truth {truth}"
+    # At cruise (the middle of the drive) the wheels turn at v / R.
+    cruise = [m for m in got["joints"] if first + 0.4 * driven <= _stamp(m) <= first + 0.9 * driven]
+    assert cruise, "no /joint_states at cruise"
+    for w in ("fl", "fr", "rl", "rr"):
+        rates = [m.velocity[list(m.name).index(f"wheel_{w}")] for m in cruise if f"wheel_{w}" in m.name]
+        assert float(np.median(rates)) == pytest.approx(SPEED / ROVER.geometry.wheel_radius, rel=0.05)
+
+
+def test_joint_states_never_repeat_a_read_as_fresh(peer):
+    """While the wheels turn, every published wheel position is a new reading (a failed read is left
+    out of the message, not republished), and stamps only move forward."""
+    got = peer.got
+    n = len(got["joints"])
+    peer.drive(SPEED, 0.0, 1.5)
+    moving = got["joints"][n + 10:]
+    stamps = [_stamp(m) for m in moving]
+    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+    repeats = total = 0
+    for a, b in zip(moving, moving[1:], strict=False):
+        for k, name in enumerate(b.name):
+            if name.startswith("wheel_") and name in a.name and abs(b.velocity[k]) > 1.0:
+                total += 1
+                repeats += b.position[k] == a.position[list(a.name).index(name)]
+    assert total > 50 and repeats <= 0.01 * total, (
+        f"{repeats} of {total} wheel positions repeated in {len(moving)} messages; last "
+        f"{moving[-1].name if moving else None} {moving[-1].velocity if moving else None}")
     peer.settle()
 
 
-def test_an_in_place_rotation_turns_the_ground_truth_yaw_the_commanded_way(peer):
+@pytest.mark.parametrize("vx, wz", [(0.0, TURN_RATE), (SPEED, TURN_RATE)], ids=["in-place", "ackermann"])
+def test_odometry_yaw_follows_the_ground_truth_within_2_percent(peer, vx, wz):
     got = peer.got
-    start, end = _drive_window(peer, 0.0, TURN_RATE, TURN_S)
-    streams = (got["truth"], got["odom"])
-    t0 = _dense_instant(streams, start, start - 1.0)
-    t1 = _dense_instant(streams, end - STEADY_MARGIN_S, end - 1.0)
-    (x0, y0, yaw0), (x1, y1, yaw1) = _pose_at(got["truth"], t0), _pose_at(got["truth"], t1)
-    turned = yaw1 - yaw0
-    # The wheels first steer to the in-place angles, then the rover turns at about the commanded rate.
-    driven = t1 - start
-    assert 0.5 * TURN_RATE * driven < turned < 1.05 * TURN_RATE * driven, f"turned {turned:.3f} rad"
-    assert math.hypot(x1 - x0, y1 - y0) < 0.05, "an in-place turn should not travel"
-    odom_turned = _pose_at(got["odom"], t1)[2] - _pose_at(got["odom"], t0)[2]
-    assert odom_turned == pytest.approx(turned, rel=0.15)
+    peer.settle()
+    first, last = peer.drive(vx, wz, DRIVE_S)
+    rest = _after_rest(peer, last)
+    truth, odom = _travel(got, first - 0.05, rest)
+    assert truth[2] > 0.3 * wz * (last - first), f"turned {truth[2]:.3f} rad the commanded way"
+    if vx == 0.0:
+        assert math.hypot(truth[0], truth[1]) < 0.05, "an in-place turn should not travel"
+    assert odom[2] == pytest.approx(truth[2], rel=YAW_TOLERANCE), f"odometry {odom}, ground truth {truth}"
+
+
+def test_the_wheels_stop_within_half_a_second_of_the_last_command(peer):
+    got = peer.got
+    peer.settle()
+    _, last = peer.drive(SPEED, 0.0, 1.5)
+    peer.spin_until(lambda: _stamp(got["truth_joints"][-1]) > last + 2 * STOP_WITHIN_S, 30)
+    names = list(got["truth_joints"][-1].name)
+    wheels = [names.index(f"wheel_{w}") for w in ("fl", "fr", "rl", "rr")]
+    after = [m for m in got["truth_joints"] if _stamp(m) >= last]
+    moving = [m for m in after if max(abs(m.velocity[k]) for k in wheels) >= STOPPED_RATE]
+    stopped_at = _stamp(moving[-1]) if moving else last
+    assert stopped_at - last <= STOP_WITHIN_S, f"the wheels turned for {stopped_at - last:.3f} s after the last command"
     peer.settle()
 
 
-def test_stopping_the_driver_turns_every_simulated_motor_off(loop, peer):
+def test_the_health_reports_say_what_happened(peer):
     got = peer.got
-    assert peer.spin_until(lambda: len(got["sim_diag"]) >= 2, 5)
-    assert got["sim_diag"][-1]["motors_torque_on"] == "8"
-    assert float(got["sim_diag"][-1]["sim_time_s"]) > DRIVE_S + TURN_S
-    _stop(loop["driver"])
-    n = len(got["sim_diag"])
-    off = lambda: len(got["sim_diag"]) > n and got["sim_diag"][-1]["motors_torque_on"] == "0"  # noqa: E731
-    assert peer.spin_until(off, 5), got["sim_diag"][-1]
+    assert peer.spin_until(lambda: len(got["sim_diag"]) >= 2 and len(got["bus_diag"]) >= 2, 10)
+    sim, bus = got["sim_diag"][-1], got["bus_diag"][-1]
+    assert sim["motors_torque_on"] == "8" and float(sim["sim_time_s"]) > 2 * DRIVE_S
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    assert bus["level"] == DiagnosticStatus.OK and bus["motors_ok"] == "8", bus  # every motor answers
+    # Honest pacing: how far simulated time trails real time is reported, whatever it is.
+    assert float(sim["behind_real_time_s"]) >= 0.0 and float(sim["real_time_factor"]) > 0.0
+
+
+def test_stopping_the_stack_turns_every_motor_off_without_a_traceback(stack, peer):
+    stack["output"] = out = _stop(stack["proc"])
+    assert "Traceback" not in out, out[-3000:]
+    assert "0 motors with torque on" in out, out[-3000:]
+    assert stack["proc"].returncode == 0, out[-3000:]

@@ -18,7 +18,8 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from archimede_bringup.stack import DEFAULT_PROFILE, PROFILES, ProcessSpec
+from archimede_bringup.stack import DEFAULT_PROFILE, LINK, PROFILES, ProcessSpec
+from archimede_description.arguments import positive_number
 
 GRACE_S = 5.0
 
@@ -70,8 +71,20 @@ def ros_value(value: object) -> str:
     return repr(value)
 
 
+def program_arguments(options: dict[str, object]) -> list[str]:
+    """A program's options as its command line: --name value, True a bare flag, False left out."""
+    out: list[str] = []
+    for key, value in options.items():
+        flag = "--" + key.replace("_", "-")
+        if value is True:
+            out.append(flag)
+        elif value is not False:
+            out += [flag, ros_value(value)]
+    return out
+
+
 def command_line(spec: ProcessSpec, executable: Path) -> list[str]:
-    cmd = [str(executable), *spec.arguments]
+    cmd = [str(executable), *program_arguments(spec.options)]
     if spec.ros:
         cmd += ["--ros-args", "-r", f"__node:={spec.name}"]
         for key, value in spec.parameters.items():
@@ -79,8 +92,48 @@ def command_line(spec: ProcessSpec, executable: Path) -> list[str]:
     return cmd
 
 
+def parameter_table(spec: ProcessSpec):
+    """The node's parameter table (archimede_description.parameters), or None for a program."""
+    if spec.executable == "driver_node":
+        from archimede_description import load_rover
+        from archimede_driver.parameters import driver_parameters
+
+        return driver_parameters(load_rover())
+    if spec.executable == "kinematics_node":
+        from archimede_kinematics.parameters import KINEMATICS_PARAMETERS
+
+        return KINEMATICS_PARAMETERS
+    return None
+
+
+def _checked(spec: ProcessSpec, param: str, value: object) -> object:
+    """`value` for `param` of `spec` as it will be applied, or LaunchError: every --set must land."""
+    from archimede_description.parameters import ParameterError
+
+    if not spec.ros:
+        if param not in spec.options:
+            raise LaunchError(f"{spec.name} has no option {param!r} (it has {sorted(spec.options)})")
+        default = spec.options[param]
+        kind = type(default) if default is not LINK else str
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, kind) or (kind is not bool and isinstance(value, bool)):
+            raise LaunchError(f"{spec.name}.{param} must be like {default!r}, got {value!r}")
+        return value
+    if param == "use_sim_time":  # rclpy's own, on every node
+        if not isinstance(value, bool):
+            raise LaunchError(f"{spec.name}.use_sim_time must be true or false, got {value!r}")
+        return value
+    table = parameter_table(spec)
+    try:
+        return table.check({param: value})[param]
+    except ParameterError as exc:
+        raise LaunchError(str(exc)) from None
+
+
 def apply_overrides(specs: tuple[ProcessSpec, ...], sets: list[str]) -> tuple[ProcessSpec, ...]:
-    """Apply `--set node.param=value` overrides, refusing unknown nodes."""
+    """Apply `--set node.param=value` overrides; an unknown node, parameter or option, or a value
+    the node would refuse, is an error naming it (nothing is silently ignored)."""
     import yaml
 
     by_name = {s.name: s for s in specs}
@@ -91,10 +144,37 @@ def apply_overrides(specs: tuple[ProcessSpec, ...], sets: list[str]) -> tuple[Pr
             raise LaunchError(f"--set {item!r}: expected NODE.PARAM=VALUE")
         if node not in by_name:
             raise LaunchError(f"--set {item!r}: no process named {node!r} (have {sorted(by_name)})")
-        params = dict(by_name[node].parameters)
-        params[param] = yaml.safe_load(raw)
-        by_name[node] = replace(by_name[node], parameters=params)
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise LaunchError(f"--set {item!r}: the value is not YAML: {str(exc).splitlines()[0]}") from None
+        spec = by_name[node]
+        try:
+            value = _checked(spec, param, value)
+        except LaunchError as exc:
+            raise LaunchError(f"--set {item!r}: {exc}") from None
+        if spec.ros:
+            by_name[node] = replace(spec, parameters={**spec.parameters, param: value})
+        else:
+            by_name[node] = replace(spec, options={**spec.options, param: value})
     return tuple(by_name[s.name] for s in specs)
+
+
+def bus_link(profile: str) -> str:
+    """A link of this launch's own for the profile's bus: per user and per launch."""
+    from archimede_driver.bus_host import default_link
+
+    return default_link(f"{profile}bus")
+
+
+def resolve_link(specs: tuple[ProcessSpec, ...], link: str) -> tuple[ProcessSpec, ...]:
+    """Fill in the bus link: the bus program's own --link if one was set, else `link`."""
+    chosen = next((s.options["link"] for s in specs if s.options.get("link", LINK) != LINK), link)
+
+    def fill(values: dict) -> dict:
+        return {k: chosen if v == LINK else v for k, v in values.items()}
+
+    return tuple(replace(s, parameters=fill(s.parameters), options=fill(s.options)) for s in specs)
 
 
 @dataclass
@@ -102,6 +182,7 @@ class Child:
     spec: ProcessSpec
     proc: subprocess.Popen
     buffer: bytes = b""
+    ready: bool = False
 
 
 def _emit(name: str, width: int, line: bytes, out) -> None:
@@ -143,12 +224,25 @@ class Launcher:
             proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, start_new_session=True,
                                     env={**os.environ, "PYTHONUNBUFFERED": "1"})
-            self.children.append(Child(spec, proc))
+            child = Child(spec, proc)
+            self.children.append(child)
             self.log(f"started {spec.name} (pid {proc.pid}): {' '.join(cmd)}")
             if spec.settle_s:
-                self._pump(spec.settle_s)
+                self._settle(child)
                 if proc.poll() is not None:
                     return
+
+    def _settle(self, child: Child) -> None:
+        """Wait for the child's ready line (at most settle_s), or settle_s when it has none."""
+        if not child.spec.ready:
+            self._pump(child.spec.settle_s)
+            return
+        deadline = time.monotonic() + child.spec.settle_s
+        while time.monotonic() < deadline and child.proc.poll() is None and not child.ready:
+            self._pump(0.1)
+        if not child.ready and child.proc.poll() is None:
+            self.log(f"{child.spec.name} printed no {child.spec.ready.strip()!r} line within "
+                     f"{child.spec.settle_s:g} s; starting the rest anyway")
 
     def _pump(self, timeout: float) -> None:
         sel = selectors.DefaultSelector()
@@ -179,6 +273,8 @@ class Launcher:
         *lines, child.buffer = child.buffer.split(b"\n")
         for line in lines:
             _emit(child.spec.name, self.width, line, self.out)
+            if child.spec.ready and child.spec.ready.encode() in line:
+                child.ready = True
 
     def _drain(self, child: Child) -> None:
         self._read(child)
@@ -241,7 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
                         help="override a node parameter, e.g. --set driver.port=/dev/ttyUSB0")
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
-    parser.add_argument("--duration", type=float, default=None,
+    parser.add_argument("--duration", type=positive_number("--duration"), default=None,
                         help="stop everything after this many seconds (default: until Ctrl-C)")
     return parser
 
@@ -249,7 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
     try:
-        specs = apply_overrides(PROFILES[args.profile], args.set)
+        specs = resolve_link(apply_overrides(PROFILES[args.profile], args.set), bus_link(args.profile))
         if args.dry_run:
             for spec in specs:
                 print(" ".join(command_line(spec, find_executable(spec.package, spec.executable))))

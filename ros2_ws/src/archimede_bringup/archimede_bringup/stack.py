@@ -1,60 +1,68 @@
 """What `archimede up` starts: the stack's processes per profile, as plain data.
 
-This is the one launch description. `launch/archimede.launch.py` says the same for users with a
-full ROS 2 install (ros2 launch), and a test keeps the two equivalent.
+This is the one launch description. The launch files in launch/ are generated from it
+(`python -m archimede_bringup.launch_files`) for users with a full ROS 2 install, and a test
+keeps them equal to it.
+
+Each bus profile serves its bus on a link of its own launch (`LINK`, filled in by the launcher),
+so two stacks on one machine never share or steal a pseudo-terminal. In simulation every node runs
+on the simulator's /clock (use_sim_time): when the physics cannot keep real time the whole stack
+runs slower, instead of the bus answering late.
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
-FAKE_PORT = f"/tmp/archimede-fakebus-{os.getuid()}"
-# Per user, and the sim apart from the fake, so a sim and a fake stack (or two users) can coexist.
-SIM_PORT = f"/tmp/archimede-simbus-{os.getuid()}"
+LINK = "{link}"  # the bus's pseudo-terminal link: a path of the launch's own (launcher.bus_link)
 HARDWARE_PORT = "/dev/ttyACM0"
+BUS_READY = " -> /dev/"  # what a bus program prints once its link exists ("... on LINK -> /dev/pts/N")
 
 
 @dataclass(frozen=True)
 class ProcessSpec:
-    """One process: a ROS node (ros=True, gets --ros-args) or a plain program."""
+    """One process: a ROS node (ros=True, `parameters` as --ros-args) or a program (`options` as
+    --name value; True is a bare flag, False leaves it out)."""
 
     name: str
     package: str
     executable: str
     parameters: dict[str, object] = field(default_factory=dict)
-    arguments: tuple[str, ...] = ()
+    options: dict[str, object] = field(default_factory=dict)
     ros: bool = True
-    # Seconds to wait after starting this process before starting the next (e.g. a bus to appear).
+    # The next process starts once this one printed `ready` (waiting at most settle_s seconds),
+    # or after settle_s seconds when ready is empty.
     settle_s: float = 0.0
+    ready: str = ""
 
 
-def _kinematics() -> ProcessSpec:
+def _kinematics(**extra) -> ProcessSpec:
     return ProcessSpec("kinematics", "archimede_kinematics", "kinematics_node",
-                       {"mode": "GENERAL_ACKERMANN", "rate_hz": 50.0, "cmd_timeout": 0.5})
+                       {"mode": "GENERAL_ACKERMANN", "rate_hz": 50.0, **extra})
 
 
-def _driver(port: str) -> ProcessSpec:
+def _driver(port: str, **extra) -> ProcessSpec:
     return ProcessSpec("driver", "archimede_driver", "driver_node",
-                       {"port": port, "rate_hz": 100.0, "hardware_error_policy": "reboot"})
+                       {"port": port, "rate_hz": 100.0, "hardware_error_policy": "reboot", **extra})
 
 
 PROFILES: dict[str, tuple[ProcessSpec, ...]] = {
     # Fake OpenCR bus on a pseudo-terminal, the real driver on it, and the kinematics.
     "fake": (
-        ProcessSpec("fakebus", "archimede_driver", "fakebus", arguments=("--link", FAKE_PORT),
-                    ros=False, settle_s=1.0),
-        _driver(FAKE_PORT),
+        ProcessSpec("fakebus", "archimede_driver", "fakebus", options={"link": LINK, "realtime": False},
+                    ros=False, settle_s=30.0, ready=BUS_READY),
+        _driver(LINK),
         _kinematics(),
     ),
     # The same driver and kinematics, the fake bus's motors moving the simulated rover (ground
-    # truth on /ground_truth/odom and /imu). The link appears once the rover has settled, about
-    # 2 s after start on an idle machine; a driver started before it retries until it is there.
+    # truth on /ground_truth/*, /imu), everything on the simulator's /clock. The link appears once
+    # the rover has settled, about 2 s after start on an idle machine.
     "sim": (
-        ProcessSpec("sim", "archimede_sim", "sim_serve", arguments=("--link", SIM_PORT),
-                    ros=False, settle_s=4.0),
-        _driver(SIM_PORT),
-        _kinematics(),
+        ProcessSpec("sim", "archimede_sim", "sim_serve",
+                    options={"link": LINK, "terrain": "flat", "x": 0.0, "y": 0.0, "realtime": False},
+                    ros=False, settle_s=90.0, ready=BUS_READY),
+        _driver(LINK, use_sim_time=True),
+        _kinematics(use_sim_time=True),
     ),
     # A real OpenCR in USB-to-Dynamixel passthrough on the serial port.
     "hardware": (

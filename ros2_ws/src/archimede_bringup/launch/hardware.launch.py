@@ -1,6 +1,6 @@
-"""The driver on a real OpenCR (USB-to-Dynamixel passthrough) and the kinematics.
+"""GENERATED from archimede_bringup.stack (python -m archimede_bringup.launch_files): do not edit.
 
-Equivalent to `./archimede up hardware` (a test compares this file with archimede_bringup.stack).
+The `hardware` profile for ros2 launch; the same processes and parameters as `./archimede up hardware`.
 """
 
 from launch import LaunchDescription
@@ -8,14 +8,19 @@ from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        Node(
-            package="archimede_driver", executable="driver_node", name="driver", output="screen",
-            parameters=[{"port": "/dev/ttyACM0", "rate_hz": 100.0, "hardware_error_policy": "reboot"}],
-        ),
-        Node(
-            package="archimede_kinematics", executable="kinematics_node", name="kinematics",
-            output="screen",
-            parameters=[{"mode": "GENERAL_ACKERMANN", "rate_hz": 50.0, "cmd_timeout": 0.5}],
-        ),
-    ])
+    driver = Node(
+        package="archimede_driver", executable="driver_node", name="driver", output="screen",
+        parameters=[{
+            "port": "/dev/ttyACM0",
+            "rate_hz": 100.0,
+            "hardware_error_policy": "reboot",
+        }],
+    )
+    kinematics = Node(
+        package="archimede_kinematics", executable="kinematics_node", name="kinematics", output="screen",
+        parameters=[{
+            "mode": "GENERAL_ACKERMANN",
+            "rate_hz": 50.0,
+        }],
+    )
+    return LaunchDescription([driver, kinematics])

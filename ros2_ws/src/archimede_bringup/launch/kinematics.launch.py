@@ -1,6 +1,6 @@
-"""The kinematics alone: teleoperate and watch /wheel_commands and /odom without motors.
+"""GENERATED from archimede_bringup.stack (python -m archimede_bringup.launch_files): do not edit.
 
-Equivalent to `./archimede up kinematics` (a test compares this file with archimede_bringup.stack).
+The `kinematics` profile for ros2 launch; the same processes and parameters as `./archimede up kinematics`.
 """
 
 from launch import LaunchDescription
@@ -8,10 +8,11 @@ from launch_ros.actions import Node
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        Node(
-            package="archimede_kinematics", executable="kinematics_node", name="kinematics",
-            output="screen",
-            parameters=[{"mode": "GENERAL_ACKERMANN", "rate_hz": 50.0, "cmd_timeout": 0.5}],
-        ),
-    ])
+    kinematics = Node(
+        package="archimede_kinematics", executable="kinematics_node", name="kinematics", output="screen",
+        parameters=[{
+            "mode": "GENERAL_ACKERMANN",
+            "rate_hz": 50.0,
+        }],
+    )
+    return LaunchDescription([kinematics])

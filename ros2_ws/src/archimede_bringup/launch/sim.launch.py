@@ -1,17 +1,20 @@
-"""The simulated rover behind a fake bus on a pseudo-terminal, the driver on it, and the kinematics.
+"""GENERATED from archimede_bringup.stack (python -m archimede_bringup.launch_files): do not edit.
 
-Equivalent to `./archimede up sim` (a test compares this file with archimede_bringup.stack).
+The `sim` profile for ros2 launch; the same processes and parameters as `./archimede up sim`.
 """
 
 import os
 
 from launch import LaunchDescription
-from launch.actions import ExecuteProcess, TimerAction
+from launch.actions import ExecuteProcess, RegisterEventHandler
+from launch.event_handlers import OnProcessIO
 from launch.substitutions import PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackagePrefix
 
-SIM_PORT = f"/tmp/archimede-simbus-{os.getuid()}"
+# The bus's link: a path of this launch's own (per user and per launch): two stacks never share one.
+LINK = os.environ.get("ARCHIMEDE_LINK") or os.path.join(
+    os.environ.get("XDG_RUNTIME_DIR") or "/tmp", f"archimede-simbus-{os.getuid()}-{os.getpid()}")
 
 
 def generate_launch_description():
@@ -21,17 +24,29 @@ def generate_launch_description():
             PathJoinSubstitution([
                 FindPackagePrefix("archimede_sim"), "lib", "archimede_sim", "sim_serve",
             ]),
-            "--link", SIM_PORT,
+            "--link", LINK, "--terrain", "flat", "--x", "0.0", "--y", "0.0",
         ],
         output="screen",
     )
     driver = Node(
         package="archimede_driver", executable="driver_node", name="driver", output="screen",
-        parameters=[{"port": SIM_PORT, "rate_hz": 100.0, "hardware_error_policy": "reboot"}],
+        parameters=[{
+            "port": LINK,
+            "rate_hz": 100.0,
+            "hardware_error_policy": "reboot",
+            "use_sim_time": True,
+        }],
     )
     kinematics = Node(
         package="archimede_kinematics", executable="kinematics_node", name="kinematics", output="screen",
-        parameters=[{"mode": "GENERAL_ACKERMANN", "rate_hz": 50.0, "cmd_timeout": 0.5}],
+        parameters=[{
+            "mode": "GENERAL_ACKERMANN",
+            "rate_hz": 50.0,
+            "use_sim_time": True,
+        }],
     )
-    # The simulator settles the rover and builds its model before it creates the link.
-    return LaunchDescription([sim, TimerAction(period=4.0, actions=[driver, kinematics])])
+    sim_ready = OnProcessIO(
+        target_action=sim,
+        on_stdout=lambda event: [driver, kinematics] if " -> /dev/" in event.text.decode() else None,
+    )
+    return LaunchDescription([sim, RegisterEventHandler(sim_ready)])

@@ -54,7 +54,13 @@ class Geometry:
     wheelbase: float = bounded(gt=0.0)
     track: float = bounded(gt=0.0)
     wheel_radius: float = bounded(gt=0.0)
+    rolling_radius: float = bounded(gt=0.0)
     wheel_width: float = bounded(gt=0.0)
+
+    def validate(self, key: str) -> None:
+        if not 0.9 * self.wheel_radius <= self.rolling_radius <= self.wheel_radius:
+            raise DescriptionError(f"{key}.rolling_radius", f"{self.rolling_radius} m must be within 10 % "
+                                   f"below the wheel radius {self.wheel_radius} m (a loaded tyre rolls short)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -154,6 +160,14 @@ class WheelMotors:
 
 
 @dataclass(frozen=True, kw_only=True)
+class VelocityGains:
+    """The velocity loop's gains in control-table units (XM430: 0..16383)."""
+
+    p: int = bounded(ge=0, le=16383)
+    i: int = bounded(ge=0, le=16383)
+
+
+@dataclass(frozen=True, kw_only=True)
 class Motors:
     model: str
     model_number: int = bounded(ge=0)
@@ -162,6 +176,7 @@ class Motors:
     stall_current: float = bounded(gt=0.0)
     supply_voltage: float = bounded(gt=0.0)
     baudrate: int = bounded(gt=0)
+    drive_velocity_gains: VelocityGains
     wheels: dict[str, WheelMotors]
 
     def validate(self, key: str) -> None:
@@ -199,6 +214,7 @@ class Steering:
     limits: dict[str, SteerLimit]
     max_rate: float = bounded(gt=0.0)
     max_wheel_rate: float = bounded(gt=0.0)
+    max_wheel_acceleration: float = bounded(gt=0.0)
 
     def validate(self, key: str) -> None:
         _require_wheels(f"{key}.limits", self.limits)

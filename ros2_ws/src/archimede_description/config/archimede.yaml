@@ -20,6 +20,11 @@ geometry:
   wheelbase: 0.720          # m, L [T1]: x distance between front and rear wheel centres
   track: 0.443              # m, W [T1]: y distance between left and right wheel centres
   wheel_radius: 0.085       # m, R_w [T1]
+  # m, the loaded wheel's effective rolling radius (ground travelled per radian of wheel turn under
+  # the rover's own weight), which odometry and wheel-rate commands use: measured on the simulator's
+  # flat ground at 1-4 rad/s (a test holds it to the model); on the real rover calibrate it by
+  # driving a measured straight line.
+  rolling_radius: 0.08425
   wheel_width: 0.060        # m, used only for drawing
 
 chassis:
@@ -97,6 +102,11 @@ motors:
   stall_current: 2.3       # A at stall torque, 12 V [XM]
   supply_voltage: 12.0     # V
   baudrate: 1000000        # bit/s on the Dynamixel bus
+  # The drive motors' velocity loop, tuned for the loaded rover: at cruise the loop's integral
+  # holds the duty that balances the back-EMF, and with the factory I gain (1920) it takes about
+  # 0.7 s to unwind after a zero goal, so the wheels creep on; at 16000 they stop 0.14 s after it
+  # (the simulated rover, flat ground, 2.4 rad/s; no ripple at cruise).
+  drive_velocity_gains: {p: 100, i: 16000}
   # Per wheel: motor IDs, mirroring (+1 or -1: motor positive = joint positive times direction)
   # and the joint angle at motor centre position (offset, rad). The authors' firmware numbers
   # drives 1-4 and steers 5-8 in the order rr, fr, rl, fl.
@@ -115,3 +125,6 @@ steering:
     rr: {lower: -1.6057, upper: 0.5875}
   max_rate: 4.817          # rad/s, steer motor rate limit (no-load speed)
   max_wheel_rate: 4.817    # rad/s, drive motor rate limit (no-load speed)
+  # rad/s^2, the drive motors' velocity profile (2.6 m/s^2 at the rim): wheels spin up without
+  # slipping, and stop from top speed in 0.16 s
+  max_wheel_acceleration: 30.0

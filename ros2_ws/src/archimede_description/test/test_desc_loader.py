@@ -81,9 +81,15 @@ def test_unreadable_and_non_yaml_files_are_named(tmp_path):
 
 
 def test_override_path_by_environment(tmp_path, raw, monkeypatch):
-    raw["geometry"]["wheel_radius"] = 0.1
+    raw["geometry"]["track"] = 0.5
     monkeypatch.setenv("ARCHIMEDE_DESCRIPTION", _write(tmp_path, raw))
-    assert load_rover().geometry.wheel_radius == 0.1
+    assert load_rover().geometry.track == 0.5
+
+
+def test_a_rolling_radius_beyond_the_wheel_is_refused_by_name(tmp_path, raw):
+    raw["geometry"]["rolling_radius"] = 0.09  # above the 0.085 m wheel
+    with pytest.raises(DescriptionError, match="geometry.rolling_radius"):
+        load_rover(_write(tmp_path, raw))
 
 
 def test_with_overrides_validates_like_the_file():

@@ -15,7 +15,7 @@ import sys
 from archimede_description import load_rover
 from archimede_driver import control_table as ct
 from archimede_driver.client import CommunicationError, DynamixelClient
-from archimede_driver.fakebus_cli import parse_ids
+from archimede_driver.fault_control import parse_ids
 from archimede_driver.protocol import ProtocolError
 
 

@@ -21,6 +21,28 @@ from archimede_driver import protocol as p
 from archimede_driver.fakebus import wire_time
 
 DEFAULT_MARGIN = 0.015  # s: USB CDC round trip plus scheduling jitter on the host
+MAX_MARGIN = 0.1  # s: the most the learnt reply latency may stretch a deadline to
+
+
+class ReplyLatency:
+    """How late the bus's replies come beyond their wire time, learnt as TCP learns its round trip
+    (RFC 6298: a smoothed mean plus four mean deviations): a host that a loaded machine schedules
+    late gets deadlines that still catch the replies, never shorter than the configured margin nor
+    longer than MAX_MARGIN. A timeout counts as a late sample, so deadlines widen when replies go
+    missing and narrow again as they come in."""
+
+    def __init__(self, floor: float):
+        self.floor = floor
+        self.mean, self.deviation = floor / 2.0, floor / 4.0
+
+    @property
+    def margin(self) -> float:
+        return min(max(self.mean + 4.0 * self.deviation, self.floor), MAX_MARGIN)
+
+    def sample(self, extra: float) -> None:
+        extra = min(max(extra, 0.0), MAX_MARGIN)
+        self.deviation += (abs(extra - self.mean) - self.deviation) / 4.0
+        self.mean += (extra - self.mean) / 8.0
 
 
 class CommunicationError(p.ProtocolError):
@@ -48,11 +70,14 @@ class DynamixelClient:
     ):
         self.port_name = port
         self.baudrate = baudrate
-        self.margin = margin
+        self.margin = margin  # the least a reply is waited for beyond its wire time
+        self.latency = ReplyLatency(margin)
         self.return_delay = return_delay  # s per reply, until the motors are set to answer at once
         self.decoder = p.PacketDecoder()
         self.timeouts: Counter[int] = Counter()
         self.status_errors: Counter[int] = Counter()
+        self.late_replies = 0  # replies that came after their request had timed out (discarded)
+        self._late_until: float | None = None  # a timed-out request's reply may still come until then
         self.retries = retries
         try:
             self.serial = serial.Serial(port, baudrate, timeout=0, write_timeout=1.0)
@@ -70,7 +95,23 @@ class DynamixelClient:
             pass
 
     # ---- transactions ---------------------------------------------------------------------------
+    def _drain_late_reply(self) -> None:
+        """After a timeout, wait (at most one margin) for the missing reply and throw it away: a reply
+        too late for its own request must never be taken for the next one's."""
+        until, self._late_until = self._late_until, None
+        decoder = p.PacketDecoder()
+        while (left := until - time.monotonic()) > 0.0:
+            try:
+                ready, _, _ = select.select([self.serial.fileno()], [], [], left)
+                if ready and decoder.feed(self.serial.read(max(1, self.serial.in_waiting))):
+                    self.late_replies += 1
+                    return
+            except (serial.SerialException, OSError, termios.error, ValueError) as err:
+                raise PortError(f"{self.port_name}: read failed: {err}") from err
+
     def _send(self, frame: bytes) -> None:
+        if self._late_until is not None:
+            self._drain_late_reply()
         try:
             self.serial.reset_input_buffer()
             self.decoder.discard()
@@ -79,15 +120,16 @@ class DynamixelClient:
             raise PortError(f"{self.port_name}: write failed: {err}") from err
 
     def _collect(
-        self, frame: bytes, ids: Sequence[int], reply_bytes: int, what: str, params: int | None = None
+        self, frame: bytes, ids: Sequence[int], reply_bytes: int, what: str, params: int | None = None,
+        probe: bool = False,
     ) -> dict[int, p.Packet]:
         """Send `frame`, gather one status per id until all came or the deadline passed."""
         self._send(frame)
+        sent = time.monotonic()
         wanted = set(ids)
-        budget = (
-            wire_time(len(frame) + reply_bytes, self.baudrate) + len(ids) * self.return_delay + self.margin
-        )
-        deadline = time.monotonic() + budget
+        due = wire_time(len(frame) + reply_bytes, self.baudrate) + len(ids) * self.return_delay
+        margin = self.latency.margin
+        deadline = sent + due + margin
         got: dict[int, p.Packet] = {}
         while wanted - got.keys():
             left = deadline - time.monotonic()
@@ -110,15 +152,22 @@ class DynamixelClient:
         missing = [i for i in ids if i not in got]
         for i in missing:
             self.timeouts[i] += 1
+        if missing:
+            if not probe:  # a ping is how one learns whether a motor is there at all: not lateness
+                self.latency.sample(2.0 * margin)
+            self._late_until = time.monotonic() + margin
+        else:
+            self.latency.sample(time.monotonic() - sent - due)
         if missing and not got:
             raise NoReply(missing, what)
         return got
 
-    def _one(self, frame: bytes, motor_id: int, reply_params: int, what: str) -> p.Packet:
+    def _one(self, frame: bytes, motor_id: int, reply_params: int, what: str, probe: bool = False) -> p.Packet:
         """One instruction, one status; a lost or garbled status is asked for once more."""
         for attempt in range(1 + self.retries):
             try:
-                packet = self._collect(frame, [motor_id], 11 + reply_params, what, reply_params)[motor_id]
+                packet = self._collect(frame, [motor_id], 11 + reply_params, what, reply_params,
+                                       probe)[motor_id]
                 break
             except NoReply:
                 if attempt == self.retries:
@@ -130,7 +179,7 @@ class DynamixelClient:
 
     def ping(self, motor_id: int) -> tuple[int, int]:
         """(model number, firmware version) of one motor."""
-        packet = self._one(p.ping(motor_id), motor_id, 3, "ping")
+        packet = self._one(p.ping(motor_id), motor_id, 3, "ping", probe=True)
         if len(packet.params) != 3:
             raise CommunicationError(
                 f"motor {motor_id}: ping reply has {len(packet.params)} parameters, not 3"

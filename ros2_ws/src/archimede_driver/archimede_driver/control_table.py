@@ -6,6 +6,7 @@ is the SI value of one register unit; registers without a physical unit have sca
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from enum import Enum
@@ -193,7 +194,8 @@ def default_table() -> bytearray:
     return mem
 
 
-def registers_in(address: int, length: int) -> list[Register]:
-    """Registers overlapping [address, address + length)."""
+@functools.lru_cache(maxsize=1024)
+def registers_in(address: int, length: int) -> tuple[Register, ...]:
+    """Registers overlapping [address, address + length) (cached: a bus asks the same every cycle)."""
     end = address + length
-    return [r for r in _TABLE if r.address < end and address < r.address + r.size]
+    return tuple(r for r in _TABLE if r.address < end and address < r.address + r.size)

@@ -3,20 +3,19 @@
 `FakeBus.handle` takes one decoded instruction packet and returns the status packets the
 devices would put on the wire, each with the time after the instruction's last byte at which
 its own last byte would arrive (return delay time plus wire time at the bus baud, devices
-answering one after another). `FakeBus.advance` moves the motors to a given time. The pty
-server (`fakebus_server`) does the I/O and the waiting.
+answering one after another). The pty server (`fakebus_server`) does the I/O and the waiting.
 
-The motors' motion comes from a `MotorBank` (the firmware loops) and a plant object with
-`position`, `velocity` and `step(dt, torque) -> (position, velocity)`; pass your own plant to let
-a simulator move the shafts instead of the built-in `MotorPlant`.
+This is the motors' protocol side only, as in the real motor, where the bus never waits for the
+motor loop: the control tables go out as goal registers through a `MotorLink` and present values
+come back from it (`motor_link`). What moves the shafts is an engine (`motor_engine`): by
+default the unloaded shafts of `FreeShaftEngine`, stepped in step with `advance(now)`; a server
+runs the engine apart (`FakeBusServer`, `bus_host`), and a simulator brings its own engine.
 """
 
 from __future__ import annotations
 
-import math
 import struct
 import threading
-import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -25,16 +24,18 @@ import numpy as np
 from archimede_driver import control_table as ct
 from archimede_driver import protocol as p
 from archimede_driver import units
-from archimede_driver.motor_model import MotorBank, MotorLimits, MotorPlant, OperatingMode
+from archimede_driver.motor_engine import (
+    AMBIENT_TEMPERATURE,
+    INPUT_DTYPE,
+    OUTPUT_DTYPE,
+    PHYSICS_STEP,
+    FreeShaftEngine,
+)
+from archimede_driver.motor_link import MotorLink, couple
+from archimede_driver.motor_model import MotorLimits, OperatingMode
 from archimede_driver.protocol import HardwareError, Instruction
 
 BITS_PER_BYTE = 10  # start + 8 data + stop
-PHYSICS_STEP = 2e-3  # s between firmware updates of the default plant (a plant may ask for its own)
-MAX_CATCH_UP_STEPS = 2000
-# Thermal model of the motor: resistive heating against a first-order loss to ambient.
-AMBIENT_TEMPERATURE = 25.0
-THERMAL_RESISTANCE = 6.0  # K/W (estimate)
-THERMAL_TIME_CONSTANT = 600.0  # s (estimate)
 
 _GOAL_REGISTERS = (
     "goal_pwm",
@@ -57,15 +58,30 @@ _MODE_RESET_REGISTERS = (
 )
 
 
-_CONFIGURING = (Instruction.WRITE, Instruction.ACTION, Instruction.BULK_WRITE)
+# Instructions that can change goal registers, torque or mode: the engine hears of them at once.
+_CHANGING = (Instruction.WRITE, Instruction.ACTION, Instruction.SYNC_WRITE, Instruction.BULK_WRITE,
+             Instruction.REBOOT, Instruction.FACTORY_RESET)
+_GAINS = ("velocity_i_gain", "velocity_p_gain", "position_d_gain", "position_i_gain", "position_p_gain",
+          "feedforward_1st_gain", "feedforward_2nd_gain")
 
 
-def _codec(r: ct.Register) -> struct.Struct:
+def _code(r: ct.Register) -> str:
     code = {1: "b", 2: "h", 4: "i"}[r.size]
-    return struct.Struct("<" + (code if r.signed else code.upper()))
+    return code if r.signed else code.upper()
 
 
-_ACCESS = {r.name: (_codec(r), r.address) for r in ct.REGISTERS.values()}
+_ACCESS = {r.name: (struct.Struct("<" + _code(r)), r.address) for r in ct.REGISTERS.values()}
+# Every motor's table as one row of an (n, TABLE_SIZE) byte array; this dtype views a row as its
+# registers, so present values and goals move for all motors in one numpy operation.
+_REGISTERS = np.dtype({
+    "names": [r.name for r in ct.REGISTERS.values()],
+    "formats": ["<" + {"b": "i1", "h": "i2", "i": "i4", "B": "u1", "H": "u2", "I": "u4"}[_code(r)]
+                for r in ct.REGISTERS.values()],
+    "offsets": [r.address for r in ct.REGISTERS.values()],
+    "itemsize": ct.TABLE_SIZE,
+})
+_DEFAULT_TABLE = np.frombuffer(bytes(ct.default_table()), np.uint8)
+_INT32 = (-(2**31), 2**31 - 1)
 
 
 def wire_time(n_bytes: int, baudrate: int) -> float:
@@ -145,12 +161,13 @@ class Faults:
 class FakeDevice:
     """One XM430-W350's control table and the rules its firmware applies to it."""
 
-    def __init__(self, motor_id: int, baud_code: int):
-        self.mem = ct.default_table()
+    def __init__(self, motor_id: int, baud_code: int, mem: np.ndarray | None = None):
+        self.mem = mem if mem is not None else _DEFAULT_TABLE.copy()  # a row of the bus's tables
+        self.mem[:] = _DEFAULT_TABLE
         self._set("id", motor_id)
         self._set("baud_rate", baud_code)
         self.registered: tuple[int, bytes] | None = None
-        self.last_instruction_time = 0.0
+        self.last_instruction_time = 0.0  # on the motors' clock
         self.temperature = AMBIENT_TEMPERATURE
 
     # Register access by name, raw values (the physics loop does this a lot: struct, not slicing).
@@ -178,14 +195,14 @@ class FakeDevice:
         return code | (p.ALERT_BIT if self.get("hardware_error_status") else 0)
 
     def reboot(self) -> None:
-        eeprom = self.mem[:64]
-        self.mem = ct.default_table()
+        eeprom = self.mem[:64].copy()
+        self.mem[:] = _DEFAULT_TABLE
         self.mem[:64] = eeprom
         self.registered = None
 
     def factory_reset(self, option: int) -> None:
         keep_id, keep_baud = self.get("id"), self.get("baud_rate")
-        self.mem = ct.default_table()
+        self.mem[:] = _DEFAULT_TABLE
         if option in (0x01, 0x02):
             self._set("id", keep_id)
         if option == 0x02:
@@ -231,7 +248,7 @@ class FakeDevice:
 
     def apply_write(self, address: int, data: bytes) -> None:
         old_mode = self.get("operating_mode")
-        self.mem[address : address + len(data)] = data
+        self.mem[address : address + len(data)] = np.frombuffer(data, np.uint8)
         if self.get("operating_mode") != old_mode:
             for name in _MODE_RESET_REGISTERS:
                 self._set(name, ct.reg(name).default)
@@ -240,38 +257,55 @@ class FakeDevice:
 
 
 class FakeBus:
-    """The devices, their motors, and the bus they share."""
+    """The devices and the bus they share; their motors are behind `link` (see the module doc)."""
 
     def __init__(
         self,
         ids: Iterable[int] = range(1, 9),
         baudrate: int = 1_000_000,
         limits: MotorLimits | None = None,
-        plant=None,
-        start_time: float | None = None,
+        *,
+        engine=None,
+        link: MotorLink | None = None,
+        start_time: float = 0.0,
         physics_step: float = PHYSICS_STEP,
     ):
         ids = list(ids)
-        if not (math.isfinite(physics_step) and physics_step > 0.0):
-            raise ValueError(f"physics_step must be a positive number of seconds, got {physics_step!r}")
-        self.physics_step = float(physics_step)
         if not ids or len(set(ids)) != len(ids):
             raise ValueError(f"motor ids must be distinct and non-empty, got {ids}")
         code = ct.baud_code(baudrate)
         self.baudrate = baudrate
-        self.devices = [FakeDevice(i, code) for i in ids]
+        self.tables = np.zeros((len(ids), ct.TABLE_SIZE), np.uint8)
+        self.registers = self.tables.view(_REGISTERS)[:, 0]  # (n,) records, one field per register
+        self.devices = [FakeDevice(i, code, self.tables[k]) for k, i in enumerate(ids)]
         if limits is None:
             from archimede_description import load_rover
 
             limits = MotorLimits.from_rover(load_rover())
         self.limits = limits
-        self.bank = MotorBank(limits, len(ids))
-        self.plant = plant if plant is not None else MotorPlant(len(ids))
+        if engine is None and link is None:
+            engine = FreeShaftEngine(limits, len(ids), physics_step=physics_step, start_time=start_time)
+        if link is not None and link.n != len(ids):
+            raise ValueError(f"the motor link has {link.n} motors, the bus {len(ids)}")
+        self.engine = engine  # stepped by advance(); None when a runner elsewhere drives the link
+        self.link = link if link is not None else MotorLink(len(ids))
         self.faults = Faults()
-        self.now = time.monotonic() if start_time is None else start_time
+        self.now = engine.time if engine is not None else float(start_time)  # the motors' clock
         self.lock = threading.RLock()
         self._memory_reset = False
+        self._inputs_seen = 0
+        self._outputs_seen = -1
+        self._outputs = np.zeros(len(ids), OUTPUT_DTYPE)
+        self._outputs["temperature"] = AMBIENT_TEMPERATURE
+        self._push_inputs()
+        if engine is not None:
+            self.advance(engine.time)
         self._sync_present()
+
+    def detach_engine(self):
+        """Hand the engine to a runner of its own (a server's physics thread); returns it."""
+        engine, self.engine = self.engine, None
+        return engine
 
     # ---- faults a test or operator raises ----------------------------------------------------
     def raise_hardware_error(self, motor_id: int, bits: HardwareError) -> None:
@@ -282,63 +316,59 @@ class FakeBus:
             dev._set("hardware_error_status", dev.get("hardware_error_status") | int(bits))
             if dev.shut_down:
                 dev._set("torque_enable", 0)
+                self._push_inputs()
 
-    # ---- motion --------------------------------------------------------------------------------
+    # ---- the motors behind the link --------------------------------------------------------------
     def advance(self, now: float) -> None:
-        """Run the motors' firmware and plant up to `now` [s]."""
+        """Step the bus's own engine to `now` [s] on the motors' clock, then `refresh`."""
         with self.lock:
-            span = now - self.now
-            if span <= 0.0:
+            if self.engine is None:
+                raise RuntimeError("this bus's engine runs elsewhere: refresh() reads what it did")
+            self._inputs_seen = couple(self.engine, self.link, now, self._inputs_seen)
+            self.refresh()
+
+    def refresh(self) -> None:
+        """Take the latest present values from the link, and what the firmware does with time:
+        the bus watchdogs and the overheating shutdown, on the motors' clock."""
+        with self.lock:
+            if self.link.outputs_published == self._outputs_seen:
+                return  # the motors' clock has not moved: nothing has changed
+            got = self.link.receive()
+            if got is None:
                 return
-            steps = int(span / self.physics_step)
-            if steps == 0:
-                return
-            # A bus left alone for long only simulates its last moments: the motors settle anyway.
-            n = min(steps, MAX_CATCH_UP_STEPS)
-            self._load_goals()
-            for _ in range(n):
-                tau = self.bank.torque(self.plant.position, self.plant.velocity, self.physics_step)
-                self.plant.step(self.physics_step, tau)
-            self._heat(span)
-            self.now += steps * self.physics_step
-            self._check_watchdogs()
+            self._outputs_seen = self.link.outputs_published
+            self.now, self._outputs = got
+            for i, d in enumerate(self.devices):
+                d.temperature = float(self._outputs["temperature"][i])
             self._sync_present()
+            for d in self.devices:
+                if d.temperature > d.get("temperature_limit") and not (
+                    d.get("hardware_error_status") & HardwareError.OVERHEATING
+                ):
+                    self.raise_hardware_error(d.motor_id, HardwareError.OVERHEATING)
+            self._check_watchdogs()
 
-    def _load_goals(self) -> None:
-        b = self.bank
-        for i, d in enumerate(self.devices):
-            b.mode[i] = d.get("operating_mode")
-            b.torque_enabled[i] = d.torque_on
-            home = d.get("homing_offset")
-            b.goal_position[i] = (d.get("goal_position") - home - units.CENTRE_TICK) * units.RAD_PER_TICK
-            b.goal_velocity[i] = d.get("goal_velocity") * units.RAD_S_PER_VELOCITY_UNIT
-            b.profile_velocity[i] = d.get("profile_velocity") * units.RAD_S_PER_VELOCITY_UNIT
-            b.profile_acceleration[i] = d.get("profile_acceleration") * units.RAD_S2_PER_ACCEL_UNIT
-            b.velocity_limit[i] = d.get("velocity_limit") * units.RAD_S_PER_VELOCITY_UNIT
-            b.current_limit[i] = d.get("current_limit") * units.AMP_PER_CURRENT_UNIT
-            b.goal_current[i] = d.get("goal_current") * units.AMP_PER_CURRENT_UNIT
-            b.goal_duty[i] = d.get("goal_pwm") * units.DUTY_PER_PWM_UNIT
-            for name in (
-                "velocity_i_gain",
-                "velocity_p_gain",
-                "position_d_gain",
-                "position_i_gain",
-                "position_p_gain",
-                "feedforward_1st_gain",
-                "feedforward_2nd_gain",
-            ):
-                getattr(b, name)[i] = d.get(name)
-
-    def _heat(self, dt: float) -> None:
-        winding_resistance = self.limits.supply_voltage / self.limits.stall_current  # at stall
-        for i, d in enumerate(self.devices):
-            power = self.bank.current[i] ** 2 * winding_resistance
-            target = AMBIENT_TEMPERATURE + power * THERMAL_RESISTANCE
-            d.temperature += (target - d.temperature) * min(1.0, dt / THERMAL_TIME_CONSTANT)
-            if d.temperature > d.get("temperature_limit"):
-                self.raise_hardware_error(d.motor_id, HardwareError.OVERHEATING)
+    def _push_inputs(self) -> None:
+        """The goal side of every control table, SI at the shaft, to the engine."""
+        r = self.registers
+        inputs = np.empty(len(self.devices), INPUT_DTYPE)
+        inputs["mode"] = r["operating_mode"]
+        inputs["torque_enabled"] = r["torque_enable"] == 1
+        inputs["goal_position"] = (r["goal_position"].astype(np.int64) - r["homing_offset"]
+                                   - units.CENTRE_TICK) * units.RAD_PER_TICK
+        inputs["goal_velocity"] = r["goal_velocity"] * units.RAD_S_PER_VELOCITY_UNIT
+        inputs["profile_velocity"] = r["profile_velocity"] * units.RAD_S_PER_VELOCITY_UNIT
+        inputs["profile_acceleration"] = r["profile_acceleration"] * units.RAD_S2_PER_ACCEL_UNIT
+        inputs["velocity_limit"] = r["velocity_limit"] * units.RAD_S_PER_VELOCITY_UNIT
+        inputs["current_limit"] = r["current_limit"] * units.AMP_PER_CURRENT_UNIT
+        inputs["goal_current"] = r["goal_current"] * units.AMP_PER_CURRENT_UNIT
+        inputs["goal_duty"] = r["goal_pwm"] * units.DUTY_PER_PWM_UNIT
+        for name in _GAINS:
+            inputs[name] = r[name]
+        self.link.send_inputs(inputs)
 
     def _check_watchdogs(self) -> None:
+        tripped = False
         for d in self.devices:
             wd = d.get("bus_watchdog")
             if (
@@ -350,30 +380,28 @@ class FakeBus:
                 # The motor stops: velocity goal to zero, position goal to where it is.
                 d._set("goal_velocity", 0)
                 d._set("goal_position", d.get("present_position"))
+                tripped = True
+        if tripped:
+            self._push_inputs()
 
     def _sync_present(self) -> None:
-        b, plant = self.bank, self.plant
-        for i, d in enumerate(self.devices):
-            ticks = plant.position[i] / units.RAD_PER_TICK + units.CENTRE_TICK + d.get("homing_offset")
-            d._set("present_position", int(round(ticks)))
-            d._set("present_velocity", int(round(plant.velocity[i] / units.RAD_S_PER_VELOCITY_UNIT)))
-            d._set(
-                "present_current",
-                int(round(np.clip(b.current[i] / units.AMP_PER_CURRENT_UNIT, -32768, 32767))),
-            )
-            d._set("present_pwm", int(round(b.duty[i] / units.DUTY_PER_PWM_UNIT)))
-            traj = b.position_trajectory[i] / units.RAD_PER_TICK + units.CENTRE_TICK + d.get("homing_offset")
-            d._set("position_trajectory", int(round(traj)))
-            d._set(
-                "velocity_trajectory", int(round(b.velocity_trajectory[i] / units.RAD_S_PER_VELOCITY_UNIT))
-            )
-            d._set(
-                "present_input_voltage", int(round(self.limits.supply_voltage / units.VOLT_PER_VOLTAGE_UNIT))
-            )
-            d._set("present_temperature", int(round(d.temperature)))
-            moving = abs(d.get("present_velocity")) > d.get("moving_threshold")
-            d._set("moving", int(moving))
-            d._set("realtime_tick", int(self.now * 1000) % 32768)
+        out, r = self._outputs, self.registers
+        home = r["homing_offset"].astype(np.float64)
+
+        def ticks(angle):
+            return np.clip(np.rint(angle / units.RAD_PER_TICK + units.CENTRE_TICK + home), *_INT32)
+
+        r["present_position"] = ticks(out["position"])
+        r["position_trajectory"] = ticks(out["position_trajectory"])
+        r["present_velocity"] = np.clip(np.rint(out["velocity"] / units.RAD_S_PER_VELOCITY_UNIT), *_INT32)
+        r["velocity_trajectory"] = np.clip(
+            np.rint(out["velocity_trajectory"] / units.RAD_S_PER_VELOCITY_UNIT), *_INT32)
+        r["present_current"] = np.clip(np.rint(out["current"] / units.AMP_PER_CURRENT_UNIT), -32768, 32767)
+        r["present_pwm"] = np.clip(np.rint(out["duty"] / units.DUTY_PER_PWM_UNIT), -32768, 32767)
+        r["present_input_voltage"] = round(self.limits.supply_voltage / units.VOLT_PER_VOLTAGE_UNIT)
+        r["present_temperature"] = np.clip(np.rint(out["temperature"]), 0, 255)
+        r["moving"] = np.abs(r["present_velocity"].astype(np.int64)) > r["moving_threshold"]
+        r["realtime_tick"] = int(self.now * 1000) % 32768
 
     # ---- the bus -------------------------------------------------------------------------------
     def _device(self, motor_id: int) -> FakeDevice | None:
@@ -387,23 +415,23 @@ class FakeBus:
         baud = host_baud or self.baudrate
         return [d for d in self.devices if ct.BAUD_RATES[d.get("baud_rate")] == baud]
 
-    def handle(
-        self, packet: p.Packet, now: float, host_baud: int | None = None, advance: bool = True
-    ) -> list[Reply]:
+    def handle(self, packet: p.Packet, now: float | None = None, host_baud: int | None = None) -> list[Reply]:
         """Execute one instruction; the replies come back in wire order with their timing.
 
-        With advance=False the motors are not brought up to `now` first: a server that runs the
-        physics after sending its replies keeps the physics off the reply's critical path, at the
-        cost of present values up to one physics step old (as the firmware's own sampling is).
+        With `now` [s] the bus's own engine is first stepped to it (`advance`); without, the latest
+        present values are taken from the link (`refresh`), as a server does whose engine runs apart.
         """
         with self.lock:
-            if advance:
+            if now is not None and self.engine is not None:
                 self.advance(now)
+            else:
+                self.refresh()
             baud = host_baud or self.baudrate
             devices = self._listening(host_baud)
             for d in devices:
                 if packet.id in (d.motor_id, p.BROADCAST_ID):  # what the watchdog counts as contact
-                    d.last_instruction_time = now
+                    d.last_instruction_time = self.now
+            homing = self.registers["homing_offset"].copy()
             statuses = self._execute(packet, devices)
             replies, t = [], 0.0
             for dev, frame in statuses:
@@ -411,11 +439,13 @@ class FakeBus:
                     len(frame), baud
                 )
                 replies.append(Reply(t, frame, dev.motor_id))
-            # Present registers follow at once what a configuration write changed (homing offset,
-            # a reboot or factory reset wiping them); the per-cycle sync write leaves that to the physics.
-            if self._memory_reset or packet.instruction in _CONFIGURING:
+            # Present registers follow at once what a configuration write changed (homing offset, a
+            # reboot or factory reset wiping them); the engine hears of every goal change at once.
+            if self._memory_reset or np.any(self.registers["homing_offset"] != homing):
                 self._memory_reset = False
                 self._sync_present()
+            if packet.instruction in _CHANGING:
+                self._push_inputs()
             return self.faults.apply(replies)
 
     def _execute(self, packet: p.Packet, devices: list[FakeDevice]) -> list[tuple[FakeDevice, bytes]]:
@@ -482,10 +512,7 @@ class FakeBus:
                 return self._status(dev, inst, p.DataRangeError.code)
             code = p.ResultFail.code if dev.get("moving") else 0
             if code == 0:
-                i = self.devices.index(dev)
-                self.plant.position[i] = float(
-                    np.remainder(self.plant.position[i] + np.pi, 2 * np.pi) - np.pi
-                )
+                self.link.send_event("clear_turns", self.devices.index(dev))
             return self._status(dev, inst, code)
         return self._status(dev, inst, p.InstructionError.code)
 
@@ -505,11 +532,9 @@ class FakeBus:
         return code
 
     def _reboot(self, dev: FakeDevice) -> None:
-        i = self.devices.index(dev)
         dev.reboot()
         self._memory_reset = True
-        self.bank.reset_controller(i)
-        self.plant.velocity[i] = 0.0
+        self.link.send_event("reboot", self.devices.index(dev))
 
     def _broadcast(
         self, inst: int, params: bytes, devices: list[FakeDevice]

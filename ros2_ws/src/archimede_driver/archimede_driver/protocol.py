@@ -354,6 +354,18 @@ class PacketDecoder:
         self.skipped_bytes += len(self._buf)
         self._buf.clear()
 
+    def expire(self) -> list[Packet]:
+        """The partial packet's rest is not coming (the line went idle): give up on its header and
+        search the bytes after it again, as a device's receiver resynchronises. Returns the packets
+        found there; whatever is still incomplete stays pending."""
+        if not self._buf:
+            return []
+        self.errors.append(MalformedPacket(f"incomplete packet {bytes(self._buf[:7]).hex(' ')} timed out"))
+        self.skipped_bytes += 1
+        rest = bytes(self._buf[1:])
+        self._buf.clear()
+        return self.feed(rest)
+
 
 def _partial_header_suffix(buf: bytearray) -> int:
     for keep in (3, 2, 1):

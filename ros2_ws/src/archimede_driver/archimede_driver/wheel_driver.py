@@ -24,13 +24,19 @@ from archimede_driver.protocol import ProtocolError, StatusError
 POLICIES = ("reboot", "safe")
 DIAG_EVERY = 10  # cycles between health reads
 LIMIT_TOLERANCE = 1e-9  # rad: rounding in the kinematics is not a limit violation (well under a tick)
-COMMAND_TIMEOUT = 0.5  # s without a command before the wheels are stopped
+# s without a wheel command before the wheels are stopped (the kinematics sends at 50 Hz: a dozen
+# lost messages); the kinematics' own /cmd_vel timeout is what stops a rover whose teleop went quiet.
+COMMAND_TIMEOUT = 0.25
 BACKOFF_START, BACKOFF_MAX = 0.1, 2.0  # s between reconnection attempts
 MAX_REBOOTS = 3  # per motor; after that the motor stays safe
-RESCAN_EVERY = 100  # cycles between pings of one motor that did not answer (each costs a timeout)
+SCAN_ROUNDS = 5  # pings of each silent motor while configuring, before it is left to the rescans
+RESCAN_FIRST, RESCAN_MAX = 10, 200  # cycles before a silent motor is pinged again, doubling per miss
 BOOT_PINGS = 20  # pings (each waits a reply timeout) for a rebooted motor to come back
 GOAL_BLOCK = (ct.reg("goal_velocity").address, 16)  # goal velocity, profile acc/vel, goal position
-STATE_BLOCK = (ct.reg("present_current").address, 10)  # present current, velocity, position
+# Realtime Tick (the motor's own millisecond clock) ... present current, velocity, position: a reply
+# whose tick has not moved is not a new reading (Protocol 2.0 has no sequence numbers, so a reply too
+# late for its own request would otherwise pass for the next one's).
+STATE_BLOCK = (ct.reg("realtime_tick").address, 16)
 HEALTH_BLOCK = (ct.reg("present_input_voltage").address, 3)  # voltage, temperature
 
 
@@ -72,6 +78,7 @@ class DriverConfig:
     hardware_error_policy: str = "reboot"
     fast_read: bool = True
     margin: float = DEFAULT_MARGIN  # s allowed beyond the wire time for a reply
+    command_timeout: float = COMMAND_TIMEOUT  # s without a command before the wheels stop
 
     def __post_init__(self) -> None:
         if self.hardware_error_policy not in POLICIES:
@@ -80,6 +87,9 @@ class DriverConfig:
             )
         if not (math.isfinite(self.rate_hz) and 0.0 < self.rate_hz <= 1000.0):
             raise ValueError(f"rate_hz must be in (0, 1000], got {self.rate_hz}")
+        if not (math.isfinite(self.command_timeout) and self.command_timeout > 0.0):
+            raise ValueError(f"command_timeout must be a positive number of seconds, got "
+                             f"{self.command_timeout}")
         ct.baud_code(self.baudrate)
 
     @property
@@ -98,6 +108,7 @@ class MotorHealth:
     reboots: int = 0
     safe: bool = False  # torque held off by policy
     problem: str = ""  # why it is not responding, for the operator
+    stale_reads: int = 0  # cycles in which its state was not read (not published as fresh)
 
 
 @dataclass
@@ -121,6 +132,8 @@ class BusStatus:
     status_errors: dict[str, int] = field(default_factory=dict)
     corrupt_packets: int = 0
     watchdog_trips: int = 0
+    reply_margin: float = math.nan  # s a reply is waited for beyond its wire time now (learnt)
+    late_replies: int = 0
 
 
 class WheelDriver:
@@ -144,10 +157,11 @@ class WheelDriver:
         self.reconnect_attempts = 0
         self.cycles = 0
         self.message = "not connected yet"
-        self._totals = {"timeouts": {}, "status_errors": {}, "corrupt": 0}
+        self._totals = {"timeouts": {}, "status_errors": {}, "corrupt": 0, "late": 0}
         self._alerts: set[str] = set()  # joints whose status carried the alert bit
         self.watchdog_trips = 0
-        self._rescan_turn = 0
+        self._rescan_at: dict[str, tuple[int, int]] = {}  # joint -> (next rescan cycle, current gap)
+        self._ticks_read: dict[str, int] = {}  # joint -> Realtime Tick of its last reading
 
     # ---- commands -------------------------------------------------------------------------------
     def set_command(self, steer_angle: Sequence[float], wheel_rate: Sequence[float], now: float) -> None:
@@ -214,10 +228,17 @@ class WheelDriver:
         found = self.client.scan(j.motor_id for j in self.joints)
         if not found:
             raise NoReply([j.motor_id for j in self.joints], "ping")
+        # A reply lost to a busy host is not a missing motor: ask the silent ones again, quickly.
+        for _ in range(SCAN_ROUNDS - 1):
+            silent = [j.motor_id for j in self.joints if j.motor_id not in found]
+            if not silent:
+                break
+            found |= self.client.scan(silent)
         for joint in self.joints:
             h = self.health[joint.name]
             h.responding = joint.motor_id in found
-            h.problem = "" if h.responding else "no answer to ping"
+            h.problem = "" if h.responding else f"no answer to {SCAN_ROUNDS} pings"
+            self._rescan_at.pop(joint.name, None)
             if h.responding:
                 try:
                     self._configure_motor(joint)
@@ -254,6 +275,9 @@ class WheelDriver:
             k = self.joints.index(joint)
             self._steer_goal[k] = joint.direction * (ticks - units.CENTRE_TICK) * units.RAD_PER_TICK
         else:
+            gains = self.rover.motors.drive_velocity_gains
+            put("velocity_p_gain", gains.p)
+            put("velocity_i_gain", gains.i)
             put("goal_velocity", 0)
         if not self.health[joint.name].safe:
             put("torque_enable", 1)
@@ -268,8 +292,7 @@ class WheelDriver:
             fresh = self._read_state()
             if self.cycles % DIAG_EVERY == 0:
                 self._read_health()
-            if self.cycles % RESCAN_EVERY == RESCAN_EVERY - 1:
-                self._rescan()
+            self._rescan()
             self._handle_hardware_errors()
         except PortError as err:
             self._lose_port(now, f"port lost: {err}; reconnecting")
@@ -287,11 +310,13 @@ class WheelDriver:
         return [j for j in self.joints if self.health[j.name].responding and not self.health[j.name].safe]
 
     def _write_goals(self, now: float) -> None:
-        stale = now - self._command_time > COMMAND_TIMEOUT
+        stale = now - self._command_time > self.config.command_timeout
         gv, pa, pv, gp = (
             ct.reg(n) for n in ("goal_velocity", "profile_acceleration", "profile_velocity", "goal_position")
         )
         steer_profile = pv.from_si(self.rover.steering.max_rate)
+        # Drive motors ramp to their goal speed in the firmware (1 kHz): no wheel-spin at a step.
+        drive_ramp = pa.from_si(self.rover.steering.max_wheel_acceleration)
         data = {}
         active = self._active()
         for k, joint in enumerate(self.joints):
@@ -303,7 +328,8 @@ class WheelDriver:
             else:
                 rate = 0.0 if stale else self._rate_goal[k - 4]
                 block = (
-                    gv.encode(gv.from_si(joint.direction * rate)) + pa.encode(0) + pv.encode(0) + gp.encode(0)
+                    gv.encode(gv.from_si(joint.direction * rate)) + pa.encode(drive_ramp) + pv.encode(0)
+                    + gp.encode(0)
                 )
             data[joint.motor_id] = block
         if data:
@@ -321,19 +347,27 @@ class WheelDriver:
             got = self.client.sync_read(*STATE_BLOCK, ids, fast=self.config.fast_read)
         except NoReply:
             return fresh
-        cur, vel, pos = ct.reg("present_current"), ct.reg("present_velocity"), ct.reg("present_position")
+        tick, cur = ct.reg("realtime_tick"), ct.reg("present_current")
+        vel, pos = ct.reg("present_velocity"), ct.reg("present_position")
         for k, joint in enumerate(self.joints):
             if joint.motor_id not in got:
                 continue
             error, data = got[joint.motor_id]
             if error & 0x80:  # alert: Hardware Error Status has something to say
                 self._alerts.add(joint.name)
+            stamp = tick.decode(data[0:2])
+            if stamp == self._ticks_read.get(joint.name):
+                continue  # the motor's clock has not moved: an old reply, not a new reading
+            self._ticks_read[joint.name] = stamp
             d = joint.direction
-            ticks = pos.decode(data[6:10])
+            ticks = pos.decode(data[12:16])
             self.position[k] = d * (ticks - units.CENTRE_TICK) * units.RAD_PER_TICK
-            self.velocity[k] = d * vel.to_si(vel.decode(data[2:6]))
-            self.effort[k] = d * cur.to_si(cur.decode(data[0:2])) * self.limits.torque_per_amp
+            self.velocity[k] = d * vel.to_si(vel.decode(data[8:12]))
+            self.effort[k] = d * cur.to_si(cur.decode(data[6:8])) * self.limits.torque_per_amp
             fresh[k] = True
+        for joint, ok in zip(self.joints, fresh, strict=True):
+            if not ok and self.health[joint.name].responding:
+                self.health[joint.name].stale_reads += 1
         return fresh
 
     def _read_health(self) -> None:
@@ -385,6 +419,9 @@ class WheelDriver:
                     self.client.reboot(joint.motor_id)
                     self._await_boot(joint.motor_id)
                     self._configure_motor(joint)
+                    # A reboot clears the Bus Watchdog: without it the motor would keep the last
+                    # goal if the host fell silent.
+                    self._arm_watchdog([joint.motor_id])
                     h.hardware_error = 0
                 except (NoReply, StatusError):
                     pass
@@ -393,21 +430,26 @@ class WheelDriver:
                 self._torque_off([joint.motor_id])
 
     def _rescan(self) -> None:
-        """Look for one missing motor (round robin): a motor powered late joins when it appears."""
-        missing = [j for j in self.joints if not self.health[j.name].responding]
-        if not missing:
-            return
-        joint = missing[self._rescan_turn % len(missing)]
-        self._rescan_turn += 1
-        h = self.health[joint.name]
-        try:
-            self.client.ping(joint.motor_id)
-            self._configure_motor(joint)
-            self._arm_watchdog([joint.motor_id])
-        except (StatusError, NoReply) as err:
-            h.problem = h.problem if isinstance(err, NoReply) else f"configuration failed: {err}"
-            return
-        h.responding, h.problem = True, ""
+        """Ping a motor that is silent when its turn comes: often at first, then less (each ping of a
+        motor that is not there costs a reply timeout). A motor powered late joins when it appears."""
+        for joint in self.joints:
+            h = self.health[joint.name]
+            if h.responding:
+                continue
+            due, gap = self._rescan_at.setdefault(joint.name, (self.cycles + RESCAN_FIRST, RESCAN_FIRST))
+            if self.cycles < due:
+                continue
+            self._rescan_at[joint.name] = (self.cycles + min(2 * gap, RESCAN_MAX), min(2 * gap, RESCAN_MAX))
+            try:
+                self.client.ping(joint.motor_id)
+                self._configure_motor(joint)
+                self._arm_watchdog([joint.motor_id])
+            except (StatusError, NoReply) as err:
+                h.problem = h.problem if isinstance(err, NoReply) else f"configuration failed: {err}"
+                continue
+            h.responding, h.problem = True, ""
+            del self._rescan_at[joint.name]
+            return  # one motor a cycle: configuring one costs a dozen transactions
 
     def _await_boot(self, motor_id: int) -> None:
         """A rebooting motor is deaf for a moment; ping until it answers (NoReply if it never does)."""
@@ -458,6 +500,8 @@ class WheelDriver:
                 j.motor_id, 0
             )
         self._totals["corrupt"] += c.corrupt_packets
+        self._totals["late"] += c.late_replies
+        c.late_replies = 0
         c.timeouts.clear()
         c.status_errors.clear()
         c.decoder.errors.clear()
@@ -475,4 +519,6 @@ class WheelDriver:
             status_errors=dict(self._totals["status_errors"]),
             corrupt_packets=self._totals["corrupt"],
             watchdog_trips=self.watchdog_trips,
+            reply_margin=self.client.latency.margin if self.client is not None else math.nan,
+            late_replies=self._totals["late"],
         )

@@ -6,8 +6,8 @@ import pytest
 
 from archimede_driver import cli
 from archimede_driver.fakebus import FakeBus
-from archimede_driver.fakebus_cli import parse_ids
 from archimede_driver.fakebus_server import FakeBusServer
+from archimede_driver.fault_control import parse_ids
 
 
 def test_parse_ids_accepts_ranges_and_lists_and_names_bad_parts():

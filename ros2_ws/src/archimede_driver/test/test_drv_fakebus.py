@@ -4,7 +4,9 @@ import pytest
 
 from archimede_driver import control_table as ct
 from archimede_driver import protocol as p
-from archimede_driver.fakebus import PHYSICS_STEP, FakeBus, wire_time
+from archimede_driver.fakebus import FakeBus, wire_time
+from archimede_driver.motor_engine import PHYSICS_STEP, FreeShaftEngine
+from archimede_driver.motor_model import MotorLimits
 from archimede_driver.protocol import HardwareError
 
 
@@ -189,7 +191,7 @@ def test_a_loaded_shaft_draws_current_in_proportion_to_the_load(bus):
     write(bus, 5, "operating_mode", 1)
     write(bus, 5, "torque_enable", 1)
     i = [d.motor_id for d in bus.devices].index(5)
-    bus.plant.load_torque[i] = -2.0  # N m against the motor
+    bus.engine.plant.load_torque[i] = -2.0  # N m against the motor
     run_for(bus, 1.5)
     amps = ct.reg("present_current").to_si(read(bus, 5, "present_current"))
     assert amps == pytest.approx(2.0 / bus.limits.torque_per_amp, rel=0.1)
@@ -201,7 +203,7 @@ def test_a_stalled_motor_heats_up_and_shuts_down_on_overheating(bus):
     write(bus, 6, "operating_mode", 1)
     write(bus, 6, "torque_enable", 1)
     i = [d.motor_id for d in bus.devices].index(6)
-    bus.plant.load_torque[i] = -3.0
+    bus.engine.plant.load_torque[i] = -3.0
     run_for(bus, 1.0)
     assert read(bus, 6, "hardware_error_status") & HardwareError.OVERHEATING
     assert read(bus, 6, "torque_enable") == 0
@@ -215,7 +217,7 @@ def test_present_position_follows_a_new_homing_offset_at_once(bus):
     assert read(bus, 2, "present_position") == before + 100
 
 
-def test_a_simulator_can_stand_in_for_the_plant():
+def test_a_simulator_can_stand_in_for_the_free_shafts():
     import numpy as np
 
     class HeldJoints:
@@ -231,7 +233,8 @@ def test_a_simulator_can_stand_in_for_the_plant():
             return self.position.copy(), self.velocity.copy()
 
     sim = HeldJoints(2)
-    bus = FakeBus([1, 2], 1_000_000, plant=sim, start_time=0.0)
+    limits = MotorLimits(no_load_speed=4.8, stall_torque=4.1, stall_current=2.3, supply_voltage=12.0)
+    bus = FakeBus([1, 2], 1_000_000, limits, engine=FreeShaftEngine(limits, 2, plant=sim))
     write(bus, 1, "torque_enable", 1)  # position mode, goal 0 ticks far from the held 0.5 rad
     run_for(bus, 0.1)
     assert ct.reg("present_position").to_si(read(bus, 1, "present_position")) == pytest.approx(0.5, abs=0.002)

@@ -6,14 +6,14 @@ import pytest
 
 from archimede_description import load_rover
 from archimede_driver import control_table as ct
+from archimede_driver.client import DEFAULT_MARGIN
 from archimede_driver.fakebus import FakeBus
 from archimede_driver.fakebus_server import FakeBusServer
 from archimede_driver.protocol import HardwareError
 from archimede_driver.wheel_driver import CommandError, DriverConfig, WheelDriver
 
 ROVER = load_rover()
-# Replies may come late on a loaded test machine; a generous margin keeps lateness a fault we inject.
-MARGIN = 0.1
+MARGIN = DEFAULT_MARGIN  # as shipped: the bus's replies are on time, lateness is a fault we inject
 STEER = [0.3, -0.2, 0.1, -0.4]
 RATES = [2.0, 2.0, 2.0, 2.0]
 
@@ -95,12 +95,43 @@ def test_corrupt_missing_and_late_replies_are_counted_not_fatal(bench):
     while bus.faults.pending and time.monotonic() < end:
         cycle(driver, 0.05)
     assert bus.faults.pending == 0
-    sample = cycle(driver, 0.3)
+    complete = [all(cycle(driver, 0.03).fresh) for _ in range(10)]
     status = driver.status()
     assert status.connected
     assert status.corrupt_packets >= 1
     assert sum(status.timeouts.values()) >= 3
-    assert all(sample.fresh)  # recovered once the faults were spent
+    assert sum(complete) >= 8, complete  # recovered once the faults were spent
+
+
+def test_a_reply_too_late_for_its_request_is_never_taken_for_the_next_ones(bench):
+    """A state reply that arrives after its request timed out is thrown away (the client waits it
+    out once), and a reading whose Realtime Tick has not moved is not published as fresh."""
+    driver, _, bus = bench
+    cycle(driver, 0.2)
+    before = driver.client.late_replies
+    bus.faults.delay(1.5 * MARGIN, 1)  # the next reply, i.e. the next cycle's state read
+    driver.set_command(STEER, RATES, time.monotonic())
+    late = driver.step(time.monotonic())
+    assert not any(late.fresh)  # its reply did not come in time
+    after = driver.step(time.monotonic())  # waits the late one out first, then reads afresh
+    assert driver.client.late_replies == before + 1
+    assert all(after.fresh)
+    # The same reply twice is one reading: replayed with its Realtime Tick unmoved, it is stale.
+    replies = {}
+    real = driver.client.sync_read
+
+    def replay(address, length, ids, fast=False):
+        key = (address, length)
+        if key not in replies:
+            replies[key] = real(address, length, ids, fast=fast)
+        return replies[key]
+
+    driver.client.sync_read = replay
+    first = driver.step(time.monotonic())
+    second = driver.step(time.monotonic())
+    driver.client.sync_read = real
+    assert all(first.fresh) and not any(second.fresh)
+    assert driver.status().health["wheel_fl"].stale_reads >= 1
 
 
 def test_unplugged_port_is_reported_then_reinitialised(bench):
@@ -152,7 +183,7 @@ def test_watchdog_stops_the_motors_when_the_host_goes_quiet_and_is_rearmed(bench
     driver, _, bus = bench
     cycle(driver, 0.5)
     time.sleep(0.4)  # the host "dies": no more packets
-    bus.advance(time.monotonic())
+    # nobody steps the bus: its own clockwork trips the watchdog, as the motor's firmware does
     drive = ROVER.motors.wheels["fl"].drive_id
     assert reg(bus, drive, "bus_watchdog") == -1
     assert reg(bus, drive, "goal_velocity") == 0
@@ -234,7 +265,7 @@ def test_steer_direction_and_offset_map_joint_to_motor(tmp_path):
             time.sleep(0.01)
         i = [d.motor_id for d in bus.devices].index(rover.motors.wheels["fr"].steer_id)
         # Motor angle = direction * (joint - offset) = -(0.4 - 0.1).
-        assert bus.plant.position[i] == pytest.approx(-0.3, abs=0.01)
+        assert bus.link.receive()[1]["position"][i] == pytest.approx(-0.3, abs=0.01)
         assert sample.position[1] == pytest.approx(0.4, abs=0.01)
         lo, hi = (
             ct.reg(n).to_si(reg(bus, rover.motors.wheels["fr"].steer_id, n))

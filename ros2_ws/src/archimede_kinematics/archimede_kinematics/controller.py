@@ -27,7 +27,9 @@ class CommandError(ValueError):
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    cmd_timeout: float = 0.5  # s without a command before the wheels stop
+    # s without a command before the wheels stop: with the wheels' braking (0.15 s) the rover stops
+    # within 0.5 s of its last command; teleop sends at 10-20 Hz
+    cmd_timeout: float = 0.25
     hold_angle: float = 0.35  # rad of steering error that holds the wheels (steer-before-drive)
     mode_change_speed: float = 0.01  # m/s: a mode change is refused above this speed...
     mode_change_ramp: float = 0.0  # ...unless this is > 0: then the motion ramps to zero over it [s]

@@ -27,7 +27,7 @@ class Twist:
 class KinematicModel:
     wheels: tuple[str, ...]
     positions: tuple[tuple[float, float], ...]  # wheel contact centres (x, y) in base_link [m]
-    radius: float  # wheel radius [m]
+    radius: float  # the wheel's rolling radius [m]: ground travelled per radian of wheel turn
     lower: tuple[float, ...]  # steering end-stops [rad], positive = wheel turned left
     upper: tuple[float, ...]
     max_steer_rate: float  # [rad/s]
@@ -62,7 +62,7 @@ def model_from_rover(rover) -> KinematicModel:
     return KinematicModel(
         wheels=WHEELS,
         positions=tuple(positions[w] for w in WHEELS),
-        radius=rover.geometry.wheel_radius,
+        radius=rover.geometry.rolling_radius,
         lower=tuple(limits[w].lower for w in WHEELS),
         upper=tuple(limits[w].upper for w in WHEELS),
         max_steer_rate=rover.steering.max_rate,

@@ -9,11 +9,9 @@ from __future__ import annotations
 import math
 import sys
 
-import rclpy
 from geometry_msgs.msg import TransformStamped, TwistStamped
 from geometry_msgs.msg import Twist as TwistMsg
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -22,11 +20,15 @@ from tf2_msgs.msg import TFMessage
 
 from archimede_description import DRIVE_JOINTS, STEER_JOINTS, load_rover
 from archimede_description.names import FRAME_BASE, FRAME_ODOM
+from archimede_description.parameters import ParameterError
+from archimede_description.ros_parameters import declare
+from archimede_description.ros_shell import run_node
 from archimede_kinematics import topics
 from archimede_kinematics.controller import CommandError, ControllerConfig, ControlOutput, DriveController
 from archimede_kinematics.model import Twist, model_from_rover
 from archimede_kinematics.modes import parse_mode
 from archimede_kinematics.odometry import PoseIntegrator, TwistEstimator, planar_to_6x6
+from archimede_kinematics.parameters import KINEMATICS_PARAMETERS
 from archimede_msgs.msg import DriveCommand, KinematicsStatus, WheelCommands
 from archimede_msgs.srv import SetMode
 
@@ -34,55 +36,41 @@ from archimede_msgs.srv import SetMode
 class KinematicsNode(Node):
     def __init__(self):
         super().__init__("kinematics")
-        p = self.declare_parameter
-        mode_name = p("mode", "GENERAL_ACKERMANN").value
-        rate_hz = self._number("rate_hz", 50.0)
-        self._publish_tf = p("publish_tf", True).value
-        use_stamped = p("use_stamped", False).value
+        params = declare(self, KINEMATICS_PARAMETERS, self._on_parameter)
         config = ControllerConfig(
-            cmd_timeout=self._number("cmd_timeout", ControllerConfig.cmd_timeout),
-            hold_angle=self._number("steer_hold_angle", ControllerConfig.hold_angle),
-            mode_change_speed=self._number("mode_change_speed", ControllerConfig.mode_change_speed),
-            mode_change_ramp=self._number("mode_change_ramp", ControllerConfig.mode_change_ramp),
-            command_range=self._number("command_range", ControllerConfig.command_range),
-        )
-        description = p("description", "").value
-        if not (math.isfinite(rate_hz) and rate_hz > 0):
-            raise ValueError(f"rate_hz must be a positive number, got {rate_hz}")
-        # Timeouts and steering rates run on a steady clock: a wall-clock jump must not stop or
-        # release the rover.
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.model = model_from_rover(load_rover(description or None))
-        self.ctl = DriveController(self.model, parse_mode(mode_name), config)
+            cmd_timeout=params["cmd_timeout"], hold_angle=params["steer_hold_angle"],
+            mode_change_speed=params["mode_change_speed"], mode_change_ramp=params["mode_change_ramp"],
+            command_range=params["command_range"])
+        rate_hz = params["rate_hz"]
+        self._publish_tf = params["publish_tf"]
+        # Timeouts and steering rates run on /clock in a simulated stack (use_sim_time), else on a
+        # steady clock: a wall-clock jump must not stop or release the rover.
+        sim_time = self.get_parameter("use_sim_time").value
+        self._timing = self.get_clock() if sim_time else Clock(clock_type=ClockType.STEADY_TIME)
+        self.model = model_from_rover(load_rover(params["description"] or None))
+        self.ctl = DriveController(self.model, parse_mode(params["mode"]), config)
         self.odom = PoseIntegrator()
-        self.estimator = TwistEstimator(self.model, self._number("odom_velocity_std", 0.005))
+        self.estimator = TwistEstimator(self.model, params["odom_velocity_std"])
         self._joint_stamp: float | None = None
 
         self.pub_wheels = self.create_publisher(WheelCommands, topics.WHEEL_COMMANDS, 10)
         self.pub_status = self.create_publisher(KinematicsStatus, topics.STATUS, 10)
         self.pub_odom = self.create_publisher(Odometry, topics.ODOM, 10)
         self.pub_tf = self.create_publisher(TFMessage, topics.TF, 10)
-        if use_stamped:
+        if params["use_stamped"]:
             self.create_subscription(TwistStamped, topics.CMD_VEL, lambda m: self._on_twist(m.twist), 10)
         else:
             self.create_subscription(TwistMsg, topics.CMD_VEL, self._on_twist, 10)
         self.create_subscription(DriveCommand, topics.DRIVE_COMMAND, self._on_drive_command, 10)
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_joint_states, 10)
         self.create_service(SetMode, topics.SET_MODE, self._on_set_mode)
-        self.add_on_set_parameters_callback(self._on_parameters)
         self.create_timer(1.0 / rate_hz, self._publish)
         self.get_logger().info(f"kinematics up: mode {self.ctl.mode.name}, {rate_hz:g} Hz, "
-                               f"timeout {config.cmd_timeout:g} s, rover {self.model.wheels}")
-
-    def _number(self, name: str, default: float) -> float:
-        """A float parameter that also accepts an integer (`-p rate_hz:=100`)."""
-        value = self.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"parameter {name} must be a number, got {value!r}")
-        return float(value)
+                               f"timeout {config.cmd_timeout:g} s, rover {self.model.wheels}"
+                               f"{', on /clock' if sim_time else ''}")
 
     def _now(self) -> float:
-        return self._steady.now().nanoseconds * 1e-9
+        return self._timing.now().nanoseconds * 1e-9
 
     def _reject(self, source: str, exc: CommandError) -> None:
         self.get_logger().error(f"rejected {source}: {exc.field}: {exc.reason}; stopping",
@@ -113,18 +101,12 @@ class KinematicsNode(Node):
             self.get_logger().warning(f"set_mode {request.mode}: {message}")
         return response
 
-    def _on_parameters(self, params) -> SetParametersResult:
-        for param in params:
-            if param.name == "mode":
-                try:
-                    ok, message = self.ctl.request_mode(parse_mode(param.value), self._now())
-                except ValueError as exc:
-                    ok, message = False, str(exc)
-                if not ok:
-                    return SetParametersResult(successful=False, reason=message)
-            elif param.name in ("rate_hz", "cmd_timeout", "use_stamped", "publish_tf", "description"):
-                return SetParametersResult(successful=False, reason=f"{param.name} is read at start-up only")
-        return SetParametersResult(successful=True)
+    def _on_parameter(self, name: str, value) -> None:
+        """A run-time change of a dynamic parameter (the table refuses the others)."""
+        if name == "mode":
+            ok, message = self.ctl.request_mode(parse_mode(value), self._now())
+            if not ok:
+                raise ParameterError(message)
 
     def _publish(self) -> None:
         out = self.ctl.tick(self._now())
@@ -155,8 +137,10 @@ class KinematicsNode(Node):
             steer = [msg.position[index[j]] for j in STEER_JOINTS]
             rate = [msg.velocity[index[j]] for j in DRIVE_JOINTS]
         except (KeyError, IndexError):
-            self.get_logger().warning(f"{topics.JOINT_STATES} lacks {STEER_JOINTS} positions or "
-                                      f"{DRIVE_JOINTS} velocities: ignored", throttle_duration_sec=5.0)
+            # The driver leaves out the joints it could not read: odometry integrates only complete,
+            # fresh samples (the next one covers the gap), never a repeated value as a new one.
+            self.get_logger().debug(f"{topics.JOINT_STATES} without all of {STEER_JOINTS} positions and "
+                                    f"{DRIVE_JOINTS} velocities: not used for odometry")
             return
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         if stamp == 0.0:
@@ -193,21 +177,7 @@ class KinematicsNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    try:
-        node = KinematicsNode()
-    except (ValueError, OSError) as exc:
-        print(f"kinematics_node: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(KinematicsNode, "kinematics_node", argv)
 
 
 if __name__ == "__main__":

@@ -258,16 +258,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     serve = sub.add_parser("serve", help="the simulated rover behind a fake bus on a pseudo-terminal, "
                                          "ground truth on ROS 2 (docs/sim-closed-loop.md)")
-    serve.add_argument("--link", required=True, help="path to make a symlink to the pseudo-terminal")
+    serve.add_argument("--link", help="path to make a symlink to the pseudo-terminal (default: one of this "
+                                      "process's own, printed at start)")
     serve.add_argument("--terrain", default="flat",
                        help="a shipped terrain's name or a terrain JSON file (default: flat)")
     serve.add_argument("--x", type=finite_number("--x"), default=0.0, help="start x of G in the terrain [m]")
     serve.add_argument("--y", type=finite_number("--y"), default=0.0, help="start y of G in the terrain [m]")
     serve.add_argument("--rate", type=positive_number("--rate"), default=50.0,
-                       help="ground-truth and IMU publishing rate [Hz] (default 50)")
-    from archimede_sim.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
+                       help="ground-truth and IMU publishing rate [Hz of real time] (default 50)")
+    serve.add_argument("--clock-rate", type=positive_number("--clock-rate"), default=200.0,
+                       help="/clock publishing rate [Hz of real time] (default 200)")
+    serve.add_argument("--realtime", action="store_true",
+                       help="ask for real-time scheduling of the bus's responder (needs privileges)")
+    from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR
 
-    serve.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=INTEGRATORS,
+    serve.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=COMPILED_LOOP,
                        help=f"integrator (default {DEFAULT_INTEGRATOR})")
     return parser
 
@@ -288,9 +293,9 @@ def _serve_terrain(spec: str):
 
 
 def cmd_serve(args) -> int:
-    """FakeBus(plant=SimPlant) behind the fake bus's pty server, and the ground-truth node, until
-    SIGINT or SIGTERM. The link appears only once the rover has settled, so a driver that opens it
-    talks to a ready simulator."""
+    """The simulated rover's engine behind a fake bus's responder process (`BusHost`), and the
+    ground-truth node with /clock, until SIGINT or SIGTERM. The link appears only once the rover
+    has settled, so a driver that opens it talks to a ready simulator."""
     import signal
     import threading
 
@@ -298,44 +303,52 @@ def cmd_serve(args) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from archimede_driver.fakebus_server import FakeBusServer
+    from archimede_driver.bus_host import BusHost, default_link
+    from archimede_driver.fakebus_server import engine_chunk
     from archimede_sim.node import GroundTruthNode
-    from archimede_sim.plant import sim_bus
+    from archimede_sim.plant import SimEngine
 
     terrain = _serve_terrain(args.terrain)
     try:
-        bus = sim_bus(terrain=terrain, start_xy=(args.x, args.y), integrator=args.integrator)
+        engine = SimEngine(range(1, 9), terrain=terrain, start_xy=(args.x, args.y),
+                           integrator=args.integrator)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    link = args.link or default_link("simbus")
+    host = BusHost(engine, engine.ids, engine.rover.motors.baudrate, link,
+                   chunk=engine_chunk(engine.physics_step), realtime=args.realtime, name="sim serve")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    try:
+        host.start()
+    except RuntimeError as exc:
+        raise UsageError(f"cannot serve on --link {link}: {exc}") from None
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = GroundTruthNode(bus.plant, bus, rate_hz=args.rate)
+    node = GroundTruthNode(engine, host.runner, rate_hz=args.rate, clock_hz=args.clock_rate)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    server = FakeBusServer(bus, link=args.link)
+    code = 0
     try:
-        server.start()
-    except OSError as exc:
-        raise UsageError(f"cannot serve on --link {args.link}: {exc}") from None
-    try:
-        with server:
-            ids = [d.motor_id for d in bus.devices]
-            print(f"sim serve: {len(ids)} simulated XM430-W350 (ids {ids}) at {bus.baudrate} bit/s on "
-                  f"{args.link} -> {server.device}; rover on {terrain.name or args.terrain} at "
-                  f"({args.x}, {args.y}) m, {args.integrator}", flush=True)
-            while not stop.is_set():
-                executor.spin_once(timeout_sec=0.1)
+        print(f"sim serve: rover on {terrain.name or args.terrain} at ({args.x}, {args.y}) m, "
+              f"{args.integrator}; /clock at {args.clock_rate:g} Hz (the stack runs on simulated time)",
+              flush=True)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+            if not host.alive:
+                print("sim serve: the bus's responder process died", flush=True)
+                code = 1
+                break
     finally:
-        plant = bus.plant
-        torque_on = sum(1 for d in bus.devices if d.torque_on)
-        print(f"sim serve: stopped at sim time {plant.sim_time:.3f} s, {plant.skipped_s:.3f} s skipped "
-              f"behind real time, {torque_on} motors with torque on", flush=True)
+        host.stop()
+        pacing = host.runner.pacing
+        torque_on = sum(1 for k in range(8) if engine.firmware.enabled[k])
+        print(f"sim serve: stopped at sim time {engine.time:.3f} s after {pacing.wall_s:.3f} s of real time "
+              f"(behind by {pacing.lag_s:.3f} s), {torque_on} motors with torque on", flush=True)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 def _load_reference(path: Path | None):

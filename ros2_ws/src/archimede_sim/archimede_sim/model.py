@@ -56,40 +56,59 @@ class _Sim(ctypes.Structure):
     ]
 
 
+_i8 = ctypes.c_int * 8
+_d8 = _d * 8
+
+
 class _Motors(ctypes.Structure):
+    """am_motors in native/rhs.c: the firmware's goal registers (SI at the shaft), its state and the
+    last tick's outputs, for eight motors in the model's order (steer fl..rr, drive fl..rr)."""
+
     _fields_ = [
-        ("velocity_mode", ctypes.c_int * 8), ("enabled", ctypes.c_int * 8), ("goal", _d * 8),
-        ("pos_p", _d * 8), ("pos_i", _d * 8), ("pos_d", _d * 8), ("vel_p", _d * 8), ("vel_i", _d * 8),
-        ("tau_cap", _d),
+        ("mode", _i8), ("enabled", _i8),
+        ("goal_position", _d8), ("goal_velocity", _d8), ("profile_velocity", _d8),
+        ("profile_acceleration", _d8), ("velocity_limit", _d8), ("current_limit", _d8),
+        ("goal_current", _d8), ("goal_duty", _d8),
+        ("pos_p", _d8), ("pos_i", _d8), ("pos_d", _d8), ("vel_p", _d8), ("vel_i", _d8),
+        ("ff1", _d8), ("ff2", _d8),
+        ("direction", _d8), ("offset", _d8),
+        ("stall_torque", _d), ("stall_current", _d), ("no_load_speed", _d),
         ("rad_per_tick", _d), ("rad_s_per_unit", _d), ("duty_per_pwm", _d), ("control_period", _d),
-        ("integral", _d * 8),
+        ("position_trajectory", _d8), ("velocity_trajectory", _d8), ("accel_trajectory", _d8),
+        ("integral", _d8), ("was_active", _i8), ("last_mode", _i8),
+        ("duty", _d8), ("torque_cap", _d8), ("current", _d8),
     ]
 
 
-def compiled_motors(bank):
-    """The compiled motor law set up like `bank` (a fresh MotorBank), or None when `bank` uses a
-    feature the transcription does not cover (profiles, feedforward, current or PWM modes...)."""
+# MotorBank attribute -> am_motors field, for the registers and the firmware state.
+BANK_FIELDS = {
+    "mode": "mode", "torque_enabled": "enabled", "goal_position": "goal_position",
+    "goal_velocity": "goal_velocity", "profile_velocity": "profile_velocity",
+    "profile_acceleration": "profile_acceleration", "velocity_limit": "velocity_limit",
+    "current_limit": "current_limit", "goal_current": "goal_current", "goal_duty": "goal_duty",
+    "position_p_gain": "pos_p", "position_i_gain": "pos_i", "position_d_gain": "pos_d",
+    "velocity_p_gain": "vel_p", "velocity_i_gain": "vel_i", "feedforward_1st_gain": "ff1",
+    "feedforward_2nd_gain": "ff2", "position_trajectory": "position_trajectory",
+    "velocity_trajectory": "velocity_trajectory", "_accel_trajectory": "accel_trajectory",
+    "_integral": "integral", "_was_active": "was_active", "_last_mode": "last_mode",
+}
+
+
+def compiled_motors(bank, direction=None, offset=None) -> _Motors:
+    """The compiled firmware in the state of `bank` (an 8-motor MotorBank): registers, controller
+    state and all. direction and offset (8 each) map shafts to joints; default 1 and 0."""
     from archimede_driver import motor_model as mm
     from archimede_driver import units
 
-    pos, vel = int(mm.OperatingMode.POSITION), int(mm.OperatingMode.VELOCITY)
-    if not (np.all(np.isin(bank.mode, [pos, vel])) and np.all(bank.profile_velocity == 0)
-            and np.all(bank.profile_acceleration == 0) and np.all(bank.feedforward_1st_gain == 0)
-            and np.all(bank.feedforward_2nd_gain == 0) and np.all(bank.goal_duty == 1.0)
-            and bank.n == 8 and np.all(bank.current_limit == bank.current_limit[0])):
-        return None
+    if bank.n != 8:
+        raise ValueError(f"the compiled firmware drives 8 motors, the bank has {bank.n}")
     m = _Motors()
+    for attribute, name in BANK_FIELDS.items():
+        getattr(m, name)[:] = [v.item() for v in np.asarray(getattr(bank, attribute))]
+    m.direction[:] = [1.0] * 8 if direction is None else [float(v) for v in direction]
+    m.offset[:] = [0.0] * 8 if offset is None else [float(v) for v in offset]
     lim = bank.limits
-    for k in range(8):
-        is_vel = bank.mode[k] == vel
-        m.velocity_mode[k] = int(is_vel)
-        m.enabled[k] = int(bool(bank.torque_enabled[k]))
-        m.goal[k] = (float(np.clip(bank.goal_velocity[k], -bank.velocity_limit[k], bank.velocity_limit[k]))
-                     if is_vel else float(bank.goal_position[k]))
-        m.pos_p[k], m.pos_i[k] = bank.position_p_gain[k], bank.position_i_gain[k]
-        m.pos_d[k] = bank.position_d_gain[k]
-        m.vel_p[k], m.vel_i[k] = bank.velocity_p_gain[k], bank.velocity_i_gain[k]
-    m.tau_cap = float(bank.current_limit[0]) * lim.torque_per_amp
+    m.stall_torque, m.stall_current, m.no_load_speed = lim.stall_torque, lim.stall_current, lim.no_load_speed
     m.rad_per_tick, m.rad_s_per_unit = units.RAD_PER_TICK, units.RAD_S_PER_VELOCITY_UNIT
     m.duty_per_pwm, m.control_period = units.DUTY_PER_PWM_UNIT, mm.CONTROL_PERIOD
     return m
@@ -189,7 +208,7 @@ def load_library(extensions: tuple[Extension, ...] = ()) -> ctypes.CDLL:
             fn.argtypes = [_dp, _dp, _dp]
             fn.restype = None
         mptr = ctypes.POINTER(_Motors)
-        lib.am_motor_duty.argtypes = [mptr, _dp, _dp, _d, _dp, _dp]
+        lib.am_motor_duty.argtypes = [mptr, _dp, _dp, _d]
         lib.am_motor_duty.restype = None
         lib.am_run.argtypes = [ptr, mptr, _dp, _d, ctypes.c_int, _d, ctypes.c_int, ctypes.c_int, _d, _d, _dp,
                                ctypes.POINTER(ctypes.c_long), _dp, _dp]

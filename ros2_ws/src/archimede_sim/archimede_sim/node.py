@@ -1,10 +1,11 @@
-"""The simulator's ROS 2 shell: ground truth and the IMU out, nothing in.
+"""The simulator's ROS 2 shell: the simulated clock, ground truth and the IMU out, nothing in.
 
-Runs in the `sim serve` process next to the fake bus; it only reads `SimPlant.ground_truth`
-(replaced whole by the bus thread after every step) and publishes it, stamped with the wall time
-the state was brought up to date:
-the loop runs in real time behind a serial line, so there is no /clock. It does not publish
-/tf odom -> base_link; the kinematics' odometry owns that transform.
+Runs in the `sim serve` process next to the engine; it only reads `SimEngine.ground_truth`
+(replaced whole by the engine thread after every run) and the runner's pacing, and publishes them.
+The stack in simulation runs on simulated time: this node publishes /clock (the engine's clock)
+and every other node sets use_sim_time, so when the physics cannot keep real time the whole stack
+runs slower instead of the bus answering late. Everything here is stamped with simulated time. It
+does not publish /tf odom -> base_link; the kinematics' odometry owns that transform.
 """
 
 from __future__ import annotations
@@ -14,13 +15,16 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
-from sensor_msgs.msg import Imu
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
 
 from archimede_description.names import FRAME_BASE, FRAME_ODOM
-from archimede_sim.plant import OdomFrame, SimPlant
+from archimede_sim.plant import JOINT_NAMES, OdomFrame, SimEngine
 
-DIAGNOSTICS_PERIOD = 0.5  # s
+DIAGNOSTICS_PERIOD = 0.5  # s of wall time
+SLOW_FACTOR = 0.9  # a real-time factor below this over a diagnostics period is reported (WARN)
 # The sim is exact; these say how far a consumer should trust the sampled values (1 ms hold, 2 ms
 # finite-difference acceleration), not a sensor's noise.
 POSE_VARIANCE = 1e-8  # m^2, rad^2
@@ -38,28 +42,40 @@ def _diagonal3(value: float) -> list[float]:
     return [value if i % 4 == 0 else 0.0 for i in range(9)]
 
 
-class GroundTruthNode(Node):
-    """Publishes /ground_truth/odom, /imu and the plant's health on /diagnostics."""
+def _stamp(seconds: float):
+    return Time(nanoseconds=int(round(seconds * 1e9))).to_msg()
 
-    def __init__(self, plant: SimPlant, bus, rate_hz: float = 50.0):
+
+class GroundTruthNode(Node):
+    """Publishes /clock, /ground_truth/odom, /ground_truth/joint_states, /imu and the plant's health."""
+
+    def __init__(self, engine: SimEngine, runner, *, rate_hz: float = 50.0, clock_hz: float = 200.0):
         super().__init__("sim")
-        if not rate_hz > 0.0:
-            raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
-        self.plant, self.bus = plant, bus
-        self.frame = OdomFrame(plant)
+        if not (rate_hz > 0.0 and clock_hz > 0.0):
+            raise ValueError(f"rates must be positive, got rate_hz={rate_hz!r}, clock_hz={clock_hz!r}")
+        self.engine, self.runner = engine, runner
+        self.frame = OdomFrame(engine)
+        # /clock as rclpy's time source subscribes to it: the latest value is all that matters.
+        self.clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(depth=1,
+                                               reliability=ReliabilityPolicy.BEST_EFFORT))
         self.odom_pub = self.create_publisher(Odometry, "/ground_truth/odom", 10)
+        self.joints_pub = self.create_publisher(JointState, "/ground_truth/joint_states", 10)
         self.imu_pub = self.create_publisher(Imu, "/imu", 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0 / clock_hz, self._publish_clock)
         self.create_timer(1.0 / rate_hz, self._publish)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
-        self._last_diag = (0.0, 0.0, 0.0, time.monotonic())  # sim time, stepping wall and CPU s, clock
+        self._last_diag = (0.0, 0.0, 0.0, time.monotonic())  # sim time, stepping wall s, fell behind, clock
+
+    def _publish_clock(self) -> None:
+        msg = Clock()
+        msg.clock = _stamp(self.engine.time)
+        self.clock_pub.publish(msg)
 
     def _publish(self) -> None:
-        gt = self.plant.ground_truth
+        gt = self.engine.ground_truth
         pose = self.frame.base_link(gt)
-        # Stamped when the state was brought up to date, not when published: a bus thread held back
-        # by a loaded machine leaves the snapshot older than the timer's tick.
-        stamp = Time(nanoseconds=int(gt.wall_time * 1e9)).to_msg()
+        stamp = _stamp(gt.time)
         odom = Odometry()
         odom.header.stamp, odom.header.frame_id, odom.child_frame_id = stamp, FRAME_ODOM, FRAME_BASE
         p, q = odom.pose.pose.position, odom.pose.pose.orientation
@@ -71,6 +87,12 @@ class GroundTruthNode(Node):
         odom.pose.covariance = _diagonal(POSE_VARIANCE)
         odom.twist.covariance = _diagonal(TWIST_VARIANCE)
         self.odom_pub.publish(odom)
+
+        joints = JointState()
+        joints.header.stamp = stamp
+        joints.name = list(JOINT_NAMES)
+        joints.position, joints.velocity = list(gt.joint_position), list(gt.joint_velocity)
+        self.joints_pub.publish(joints)
 
         imu = Imu()
         imu.header.stamp, imu.header.frame_id = stamp, FRAME_BASE
@@ -85,32 +107,33 @@ class GroundTruthNode(Node):
         self.imu_pub.publish(imu)
 
     def _publish_diagnostics(self) -> None:
-        plant = self.plant
-        sample = (plant.sim_time, plant.wall_stepping_s, plant.cpu_stepping_s, time.monotonic())
-        d_sim, d_wall, d_cpu, d_now = (a - b for a, b in zip(sample, self._last_diag, strict=True))
+        engine, pacing = self.engine, self.runner.pacing
+        sample = (engine.time, engine.wall_stepping_s, pacing.fell_behind_s, time.monotonic())
+        d_sim, d_step, d_behind, d_wall = (a - b for a, b in zip(sample, self._last_diag, strict=True))
         self._last_diag = sample
-        sim_t = sample[0]
-        torque_on = sum(1 for d in self.bus.devices if d.torque_on)
+        factor = d_sim / d_wall if d_wall > 0.0 else 1.0
+        torque_on = sum(1 for k in range(8) if engine.firmware.enabled[k])
         status = DiagnosticStatus(name="sim: plant", hardware_id="archimede_sim")
-        if plant.skipped_s > 0.0 or plant.torque_mismatches:
+        if factor < SLOW_FACTOR:
             status.level = DiagnosticStatus.WARN
-            status.message = (f"behind real time: {plant.skipped_s:.3f} s not simulated"
-                              if plant.skipped_s > 0.0 else "bus torque differs from the held duty law")
+            status.message = (f"slower than real time: {factor:.2f} x over the last {d_wall:.1f} s; "
+                              "the stack runs on simulated time")
         else:
             status.level, status.message = DiagnosticStatus.OK, "in real time"
         values = {
-            "sim_time_s": f"{sim_t:.6f}",
-            # Sim seconds per wall second spent stepping the model, and that stepping's share of a core.
-            "real_time_factor": f"{d_sim / d_wall:.3f}" if d_wall > 0.0 else "inf",
-            "stepping_core_share": f"{d_wall / d_now:.4f}" if d_now > 0.0 else "0",
-            # The same per CPU second of the stepping thread: without the waits for the GIL.
-            "cpu_real_time_factor": f"{d_sim / d_cpu:.3f}" if d_cpu > 0.0 else "inf",
-            "skipped_s": f"{plant.skipped_s:.6f}",
-            "torque_mismatches": str(plant.torque_mismatches),
+            "sim_time_s": f"{engine.time:.6f}",
+            # Simulated seconds per wall second, over the last period: 1 when it keeps real time.
+            "real_time_factor": f"{factor:.3f}",
+            # What the model could do: simulated seconds per wall second spent stepping it.
+            "capacity_real_time_factor": f"{d_sim / d_step:.3f}" if d_step > 0.0 else "inf",
+            "stepping_core_share": f"{d_step / d_wall:.4f}" if d_wall > 0.0 else "0",
+            # Since the start: how far simulated time trails real time (nothing is ever skipped).
+            "behind_real_time_s": f"{pacing.lag_s:.6f}",
+            "fell_behind_last_period_s": f"{d_behind:.6f}",
             "motors_torque_on": str(torque_on),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
+        array.header.stamp = _stamp(engine.time)
         array.status = [status]
         self.diag_pub.publish(array)

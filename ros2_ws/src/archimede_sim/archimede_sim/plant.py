@@ -1,23 +1,25 @@
-"""The simulated rover as the fake bus's plant: the eight motor shafts are the model's joints.
+"""The simulated rover as a fake bus's motor engine: the eight motor shafts are the model's joints.
 
-`FakeBus` runs the XM430 firmware loops (`MotorBank`) and asks a plant to move the shafts
-(`position`, `velocity`, `step(dt, torque)`). `SimPlant` answers with the 23-DOF model instead of
-the free-shaft `MotorPlant`, so the driver's serial bytes steer and drive the simulated rover.
+`FakeBus` is the motors' protocol side; what moves the shafts is an engine (see
+`archimede_driver.motor_engine`). `SimEngine` is the one whose shafts are the 23-DOF model's steer
+and wheel joints: the XM430 firmware loops run compiled (`am_motor_duty`, equal to the driver's
+`MotorBank`), each control period's PWM duty is held while the integrator advances the model and
+the DC motor's back-EMF acts continuously, and a whole chunk of periods runs in one C call
+(`am_run`) that releases the GIL. So the bus's responder, another process, never waits for it, and
+the physics costs no interpreter time per period.
 
-Why the plant reads the bank rather than the torque it is handed: the simulator holds each
-motor's PWM duty over a control period and lets the DC motor's back-EMF act continuously
-(`Model.set_motor_drive`); holding the sampled torque instead pumps a limit cycle into the
-stiff wheel and leg joints. So `attach(bank)` must be called with the bus's `MotorBank`
-(`sim_bus` does it) and the torque argument only cross-checks that the bank is the one in use.
+Its clock is simulated time. Stepped by an `EngineRunner` it runs in real time when it can and falls
+behind (counted, never skipping) when it cannot; a stack on /clock then simply runs slower.
 
-Conventions, as the driver applies them (`archimede_driver.wheel_driver`): the driver reads a
-joint as direction * (shaft + homing) and writes homing = direction * offset, so
-joint = direction * shaft + offset, i.e. shaft = direction * (joint - offset). A motor's duty
-therefore changes sign with its direction; its torque cap does not. No rclpy here.
+Conventions, as the driver applies them (`archimede_driver.wheel_driver`): the driver reads a joint
+as direction * (shaft + homing) and writes homing = direction * offset, so joint = direction * shaft
++ offset, i.e. shaft = direction * (joint - offset). The firmware works on the shaft; `am_run` maps
+it (the duty changes sign with the direction, the torque cap does not). No rclpy here.
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time
 from collections.abc import Iterable
@@ -27,22 +29,22 @@ import numpy as np
 
 from archimede_description import WHEELS
 from archimede_description.names import steer_joint
+from archimede_driver.motor_engine import OUTPUT_DTYPE, Thermal
+from archimede_driver.motor_model import MotorBank, MotorLimits
 from archimede_sim.derive import COORDINATES
 from archimede_sim.friction import makkar_gammas
-from archimede_sim.integrators import DEFAULT_INTEGRATOR, Stepper
-from archimede_sim.model import NDOF, Model
+from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper
+from archimede_sim.model import C_METHODS, NDOF, Model, compiled_motors
 from archimede_sim.scenarios import CONTROL_PERIOD, rest_state, simulate
 from archimede_sim.terrain import Terrain
 
 STEER_Q = COORDINATES.index(steer_joint(WHEELS[0]))  # steer fl..rr, then wheel fl..rr, as the motors
 MOTOR_Q = slice(STEER_Q, STEER_Q + 8)
 MOTOR_U = slice(NDOF + STEER_Q, NDOF + STEER_Q + 8)
+JOINT_NAMES = tuple(COORDINATES[6:])  # every joint of the model: bogie, S-structures, steer, wheels
 SETTLE_S = 0.3  # s on the ground, motors holding, before the bus takes over
-MAX_BURST_S = 0.1  # s of wall time the plant may spend beyond real time before it skips steps
-# A step's wall time counts at most this many times its dt: a longer one is the OS or another thread
-# holding the CPU, which catching up at the sim's speed repairs, not a model slower than real time.
-MAX_COUNTED_STALL = 10.0
-TORQUE_CHECK_TOL = 1e-6  # N m: the handed torque against the bank's duty law
+_dp = ctypes.POINTER(ctypes.c_double)
+_lp = ctypes.POINTER(ctypes.c_long)
 
 
 @dataclass(frozen=True)
@@ -53,8 +55,7 @@ class GroundTruth:
     pitch, roll; linear and angular velocity in body axes; acceleration is the world-frame mean
     acceleration of G over the last step."""
 
-    time: float
-    wall_time: float  # s, time.time() when the bus brought the state up to date: its ROS stamp
+    time: float  # simulated time [s]: the stamp of everything published from it
     position: tuple[float, float, float]
     yaw: float
     pitch: float
@@ -63,8 +64,8 @@ class GroundTruth:
     linear_velocity: tuple[float, float, float]
     angular_velocity: tuple[float, float, float]
     acceleration: tuple[float, float, float]
-    joint_position: tuple[float, ...]  # steer fl..rr, wheel fl..rr [rad]
-    joint_velocity: tuple[float, ...]
+    joint_position: tuple[float, ...]  # JOINT_NAMES [rad]
+    joint_velocity: tuple[float, ...]  # [rad/s]
 
 
 def quaternion_zyx(yaw: float, pitch: float, roll: float) -> tuple[float, float, float, float]:
@@ -103,24 +104,37 @@ def motor_map(rover, ids: Iterable[int]) -> tuple[np.ndarray, np.ndarray, np.nda
             np.array([float(r[2]) for r in rows]))
 
 
-class SimPlant:
-    """The FakeBus plant seam backed by the 23-DOF model on a terrain.
+_FIRMWARE_INPUTS = {  # engine input -> am_motors field
+    "mode": "mode", "torque_enabled": "enabled", "goal_position": "goal_position",
+    "goal_velocity": "goal_velocity", "profile_velocity": "profile_velocity",
+    "profile_acceleration": "profile_acceleration", "velocity_limit": "velocity_limit",
+    "current_limit": "current_limit", "goal_current": "goal_current", "goal_duty": "goal_duty",
+    "position_p_gain": "pos_p", "position_i_gain": "pos_i", "position_d_gain": "pos_d",
+    "velocity_p_gain": "vel_p", "velocity_i_gain": "vel_i", "feedforward_1st_gain": "ff1",
+    "feedforward_2nd_gain": "ff2",
+}
 
-    position / velocity: the shafts in the bus's motor order [rad, rad/s], refreshed by each step
-    (the bus may write them, as it does for a reboot or a multi-turn clear, but the simulated
-    joints decide). Diagnostics: `sim_time`, `skipped_s` (bus time the plant did not simulate
-    because it ran behind real time), `torque_mismatches`, `wall_stepping_s`, `cpu_stepping_s`.
+
+class SimEngine:
+    """The fake bus's motor engine backed by the 23-DOF model on a terrain (see the module doc).
+
+    `time` is simulated time; `x` the model's state; `ground_truth` a snapshot safe to read from
+    another thread (replaced whole after every run). Motors the bus does not have stay off.
     """
 
     def __init__(self, ids: Iterable[int], *, rover=None, terrain: Terrain | None = None,
                  start_xy: tuple[float, float] = (0.0, 0.0), integrator: str = DEFAULT_INTEGRATOR,
-                 settle: float = SETTLE_S, clock=time.perf_counter):
+                 settle: float = SETTLE_S):
         if rover is None:
             from archimede_description import load_rover
 
             rover = load_rover()
+        if integrator not in COMPILED_LOOP:
+            raise ValueError(f"integrator: the closed loop needs a compiled one, one of "
+                             f"{list(COMPILED_LOOP)}; got {integrator!r}")
         self.rover = rover
         self.ids = list(ids)
+        self.n = len(self.ids)
         self.sim_index, self.direction, self.offset = motor_map(rover, self.ids)
         terrain = terrain if terrain is not None else Terrain.flat()
         x0, y0 = (float(v) for v in start_xy)
@@ -132,22 +146,24 @@ class SimPlant:
         x[2] += self._clearance(x)
         if settle > 0.0:
             x = simulate(self.model, x, settle, integrator=integrator).states[-1].copy()
-        self.x = x
-        self.stepper = Stepper(self.model, integrator)
-        self.sim_time = 0.0
-        self.skipped_s = 0.0
-        self.torque_mismatches = 0
-        self.wall_stepping_s = 0.0
-        self.cpu_stepping_s = 0.0  # this thread's CPU time in those steps (excludes waits for the GIL)
-        self._clock = clock
-        self._debt = 0.0  # wall s spent stepping minus sim s stepped, floored at -MAX_BURST_S
-        self._bank = None
-        self._last_u = x[NDOF:NDOF + 3].copy()
+        self.x = np.ascontiguousarray(x)
+        self.physics_step = CONTROL_PERIOD
+        self.integrator = integrator
+        stepper = Stepper(self.model, integrator)
+        self._rtol, self._atol = stepper.rtol, stepper.atol
+        self._substeps = stepper.substeps(CONTROL_PERIOD) if stepper.step else 1
+        self._h, self._stats = stepper.h, stepper.stats
+        limits = MotorLimits.from_rover(rover)
+        direction, offset = np.ones(8), np.zeros(8)
+        direction[self.sim_index], offset[self.sim_index] = self.direction, self.offset
+        self.firmware = compiled_motors(MotorBank(limits, 8), direction, offset)
+        for k in range(8):
+            self.firmware.enabled[k] = 0  # a motor the bus does not have, or not yet switched on
+        self.thermal = Thermal(limits, self.n)
+        self.time = 0.0
+        self.wall_stepping_s = 0.0  # wall time spent in run(), for the real-time capacity
         self._accel = np.zeros(3)
-        self.position = np.zeros(len(self.ids))
-        self.velocity = np.zeros(len(self.ids))
-        self._sync_shafts()
-        self._snapshot = (self.sim_time, self.x.copy(), self._accel.copy(), time.time())
+        self._snapshot = (self.time, self.x.copy(), self._accel.copy())
 
     def _clearance(self, x: np.ndarray) -> float:
         """How far to lower (or raise) the rover so its wheel touching the terrain highest just
@@ -157,90 +173,86 @@ class SimPlant:
         ground = np.asarray(self.model.terrain.height(centres[:, 0], centres[:, 1]), dtype=float)
         return float(np.max(ground - bottoms)) + 1e-4
 
-    def attach(self, bank) -> None:
-        """Take duty and torque cap from this MotorBank (the bus's) at every step."""
-        if bank.n != len(self.ids):
-            raise ValueError(f"the bank has {bank.n} motors, the plant {len(self.ids)}")
-        self._bank = bank
+    # -- the engine seam ----------------------------------------------------------------------------
+    def load(self, inputs: np.ndarray) -> None:
+        f = self.firmware
+        for name, field in _FIRMWARE_INPUTS.items():
+            target = getattr(f, field)
+            for i, k in enumerate(self.sim_index):
+                value = float(inputs[name][i])
+                target[k] = int(value) if field in ("mode", "enabled") else value
 
+    def reboot(self, index: int) -> None:
+        k = int(self.sim_index[index])
+        self.firmware.integral[k] = 0.0
+        self.firmware.was_active[k] = 0
+
+    def clear_turns(self, index: int) -> None:
+        """A multi-turn CLEAR: the shaft reads within one turn again (the joint does not move)."""
+        k = int(self.sim_index[index])
+        f = self.firmware
+        shaft = f.direction[k] * (self.x[STEER_Q + k] - f.offset[k])
+        turns = shaft - (math.remainder(shaft, 2.0 * math.pi))
+        f.offset[k] += f.direction[k] * turns
+        f.position_trajectory[k] -= turns
+
+    def run(self, until: float) -> None:
+        n = math.floor((until - self.time) / CONTROL_PERIOD + 1e-9)
+        if n <= 0:
+            return
+        u0 = self.x[NDOF:NDOF + 3].copy()
+        start = time.perf_counter()
+        done = self.model.lib.am_run(
+            self.model._ptr, ctypes.byref(self.firmware), self.x.ctypes.data_as(_dp), self.time, n,
+            CONTROL_PERIOD, C_METHODS[self.integrator], self._substeps, self._rtol, self._atol,
+            self._h.ctypes.data_as(_dp), self._stats.ctypes.data_as(_lp), None, None)
+        self.wall_stepping_s += time.perf_counter() - start
+        if done != n:
+            failed = self.time + (done + 1) * CONTROL_PERIOD
+            raise FloatingPointError(f"the simulated rover's integration failed at t={failed:.4f} s")
+        dt = n * CONTROL_PERIOD
+        self.time += dt
+        self._accel = (self.x[NDOF:NDOF + 3] - u0) / dt
+        self.thermal.heat(self._motor_values("current"), dt)
+        self._snapshot = (self.time, self.x.copy(), self._accel.copy())
+
+    def _motor_values(self, field: str) -> np.ndarray:
+        values = getattr(self.firmware, field)
+        return np.array([values[k] for k in self.sim_index])
+
+    def outputs(self) -> np.ndarray:
+        out = np.empty(self.n, OUTPUT_DTYPE)
+        f = self.firmware
+        d = np.array([f.direction[k] for k in self.sim_index])
+        off = np.array([f.offset[k] for k in self.sim_index])
+        out["position"] = d * (self.x[MOTOR_Q][self.sim_index] - off)
+        out["velocity"] = d * self.x[MOTOR_U][self.sim_index]
+        out["current"] = self._motor_values("current")
+        out["duty"] = self._motor_values("duty")
+        out["position_trajectory"] = self._motor_values("position_trajectory")
+        out["velocity_trajectory"] = self._motor_values("velocity_trajectory")
+        out["temperature"] = self.thermal.temperature
+        return out
+
+    # -- what a ground-truth publisher reads -------------------------------------------------------------
     @property
     def ground_truth(self) -> GroundTruth:
-        """The latest state, safe to read from another thread: built on reading from a snapshot the
-        stepping thread replaces whole after each step (steps outnumber readers ten to one)."""
+        """The latest state, safe to read from another thread: built from a snapshot the stepping
+        thread replaces whole after each run."""
         return self._ground_truth(self._snapshot)
-
-    def sim_drive(self) -> tuple[np.ndarray, np.ndarray]:
-        """The bank's duty and torque cap in the sim's motor order and joint directions; motors the
-        bus does not have are off."""
-        duty, cap = np.zeros(8), np.zeros(8)
-        duty[self.sim_index] = self.direction * self._bank.duty
-        cap[self.sim_index] = self._bank.torque_cap
-        return duty, cap
-
-    def step(self, dt: float, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Advance the rover by exactly dt under the bank's held duty; returns shaft (position,
-        velocity) copies. If stepping has cost more wall time than it simulated (beyond a short
-        burst), the step is skipped and counted in `skipped_s` rather than holding up the bus."""
-        if not dt > 0.0:
-            raise ValueError(f"dt must be positive, got {dt!r}")
-        if self._bank is None:
-            raise RuntimeError("SimPlant.step before attach(bank): the plant needs the bus's MotorBank")
-        torque = np.asarray(torque, dtype=float)
-        if torque.shape != self.position.shape:
-            raise ValueError(f"torque must have shape {self.position.shape}, got {torque.shape}")
-        if self._debt > MAX_BURST_S:
-            self.skipped_s += dt
-            self._debt -= dt
-            return self.position.copy(), self.velocity.copy()
-        self._cross_check(torque)
-        duty, cap = self.sim_drive()
-        self.model.set_motor_drive(duty, cap)
-        n = max(1, math.ceil(dt / CONTROL_PERIOD - 1e-9))
-        h = dt / n
-        start, cpu_start = self._clock(), time.thread_time()
-        t = self.sim_time
-        for k in range(n):
-            t1 = self.sim_time + (k + 1) * h
-            self.stepper.advance(self.x, t, t1)
-            t = t1
-        if not np.all(np.isfinite(self.x)):
-            raise FloatingPointError(f"the simulated rover's state became non-finite at t={t:.4f} s")
-        wall = self._clock() - start
-        self.wall_stepping_s += wall
-        self.cpu_stepping_s += time.thread_time() - cpu_start
-        self._debt = max(self._debt + min(wall, MAX_COUNTED_STALL * dt) - dt, -MAX_BURST_S)
-        self.sim_time = t
-        u = self.x[NDOF:NDOF + 3]
-        self._accel = (u - self._last_u) / dt
-        self._last_u = u.copy()
-        self._sync_shafts()
-        self._snapshot = (t, self.x.copy(), self._accel.copy(), time.time())
-        return self.position.copy(), self.velocity.copy()
-
-    def _cross_check(self, torque: np.ndarray) -> None:
-        """The torque the bus computed must be the bank's duty law at our shaft speed."""
-        expected = self._bank.limits.shaft_torque(self._bank.duty, self.velocity, self._bank.torque_cap)
-        if np.any(np.abs(expected - torque) > TORQUE_CHECK_TOL):
-            self.torque_mismatches += 1
-
-    def _sync_shafts(self) -> None:
-        joints = self.x[MOTOR_Q][self.sim_index]
-        rates = self.x[MOTOR_U][self.sim_index]
-        self.position[:] = self.direction * (joints - self.offset)
-        self.velocity[:] = self.direction * rates
 
     @staticmethod
     def _ground_truth(snapshot) -> GroundTruth:
-        t, x, accel, wall = snapshot
+        t, x, accel = snapshot
         yaw, pitch, roll = (float(v) for v in x[3:6])
         body_v = rotation_zyx(yaw, pitch, roll).T @ x[NDOF:NDOF + 3]
         return GroundTruth(
-            time=t, wall_time=wall, position=tuple(float(v) for v in x[0:3]), yaw=yaw, pitch=pitch, roll=roll,
+            time=t, position=tuple(float(v) for v in x[0:3]), yaw=yaw, pitch=pitch, roll=roll,
             quaternion=quaternion_zyx(yaw, pitch, roll), linear_velocity=tuple(float(v) for v in body_v),
             angular_velocity=tuple(float(v) for v in x[NDOF + 3:NDOF + 6]),
             acceleration=tuple(float(v) for v in accel),
-            joint_position=tuple(float(v) for v in x[MOTOR_Q]),
-            joint_velocity=tuple(float(v) for v in x[MOTOR_U]))
+            joint_position=tuple(float(v) for v in x[6:NDOF]),
+            joint_velocity=tuple(float(v) for v in x[NDOF + 6:]))
 
 
 @dataclass(frozen=True)
@@ -262,15 +274,15 @@ class OdomFrame:
     ground truth and the kinematics' odometry both start at the origin facing +x.
     """
 
-    def __init__(self, plant: SimPlant):
-        gt = plant.ground_truth
-        wheels = plant.model.wheel_kinematics(plant.x)
-        contact = wheels[:, 0:3].mean(axis=0) - np.array([0.0, 0.0, plant.rover.geometry.wheel_radius])
+    def __init__(self, engine: SimEngine):
+        gt = engine.ground_truth
+        wheels = engine.model.wheel_kinematics(engine.x)
+        contact = wheels[:, 0:3].mean(axis=0) - np.array([0.0, 0.0, engine.rover.geometry.wheel_radius])
         r0 = rotation_zyx(gt.yaw, gt.pitch, gt.roll)
         self.offset = r0.T @ (contact - np.array(gt.position))  # G -> base_link origin, chassis axes
         self.origin = r0 @ self.offset + np.array(gt.position)
         self.yaw0 = gt.yaw
-        self.gravity = float(plant.rover.ground.gravity)
+        self.gravity = float(engine.rover.ground.gravity)
 
     def base_link(self, gt: GroundTruth) -> FramePose:
         """base_link in odom from a ground-truth sample."""
@@ -292,17 +304,11 @@ class OdomFrame:
         return tuple(float(a) for a in f)
 
 
-def sim_bus(ids: Iterable[int] = range(1, 9), baudrate: int | None = None, start_time: float | None = None,
-            **plant_options):
-    """A FakeBus whose motors move the simulated rover: the plant built, the bus built on it with
-    its firmware loops updated every control period (as the offline runs do), the bus's MotorBank
-    attached. Returns the bus (its plant is `bus.plant`)."""
+def sim_bus(ids: Iterable[int] = range(1, 9), baudrate: int | None = None, **engine_options):
+    """A FakeBus whose motors move the simulated rover, stepped by `advance(now)` (tests, studies);
+    `sim serve` puts the same engine behind a responder process instead. Its engine is `bus.engine`."""
     from archimede_driver.fakebus import FakeBus
-    from archimede_driver.motor_model import MotorLimits
 
-    plant = SimPlant(ids, **plant_options)
-    bus = FakeBus(plant.ids, baudrate or plant.rover.motors.baudrate,
-                  limits=MotorLimits.from_rover(plant.rover), plant=plant, start_time=start_time,
-                  physics_step=CONTROL_PERIOD)
-    plant.attach(bus.bank)
-    return bus
+    engine = SimEngine(ids, **engine_options)
+    return FakeBus(engine.ids, baudrate or engine.rover.motors.baudrate,
+                   limits=MotorLimits.from_rover(engine.rover), engine=engine)

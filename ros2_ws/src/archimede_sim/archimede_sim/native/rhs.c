@@ -768,61 +768,133 @@ int am_dopri(am_sim *s, double *x, double t0, double t1, double *h, double rtol,
 }
 
 /* ------------------------------------------------------------------ motors and the control loop */
-/* A compiled transcription of archimede_driver.motor_model.MotorBank's firmware loops for the
- * configuration the scenarios use (position mode and velocity mode, unlimited profiles, no feedforward, full
- * duty); test_sim_model_motors.py checks it against MotorBank itself. All SI at the output shaft. */
+/* The XM430 firmware's loops, compiled: a line-by-line transcription of
+ * archimede_driver.motor_model.MotorBank.torque (every operating mode, the velocity-based profile,
+ * feedforward, the PWM and current caps, the integrators' anti-windup), so the closed loop and the
+ * offline runs step the motors without Python in the loop. test_sim_model_motors.py holds it equal
+ * to MotorBank over random register settings. The firmware works on the SHAFT; the model's joint is
+ * joint = direction * shaft + offset (mirrored motors, steering offsets), applied in am_run. */
+#define AM_MODE_CURRENT 0
+#define AM_MODE_VELOCITY 1
+#define AM_MODE_POSITION 3
+#define AM_MODE_EXTENDED_POSITION 4
+#define AM_MODE_CURRENT_BASED_POSITION 5
+#define AM_MODE_PWM 16
+
 typedef struct {
-    int velocity_mode[8];   /* 0: position loop, 1: velocity loop */
-    int enabled[8];
-    double goal[8];         /* rad (position) or rad/s (velocity, already clipped to the limit) */
-    double pos_p[8], pos_i[8], pos_d[8], vel_p[8], vel_i[8]; /* control-table gains */
-    double tau_cap;         /* N m; the torque-speed line itself is am_sim's */
+    /* the goal side of the control table, SI at the shaft (gains in table units) */
+    int mode[8], enabled[8];
+    double goal_position[8], goal_velocity[8], profile_velocity[8], profile_acceleration[8];
+    double velocity_limit[8], current_limit[8], goal_current[8], goal_duty[8];
+    double pos_p[8], pos_i[8], pos_d[8], vel_p[8], vel_i[8], ff1[8], ff2[8];
+    double direction[8], offset[8];   /* joint = direction * shaft + offset */
+    double stall_torque, stall_current, no_load_speed;
     double rad_per_tick, rad_s_per_unit, duty_per_pwm, control_period;
-    double integral[8];     /* controller state, PWM units */
+    /* firmware state */
+    double position_trajectory[8], velocity_trajectory[8], accel_trajectory[8], integral[8];
+    int was_active[8], last_mode[8];
+    /* what the last tick produced, at the shaft */
+    double duty[8], torque_cap[8], current[8];
 } am_motors;
 
-/* The firmware's side of MotorBank.torque: the held PWM duty and the torque cap for the next
- * period (the torque itself follows in applied() from the shaft speed at each instant). */
-void am_motor_duty(am_motors *m, const double *pos, const double *vel, double dt, double *duty,
-                   double *cap)
+static double clipd(double x, double bound) { return fmin(fmax(x, -bound), bound); }
+static double signd(double x) { return (double)((x > 0.0) - (x < 0.0)); }
+
+/* MotorBank._advance_profile for motor k. */
+static void motor_profile(am_motors *m, int k, int is_pos, int is_vel, double dt)
 {
+    double vmax = m->profile_velocity[k] > 0.0 ? m->profile_velocity[k] : INFINITY;
+    vmax = fmin(vmax, m->velocity_limit[k]);
+    double amax = m->profile_acceleration[k] > 0.0 ? m->profile_acceleration[k] : INFINITY;
+    double v_prev = m->velocity_trajectory[k];
+    int unlimited = m->profile_velocity[k] <= 0.0;
+    double err = m->goal_position[k] - m->position_trajectory[k];
+    double a_dt = (isfinite(amax) ? amax : 0.0) * dt;
+    double braking = INFINITY;
+    if (isfinite(amax) && a_dt > 0.0) braking = (sqrt(0.25 + 2.0 * fabs(err) / (a_dt * dt)) - 0.5) * a_dt;
+    double v_want = signd(err) * fmin(fmin(vmax, braking), fabs(err) / dt);
+    double v_new = v_prev + clipd(v_want - v_prev, amax * dt);
+    double p_new = m->position_trajectory[k] + v_new * dt;
+    int overshoot = signd(m->goal_position[k] - p_new) == -signd(err);
+    if (overshoot || err == 0.0 || unlimited) { p_new = m->goal_position[k]; v_new = 0.0; }
+    double goal_v = clipd(m->goal_velocity[k], m->velocity_limit[k]);
+    double v_vel = v_prev + clipd(goal_v - v_prev, amax * dt);
+    if (is_pos) m->position_trajectory[k] = p_new;
+    m->velocity_trajectory[k] = is_pos ? v_new : (is_vel ? v_vel : 0.0);
+    m->accel_trajectory[k] = (m->velocity_trajectory[k] - v_prev) / dt;
+}
+
+/* One firmware tick of every motor at shaft positions pos and velocities vel: MotorBank.torque.
+ * Leaves the PWM duty, torque cap and current in m (zero for a motor with torque off). */
+void am_motor_duty(am_motors *m, const double *pos, const double *vel, double dt)
+{
+    const double cp = m->control_period, kt = m->stall_torque / m->stall_current;
     for (int k = 0; k < 8; k++) {
-        if (!m->enabled[k]) { duty[k] = 0.0; cap[k] = 0.0; continue; }
-        double pwm;
-        if (m->velocity_mode[k]) {
-            double e = (m->goal[k] - vel[k]) / m->rad_s_per_unit;
-            m->integral[k] += m->vel_i[k] / 65536.0 * e * (dt / m->control_period);
-            pwm = m->vel_p[k] / 128.0 * e + m->integral[k];
-        } else {
-            double e = (m->goal[k] - pos[k]) / m->rad_per_tick;
-            double de = (0.0 - vel[k]) / m->rad_per_tick * m->control_period;
-            m->integral[k] += m->pos_i[k] / 65536.0 * e * (dt / m->control_period);
-            pwm = m->pos_p[k] / 128.0 * e + m->integral[k] + m->pos_d[k] / 16.0 * de;
+        int mode = m->mode[k], active = m->enabled[k] != 0;
+        int changed = mode != m->last_mode[k];
+        m->last_mode[k] = mode;
+        if (active && (!m->was_active[k] || changed)) {
+            m->position_trajectory[k] = pos[k];
+            m->velocity_trajectory[k] = vel[k];
+            m->integral[k] = 0.0;
         }
-        double d = pwm * m->duty_per_pwm;
-        if (fabs(d) > 1.0) {
-            d = d > 0 ? 1.0 : -1.0;
-            double lim = 1.0 / m->duty_per_pwm;
-            if (m->integral[k] > lim) m->integral[k] = lim;
-            if (m->integral[k] < -lim) m->integral[k] = -lim;
-        }
-        duty[k] = d;
-        cap[k] = m->tau_cap;
+        m->was_active[k] = active;
+        int is_pos = mode == AM_MODE_POSITION || mode == AM_MODE_EXTENDED_POSITION
+                     || mode == AM_MODE_CURRENT_BASED_POSITION;
+        int is_vel = mode == AM_MODE_VELOCITY;
+        motor_profile(m, k, is_pos, is_vel, dt);
+        double e_ticks = (m->position_trajectory[k] - pos[k]) / m->rad_per_tick;
+        double de_ticks = (m->velocity_trajectory[k] - vel[k]) / m->rad_per_tick * cp;
+        if (is_pos && active) m->integral[k] = m->integral[k] + m->pos_i[k] / 65536.0 * e_ticks * (dt / cp);
+        double v_traj_units = m->velocity_trajectory[k] / m->rad_s_per_unit;
+        double pos_pwm = m->pos_p[k] / 128.0 * e_ticks + m->integral[k] + m->pos_d[k] / 16.0 * de_ticks
+                         + m->ff1[k] / 4.0 * v_traj_units * cp
+                         + m->ff2[k] / 4.0 * m->accel_trajectory[k] / m->rad_s_per_unit * (cp * cp);
+        double e_vel = (m->velocity_trajectory[k] - vel[k]) / m->rad_s_per_unit;
+        if (is_vel && active) m->integral[k] = m->integral[k] + m->vel_i[k] / 65536.0 * e_vel * (dt / cp);
+        double vel_pwm = m->vel_p[k] / 128.0 * e_vel + m->integral[k];
+        double duty = 0.0;
+        if (is_pos) duty = pos_pwm * m->duty_per_pwm;
+        if (is_vel) duty = vel_pwm * m->duty_per_pwm;
+        if (mode == AM_MODE_CURRENT) duty = m->goal_current[k] / m->stall_current + vel[k] / m->no_load_speed;
+        if (mode == AM_MODE_PWM) duty = m->goal_duty[k];
+        double cap = fmin(fabs(m->goal_duty[k]), 1.0);
+        int saturated = fabs(duty) > cap;
+        duty = clipd(duty, cap);
+        if (saturated) m->integral[k] = clipd(m->integral[k], cap / m->duty_per_pwm);
+        int current_mode = mode == AM_MODE_CURRENT || mode == AM_MODE_CURRENT_BASED_POSITION;
+        double amp_cap = current_mode ? fmin(m->current_limit[k], fabs(m->goal_current[k]))
+                                      : m->current_limit[k];
+        double tau_cap = amp_cap * kt;
+        double tau = clipd(m->stall_torque * (duty - vel[k] / m->no_load_speed), tau_cap);
+        if (!active) tau = 0.0;
+        m->duty[k] = active ? duty : 0.0;
+        m->torque_cap[k] = active ? tau_cap : 0.0;
+        m->current[k] = tau / kt;
     }
 }
 
-/* The whole run in one call: n periods of the motor loop, each integrated by `method`
- * (0 dopri5, 1 implicit Euler, 2 RK4, 3 ROS2) with `sub` fixed steps or the adaptive controller.
- * Stores the state after every period in out (n x NX) and the contact count in contacts.
- * Returns the number of periods completed. */
+/* n control periods of the motor loop: each period one firmware tick on the shafts (from the joints:
+ * shaft = direction * (joint - offset)), its duty held (with the direction's sign) while `method`
+ * integrates the period (0 dopri5, 1 implicit Euler, 2 RK4, 3 ROS2, 4 ROS34PW2) with `sub` fixed steps
+ * or the adaptive controller. Stores the state after every period in out (n x NX) and the contact
+ * count in contacts, unless they are NULL (the closed loop only needs the last state). Returns the
+ * number of periods completed; x holds the state after them. */
 int am_run(am_sim *s, am_motors *m, double *x, double t0, int n, double period, int method, int sub,
            double rtol, double atol, double *h, long *stats, double *out, double *contacts)
 {
     double pos[8], vel[8];
     for (int k = 0; k < n; k++) {
         double t = t0 + k * period;
-        for (int j = 0; j < 8; j++) { pos[j] = x[15 + j]; vel[j] = x[NDOF + 15 + j]; }
-        am_motor_duty(m, pos, vel, period, s->duty, s->tau_cap);
+        for (int j = 0; j < 8; j++) {
+            pos[j] = m->direction[j] * (x[15 + j] - m->offset[j]);
+            vel[j] = m->direction[j] * x[NDOF + 15 + j];
+        }
+        am_motor_duty(m, pos, vel, period);
+        for (int j = 0; j < 8; j++) {
+            s->duty[j] = m->direction[j] * m->duty[j];
+            s->tau_cap[j] = m->torque_cap[j];
+        }
         int ok;
         switch (method) {
         case 0: ok = am_dopri(s, x, t, t + period, h, rtol, atol, 1e9, stats); break;
@@ -833,8 +905,8 @@ int am_run(am_sim *s, am_motors *m, double *x, double t0, int n, double period, 
         }
         if (!ok) return k;
         for (int i = 0; i < NX; i++) if (!isfinite(x[i])) return k;
-        memcpy(out + (long)k * NX, x, NX * sizeof(double));
-        contacts[k] = s->n_contacts;
+        if (out) memcpy(out + (long)k * NX, x, NX * sizeof(double));
+        if (contacts) contacts[k] = s->n_contacts;
     }
     return n;
 }

@@ -1,0 +1,209 @@
+"""The fake bus's protocol side and its motors' engine, coupled through shared memory.
+
+Why shared memory and not a call: on the real rover the motors answer the bus within microseconds
+whatever their loops are doing. So the bus's protocol side (`FakeBus` behind the pty) never waits
+for the physics: it writes the goal registers into a `MotorLink` and reads the latest present
+values from it, and an `EngineRunner` elsewhere (another thread, or another process with the link
+in a memfd) steps the engine. Neither side ever waits for the other: each record is triple
+buffered, so a reader always finds a complete record even if the writer was preempted half-way
+through the next one (a seqlock would make the reader spin on a preempted writer).
+
+Records: inputs (goal registers, written by the protocol side), outputs and the motors' clock
+(written by the engine), and per-motor event counters (REBOOT, multi-turn CLEAR) the protocol side
+increments and the engine acts on.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from archimede_driver.motor_engine import INPUT_DTYPE, OUTPUT_DTYPE
+
+SLOTS = 3
+EVENTS = ("reboot", "clear_turns")
+_HEADER = 8  # int64 words: inputs published, outputs published, motors, the engine's pid, spare
+MAX_LAG_S = 0.1  # s the motors' clock may trail real time before it is let fall behind for good
+
+
+def _size(n: int) -> int:
+    return 8 * _HEADER + SLOTS * n * INPUT_DTYPE.itemsize + SLOTS * 8 + SLOTS * n * OUTPUT_DTYPE.itemsize \
+        + n * len(EVENTS) * 8
+
+
+class MotorLink:
+    """The shared records of n motors, in a buffer of its own (`MotorLink(n)`, one process) or in
+    a memfd another process can map (`MotorLink.create(n)` / `MotorLink.attach(fd)`)."""
+
+    def __init__(self, n: int, buffer=None, fd: int | None = None, fresh: bool = True):
+        if n < 1:
+            raise ValueError(f"a motor link needs at least one motor, got {n}")
+        self.n, self.fd = n, fd
+        self._buffer = buffer if buffer is not None else bytearray(_size(n))
+        views, offset = [], 0
+        for dtype, shape in ((np.int64, (_HEADER,)), (INPUT_DTYPE, (SLOTS, n)), (np.float64, (SLOTS,)),
+                             (OUTPUT_DTYPE, (SLOTS, n)), (np.int64, (n, len(EVENTS)))):
+            count = int(np.prod(shape))
+            views.append(np.frombuffer(self._buffer, dtype, count, offset).reshape(shape))
+            offset += count * np.dtype(dtype).itemsize
+        self._header, self._inputs, self._times, self._outputs, self._events = views
+        if fresh:
+            self._header[2] = n
+        self._seen_events = self._events.copy()
+
+    @classmethod
+    def create(cls, n: int) -> MotorLink:
+        """A link in a memfd (no name in /dev/shm to leak); pass `fd` to the other process."""
+        fd = os.memfd_create("archimede-motors", 0)
+        os.ftruncate(fd, _size(n))
+        return cls(n, mmap.mmap(fd, _size(n)), fd)
+
+    @classmethod
+    def attach(cls, fd: int) -> MotorLink:
+        size = os.fstat(fd).st_size
+        buffer = mmap.mmap(fd, size)
+        n = int(np.frombuffer(buffer, np.int64, 1, 16)[0])
+        if n < 1 or size != _size(n):
+            raise ValueError(f"file descriptor {fd} does not hold a motor link")
+        return cls(n, buffer, fd, fresh=False)
+
+    # -- the protocol side --------------------------------------------------------------------
+    def send_inputs(self, inputs: np.ndarray) -> None:
+        self._publish(0, self._inputs, inputs)
+
+    def send_event(self, kind: str, index: int) -> None:
+        self._events[index, EVENTS.index(kind)] += 1
+
+    def receive(self) -> tuple[float, np.ndarray] | None:
+        """(the motors' clock [s], outputs) as last published, or None before the engine's first."""
+        got = self._read(1, self._outputs)
+        if got is None:
+            return None
+        slot, record = got
+        return float(self._times[slot]), record
+
+    @property
+    def outputs_published(self) -> int:
+        """How many output records the engine has published (changes when the motors moved)."""
+        return int(self._header[1])
+
+    # -- the engine side ----------------------------------------------------------------------
+    def take_inputs(self, since: int) -> tuple[int, np.ndarray | None]:
+        """(publication count, inputs if published after `since`, else None)."""
+        count = int(self._header[0])
+        if count == since:
+            return count, None
+        got = self._read(0, self._inputs)
+        return (count, None) if got is None else (count, got[1])
+
+    def take_events(self) -> list[tuple[str, int]]:
+        now = self._events.copy()
+        due = [(EVENTS[k], i) for i in range(self.n) for k in range(len(EVENTS))
+               for _ in range(int(now[i, k] - self._seen_events[i, k]))]
+        self._seen_events = now
+        return due
+
+    def publish(self, clock: float, outputs: np.ndarray) -> None:
+        slot = (int(self._header[1]) + 1) % SLOTS
+        self._times[slot] = clock
+        self._publish(1, self._outputs, outputs, slot)
+
+    # -- triple buffering -----------------------------------------------------------------------
+    def _publish(self, which: int, slots: np.ndarray, record: np.ndarray, slot: int | None = None) -> None:
+        count = int(self._header[which])
+        slot = (count + 1) % SLOTS if slot is None else slot
+        slots[slot] = record
+        self._header[which] = count + 1  # one aligned 8-byte store: the record is now visible
+
+    def _read(self, which: int, slots: np.ndarray) -> tuple[int, np.ndarray] | None:
+        while True:
+            count = int(self._header[which])
+            if count == 0:
+                return None
+            slot = count % SLOTS
+            record = slots[slot].copy()
+            # The writer reuses this slot only after publishing twice more.
+            if int(self._header[which]) - count < SLOTS - 1:
+                return slot, record
+
+    def close(self) -> None:
+        if isinstance(self._buffer, mmap.mmap):
+            del self._header, self._inputs, self._times, self._outputs, self._events
+            self._buffer.close()
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
+def couple(engine, link: MotorLink, until: float, inputs_seen: int) -> int:
+    """One exchange: the protocol side's events and new inputs into the engine, the engine run to
+    `until`, its outputs published. Returns the inputs' publication count now seen."""
+    for kind, index in link.take_events():
+        getattr(engine, kind)(index)
+    inputs_seen, inputs = link.take_inputs(inputs_seen)
+    if inputs is not None:
+        engine.load(inputs)
+    engine.run(until)
+    link.publish(engine.time, engine.outputs())
+    return inputs_seen
+
+
+@dataclass
+class Pacing:
+    """How the motors' clock kept up with real time: counted, never hidden."""
+
+    wall_s: float = 0.0  # real time elapsed since the runner started
+    motor_s: float = 0.0  # motor (simulated) time advanced meanwhile
+    fell_behind_s: float = 0.0  # real time the motors' clock was let fall behind by (beyond MAX_LAG_S)
+
+    @property
+    def lag_s(self) -> float:
+        """How far the motors' clock is behind real time now."""
+        return self.wall_s - self.motor_s
+
+
+class EngineRunner:
+    """Steps an engine in real time behind a link, from its own thread or process.
+
+    The engine runs in chunks of `chunk` seconds of motor time towards the wall clock. When it
+    cannot keep up, its clock is let fall behind instead of racing to catch up (a stack on
+    simulated time then simply runs slower); `pacing` counts by how much. Nothing is skipped.
+    """
+
+    def __init__(self, engine, link: MotorLink, chunk: float, clock=time.monotonic):
+        if not chunk > 0.0:
+            raise ValueError(f"chunk must be positive, got {chunk!r}")
+        self.engine, self.link, self.chunk, self._clock = engine, link, float(chunk), clock
+        self.pacing = Pacing()
+        self._inputs_seen = 0
+        self._lock = threading.Lock()  # held only while stepping: readers of the engine use it
+
+    @property
+    def lock(self) -> threading.Lock:
+        """Hold it to read the engine's state from another thread (e.g. a ROS node's timer)."""
+        return self._lock
+
+    def run(self, stop: threading.Event) -> None:
+        wall0 = self._clock()
+        start = anchor = self.engine.time  # motor time the wall clock is measured from
+        with self._lock:
+            self._inputs_seen = couple(self.engine, self.link, start, self._inputs_seen)
+        while not stop.is_set():
+            behind = anchor + (self._clock() - wall0) - self.engine.time
+            if behind > MAX_LAG_S:  # cannot keep real time: the clock falls behind, and says so
+                self.pacing.fell_behind_s += behind - MAX_LAG_S
+                anchor -= behind - MAX_LAG_S
+                behind = MAX_LAG_S
+            if behind < self.chunk:
+                time.sleep(self.chunk - behind)
+                continue
+            with self._lock:
+                self._inputs_seen = couple(self.engine, self.link, self.engine.time + self.chunk,
+                                           self._inputs_seen)
+            self.pacing.wall_s = self._clock() - wall0
+            self.pacing.motor_s = self.engine.time - start
