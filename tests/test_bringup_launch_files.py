@@ -93,7 +93,7 @@ def _started(path: Path, monkeypatch) -> tuple[list[list[str]], str]:
 @pytest.mark.parametrize("profile", sorted(PROFILES))
 def test_launch_file_is_generated_from_the_profile(profile):
     path = LAUNCH_DIR / f"{profile}.launch.py"
-    assert path.is_file(), f"profile {profile!r} has no launch file (python -m archimede_bringup.launch_files)"
+    assert path.is_file(), f"{profile!r} has no launch file (python -m archimede_bringup.launch_files)"
     assert path.read_text() == launch_file(profile), f"{path.name} is stale: regenerate it"
 
 

@@ -99,7 +99,8 @@ def peer(stack, spin_until):
     node.create_subscription(JointState, "/joint_states", got["joints"].append, 100)
     node.create_subscription(JointState, "/ground_truth/joint_states", got["truth_joints"].append, 100)
     node.create_subscription(Imu, "/imu", got["imu"].append, 100)
-    node.create_subscription(Clock, "/clock", lambda m: got["clock"].append(m.clock.sec + 1e-9 * m.clock.nanosec),
+    node.create_subscription(Clock, "/clock",
+                             lambda m: got["clock"].append(m.clock.sec + 1e-9 * m.clock.nanosec),
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
 
     def on_diag(msg):
@@ -193,7 +194,8 @@ def test_driving_forward_moves_the_rover_by_v_t_and_odometry_agrees(peer):
     truth, odom = _travel(got, first - 0.05, rest)
     driven = last - first  # simulated seconds of commands
     # Wheels spin up and brake in a fraction of a second: about v t.
-    assert 0.7 * SPEED * driven < truth[0] < 1.1 * SPEED * driven + 0.03, f"moved {truth[0]:.3f} m in {driven:.2f} s"
+    assert 0.7 * SPEED * driven < truth[0] < 1.1 * SPEED * driven + 0.03, (
+        f"moved {truth[0]:.3f} m in {driven:.2f} s")
     assert abs(truth[1]) < 0.05 * truth[0] and abs(truth[2]) < 0.05
     rel, absolute = ODOM_TOLERANCE
     assert abs(odom[0] - truth[0]) <= rel * truth[0] + absolute, f"odometry {odom}, ground truth {truth}"
@@ -249,7 +251,8 @@ def test_the_wheels_stop_within_half_a_second_of_the_last_command(peer):
     after = [m for m in got["truth_joints"] if _stamp(m) >= last]
     moving = [m for m in after if max(abs(m.velocity[k]) for k in wheels) >= STOPPED_RATE]
     stopped_at = _stamp(moving[-1]) if moving else last
-    assert stopped_at - last <= STOP_WITHIN_S, f"the wheels turned for {stopped_at - last:.3f} s after the last command"
+    assert stopped_at - last <= STOP_WITHIN_S, (
+        f"the wheels turned for {stopped_at - last:.3f} s after the last command")
     peer.settle()
 
 

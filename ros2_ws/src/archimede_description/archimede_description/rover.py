@@ -59,8 +59,9 @@ class Geometry:
 
     def validate(self, key: str) -> None:
         if not 0.9 * self.wheel_radius <= self.rolling_radius <= self.wheel_radius:
-            raise DescriptionError(f"{key}.rolling_radius", f"{self.rolling_radius} m must be within 10 % "
-                                   f"below the wheel radius {self.wheel_radius} m (a loaded tyre rolls short)")
+            raise DescriptionError(f"{key}.rolling_radius",
+                                   f"{self.rolling_radius} m must be within 10 % below the wheel radius "
+                                   f"{self.wheel_radius} m (a loaded tyre rolls short)")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -162,7 +162,8 @@ class DynamixelClient:
             raise NoReply(missing, what)
         return got
 
-    def _one(self, frame: bytes, motor_id: int, reply_params: int, what: str, probe: bool = False) -> p.Packet:
+    def _one(self, frame: bytes, motor_id: int, reply_params: int, what: str,
+             probe: bool = False) -> p.Packet:
         """One instruction, one status; a lost or garbled status is asked for once more."""
         for attempt in range(1 + self.retries):
             try:
