@@ -10,12 +10,17 @@ from __future__ import annotations
 import importlib
 import sys
 
+from archimede_bringup import discovery
+from archimede_bringup.discovery import DDS_COMMANDS
+
 # name -> (module with main(argv) -> int, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "up": ("archimede_bringup.launcher", "start the stack's nodes as processes from a launch description"),
     "demo": ("archimede_bringup.demo", "run what the stack can do end to end, writing plots and JSON"),
     "describe": ("archimede_bringup.describe", "print or check the rover description in use"),
     "drive": ("archimede_bringup.drive", "teleoperate over /cmd_vel for a set time; report where it went"),
+    "teleop": ("archimede_bringup.teleop.cli", "drive from the keyboard or a joystick, with a dead-man"),
+    "view": ("archimede_bringup.view.cli", "serve the live rover to Foxglove (model, paths, plots)"),
     "record": ("archimede_bringup.recording.record_cli", "record topics to a rosbag2-compatible MCAP file"),
     "replay": ("archimede_bringup.recording.replay_cli", "replay an MCAP recording onto its topics"),
     "bag": ("archimede_bringup.recording.bag_cli", "inspect, check or recover an MCAP recording"),
@@ -44,6 +49,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"archimede: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
     module_name = SUBCOMMANDS[name][0]
+    if name in DDS_COMMANDS:  # one domain and discovery scope for every process of the stack
+        try:
+            discovery.apply(discovery.resolve())
+        except discovery.DiscoveryError as exc:
+            print(f"archimede {name}: {exc}", file=sys.stderr)
+            return 2
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
