@@ -12,7 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/launch", glob("launch/*.py")),
-        ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
+        ("share/" + PACKAGE + "/config", glob("config/*.yaml") + glob("config/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -22,5 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={"console_scripts": [
         "archimede = archimede_bringup.cli:main",
+        "robot_state = archimede_bringup.view.state_node:main",
+        "view = archimede_bringup.view.bridge_node:main",
     ]},
 )

@@ -18,7 +18,8 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from archimede_bringup.stack import DEFAULT_PROFILE, PROFILES, ProcessSpec
+from archimede_bringup import discovery, security
+from archimede_bringup.stack import DEFAULT_PROFILE, HOST_ROLES, PROFILES, VIEW, ProcessSpec
 
 GRACE_S = 5.0
 
@@ -243,18 +244,45 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
     parser.add_argument("--duration", type=float, default=None,
                         help="stop everything after this many seconds (default: until Ctrl-C)")
+    parser.add_argument("--view", action="store_true",
+                        help="also serve the live view to Foxglove (robot_state + view, ws://127.0.0.1:8765)")
+    parser.add_argument("--secure", type=Path, metavar="KEYSTORE",
+                        help="start every node with DDS-Security enforced, enclaves /archimede/<node> "
+                             "(only where the DDS has security; docs/operator.md)")
+    discovery.add_arguments(parser)
     return parser
+
+
+def prepare(args, out=sys.stdout) -> tuple[ProcessSpec, ...]:
+    """The processes to start and the DDS environment they share (discovery, security)."""
+    specs = PROFILES[args.profile]
+    if args.view:  # the rover profile has its own robot_state already
+        have = {s.name for s in specs}
+        specs += tuple(s for s in VIEW if s.name not in have)
+    specs = apply_overrides(specs, args.set)
+    settings = discovery.from_arguments(args)
+    print(f"[up] {settings.describe()}", file=out, flush=True)
+    if args.profile in HOST_ROLES and not settings.peers:
+        print(f"[up] {args.profile} is one host of a pair: name the {HOST_ROLES[args.profile]} machine with "
+              "--peer HOST (or ROS_STATIC_PEERS), else only this host hears it", file=out, flush=True)
+    if args.secure is not None:
+        specs, env = security.secure(specs, args.secure, security.detect())
+        os.environ.update(env)
+        print(f"[up] DDS-Security enforced, keystore {env['ROS_SECURITY_KEYSTORE']}", file=out, flush=True)
+    else:
+        security.refuse_insecure_request()
+    return specs
 
 
 def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
     try:
-        specs = apply_overrides(PROFILES[args.profile], args.set)
+        specs = prepare(args)
         if args.dry_run:
             for spec in specs:
                 print(" ".join(command_line(spec, find_executable(spec.package, spec.executable))))
             return 0
         return Launcher(specs).run(duration=args.duration)
-    except LaunchError as exc:
+    except (LaunchError, discovery.DiscoveryError, security.SecurityError) as exc:
         print(f"archimede up: {exc}", file=sys.stderr)
         return 2

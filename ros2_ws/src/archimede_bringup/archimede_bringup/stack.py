@@ -65,4 +65,26 @@ PROFILES: dict[str, tuple[ProcessSpec, ...]] = {
     "kinematics": (_kinematics(),),
 }
 
+# The live view: link transforms and plots from the joint states (robot_state), and every topic
+# served to Foxglove over a WebSocket (view). `archimede up PROFILE --view` adds both.
+VIEW_PORT = 8765
+
+
+def _robot_state() -> ProcessSpec:
+    return ProcessSpec("robot_state", "archimede_bringup", "robot_state", {"rate_hz": 30.0})
+
+
+def _view(address: str = "127.0.0.1") -> ProcessSpec:
+    return ProcessSpec("view", "archimede_bringup", "view", {"address": address, "port": VIEW_PORT})
+
+
+VIEW: tuple[ProcessSpec, ...] = (_robot_state(), _view())
+
+# Two machines (docs/operator.md): the rover's computer runs what touches the motors and the
+# link transforms; the operator's machine serves the view (teleop runs there in a terminal).
+PROFILES["rover"] = (_driver(HARDWARE_PORT), _kinematics(), _robot_state())
+PROFILES["operator"] = (_view(),)
+# Which profiles are one host of a pair: `up` says so when it is started without --peer.
+HOST_ROLES = {"rover": "operator", "operator": "rover"}
+
 DEFAULT_PROFILE = "fake"
