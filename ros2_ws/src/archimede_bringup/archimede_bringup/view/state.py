@@ -16,6 +16,12 @@ from archimede_description.names import DRIVE_JOINTS, PASSIVE_JOINTS, STEER_JOIN
 from archimede_description.robot import RobotModel
 
 MOTOR_JOINTS = frozenset(STEER_JOINTS + DRIVE_JOINTS)
+GROUND_TRUTH_PREFIX = "ground_truth/"  # the simulator's twin of the link tree in /tf
+TOPICS = {
+    "description": "/robot_description", "tf": "/tf", "tf_static": "/tf_static",
+    "joints": "/view/joint_states", "attitude": "/view/attitude",
+    "odom_path": "/view/odom_path", "ground_truth_path": "/view/ground_truth_path",
+}
 PATH_STEP_M = 0.01  # a path grows by a pose once the rover moved this far...
 PATH_STEP_RAD = math.radians(2.0)  # ...or turned this much
 

@@ -25,21 +25,22 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
-from archimede_bringup.view.state import JointBoard, PathTrail, fixed_poses, roll_pitch_yaw
+from archimede_bringup.view.state import (
+    GROUND_TRUTH_PREFIX,
+    TOPICS,
+    JointBoard,
+    PathTrail,
+    fixed_poses,
+    roll_pitch_yaw,
+)
 from archimede_description import load_rover
 from archimede_description.frames import quaternion
 from archimede_description.names import FRAME_BASE, FRAME_ODOM
 from archimede_description.robot import robot_model
 
-GROUND_TRUTH_PREFIX = "ground_truth/"
 PATH_PERIOD_S = 0.5
 LATCHED = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL,
                      reliability=ReliabilityPolicy.RELIABLE)
-TOPICS = {
-    "description": "/robot_description", "tf": "/tf", "tf_static": "/tf_static",
-    "joints": "/view/joint_states", "attitude": "/view/attitude",
-    "odom_path": "/view/odom_path", "ground_truth_path": "/view/ground_truth_path",
-}
 
 
 def _transform(stamp, parent: str, child: str, pose) -> TransformStamped:
