@@ -69,7 +69,8 @@ class Peer:
         n.create_subscription(DriveCommand, "/drive_command", lambda m: self.drive.append(m.mode), 100)
         n.create_subscription(WheelCommands, "/wheel_commands", lambda m: self.wheels.append(
             (time.monotonic(), max(abs(r) for r in m.wheel_rate))), 100)
-        n.create_subscription(KinematicsStatus, "/kinematics/status", lambda m: self.status.append(m.mode), 100)
+        n.create_subscription(KinematicsStatus, "/kinematics/status",
+                              lambda m: self.status.append(m.mode), 100)
         self.joy_pub = n.create_publisher(Joy, "/joy", 10)
         self.Joy = Joy
 
@@ -179,7 +180,8 @@ def test_mode_key_changes_the_mode_and_junk_keys_do_nothing(ros_env, peer, spin_
         peer.spin(0.5, kb.read)
         assert b"SYMMETRIC_ACKERMANN in force" in kb.screen
         kb.type(str(Mode.GENERAL_ACKERMANN.value + 1).encode())
-        assert spin_until(peer.executor, lambda: peer.status[-1] == Mode.GENERAL_ACKERMANN, 10.0, every=kb.read)
+        assert spin_until(peer.executor, lambda: peer.status[-1] == Mode.GENERAL_ACKERMANN, 10.0,
+                          every=kb.read)
     finally:
         code = kb.close()
     assert code == 0
@@ -209,8 +211,8 @@ def test_without_a_terminal_it_says_so(ros_env):
 
 def test_joystick_needs_its_deadman_and_a_live_stream(ros_env, peer, spin_until):
     m = JoyMap()
-    proc = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", "teleop", "--joy", "--no-keyboard",
-                             "--speed", "0.2"], env=ros_env, stdin=subprocess.DEVNULL,
+    proc = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", "teleop", "--joy",
+                             "--no-keyboard", "--speed", "0.2"], env=ros_env, stdin=subprocess.DEVNULL,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         assert spin_until(peer.executor, lambda: peer.node.count_subscribers("/joy") > 0, 30.0, process=proc)

@@ -98,5 +98,6 @@ def test_a_wrong_joint_value_is_seen():
     q = np.zeros(derive.N_DOF)
     poses, _ = _pose_urdf(urdf_text(rover), {"beta_fl_2": 0.05})
     chassis = poses["chassis"]
-    ours = np.array(chassis.rotation).T @ (np.array(poses["wheel_fl"].translation) - np.array(chassis.translation))
+    wheel = np.array(poses["wheel_fl"].translation) - np.array(chassis.translation)
+    ours = np.array(chassis.rotation).T @ wheel
     assert np.abs(ours - model.wheel_kinematics(q)[0, 0:3]).max() > 1e-3

@@ -36,7 +36,8 @@ BETA_RR_2 = -0.12
 def view(ros_env):
     procs = [subprocess.Popen([str(find_executable("archimede_bringup", "robot_state"))], env=ros_env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT),
-             subprocess.Popen([str(find_executable("archimede_bringup", "view")), "--ros-args", "-p", "port:=0"],
+             subprocess.Popen([str(find_executable("archimede_bringup", "view")),
+                               "--ros-args", "-p", "port:=0"],
                               env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)]
     port = None
     deadline = time.monotonic() + 60
@@ -176,7 +177,8 @@ def test_the_view_serves_the_model_its_links_and_plots(view, publisher):
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline and not all(client.messages.get(t) for t in WANTED):
             client.pump(0.2, publisher)
-        assert all(client.messages.get(t) for t in WANTED), {t: len(client.messages.get(t, [])) for t in WANTED}
+        counts = {t: len(client.messages.get(t, [])) for t in WANTED}
+        assert all(counts.values()), counts
         # The model: the URDF generated from the rover description, sent again to this late client.
         assert client.decode("/robot_description").data == urdf_text(load_rover())
         static = client.decode("/tf_static").transforms
@@ -211,13 +213,15 @@ def test_the_view_serves_the_model_its_links_and_plots(view, publisher):
 
 def test_the_shipped_layout_is_the_generated_one_and_names_served_topics(repo_root):
     shipped = (repo_root / "ros2_ws/src/archimede_bringup/config/foxglove-layout.json").read_text()
-    assert shipped == layout_json(), "regenerate: python -m archimede_bringup.view.layout > config/foxglove-layout.json"
+    assert shipped == layout_json(), "regenerate: python -m archimede_bringup.view.layout > config/..."
     assert topics_used(shipped) <= set(TOPICS.values())
-    assert {TOPICS["joints"], TOPICS["attitude"], TOPICS["odom_path"], TOPICS["description"]} <= topics_used(shipped)
+    needed = {TOPICS["joints"], TOPICS["attitude"], TOPICS["odom_path"], TOPICS["description"]}
+    assert needed <= topics_used(shipped)
 
 
 def test_a_bad_port_is_refused(ros_env):
-    proc = subprocess.run([str(find_executable("archimede_bringup", "view")), "--ros-args", "-p", "port:=70000"],
+    proc = subprocess.run([str(find_executable("archimede_bringup", "view")),
+                           "--ros-args", "-p", "port:=70000"],
                           env=ros_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "port must be an integer 0..65535" in proc.stderr
     cli = subprocess.run([sys.executable, "-m", "archimede_bringup.cli", "view", "--port", "1e308"],

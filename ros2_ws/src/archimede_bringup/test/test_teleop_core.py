@@ -97,7 +97,8 @@ def test_joystick_moves_only_with_the_deadman_held():
     assert (vx, vy, wz) == pytest.approx((1.0 * s.linear, 0.5 * s.linear, -0.25 * s.angular))
     buttons[5] = 0
     js.sample(axes, buttons, 0.2)
-    assert [js.output(0.2 + k * 0.05) for k in range(ZERO_REPEATS + 1)] == [(0.0, 0.0, 0.0)] * ZERO_REPEATS + [None]
+    after = [js.output(0.2 + k * 0.05) for k in range(ZERO_REPEATS + 1)]
+    assert after == [(0.0, 0.0, 0.0)] * ZERO_REPEATS + [None]
 
 
 def test_a_silent_joystick_stops_the_rover_on_the_timer():
