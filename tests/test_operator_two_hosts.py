@@ -44,8 +44,8 @@ def namespaces():
         steps = [("link", "add", veth_r, "type", "veth", "peer", "name", veth_o),
                  ("link", "set", veth_r, "netns", rover), ("link", "set", veth_o, "netns", operator)]
         for ns, dev, addr in ((rover, veth_r, ROVER_IP), (operator, veth_o, OPERATOR_IP)):
-            steps += [("-n", ns, "addr", "add", f"{addr}/30", "dev", dev), ("-n", ns, "link", "set", dev, "up"),
-                      ("-n", ns, "link", "set", "lo", "up")]
+            steps += [("-n", ns, "addr", "add", f"{addr}/30", "dev", dev),
+                      ("-n", ns, "link", "set", dev, "up"), ("-n", ns, "link", "set", "lo", "up")]
         for step in steps:
             done = _ip(*step)
             if done.returncode != 0:
@@ -53,7 +53,8 @@ def namespaces():
         ping = subprocess.run(["ip", "netns", "exec", operator, "ping", "-c", "1", "-W", "2", ROVER_IP],
                               capture_output=True, text=True, timeout=30)
         if ping.returncode != 0 and shutil.which("ping"):
-            pytest.skip(f"the veth pair does not carry packets here: {ping.stdout.strip()} {ping.stderr.strip()}")
+            pytest.skip(f"the veth pair does not carry packets here: {ping.stdout.strip()} "
+                        f"{ping.stderr.strip()}")
         yield rover, operator
     finally:
         _ip("netns", "del", operator)
@@ -99,8 +100,8 @@ def test_rover_and_operator_talk_only_through_their_static_peers(namespaces, ros
         # Each names the other: the operator drives the rover and reads its odometry back.
         stack, log = rover("--peer", OPERATOR_IP)
         paired = dict(env, ROS_STATIC_PEERS=ROVER_IP)
-        drive = _in(operator_ns, paired, "drive", "--vx", "0.1", "--duration", "2", "--wait", "40", "--report",
-                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        drive = _in(operator_ns, paired, "drive", "--vx", "0.1", "--duration", "2", "--wait", "40",
+                    "--report", stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         out, err = drive.communicate(timeout=180)
         assert drive.returncode == 0, f"{err}\n--- rover:\n{(tmp_path / 'rover2.log').read_text()[-3000:]}"
         summary = json.loads(out[out.index("{"):])
