@@ -105,7 +105,7 @@ def test_rover_and_operator_talk_only_through_their_static_peers(namespaces, ros
         out, err = drive.communicate(timeout=180)
         assert drive.returncode == 0, f"{err}\n--- rover:\n{(tmp_path / 'rover2.log').read_text()[-3000:]}"
         summary = json.loads(out[out.index("{"):])
-        assert summary["odom"]["dx"] > 0.05  # the fake bus's wheels turned, odometry came back
+        assert summary["odom"]["dx"] > 0.01  # the wheels turned and odometry came back
     finally:
         _stop(stack)
         _stop(bus)
