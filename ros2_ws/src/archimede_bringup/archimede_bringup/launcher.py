@@ -18,7 +18,8 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from archimede_bringup.stack import DEFAULT_PROFILE, LINK, PROFILES, ProcessSpec
+from archimede_bringup import discovery, security
+from archimede_bringup.stack import DEFAULT_PROFILE, HOST_ROLES, LINK, PROFILES, VIEW, ProcessSpec
 from archimede_description.arguments import positive_number
 
 GRACE_S = 5.0
@@ -86,14 +87,14 @@ def program_arguments(options: dict[str, object]) -> list[str]:
 def command_line(spec: ProcessSpec, executable: Path) -> list[str]:
     cmd = [str(executable), *program_arguments(spec.options)]
     if spec.ros:
-        cmd += ["--ros-args", "-r", f"__node:={spec.name}"]
+        cmd += ["--ros-args", "-r", f"__node:={spec.name}", *spec.ros_arguments]
         for key, value in spec.parameters.items():
             cmd += ["-p", f"{key}:={ros_value(value)}"]
     return cmd
 
 
 def parameter_table(spec: ProcessSpec):
-    """The node's parameter table (archimede_description.parameters), or None for a program."""
+    """The node's parameter table (archimede_description.parameters)."""
     if spec.executable == "driver_node":
         from archimede_description import load_rover
         from archimede_driver.parameters import driver_parameters
@@ -103,7 +104,12 @@ def parameter_table(spec: ProcessSpec):
         from archimede_kinematics.parameters import KINEMATICS_PARAMETERS
 
         return KINEMATICS_PARAMETERS
-    return None
+    from archimede_bringup.view.parameters import ROBOT_STATE_PARAMETERS, VIEW_PARAMETERS
+
+    tables = {"robot_state": ROBOT_STATE_PARAMETERS, "view": VIEW_PARAMETERS}
+    if spec.executable not in tables:
+        raise LaunchError(f"{spec.name}: no parameter table for {spec.package}/{spec.executable}")
+    return tables[spec.executable]
 
 
 def _checked(spec: ProcessSpec, param: str, value: object) -> object:
@@ -339,18 +345,45 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
     parser.add_argument("--duration", type=positive_number("--duration"), default=None,
                         help="stop everything after this many seconds (default: until Ctrl-C)")
+    parser.add_argument("--view", action="store_true",
+                        help="also serve the live view to Foxglove (robot_state + view, ws://127.0.0.1:8765)")
+    parser.add_argument("--secure", type=Path, metavar="KEYSTORE",
+                        help="start every node with DDS-Security enforced, enclaves /archimede/<node> "
+                             "(only where the DDS has security; docs/operator.md)")
+    discovery.add_arguments(parser)
     return parser
+
+
+def prepare(args, out=sys.stdout) -> tuple[ProcessSpec, ...]:
+    """The processes to start and the DDS environment they share (discovery, security)."""
+    specs = PROFILES[args.profile]
+    if args.view:  # the rover profile has its own robot_state already
+        have = {s.name for s in specs}
+        specs += tuple(s for s in VIEW if s.name not in have)
+    specs = resolve_link(apply_overrides(specs, args.set), bus_link(args.profile))
+    settings = discovery.from_arguments(args)
+    print(f"[up] {settings.describe()}", file=out, flush=True)
+    if args.profile in HOST_ROLES and not settings.peers:
+        print(f"[up] {args.profile} is one host of a pair: name the {HOST_ROLES[args.profile]} machine with "
+              "--peer HOST (or ROS_STATIC_PEERS), else only this host hears it", file=out, flush=True)
+    if args.secure is not None:
+        specs, env = security.secure(specs, args.secure, security.detect())
+        os.environ.update(env)
+        print(f"[up] DDS-Security enforced, keystore {env['ROS_SECURITY_KEYSTORE']}", file=out, flush=True)
+    else:
+        security.refuse_insecure_request()
+    return specs
 
 
 def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
     try:
-        specs = resolve_link(apply_overrides(PROFILES[args.profile], args.set), bus_link(args.profile))
+        specs = prepare(args)
         if args.dry_run:
             for spec in specs:
                 print(" ".join(command_line(spec, find_executable(spec.package, spec.executable))))
             return 0
         return Launcher(specs).run(duration=args.duration)
-    except LaunchError as exc:
+    except (LaunchError, discovery.DiscoveryError, security.SecurityError) as exc:
         print(f"archimede up: {exc}", file=sys.stderr)
         return 2

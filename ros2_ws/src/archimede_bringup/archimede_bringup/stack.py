@@ -30,6 +30,7 @@ class ProcessSpec:
     parameters: dict[str, object] = field(default_factory=dict)
     options: dict[str, object] = field(default_factory=dict)
     ros: bool = True
+    ros_arguments: tuple[str, ...] = ()  # more --ros-args, e.g. ("--enclave", "/archimede/driver")
     # The next process starts once this one printed `ready` (waiting at most settle_s seconds),
     # or after settle_s seconds when ready is empty.
     settle_s: float = 0.0
@@ -72,5 +73,27 @@ PROFILES: dict[str, tuple[ProcessSpec, ...]] = {
     # Kinematics alone: teleoperate and watch /wheel_commands and /odom without motors.
     "kinematics": (_kinematics(),),
 }
+
+# The live view: link transforms and plots from the joint states (robot_state), and every topic
+# served to Foxglove over a WebSocket (view). `archimede up PROFILE --view` adds both.
+VIEW_PORT = 8765
+
+
+def _robot_state() -> ProcessSpec:
+    return ProcessSpec("robot_state", "archimede_bringup", "robot_state", {"rate_hz": 30.0})
+
+
+def _view(address: str = "127.0.0.1") -> ProcessSpec:
+    return ProcessSpec("view", "archimede_bringup", "view", {"address": address, "port": VIEW_PORT})
+
+
+VIEW: tuple[ProcessSpec, ...] = (_robot_state(), _view())
+
+# Two machines (docs/operator.md): the rover's computer runs what touches the motors and the
+# link transforms; the operator's machine serves the view (teleop runs there in a terminal).
+PROFILES["rover"] = (_driver(HARDWARE_PORT), _kinematics(), _robot_state())
+PROFILES["operator"] = (_view(),)
+# Which profiles are one host of a pair: `up` says so when it is started without --peer.
+HOST_ROLES = {"rover": "operator", "operator": "rover"}
 
 DEFAULT_PROFILE = "fake"

@@ -6,8 +6,9 @@ Imported by the nodes only (it needs rclpy); every other part of the stack reads
 from __future__ import annotations
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterException
 
-from archimede_description.parameters import ParameterTable
+from archimede_description.parameters import ParameterError, ParameterTable
 
 
 def declare(node, table: ParameterTable, on_change=None) -> dict[str, object]:
@@ -23,7 +24,11 @@ def declare(node, table: ParameterTable, on_change=None) -> dict[str, object]:
         elif p.bounds is not None and p.type is float:
             descriptor.floating_point_range = [FloatingPointRange(from_value=float(p.bounds[0]),
                                                                   to_value=float(p.bounds[1]))]
-        values[p.name] = p.check(node.declare_parameter(p.name, p.default, descriptor).value)
+        try:
+            value = node.declare_parameter(p.name, p.default, descriptor).value
+        except ParameterException as exc:  # rclpy's own refusal (a range or type in the descriptor)
+            raise ParameterError(f"{p.name}: {exc}") from None
+        values[p.name] = p.check(value)
 
     def changed(params) -> SetParametersResult:
         for param in params:
