@@ -51,7 +51,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"archimede {name}: not available in this build ({module_name} missing)", file=sys.stderr)
             return 2
         raise
-    return int(module.main(rest) or 0)
+    from archimede_description import DescriptionError
+
+    try:
+        return int(module.main(rest) or 0)
+    except DescriptionError as exc:  # the rover file is read lazily by many commands: one message for all
+        print(f"archimede {name}: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -13,11 +13,13 @@ from pathlib import Path
 
 import yaml
 
+from archimede_description.inputs import InputFileError, read_text
 from archimede_description.names import WHEELS
 from archimede_description.schema import DescriptionError, bounded, build
 
 PACKAGE = "archimede_description"
 ENV_OVERRIDE = "ARCHIMEDE_DESCRIPTION"
+MAX_FILE_BYTES = 1024 * 1024  # the shipped file has a few kB; a larger one is not a rover description
 
 
 def _require_wheels(key: str, mapping: dict) -> None:
@@ -156,12 +158,12 @@ class WheelMotors:
 @dataclass(frozen=True, kw_only=True)
 class Motors:
     model: str
-    model_number: int = bounded(ge=0)
+    model_number: int = bounded(ge=0, le=0xFFFF)  # two bytes in the control table
     no_load_speed: float = bounded(gt=0.0)
     stall_torque: float = bounded(gt=0.0)
     stall_current: float = bounded(gt=0.0)
     supply_voltage: float = bounded(gt=0.0)
-    baudrate: int = bounded(gt=0)
+    baudrate: int = bounded(gt=0, le=10_500_000)  # bit/s; the fastest Dynamixel bus of any model
     wheels: dict[str, WheelMotors]
 
     def validate(self, key: str) -> None:
@@ -262,9 +264,15 @@ def load_rover(path: str | os.PathLike | None = None) -> Rover:
     if cached is not None and cached[0] == stat.st_mtime:
         return cached[1]
     try:
-        data = yaml.safe_load(p.read_text())
+        data = yaml.safe_load(read_text(p, "rover description", MAX_FILE_BYTES))
+    except InputFileError as exc:
+        raise DescriptionError("", str(exc)) from None
     except yaml.YAMLError as exc:
-        raise DescriptionError("", f"{p} is not valid YAML: {exc}") from exc
+        raise DescriptionError("", f"{p} is not valid YAML: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise DescriptionError("", f"{p} is not a rover description: nested too deeply") from None
+    except ValueError as exc:  # an integer past Python's digit limit for conversion
+        raise DescriptionError("", f"{p} is not a rover description: {exc}") from None
     if not isinstance(data, dict):
         raise DescriptionError("", f"{p} must hold a mapping at the top level")
     data = dict(data)

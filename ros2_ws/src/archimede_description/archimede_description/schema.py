@@ -13,6 +13,8 @@ import types
 import typing
 from typing import Any
 
+from archimede_description.inputs import shown
+
 
 class DescriptionError(ValueError):
     """A rover or parameter file is wrong; the message starts with the offending key."""
@@ -32,14 +34,37 @@ def bounded(*, gt: float | None = None, ge: float | None = None, le: float | Non
 
 def _check_bounds(key: str, value: Any, meta: typing.Mapping) -> None:
     if meta.get("choices") is not None and value not in meta["choices"]:
-        raise DescriptionError(key, f"must be one of {list(meta['choices'])}, got {value!r}")
+        raise DescriptionError(key, f"must be one of {list(meta['choices'])}, got {shown(value)}")
     for name, test, words in (("gt", lambda v, b: v > b, "greater than"),
                               ("ge", lambda v, b: v >= b, "at least"),
                               ("lt", lambda v, b: v < b, "less than"),
                               ("le", lambda v, b: v <= b, "at most")):
         bound = meta.get(name)
         if bound is not None and not test(value, bound):
-            raise DescriptionError(key, f"must be {words} {bound}, got {value!r}")
+            raise DescriptionError(key, f"must be {words} {bound}, got {shown(value)}")
+
+
+def _float(key: str, value: Any) -> float:
+    if isinstance(value, str) and _looks_numeric(value):
+        raise DescriptionError(key, f"must be a number, got the text {shown(value)} (YAML reads an exponent "
+                                    "only with a point and a sign, e.g. 1.0e+3)")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise DescriptionError(key, f"must be a number, got {shown(value)}")
+    try:
+        number = float(value)
+    except OverflowError:  # an integer with hundreds of digits
+        raise DescriptionError(key, f"must be finite, got {shown(value)} (beyond any float)") from None
+    if not math.isfinite(number):
+        raise DescriptionError(key, f"must be finite, got {shown(value)}")
+    return number
+
+
+def _looks_numeric(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return text.strip().isascii()
 
 
 def _convert(key: str, tp: Any, value: Any) -> Any:
@@ -47,27 +72,23 @@ def _convert(key: str, tp: Any, value: Any) -> Any:
     if dataclasses.is_dataclass(tp):
         return build(tp, value, key)
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise DescriptionError(key, f"must be a number, got {value!r}")
-        if not math.isfinite(value):
-            raise DescriptionError(key, f"must be finite, got {value!r}")
-        return float(value)
+        return _float(key, value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise DescriptionError(key, f"must be an integer, got {value!r}")
+            raise DescriptionError(key, f"must be an integer, got {shown(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise DescriptionError(key, f"must be a string, got {value!r}")
+            raise DescriptionError(key, f"must be a string, got {shown(value)}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            raise DescriptionError(key, f"must be true or false, got {value!r}")
+            raise DescriptionError(key, f"must be true or false, got {shown(value)}")
         return value
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, (list, tuple)):
-            raise DescriptionError(key, f"must be a list, got {value!r}")
+            raise DescriptionError(key, f"must be a list, got {shown(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_convert(f"{key}[{i}]", args[0], v) for i, v in enumerate(value))
         if len(value) != len(args):
@@ -76,7 +97,7 @@ def _convert(key: str, tp: Any, value: Any) -> Any:
     if origin is dict:
         ktp, vtp = typing.get_args(tp)
         if not isinstance(value, dict):
-            raise DescriptionError(key, f"must be a mapping, got {value!r}")
+            raise DescriptionError(key, f"must be a mapping, got {shown(value)}")
         return {_convert(key, ktp, k): _convert(f"{key}.{k}", vtp, v) for k, v in value.items()}
     if origin in (typing.Union, types.UnionType):
         args = typing.get_args(tp)
@@ -93,9 +114,10 @@ def build(cls: type, data: Any, key: str = "") -> Any:
         raise DescriptionError(key or "<top>", f"must be a mapping, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    unknown = sorted(set(data) - set(fields))
+    unknown = sorted(set(data) - set(fields), key=str)  # a YAML key may be any scalar, not only text
     if unknown:
-        where = f"{key}.{unknown[0]}" if key else str(unknown[0])
+        name = unknown[0] if isinstance(unknown[0], str) and len(unknown[0]) <= 60 else shown(unknown[0])
+        where = f"{key}.{name}" if key else str(name)
         raise DescriptionError(where, f"unknown key (expected one of {sorted(fields)})")
     kwargs = {}
     for name, field in fields.items():

@@ -12,7 +12,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from archimede_description import load_rover
+from archimede_description import DescriptionError, load_rover
+from archimede_description.arguments import integer, positive_number
 from archimede_driver import control_table as ct
 from archimede_driver.client import CommunicationError, DynamixelClient
 from archimede_driver.fakebus_cli import parse_ids
@@ -25,27 +26,46 @@ def _show(register: ct.Register, raw: int) -> str:
     return f"{register.name} = {raw} ({register.to_si(raw):.6g} {register.si_unit})".rstrip()
 
 
-def main(argv: list[str] | None = None) -> int:
-    rover = load_rover()
+MOTOR_ID = integer("id", low=0, high=252)  # 253-255 are reserved or broadcast in Protocol 2.0
+
+
+def build_parser(baudrate: int) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="archimede driver", description=__doc__.splitlines()[0])
     parser.add_argument("--port", default="/dev/ttyACM0")
-    parser.add_argument("--baud", type=int, default=rover.motors.baudrate)
-    parser.add_argument(
-        "--timeout", type=float, default=0.1, help="s to wait for a reply beyond its wire time"
-    )
+    parser.add_argument("--baud", type=integer("--baud", low=1, high=10_500_000), default=baudrate)
+    parser.add_argument("--timeout", type=positive_number("--timeout", high=60.0, unit="s"), default=0.1,
+                        help="s to wait for a reply beyond its wire time")
     sub = parser.add_subparsers(dest="command", required=True)
     scan = sub.add_parser("scan", help="ping a range of ids")
     scan.add_argument("--ids", type=parse_ids, default=parse_ids("1-8"))
     ping = sub.add_parser("ping")
-    ping.add_argument("id", type=int)
+    ping.add_argument("id", type=MOTOR_ID)
     read = sub.add_parser("read", help="read a register by name")
-    read.add_argument("id", type=int)
+    read.add_argument("id", type=MOTOR_ID)
     read.add_argument("register", choices=sorted(ct.REGISTERS))
     write = sub.add_parser("write", help="write a register by name (raw value)")
-    write.add_argument("id", type=int)
+    write.add_argument("id", type=MOTOR_ID)
     write.add_argument("register", choices=sorted(ct.REGISTERS))
-    write.add_argument("value", type=int)
-    args = parser.parse_args(argv)
+    write.add_argument("value", type=integer("value"))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        rover = load_rover()
+    except DescriptionError as err:
+        print(f"archimede driver: {err}", file=sys.stderr)
+        return 2
+    parser = build_parser(rover.motors.baudrate)
+    try:
+        args = parser.parse_args(argv)
+        if args.command == "write":  # refused before the port is opened
+            register = ct.reg(args.register)
+            if not register.minimum <= args.value <= register.maximum:
+                parser.error(f"value: {register.name} takes {register.minimum}..{register.maximum}, "
+                             f"got {args.value}")
+    except SystemExit as exc:  # argparse has printed the message naming the argument
+        return int(exc.code or 0)
     try:
         client = DynamixelClient(args.port, args.baud, margin=args.timeout)
     except CommunicationError as err:
@@ -67,12 +87,6 @@ def main(argv: list[str] | None = None) -> int:
             raw = register.decode(client.read(args.id, register.address, register.size))
             print(_show(register, raw))
             return 0
-        if not register.minimum <= args.value <= register.maximum:
-            print(
-                f"archimede driver: {register.name} takes {register.minimum}..{register.maximum}",
-                file=sys.stderr,
-            )
-            return 2
         client.write(args.id, register.address, register.encode(args.value))
         print(f"wrote {_show(register, args.value)}")
         return 0

@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import signal
 import socket
+import sys
 import threading
 
-from archimede_description import load_rover
+from archimede_description import DescriptionError, load_rover
+from archimede_description.arguments import integer, parse_integer
+from archimede_description.inputs import parse_json, shown
 from archimede_driver.fakebus import FakeBus
 from archimede_driver.fakebus_server import FakeBusServer
 from archimede_driver.protocol import HardwareError
@@ -26,31 +28,48 @@ def parse_ids(text: str) -> list[int]:
     """'1-8' or '1,2,5-6' -> ids; a malformed list is an error naming the bad part."""
     ids: list[int] = []
     for part in text.split(","):
-        try:
-            lo, _, hi = part.partition("-")
-            ids += list(range(int(lo), int(hi or lo) + 1))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"bad id range {part!r} (use e.g. 1-8 or 1,3,5-6)") from None
-    if not ids or any(not 0 <= i <= 252 for i in ids) or len(set(ids)) != len(ids):
-        raise argparse.ArgumentTypeError(f"ids must be distinct numbers in 0..252, got {text!r}")
+        lo, _, hi = part.partition("-")
+        try:  # each end checked before the range is built: "1-99999999999999999999" is refused, not listed
+            first, last = (parse_integer("id", end.strip(), 0, 252) for end in (lo, hi or lo))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"bad id range {shown(part)} (use ids in 0..252, e.g. 1-8 or "
+                                             "1,3,5-6)") from None
+        ids += list(range(first, last + 1))
+    if not ids or len(set(ids)) != len(ids):
+        raise argparse.ArgumentTypeError(f"ids must be distinct numbers in 0..252, got {shown(text)}")
     return ids
 
 
+def _field(order: dict, key: str, default, low, high, kind=int):
+    """order[key] (or default) as a number of `kind` in [low, high]; ValueError names the key."""
+    value = order.get(key, default)
+    number = isinstance(value, int) if kind is int else isinstance(value, int | float)
+    if isinstance(value, bool) or not number:
+        what = "a whole number" if kind is int else "a number"
+        raise ValueError(f"{key} must be {what}, got {shown(value)}")
+    if not low <= value <= high:
+        raise ValueError(f"{key} must be in {low}..{high}, got {shown(value)}")
+    return kind(value)
+
+
 def apply_fault(server: FakeBusServer, order: dict) -> str:
+    if not isinstance(order, dict):
+        raise ValueError(f"a control message must be a JSON object, got {shown(order)}")
     kind = order.get("fault")
     faults = server.bus.faults
-    motor_id = order.get("id")
-    count = int(order.get("count", 1))
+    motor_id = None if order.get("id") is None else _field(order, "id", None, 0, 252)
+    count = _field(order, "count", 1, 1, 1_000_000)
     if kind == "drop":
         faults.drop(count, motor_id)
     elif kind == "corrupt":
         faults.corrupt(count, motor_id)
     elif kind == "delay":
-        faults.delay(float(order["seconds"]), count, motor_id)
+        faults.delay(_field(order, "seconds", None, 0.0, 10.0, float), count, motor_id)
     elif kind == "hardware_error":
-        server.bus.raise_hardware_error(
-            int(motor_id), HardwareError(int(order.get("bits", HardwareError.OVERLOAD)))
-        )
+        if motor_id is None:
+            raise ValueError("hardware_error needs an id")
+        bits = _field(order, "bits", int(HardwareError.OVERLOAD), 0, 255)
+        server.bus.raise_hardware_error(motor_id, HardwareError(bits))
     elif kind == "unplug":
         server.unplug()
     elif kind == "replug":
@@ -58,7 +77,7 @@ def apply_fault(server: FakeBusServer, order: dict) -> str:
     elif kind == "clear":
         faults.clear()
     else:
-        raise ValueError(f"unknown fault {kind!r}")
+        raise ValueError(f"unknown fault {shown(kind)}")
     return f"applied {kind}"
 
 
@@ -74,19 +93,24 @@ def _serve_control(server: FakeBusServer, path: str, stop: threading.Event) -> N
         except TimeoutError:
             continue
         try:
-            print(apply_fault(server, json.loads(data)), flush=True)
-        except (ValueError, KeyError, TypeError) as err:
-            print(f"fakebus: ignored control message {data!r}: {err}", flush=True)
+            print(apply_fault(server, parse_json(data.decode("utf-8"))), flush=True)
+        except ValueError as err:  # bad JSON, not UTF-8, nested too deeply, a bad field: all named
+            print(f"fakebus: ignored control message {shown(data)}: {err}", flush=True)
     sock.close()
     with contextlib.suppress(FileNotFoundError):
         os.unlink(path)
 
 
 def main(argv: list[str] | None = None) -> int:
-    rover = load_rover()
+    try:
+        rover = load_rover()
+    except DescriptionError as err:
+        print(f"archimede fakebus: {err}", file=sys.stderr)
+        return 2
     parser = argparse.ArgumentParser(prog="archimede fakebus", description=__doc__.splitlines()[0])
     parser.add_argument("--link", required=True, help="path to make a symlink to the pseudo-terminal")
-    parser.add_argument("--baud", type=int, default=rover.motors.baudrate, help="bus baud rate (bit/s)")
+    parser.add_argument("--baud", type=integer("--baud", low=1, high=10_500_000),
+                        default=rover.motors.baudrate, help="bus baud rate (bit/s)")
     parser.add_argument("--ids", type=parse_ids, default=parse_ids("1-8"), help="motor ids, e.g. 1-8")
     parser.add_argument("--control", help="Unix datagram socket path for fault injection")
     args = parser.parse_args(argv)

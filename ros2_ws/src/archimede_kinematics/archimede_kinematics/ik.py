@@ -29,6 +29,9 @@ from archimede_kinematics.modes import Mode
 
 ANGLE_TOL = 1e-9  # rad: a heading this close to an end-stop is on it (round-off of the projection)
 ZERO_TWIST = 1e-12  # a command below this (m/s, or rad/s times the length scale) is a stop
+# A command component beyond 2**SHRINK_ABOVE (m/s or rad/s, ~1.8e19) is solved on a copy scaled by a
+# power of two (exact) so that no square or sum in the solver overflows: see `_shrink`.
+SHRINK_ABOVE = 64
 
 
 class Limit(IntEnum):
@@ -118,6 +121,17 @@ class InverseKinematics:
         m = (n[0], n[1], n[2] / self._ell)  # the same plane in z coordinates
         return _Plane(tuple(_dot(b, m) for b in basis), wheel, limit)
 
+    def _shrink(self, command) -> int:
+        """The power of two the solver divides `command` by: 0 for any command a rover could mean.
+
+        Every decision of the solver (mode, end-stops, the nearest admissible twist, which wheel is
+        fastest) depends only on the direction of the twist, and dividing by a power of two is exact,
+        so a command of 1e308 m/s is solved as the same direction at about 1e19 m/s and then scaled
+        to the drive limit like any other: no square or sum overflows, and the ICR is kept.
+        """
+        exponent = max(math.frexp(c)[1] for c in command) + math.frexp(max(1.0, self._ell))[1]
+        return max(0, exponent - SHRINK_ABOVE)
+
     def wheel_heading(self, i: int, t) -> tuple[float, float] | None:
         """(steer, sign) realising wheel i's velocity under twist t, or None if no heading fits.
 
@@ -205,7 +219,8 @@ class InverseKinematics:
                 raise ValueError(f"{name} is {value}: a twist must be finite")
         hold = tuple(m.hold_angle(i, a) for i, a in enumerate(hold or (0.0,) * n_wheels))
         space = self._spaces[mode].space
-        t, dropped = space.interpret(command)
+        shrink = self._shrink(command)
+        t, dropped = space.interpret(tuple(math.ldexp(c, -shrink) for c in command))
         reasons = []
         limit, limiting = Limit.NONE, None
         feasible = not dropped
@@ -214,7 +229,7 @@ class InverseKinematics:
             reasons.append(f"{mode.name} cannot realise {', '.join(dropped)}: dropped")
 
         size = math.hypot(t[0], t[1]) + abs(t[2]) * self._ell
-        if size <= ZERO_TWIST:
+        if size <= math.ldexp(ZERO_TWIST, -shrink):
             reasons.append("zero command: wheels stopped, steering held")
             return Solution(mode, twist, Twist(), hold, (0.0,) * n_wheels, None, feasible, bool(dropped),
                             None, limit, "; ".join(reasons))
@@ -260,22 +275,47 @@ class InverseKinematics:
                 steer.append(m.hold_angle(i, heading[0]))  # removes at most ANGLE_TOL of round-off
                 rate.append(heading[1] * speed)
         fastest = max(range(n_wheels), key=lambda i: abs(rate[i]))
-        ratio = abs(rate[fastest]) / m.max_wheel_rate
-        if ratio > 1.0:
+        ratio = abs(rate[fastest]) / m.max_wheel_rate  # of the scaled copy: the true one is ratio * 2**shrink
+        if ratio > math.ldexp(1.0, -shrink):
             # min() only removes round-off: wheels as fast as the fastest land exactly on the limit.
+            # Dividing by the scaled ratio undoes the shrink too: the result is in true units.
             rate = [math.copysign(min(abs(r) / ratio, m.max_wheel_rate), r) for r in rate]
-            t = (t[0] / ratio, t[1] / ratio, t[2] / ratio)
+            scaled = (t[0] / ratio, t[1] / ratio, t[2] / ratio)
             if limit == Limit.NONE:
                 limit, limiting = Limit.WHEEL_RATE, m.wheels[fastest]
-            reasons.append(f"{m.wheels[fastest]} would spin at {ratio * m.max_wheel_rate:.3f} rad/s, "
+            spin = _times_power_of_two(ratio * m.max_wheel_rate, shrink)
+            reasons.append(f"{m.wheels[fastest]} would spin at {spin} rad/s, "
                            f"over the drive limit {m.max_wheel_rate:.3f}: "
-                           f"all wheels scaled by {1.0 / ratio:.4f}")
-        modified = bool(dropped) or _dist2(t, wanted) > (1e-9 * size) ** 2
+                           f"all wheels scaled by {_times_power_of_two(1.0 / ratio, -shrink, 4)}")
+            # In scaled units the realised twist is scaled * 2**-shrink: compared with what was wanted.
+            modified = bool(dropped) or bool(shrink) or _dist2(scaled, wanted) > (1e-9 * size) ** 2
+            t = scaled
+        else:
+            modified = bool(dropped) or _dist2(t, wanted) > (1e-9 * size) ** 2
+            try:  # within the rate limit, so finite unless the description's limit itself is absurd
+                rate = [math.ldexp(r, shrink) for r in rate]
+                t = tuple(math.ldexp(c, shrink) for c in t)
+            except OverflowError:
+                raise ValueError("the twist is beyond what the rover description's wheel rate limit "
+                                 "lets the solver represent") from None
         # Judged on the realised twist, so scaling all wheels never turns a rotation into a translation.
         realised = math.hypot(t[0], t[1]) + abs(t[2]) * self._ell
         icr = None if abs(t[2]) * self._ell <= 1e-12 * realised else (-t[1] / t[2], t[0] / t[2])
         return Solution(mode, twist, Twist(*t), tuple(steer), tuple(rate), icr, feasible, modified,
                         limiting, limit, "; ".join(reasons))
+
+
+def _times_power_of_two(value: float, exponent: int, digits: int = 3) -> str:
+    """value * 2**exponent as text, also when the product is beyond a float (e.g. a 1e308 command)."""
+    try:
+        product = math.ldexp(value, exponent)
+    except OverflowError:
+        product = math.inf
+    if exponent == 0 or 1e-3 <= product < 1e7:
+        return f"{product:.{digits}f}"
+    log10 = math.log10(value) + exponent * math.log10(2.0)
+    power = math.floor(log10)
+    return f"{10.0 ** (log10 - power):.{digits}f}e{power:+d}"
 
 
 def _dot(a, b) -> float:

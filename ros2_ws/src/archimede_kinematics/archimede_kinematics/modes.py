@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+from archimede_description.inputs import shown
+
 
 class Mode(IntEnum):
     CAR_LIKE = 0
@@ -27,11 +29,11 @@ def parse_mode(text: str | int) -> Mode:
             return Mode(text)
         except ValueError:
             pass
-    else:
-        key = str(text).strip().upper().replace("-", "_")
-        if key.isdigit():
+    elif isinstance(text, str):
+        key = text.strip().upper().replace("-", "_")
+        if key.isascii() and key.isdigit() and len(key) <= 3:
             return parse_mode(int(key))
         if key in Mode.__members__:
             return Mode[key]
     choices = ", ".join(m.name for m in Mode)
-    raise ValueError(f"unknown mode {text!r} (choose from {choices})")
+    raise ValueError(f"unknown mode {shown(text)} (choose from {choices})")

@@ -1,0 +1,73 @@
+"""Output paths of the command lines: refused before any work when unusable, written whole or not at all.
+
+Why here, beside `arguments`: every command that writes a file or a folder should say at once,
+naming the option, that its output cannot be written there (a directory given as a file, a
+file given as a folder, a parent that is a file), not after a minute-long run; and what it
+writes must never be left half-written by an error or an interrupt (a temporary file renamed
+into place).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+
+def _blocking_ancestor(path: Path) -> Path | None:
+    """The nearest existing ancestor of `path` that is not a directory, if any."""
+    for parent in path.parents:
+        if parent.exists():
+            return None if parent.is_dir() else parent
+    return None
+
+
+def output_file(option: str, suffix: str | None = None) -> Callable[[str], Path]:
+    """A parser for an option naming a file to write (with `suffix`, e.g. ".png", when given)."""
+    def parse(text: str) -> Path:
+        if not text:
+            raise argparse.ArgumentTypeError(f"{option} must name a file, got ''")
+        path = Path(text)
+        if suffix is not None and path.suffix.lower() != suffix:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: the file name must end in {suffix}")
+        if path.is_dir():
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: is a directory, not a file")
+        blocker = _blocking_ancestor(path)
+        if blocker is not None:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: {blocker} is a file, not a directory")
+        return path
+
+    return parse
+
+
+def output_folder(option: str) -> Callable[[str], Path]:
+    """A parser for an option naming a folder to write into (created when missing)."""
+    def parse(text: str) -> Path:
+        if not text:
+            raise argparse.ArgumentTypeError(f"{option} must name a folder, got ''")
+        path = Path(text)
+        if path.exists() and not path.is_dir():
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: is a file, not a folder")
+        blocker = _blocking_ancestor(path)
+        if blocker is not None:
+            raise argparse.ArgumentTypeError(f"{option} {text!r}: {blocker} is a file, not a directory")
+        return path
+
+    return parse
+
+
+def replace_atomically(path: Path, write: Callable[[Path], object]) -> Path:
+    """Call write(temporary path) beside `path`, then rename it into place; nothing is left on error.
+
+    The temporary name keeps the suffix, so writers that pick a format by it (a PNG) still do.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
