@@ -35,7 +35,7 @@ def shown(value: object) -> str:
 
 
 def read_text(path: str | os.PathLike, what: str = "file", max_bytes: int = DEFAULT_MAX_BYTES) -> str:
-    """The UTF-8 text of a user file, or InputFileError: "<what> <path>: <reason>"."""
+    """The UTF-8 text of a user file, or InputFileError naming `what`, the path and the reason."""
     p = Path(path)
     try:
         with p.open("rb") as f:
@@ -44,7 +44,7 @@ def read_text(path: str | os.PathLike, what: str = "file", max_bytes: int = DEFA
                 raise InputFileError(f"{what} {p}: {size} bytes, more than the {max_bytes} it may have")
             data = f.read(max_bytes + 1)
     except OSError as exc:
-        raise InputFileError(f"{what} {p}: cannot read: {exc.strerror or exc}") from None
+        raise InputFileError(f"cannot read {what} {p}: {exc.strerror or exc}") from None
     if len(data) > max_bytes:  # a pipe or a file growing while read
         raise InputFileError(f"{what} {p}: more than the {max_bytes} bytes it may have")
     try:

@@ -19,13 +19,14 @@ import argparse
 import contextlib
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from archimede_description.arguments import finite_number, positive_number
+from archimede_description.arguments import finite_number, integer, parse_integer, positive_number
+from archimede_description.inputs import InputFileError, load_json, shown
+from archimede_description.outputs import output_folder, replace_atomically
 
 CHANNELS = ("Bl_z", "Br_z", "G_z", "pitch", "roll")
 OBSTACLE_SPEEDS = (0.34, 1.0, 2.0)   # m/s, the paper's case 2
@@ -34,6 +35,15 @@ PAPER_HORIZONTAL_DROP = {"at_rest_error": 0.007, "deflection_error": 0.126}  # T
 SWEEP_SHARPNESS_FACTORS = (0.01, 0.1, 1.0)
 SWEEP_DAMPING_FACTORS = (0.1, 0.35, 1.0, 2.0)
 REFERENCE_IN_PACKAGE = ("data", "drop-test-experiment", "pin1_y_proc_valid.csv")
+# Bounds of the solver options. The studies run 1 to 10 s; the time series of 600 s (one row per 1 ms
+# control period) is already some 200 MB in memory. A fixed step above the 1 ms control period would
+# be cut to it silently, one below 1e-7 s would take hours per simulated second; tolerances outside
+# these make the adaptive integrators either stall or mean nothing.
+MAX_DURATION = 600.0
+STEP_RANGE = (1e-7, 1e-3)
+RTOL_RANGE = (1e-10, 0.1)
+ATOL_RANGE = (1e-14, 0.1)
+MAX_WORLD = 1e6  # m: a start position beyond any terrain file (terrain.MAX_EXTENT)
 
 
 class UsageError(Exception):
@@ -41,14 +51,7 @@ class UsageError(Exception):
 
 
 def atomic_write_text(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return replace_atomically(path, lambda tmp: tmp.write_text(text))
 
 
 def write_json(path: Path, data: dict) -> Path:
@@ -137,24 +140,21 @@ def _speed(text: str) -> float:
     raise argparse.ArgumentTypeError(f"--speed must be one of 0.34, 1, 2 (m/s), got {text!r}")
 
 
+MAX_LIST = 100  # values in one --sharpness or --damping list: each is a row of drops
+
+
 def _float_list(name: str):
     def parse(text: str) -> tuple[float, ...]:
-        values = []
-        for part in text.split(","):
-            values.append(positive_number(name)(part.strip()))
-        return tuple(values)
+        parts = text.split(",")
+        if len(parts) > MAX_LIST:
+            raise argparse.ArgumentTypeError(f"{name} takes at most {MAX_LIST} values, got {len(parts)}")
+        return tuple(positive_number(name, high=1e6)(part.strip()) for part in parts)
     return parse
 
 
-def _count(name: str):
+def _count(name: str, high: int = 10_000):
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a whole number, got {text!r}") from None
-        if value < 1:
-            raise argparse.ArgumentTypeError(f"{name} must be at least 1, got {text!r}")
-        return value
+        return parse_integer(name, text, 1, high)
     return parse
 
 
@@ -177,8 +177,8 @@ def _overridden(items: list[str] | None):
             raise UsageError(f"--set: expected key=value, got {item!r}")
         try:
             overrides[key.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError:
-            raise UsageError(f"--set {key}: cannot read value {text!r}") from None
+        except (yaml.YAMLError, RecursionError, ValueError):  # ValueError: an integer past the digit limit
+            raise UsageError(f"--set {key}: cannot read value {shown(text)}") from None
     rover = load_rover()
     if overrides:
         try:
@@ -189,19 +189,20 @@ def _overridden(items: list[str] | None):
 
 
 def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | None) -> None:
-    p.add_argument("--out", required=True, type=Path, help="output folder (created)")
+    p.add_argument("--out", required=True, type=output_folder("--out"), help="output folder (created)")
     from archimede_sim.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
 
     p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=INTEGRATORS,
                    help=f"integrator (see docs/sim-model.md; default {DEFAULT_INTEGRATOR}; "
                         "rk45 is the paper's)")
-    p.add_argument("--step", type=positive_number("--step"),
+    p.add_argument("--step", type=finite_number("--step", low=STEP_RANGE[0], high=STEP_RANGE[1], unit="s"),
                    help="step [s] of the fixed-step integrators (default: theirs)")
-    p.add_argument("--rtol", type=positive_number("--rtol"),
+    p.add_argument("--rtol", type=finite_number("--rtol", low=RTOL_RANGE[0], high=RTOL_RANGE[1]),
                    help="relative tolerance (default: the integrator's)")
-    p.add_argument("--atol", type=positive_number("--atol"),
+    p.add_argument("--atol", type=finite_number("--atol", low=ATOL_RANGE[0], high=ATOL_RANGE[1]),
                    help="absolute tolerance (default: the integrator's)")
-    p.add_argument("--duration", type=positive_number("--duration"), default=duration_default,
+    p.add_argument("--duration", type=positive_number("--duration", high=MAX_DURATION, unit="s"),
+                   default=duration_default,
                    help="simulated time [s]" + (f" (default {duration_default})" if duration_default else ""))
     p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
                    help="override a rover-description number by its dotted key (repeatable)")
@@ -236,15 +237,17 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"comma-separated c_q values [N m s/rad] (default: the description's c_q "
                             f"times {', '.join(map(str, SWEEP_DAMPING_FACTORS))})")
     sweep.add_argument("--samples", type=_count("--samples"), default=30, help="preload draws (default 30)")
-    sweep.add_argument("--seed", type=int, default=0, help="seed of the preload draws (default 0)")
+    sweep.add_argument("--seed", type=integer("--seed", low=0, high=2**32 - 1), default=0,
+                       help="seed of the preload draws (default 0)")
     sweep.add_argument("--authors-config", action="store_true", help="run every drop in the authors' config")
     sweep.add_argument("--reference", type=Path,
                        help="left-pin CSV for the RMS (default: the package's copy of the experiment)")
     where = sweep.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_count("--workers"),
+    where.add_argument("--workers", type=_count("--workers", 256),
                        help="LocalCluster workers (default: all cores)")
     where.add_argument("--scheduler", help="address of an existing Dask scheduler, e.g. tcp://host:8786")
-    sweep.add_argument("--connect-timeout", type=positive_number("--connect-timeout"), default=10.0,
+    sweep.add_argument("--connect-timeout", type=positive_number("--connect-timeout", high=3600.0, unit="s"),
+                       default=10.0,
                        help="seconds to wait for --scheduler (default 10)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_solver_options(sweep, 1.0)
@@ -254,16 +257,18 @@ def build_parser() -> argparse.ArgumentParser:
     fidelity_cli.add_parser(sub, _add_solver_options)
 
     terrains = sub.add_parser("terrains", help="regenerate the shipped terrain files")
-    terrains.add_argument("--out", type=Path, help="folder (default: the package's terrains/)")
+    terrains.add_argument("--out", type=output_folder("--out"),
+                          help="folder (default: the package's terrains/)")
 
     serve = sub.add_parser("serve", help="the simulated rover behind a fake bus on a pseudo-terminal, "
                                          "ground truth on ROS 2 (docs/sim-closed-loop.md)")
     serve.add_argument("--link", required=True, help="path to make a symlink to the pseudo-terminal")
     serve.add_argument("--terrain", default="flat",
                        help="a shipped terrain's name or a terrain JSON file (default: flat)")
-    serve.add_argument("--x", type=finite_number("--x"), default=0.0, help="start x of G in the terrain [m]")
-    serve.add_argument("--y", type=finite_number("--y"), default=0.0, help="start y of G in the terrain [m]")
-    serve.add_argument("--rate", type=positive_number("--rate"), default=50.0,
+    for axis in ("x", "y"):
+        where = finite_number(f"--{axis}", low=-MAX_WORLD, high=MAX_WORLD, unit="m")
+        serve.add_argument(f"--{axis}", type=where, default=0.0, help=f"start {axis} of G in the terrain [m]")
+    serve.add_argument("--rate", type=positive_number("--rate", high=1000.0, unit="Hz"), default=50.0,
                        help="ground-truth and IMU publishing rate [Hz] (default 50)")
     from archimede_sim.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
 
@@ -363,12 +368,15 @@ def _load_fitted(path: Path | None, rover):
     if path is None:
         return Setup(), {}
     try:
-        fitted = json.loads(path.read_text())["final"]["fitted"]
+        report = load_json(path, "fidelity report")
+    except InputFileError as exc:
+        raise UsageError(f"--fitted: {exc}") from None
+    fitted = report.get("final") if isinstance(report, dict) else None
+    fitted = fitted.get("fitted") if isinstance(fitted, dict) else None
+    if not isinstance(fitted, dict):
+        raise UsageError(f"--fitted: {path} is not a `sim fidelity` report (no final.fitted)")
+    try:
         return fitted_setup(rover, fitted), fitted
-    except OSError as exc:
-        raise UsageError(f"--fitted: cannot read {path}: {exc.strerror}") from None
-    except (json.JSONDecodeError, KeyError, TypeError, AttributeError):
-        raise UsageError(f"--fitted: {path} is not a `sim fidelity` report (no final.fitted)") from None
     except ValueError as exc:
         raise UsageError(f"--fitted: {path}: {exc}") from None
 
@@ -526,9 +534,11 @@ def main(argv: list[str] | None = None) -> int:
 
     commands = {"drop": cmd_drop, "obstacle": cmd_obstacle, "sweep": cmd_sweep, "fidelity": cmd_fidelity,
                 "terrains": cmd_terrains, "serve": cmd_serve}
+    from archimede_description import DescriptionError
+
     try:
         return commands[args.command](args)
-    except UsageError as exc:
+    except (UsageError, DescriptionError) as exc:  # DescriptionError: the rover file in use is bad
         print(f"archimede sim {args.command}: {exc}", file=sys.stderr)
         return 2
 

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from archimede_description.inputs import InputFileError, read_text, shown
+
 REFERENCE_COLUMNS = ("Time", "Amplitude", "Smoothed")
 FREE_FALL_FIT_SHARE = 0.2   # the first 20 % of the drop (start to minimum) is surely free fall
 BRAKING_TOLERANCE = 5e-4    # m: the series must rise this far above the ballistic curve
@@ -49,13 +51,15 @@ def load_reference(path: str | os.PathLike, column: str = "Smoothed") -> Referen
         raise ReferenceError(f"column: must be one of {list(REFERENCE_COLUMNS[1:])}, got {column!r}")
     p = Path(path)
     try:
-        lines = p.read_text().splitlines()
-    except OSError as exc:
-        raise ReferenceError(f"cannot read reference file {p}: {exc.strerror}") from None
-    rows = list(csv.reader(lines))
+        lines = read_text(p, "reference file").splitlines()
+        rows = list(csv.reader(lines))
+    except InputFileError as exc:
+        raise ReferenceError(str(exc)) from None
+    except csv.Error as exc:  # a field past the csv module's size limit
+        raise ReferenceError(f"{p}: not a CSV recording: {exc}") from None
     if not rows or [h.strip() for h in rows[0]] != list(REFERENCE_COLUMNS):
         got = rows[0] if rows else []
-        raise ReferenceError(f"{p}: header must be {','.join(REFERENCE_COLUMNS)}, got {','.join(got)!r}")
+        raise ReferenceError(f"{p}: header must be {','.join(REFERENCE_COLUMNS)}, got {shown(','.join(got))}")
     index = REFERENCE_COLUMNS.index(column)
     t, z = [], []
     for number, row in enumerate(rows[1:], start=2):
@@ -67,9 +71,9 @@ def load_reference(path: str | os.PathLike, column: str = "Smoothed") -> Referen
         try:
             values = [float(v) for v in row]
         except ValueError:
-            raise ReferenceError(f"{p}: line {number}: not a number in {row!r}") from None
+            raise ReferenceError(f"{p}: line {number}: not a number in {shown(row)}") from None
         if not all(math.isfinite(v) for v in values):
-            raise ReferenceError(f"{p}: line {number}: non-finite value in {row!r}")
+            raise ReferenceError(f"{p}: line {number}: non-finite value in {shown(row)}")
         t.append(values[0])
         z.append(values[index])
     t_arr, z_arr = np.array(t), np.array(z)

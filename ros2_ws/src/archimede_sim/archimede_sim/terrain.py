@@ -32,12 +32,21 @@ from pathlib import Path
 
 import numpy as np
 
+from archimede_description.inputs import InputFileError, load_json, shown
+
 PACKAGE = "archimede_sim"
 TERRAIN_TYPES = ("grid", "control_points")
 INTERPOLATION_METHODS = ("linear", "cubic", "thin_plate")
 # Shipped files store heights rounded to this many decimals of a metre (1 um): far below any
 # contact penetration that matters, and it keeps the files small and byte-reproducible.
 STORED_DECIMALS = 6
+# Bounds of what a terrain file may ask for. Coordinates and heights beyond 1000 km are a units
+# mistake (and would cost the contact its sub-micrometre resolution); a grid beyond 4 million nodes
+# (32 MB) or a thin-plate fit of more than 2,000 points (its solve grows with the cube) is not a
+# terrain this simulator can step in real time. Each is refused naming the field.
+MAX_EXTENT = 1e6  # m
+MAX_NODES = 4_000_000
+MAX_THIN_PLATE_POINTS = 2_000
 
 
 class TerrainError(ValueError):
@@ -67,10 +76,22 @@ class Terrain:
         heights = np.array(self.heights, dtype=np.float64, order="C", copy=True)
         if heights.ndim != 2 or heights.shape[0] < 2 or heights.shape[1] < 2:
             raise TerrainError("heights", f"must be a 2-D grid of at least 2 x 2, got shape {heights.shape}")
+        if heights.size > MAX_NODES:
+            raise TerrainError("heights", f"at most {MAX_NODES} nodes, got {heights.shape}")
         bad = np.argwhere(~np.isfinite(heights))
         if bad.size:
             j, i = bad[0]
             raise TerrainError(f"heights[{j}][{i}]", f"must be finite, got {heights[j, i]}")
+        far = np.argwhere(np.abs(heights) > MAX_EXTENT)
+        if far.size:
+            j, i = far[0]
+            raise TerrainError(f"heights[{j}][{i}]",
+                               f"must be within +-{MAX_EXTENT:g} m, got {heights[j, i]}")
+        ny, nx = heights.shape
+        for axis, start, step, n in (("x", origin[0], spacing[0], nx), ("y", origin[1], spacing[1], ny)):
+            if abs(start + (n - 1) * step) > MAX_EXTENT:
+                raise TerrainError("spacing", f"the grid reaches {axis} = {start + (n - 1) * step:g} m, "
+                                   f"beyond +-{MAX_EXTENT:g} m")
         heights.setflags(write=False)
         object.__setattr__(self, "origin", origin)
         object.__setattr__(self, "spacing", spacing)
@@ -150,29 +171,35 @@ def _rounded(value: float) -> float:
 
 def _number(field: str, value) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise TerrainError(field, f"must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise TerrainError(field, f"must be finite, got {value}")
-    return value
+        raise TerrainError(field, f"must be a number, got {shown(value)}")
+    try:
+        number = float(value)
+    except OverflowError:  # an integer of hundreds of digits
+        number = math.inf
+    if not math.isfinite(number):
+        raise TerrainError(field, f"must be finite, got {shown(value)}")
+    if abs(number) > MAX_EXTENT:
+        raise TerrainError(field, f"must be within +-{MAX_EXTENT:g} m, got {shown(value)}")
+    return number
 
 
 def _pair(field: str, value) -> tuple[float, float]:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise TerrainError(field, f"must be a pair [x, y], got {value!r}")
+        raise TerrainError(field, f"must be a pair [x, y], got {shown(value)}")
     return (_number(f"{field}[0]", value[0]), _number(f"{field}[1]", value[1]))
 
 
 def _check_keys(data: dict, required: tuple[str, ...], optional: tuple[str, ...]) -> None:
     for key in data:
         if key not in required + optional:
-            raise TerrainError(key, f"unknown key (expected {list(required + optional)})")
+            raise TerrainError(key if len(key) <= 60 else shown(key),
+                               f"unknown key (expected {list(required + optional)})")
     for key in required:
         if key not in data:
             raise TerrainError(key, "missing")
     for key in ("name", "description"):
         if key in data and not isinstance(data[key], str):
-            raise TerrainError(key, f"must be a string, got {data[key]!r}")
+            raise TerrainError(key, f"must be a string, got {shown(data[key])}")
 
 
 def _grid_from_dict(data: dict) -> Terrain:
@@ -199,20 +226,23 @@ def _control_points_from_dict(data: dict) -> Terrain:
     _check_keys(data, ("type", "points", "spacing", "bounds", "method"), ("name", "description"))
     method = data["method"]
     if method not in INTERPOLATION_METHODS:
-        raise TerrainError("method", f"must be one of {list(INTERPOLATION_METHODS)}, got {method!r}")
+        raise TerrainError("method", f"must be one of {list(INTERPOLATION_METHODS)}, got {shown(method)}")
     points = data["points"]
     if not isinstance(points, list) or len(points) < 3:
         raise TerrainError("points", "must be a list of at least 3 [x, y, z] points")
+    if method == "thin_plate" and len(points) > MAX_THIN_PLATE_POINTS:
+        raise TerrainError("points", f"at most {MAX_THIN_PLATE_POINTS} for method 'thin_plate', got "
+                           f"{len(points)} (use 'linear' or 'cubic')")
     xyz = []
     for k, p in enumerate(points):
         if not isinstance(p, list) or len(p) != 3:
-            raise TerrainError(f"points[{k}]", f"must be [x, y, z], got {p!r}")
+            raise TerrainError(f"points[{k}]", f"must be [x, y, z], got {shown(p)}")
         xyz.append([_number(f"points[{k}][{c}]", p[c]) for c in range(3)])
     xyz = np.array(xyz)
     dx, dy = _pair("spacing", data["spacing"])
     bounds = data["bounds"]
     if not isinstance(bounds, list) or len(bounds) != 4:
-        raise TerrainError("bounds", f"must be [x_min, x_max, y_min, y_max], got {bounds!r}")
+        raise TerrainError("bounds", f"must be [x_min, x_max, y_min, y_max], got {shown(bounds)}")
     x_min, x_max, y_min, y_max = (_number(f"bounds[{k}]", b) for k, b in enumerate(bounds))
     axes = []
     for k, (lo, hi, step) in enumerate(((x_min, x_max, dx), (y_min, y_max, dy))):
@@ -221,9 +251,15 @@ def _control_points_from_dict(data: dict) -> Terrain:
         if hi <= lo:
             raise TerrainError(f"bounds[{2 * k + 1}]", f"must exceed bounds[{2 * k}] ({lo}), got {hi}")
         cells = (hi - lo) / step
+        if cells > MAX_NODES:
+            raise TerrainError(f"spacing[{k}]", f"{step:g} makes {cells:.3g} cells across the bounds, more "
+                               f"than a grid of {MAX_NODES} nodes may have")
         if abs(cells - round(cells)) > 1e-6 * max(1.0, cells):
             raise TerrainError(f"spacing[{k}]", f"{step} does not divide the bounds' range {hi - lo}")
         axes.append(lo + step * np.arange(round(cells) + 1))
+    if axes[0].size * axes[1].size > MAX_NODES:
+        raise TerrainError("spacing", f"the grid would have {axes[0].size} x {axes[1].size} nodes, more than "
+                           f"{MAX_NODES}")
     gx, gy = np.meshgrid(axes[0], axes[1])
     if method == "thin_plate":
         from scipy.interpolate import RBFInterpolator
@@ -254,18 +290,16 @@ def terrain_from_dict(data) -> Terrain:
         return _control_points_from_dict(data)
     if kind is None:
         raise TerrainError("type", f"missing (one of {list(TERRAIN_TYPES)})")
-    raise TerrainError("type", f"must be one of {list(TERRAIN_TYPES)}, got {kind!r}")
+    raise TerrainError("type", f"must be one of {list(TERRAIN_TYPES)}, got {shown(kind)}")
 
 
 def load_terrain(path: str | os.PathLike) -> Terrain:
     """Read and validate a terrain JSON file; TerrainError names the file and the field."""
     p = Path(path)
     try:
-        data = json.loads(p.read_text())
-    except OSError as exc:
-        raise TerrainError("", f"cannot read terrain file {p}: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise TerrainError("", f"{p} is not valid JSON: {exc}") from None
+        data = load_json(p, "terrain file")
+    except InputFileError as exc:
+        raise TerrainError("", str(exc)) from None
     try:
         return terrain_from_dict(data)
     except TerrainError as exc:
