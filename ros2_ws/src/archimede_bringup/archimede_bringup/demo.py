@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from archimede_bringup.launcher import stop_group
+from archimede_description.outputs import output_folder
 
 
 @dataclass(frozen=True)
@@ -131,7 +132,8 @@ def run_step(step: Step, out: Path) -> tuple[int, float]:
 
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="archimede demo", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", default="out/demo", help="folder for every step's output")
+    parser.add_argument("--out", type=output_folder("--out"), default="out/demo",
+                        help="folder for every step's output")
     parser.add_argument("--only", action="append", choices=[s.name for s in STEPS],
                         help="run only this step (repeatable)")
     parser.add_argument("--list", action="store_true", help="list the steps and exit")

@@ -17,9 +17,9 @@ import math
 import sys
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 from archimede_description.arguments import finite_number, positive_number
+from archimede_description.outputs import output_file, replace_atomically
 
 ODOM_TOPIC = "/odom"
 JOINT_STATES_TOPIC = "/joint_states"
@@ -66,14 +66,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vy", type=finite_number("--vy"), default=0.0, help="leftward speed [m/s]")
     p.add_argument("--wz", type=finite_number("--wz"), default=0.0,
                    help="turn rate, counter-clockwise [rad/s]")
-    p.add_argument("--duration", type=positive_number("--duration"), required=True, help="seconds to drive")
-    p.add_argument("--rate", type=positive_number("--rate"), default=20.0, help="command rate [Hz]")
-    p.add_argument("--wait", type=positive_number("--wait"), default=10.0,
+    p.add_argument("--duration", type=positive_number("--duration", high=86400.0, unit="s"), required=True,
+                   help="seconds to drive")
+    # At least 1 Hz: slower commands let the kinematics' command timeout stop the rover between them.
+    p.add_argument("--rate", type=finite_number("--rate", low=1.0, high=1000.0, unit="Hz"), default=20.0,
+                   help="command rate [Hz]")
+    p.add_argument("--wait", type=positive_number("--wait", high=3600.0, unit="s"), default=10.0,
                    help="seconds to wait for a /cmd_vel subscriber (and, with --report, for /odom)")
     p.add_argument("--report", action="store_true", help="report odometry and ground truth travel")
     p.add_argument("--ground-truth", action="store_true",
                    help=f"with --report, wait for {GROUND_TRUTH_TOPIC} (a simulator) and fail without it")
-    p.add_argument("--out", type=Path, help="also write the report as JSON here")
+    p.add_argument("--out", type=output_file("--out"), help="also write the report as JSON here")
     return p
 
 
@@ -158,8 +161,12 @@ def run(args) -> int:
         text = json.dumps(summary, indent=2)
         print(text)
         if args.out is not None:
-            args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(text + "\n")
+            try:
+                replace_atomically(args.out, lambda tmp: tmp.write_text(text + "\n"))
+            except OSError as exc:
+                print(f"archimede drive: --out {args.out}: cannot write: {exc.strerror or exc}",
+                      file=sys.stderr)
+                return 1
         return 0
     finally:
         executor.shutdown()

@@ -83,10 +83,9 @@ def non_negative_number(name: str, *, high: float | None = None, unit: str = "")
 def parse_integer(name: str, text: str, low: int | None = None, high: int | None = None) -> int:
     """`text` as an integer within [low, high], or ArgumentTypeError naming `name`."""
     value = int(_text(name, text, _INTEGER, "a whole number"))
-    if low is not None and high is not None and not low <= value <= high:
-        raise argparse.ArgumentTypeError(f"{name} must be between {low} and {high}, got {text!r}")
     if low is not None and value < low:
-        raise argparse.ArgumentTypeError(f"{name} must be at least {low}, got {text!r}")
+        must = {0: "not be negative", 1: "be positive"}.get(low, f"be at least {low}")
+        raise argparse.ArgumentTypeError(f"{name} must {must}, got {text!r}")
     if high is not None and value > high:
         raise argparse.ArgumentTypeError(f"{name} must be at most {high}, got {text!r}")
     return value

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from archimede_description.outputs import output_file
+
 from .bagfile import BagError
 from .check import check, errors
 from .info import bag_info, format_info
@@ -21,7 +23,8 @@ def _parser() -> argparse.ArgumentParser:
     chk.add_argument("file", type=Path)
     rec = sub.add_parser("recover", help="rewrite a truncated or damaged file as a valid one")
     rec.add_argument("file", type=Path)
-    rec.add_argument("-o", "--output", type=Path, required=True, help="new .mcap file to write")
+    rec.add_argument("-o", "--output", type=output_file("-o/--output", ".mcap"), required=True,
+                     help="new .mcap file to write")
     return p
 
 

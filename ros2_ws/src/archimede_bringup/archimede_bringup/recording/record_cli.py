@@ -10,8 +10,14 @@ import sys
 import time
 from pathlib import Path
 
+from archimede_description.arguments import integer, positive_number
+
 from .topics import selection
 from .writer import DEFAULT_CHUNK_BYTES, MIN_SPLIT_BYTES, RecordingWriter, SplitPolicy
+
+MAX_SECONDS = 1e9  # s: recording times are int64 nanoseconds (292 years); more is a mistake
+MAX_FILE_BYTES = 2**62
+MAX_CHUNK_BYTES = 1 << 30  # a chunk is held in memory until it is written
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -21,11 +27,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", type=Path, help="output .mcap file (default: archimede_<date>.mcap)")
     p.add_argument("--exclude", metavar="REGEX", help="skip topics matching this regular expression")
     p.add_argument("--include-hidden-topics", action="store_true", help="with -a, also record hidden topics")
-    p.add_argument("--max-duration", type=float, metavar="S", help="split into a new file every S seconds")
-    p.add_argument("--max-size", type=int, metavar="BYTES",
+    p.add_argument("--max-duration", type=positive_number("--max-duration", high=MAX_SECONDS, unit="s"),
+                   metavar="S", help="split into a new file every S seconds")
+    p.add_argument("--max-size", type=integer("--max-size", low=0, high=MAX_FILE_BYTES), metavar="BYTES",
                    help=f"split into a new file at this size (at least {MIN_SPLIT_BYTES})")
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    p.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_BYTES, metavar="BYTES",
+    p.add_argument("--duration", type=positive_number("--duration", high=MAX_SECONDS, unit="s"), metavar="S",
+                   help="stop after S seconds")
+    p.add_argument("--chunk-size", type=integer("--chunk-size", low=1, high=MAX_CHUNK_BYTES),
+                   default=DEFAULT_CHUNK_BYTES, metavar="BYTES",
                    help="uncompressed chunk size; a crash loses at most one chunk (default %(default)s)")
     p.add_argument("--use-sim-time", action="store_true", help="stamp messages with /clock time")
     p.add_argument("--node-name", default="archimede_recorder")
@@ -49,13 +58,11 @@ def main(argv: list[str]) -> int:
         split = SplitPolicy(args.max_size, split_ns)
     except ValueError as exc:
         parser.error(str(exc))
-    if args.chunk_size < 1:
-        parser.error(f"--chunk-size must be positive, got {args.chunk_size}")
-    if args.duration is not None and args.duration <= 0:
-        parser.error(f"--duration must be positive, got {args.duration}")
     output = args.output or Path(f"archimede_{dt.datetime.now():%Y_%m_%d-%H_%M_%S}.mcap")
     if output.suffix != ".mcap":
         parser.error(f"{output}: the output name must end in .mcap")
+    if output.is_dir():
+        parser.error(f"-o/--output {output}: is a directory, not a file")
     taken = sorted(output.parent.glob(f"{glob.escape(output.stem)}_[0-9]*.mcap")) if split.active else (
         [output] if output.exists() else [])
     if taken:

@@ -12,6 +12,9 @@ from archimede_description.arguments import non_negative_number, positive_number
 from .bagfile import BagError, require_complete
 from .topics import absolute
 
+MAX_SECONDS = 1e9  # s: recording times are int64 nanoseconds (292 years); more is a mistake
+MAX_WAIT = 86400.0  # s: a day
+
 
 def _remap(text: str) -> tuple[str, str]:
     old, sep, new = text.partition(":=")
@@ -24,20 +27,21 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="archimede replay", description=__doc__.split(":", 1)[1].strip())
     p.add_argument("files", type=Path, nargs="+", metavar="FILE",
                    help="recording (.mcap); several files of a split recording play as one")
-    p.add_argument("-r", "--rate", type=positive_number("--rate"), default=1.0,
+    p.add_argument("-r", "--rate", type=positive_number("--rate", high=1000.0), default=1.0,
                    help="playback speed factor (default 1)")
     p.add_argument("-l", "--loop", action="store_true", help="start again at the end, until Ctrl-C")
     p.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="replay only these topics")
-    p.add_argument("--start-offset", type=non_negative_number("--start-offset"), default=0.0, metavar="S",
-                   help="skip the first S seconds of the recording")
-    p.add_argument("--clock", type=positive_number("--clock"), nargs="?", const=40.0, metavar="HZ",
-                   help="publish rosgraph_msgs/Clock on /clock (default 40 Hz) for use_sim_time nodes")
+    p.add_argument("--start-offset", type=non_negative_number("--start-offset", high=MAX_SECONDS, unit="s"),
+                   default=0.0, metavar="S", help="skip the first S seconds of the recording")
+    p.add_argument("--clock", type=positive_number("--clock", high=1000.0, unit="Hz"), nargs="?", const=40.0,
+                   metavar="HZ", help="publish rosgraph_msgs/Clock on /clock (default 40 Hz) for "
+                                      "use_sim_time nodes")
     p.add_argument("-m", "--remap", type=_remap, nargs="+", action="extend", default=[], metavar="OLD:=NEW",
                    help="publish topic OLD under the name NEW")
-    p.add_argument("-d", "--delay", type=non_negative_number("--delay"), default=0.0, metavar="S",
-                   help="wait S seconds before playing")
-    p.add_argument("--wait-for-subscribers", type=non_negative_number("--wait-for-subscribers"), default=0.0,
-                   metavar="S",
+    p.add_argument("-d", "--delay", type=non_negative_number("--delay", high=MAX_WAIT, unit="s"), default=0.0,
+                   metavar="S", help="wait S seconds before playing")
+    p.add_argument("--wait-for-subscribers", default=0.0, metavar="S",
+                   type=non_negative_number("--wait-for-subscribers", high=MAX_WAIT, unit="s"),
                    help="first wait up to S seconds until every topic has a subscriber")
     return p
 
