@@ -14,6 +14,8 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
+from archimede_description.inputs import shown
+
 
 def _blocking_ancestor(path: Path) -> Path | None:
     """The nearest existing ancestor of `path` that is not a directory, if any."""
@@ -23,38 +25,36 @@ def _blocking_ancestor(path: Path) -> Path | None:
     return None
 
 
+def _checked(option: str, text: str, what: str, check: Callable[[Path], str | None]) -> Path:
+    if not text:
+        raise argparse.ArgumentTypeError(f"{option} must name a {what}, got ''")
+    path = Path(text)
+    try:
+        problem = check(path) or (
+            f"{blocker} is a file, not a directory" if (blocker := _blocking_ancestor(path)) else None)
+    except (OSError, ValueError) as exc:  # a name too long for the file system, a NUL byte
+        problem = f"cannot be used: {getattr(exc, 'strerror', None) or exc}"
+    if problem:
+        raise argparse.ArgumentTypeError(f"{option} {shown(text)}: {problem}")
+    return path
+
+
 def output_file(option: str, suffix: str | None = None) -> Callable[[str], Path]:
     """A parser for an option naming a file to write (with `suffix`, e.g. ".png", when given)."""
-    def parse(text: str) -> Path:
-        if not text:
-            raise argparse.ArgumentTypeError(f"{option} must name a file, got ''")
-        path = Path(text)
+    def check(path: Path) -> str | None:
         if suffix is not None and path.suffix.lower() != suffix:
-            raise argparse.ArgumentTypeError(f"{option} {text!r}: the file name must end in {suffix}")
-        if path.is_dir():
-            raise argparse.ArgumentTypeError(f"{option} {text!r}: is a directory, not a file")
-        blocker = _blocking_ancestor(path)
-        if blocker is not None:
-            raise argparse.ArgumentTypeError(f"{option} {text!r}: {blocker} is a file, not a directory")
-        return path
+            return f"the file name must end in {suffix}"
+        return "is a directory, not a file" if path.is_dir() else None
 
-    return parse
+    return lambda text: _checked(option, text, "file", check)
 
 
 def output_folder(option: str) -> Callable[[str], Path]:
     """A parser for an option naming a folder to write into (created when missing)."""
-    def parse(text: str) -> Path:
-        if not text:
-            raise argparse.ArgumentTypeError(f"{option} must name a folder, got ''")
-        path = Path(text)
-        if path.exists() and not path.is_dir():
-            raise argparse.ArgumentTypeError(f"{option} {text!r}: is a file, not a folder")
-        blocker = _blocking_ancestor(path)
-        if blocker is not None:
-            raise argparse.ArgumentTypeError(f"{option} {text!r}: {blocker} is a file, not a directory")
-        return path
+    def check(path: Path) -> str | None:
+        return "is a file, not a folder" if path.exists() and not path.is_dir() else None
 
-    return parse
+    return lambda text: _checked(option, text, "folder", check)
 
 
 def replace_atomically(path: Path, write: Callable[[Path], object]) -> Path:
