@@ -188,8 +188,8 @@ def test_as_processes_no_traceback_reaches_stderr(tmp_path):
 
 
 def test_a_batch_through_the_process_answers_every_line():
-    lines = [b'{"vx": 0.1}', b'{"vx": 1e308}', b'{"vx": ' + b"9" * 401 + b"}", b"[" * 100_000 + b"]" * 100_000,
-             b"\xff\xfe\x00 binary", b'{"wz": 0.2, "mode": "IN_PLACE"}']
+    lines = [b'{"vx": 0.1}', b'{"vx": 1e308}', b'{"vx": ' + b"9" * 401 + b"}",
+             b"[" * 100_000 + b"]" * 100_000, b"\xff\xfe\x00 binary", b'{"wz": 0.2, "mode": "IN_PLACE"}']
     result = _run("kinematics", "solve", "--batch", stdin=b"\n".join(lines) + b"\n")
     assert b"Traceback" not in result.stderr and result.returncode == 1
     out = [json.loads(line) for line in result.stdout.splitlines()]
