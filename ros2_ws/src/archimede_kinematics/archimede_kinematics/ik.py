@@ -121,15 +121,18 @@ class InverseKinematics:
         m = (n[0], n[1], n[2] / self._ell)  # the same plane in z coordinates
         return _Plane(tuple(_dot(b, m) for b in basis), wheel, limit)
 
-    def _shrink(self, command) -> int:
-        """The power of two the solver divides `command` by: 0 for any command a rover could mean.
+    def _shrink(self, twist, scaled_by: int = 0) -> int:
+        """The power of two to divide `twist` * 2**scaled_by by: 0 for any command a rover could mean.
 
         Every decision of the solver (mode, end-stops, the nearest admissible twist, which wheel is
         fastest) depends only on the direction of the twist, and dividing by a power of two is exact,
         so a command of 1e308 m/s is solved as the same direction at about 1e19 m/s and then scaled
         to the drive limit like any other: no square or sum overflows, and the ICR is kept.
         """
-        exponent = max(math.frexp(c)[1] for c in command) + math.frexp(max(1.0, self._ell))[1]
+        exponents = [math.frexp(c)[1] for c in twist if c != 0.0]  # frexp(0.0) has exponent 0: not small
+        if not exponents:
+            return 0
+        exponent = max(exponents) + scaled_by + math.frexp(max(1.0, self._ell))[1]
         return max(0, exponent - SHRINK_ABOVE)
 
     def wheel_heading(self, i: int, t) -> tuple[float, float] | None:
@@ -219,8 +222,12 @@ class InverseKinematics:
                 raise ValueError(f"{name} is {value}: a twist must be finite")
         hold = tuple(m.hold_angle(i, a) for i, a in enumerate(hold or (0.0,) * n_wheels))
         space = self._spaces[mode].space
-        shrink = self._shrink(command)
-        t, dropped = space.interpret(tuple(math.ldexp(c, -shrink) for c in command))
+        # The mode reads the command on a copy scaled so that no sum overflows; the solver then works on
+        # what the mode kept, scaled by its own size (a huge field the mode drops must not shrink the rest).
+        pre = self._shrink(command)
+        t, dropped = space.interpret(tuple(math.ldexp(c, -pre) for c in command))
+        shrink = self._shrink(t, pre)
+        t = tuple(math.ldexp(c, pre - shrink) for c in t)
         reasons = []
         limit, limiting = Limit.NONE, None
         feasible = not dropped
