@@ -120,4 +120,5 @@ def test_the_command_range_is_the_nodes():
     assert "error" not in out[0] and "error" in out[1]
     code, out = _batch(json.dumps({"vx": 1e300}).encode(), command_range=1e6)
     assert "error" in out[0]
-    assert _batch(json.dumps({"vx": outside}).encode(), command_range=2 * ControllerConfig.command_range)[0] == 0
+    wider = 2 * ControllerConfig.command_range
+    assert _batch(json.dumps({"vx": outside}).encode(), command_range=wider)[0] == 0
