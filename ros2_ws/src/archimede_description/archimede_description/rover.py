@@ -15,7 +15,7 @@ import yaml
 
 from archimede_description.inputs import InputFileError, read_text
 from archimede_description.names import WHEELS
-from archimede_description.schema import DescriptionError, bounded, build
+from archimede_description.schema import DescriptionError, bounded, build, key_text
 
 PACKAGE = "archimede_description"
 ENV_OVERRIDE = "ARCHIMEDE_DESCRIPTION"
@@ -28,7 +28,7 @@ def _require_wheels(key: str, mapping: dict) -> None:
     if missing:
         raise DescriptionError(f"{key}.{missing[0]}", f"missing (wheels are {list(WHEELS)})")
     if extra:
-        raise DescriptionError(f"{key}.{extra[0]}", f"unknown wheel (wheels are {list(WHEELS)})")
+        raise DescriptionError(f"{key}.{key_text(extra[0])}", f"unknown wheel (wheels are {list(WHEELS)})")
 
 
 @dataclass(frozen=True, kw_only=True)

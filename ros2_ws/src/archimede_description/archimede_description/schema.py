@@ -44,6 +44,13 @@ def _check_bounds(key: str, value: Any, meta: typing.Mapping) -> None:
             raise DescriptionError(key, f"must be {words} {bound}, got {shown(value)}")
 
 
+def key_text(name: Any) -> str:
+    """A mapping key as it can stand in a dotted key: itself if short printable text, else its short repr."""
+    if isinstance(name, str) and name.isprintable() and 0 < len(name) <= 60:
+        return name
+    return shown(name)
+
+
 def _float(key: str, value: Any) -> float:
     if isinstance(value, str) and _looks_numeric(value):
         raise DescriptionError(key, f"must be a number, got the text {shown(value)} (YAML reads an exponent "
@@ -98,7 +105,7 @@ def _convert(key: str, tp: Any, value: Any) -> Any:
         ktp, vtp = typing.get_args(tp)
         if not isinstance(value, dict):
             raise DescriptionError(key, f"must be a mapping, got {shown(value)}")
-        return {_convert(key, ktp, k): _convert(f"{key}.{k}", vtp, v) for k, v in value.items()}
+        return {_convert(key, ktp, k): _convert(f"{key}.{key_text(k)}", vtp, v) for k, v in value.items()}
     if origin in (typing.Union, types.UnionType):
         args = typing.get_args(tp)
         if value is None and type(None) in args:
@@ -116,8 +123,7 @@ def build(cls: type, data: Any, key: str = "") -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(data) - set(fields), key=str)  # a YAML key may be any scalar, not only text
     if unknown:
-        name = unknown[0] if isinstance(unknown[0], str) and len(unknown[0]) <= 60 else shown(unknown[0])
-        where = f"{key}.{name}" if key else str(name)
+        where = f"{key}.{key_text(unknown[0])}" if key else key_text(unknown[0])
         raise DescriptionError(where, f"unknown key (expected one of {sorted(fields)})")
     kwargs = {}
     for name, field in fields.items():
