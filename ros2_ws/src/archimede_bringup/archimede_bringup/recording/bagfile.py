@@ -6,6 +6,8 @@ is not MCAP, or a file whose writer was killed gives one clear sentence instead 
 
 from __future__ import annotations
 
+import os
+import struct
 from pathlib import Path
 from typing import BinaryIO
 
@@ -17,7 +19,11 @@ MCAP0_MAGIC = b"\x89MCAP0\r\n"  # at both ends of every MCAP file (spec: Magic)
 MIN_SIZE = 2 * len(MCAP0_MAGIC)
 
 # What unpacking a damaged chunk raises: a CRC mismatch, or the decompressor failing first.
-DAMAGED_CHUNK = (CRCValidationError, McapError, zstandard.ZstdError, RuntimeError, ValueError)
+# OverflowError: a damaged size field too large for the decompressor's C integer.
+DAMAGED_CHUNK = (CRCValidationError, McapError, zstandard.ZstdError, RuntimeError, ValueError, OverflowError)
+# What the mcap reader raises on a damaged record besides its own errors: a text field that is not
+# UTF-8 (UnicodeDecodeError, a ValueError), a length field that runs past its record (struct.error).
+UNREADABLE = (*DAMAGED_CHUNK, struct.error)
 
 
 class BagError(Exception):
@@ -66,13 +72,18 @@ class WholeReads:
     """A file whose reads are all-or-nothing, for the sequential MCAP reader.
 
     The library turns a read cut short by the end of the file into a bare struct or decompression
-    error; here it becomes EndOfFile, which is what a truncated recording is.
+    error; here it becomes EndOfFile, which is what a truncated recording is. A read longer than
+    what is left of the file (a damaged length field claiming terabytes) is one too, refused
+    before anything is allocated for it.
     """
 
     def __init__(self, stream: BinaryIO):
         self._stream = stream
+        self._size = os.fstat(stream.fileno()).st_size
 
     def read(self, size: int = -1) -> bytes:
+        if size > self._size - self._stream.tell():
+            raise EndOfFile()
         data = self._stream.read(size)
         if size > 0 and len(data) < size:
             raise EndOfFile()

@@ -18,7 +18,7 @@ from mcap.records import Channel, Chunk, Footer, Header, Message, MessageIndex, 
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 
-from .bagfile import DAMAGED_CHUNK, MCAP0_MAGIC, WholeReads, require_mcap
+from .bagfile import DAMAGED_CHUNK, MCAP0_MAGIC, UNREADABLE, WholeReads, require_mcap
 from .qos import QosYamlError, from_yaml
 
 ERROR, WARNING = "error", "warning"
@@ -171,7 +171,7 @@ def check(path: Path | str) -> list[Finding]:
             c.open_chunk = None  # its message indexes were cut off with the rest, not left out
             c.add(ERROR, "file", f"truncated after {c.chunk_count} chunks and {c.message_count} messages: "
                                  "no footer or summary (writer killed?); `archimede bag recover` rewrites it")
-        except McapError as exc:
+        except UNREADABLE as exc:
             c.add(ERROR, "file", f"unreadable after {c.message_count} messages: {exc}")
     c.close_chunk()
     if c.loose_messages and c.chunk_count:

@@ -10,12 +10,12 @@ import datetime as dt
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.exceptions import EndOfFile, McapError
+from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from .bagfile import BagError, WholeReads, is_complete, require_mcap
+from .bagfile import UNREADABLE, BagError, WholeReads, is_complete, require_mcap
 
 
 @dataclass
@@ -51,7 +51,7 @@ def bag_info(path: Path | str) -> BagInfo:
         if is_complete(path):
             return _from_summary(path, size)
         return _by_scan(path, size)
-    except (McapError, ValueError) as exc:
+    except UNREADABLE as exc:
         raise BagError(path, f"unreadable: {exc}") from None
 
 

@@ -11,10 +11,9 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from .bagfile import BagError, require_complete
+from .bagfile import UNREADABLE, BagError, require_complete
 from .qos import Qos, QosYamlError, from_yaml
 
 
@@ -38,7 +37,7 @@ def read_topics(path: Path | str) -> dict[str, RecordedTopic]:
     try:
         with path.open("rb") as f:
             summary = make_reader(f).get_summary()
-    except (McapError, ValueError, OSError) as exc:
+    except (*UNREADABLE, OSError) as exc:
         raise BagError(path, f"unreadable summary: {exc}") from None
     if summary is None:
         raise BagError(path, "has no summary section; `archimede bag recover` rewrites it with one")
@@ -67,7 +66,7 @@ def iter_messages(path: Path | str, topics: Iterable[str] | None = None,
             for _schema, channel, message in reader.iter_messages(topics=wanted, start_time=start_ns,
                                                                   log_time_order=True):
                 yield RecordedMessage(channel.topic, message.log_time, message.data)
-    except (McapError, ValueError) as exc:
+    except UNREADABLE as exc:
         raise BagError(path, f"unreadable at some message: {exc}") from None
 
 

@@ -11,11 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from mcap.exceptions import EndOfFile, McapError
+from mcap.exceptions import EndOfFile
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from .bagfile import DAMAGED_CHUNK, BagError, WholeReads, require_mcap
+from .bagfile import DAMAGED_CHUNK, UNREADABLE, BagError, WholeReads, require_mcap
 from .writer import McapFile, Topic
 
 
@@ -102,7 +102,7 @@ def recover(source: Path | str, target: Path | str) -> RecoverResult:
         result.stopped_because = "end of file"
     except EndOfFile:
         result.stopped_because = "the file ends inside a record (its writer was cut off)"
-    except McapError as exc:
+    except UNREADABLE as exc:
         result.stopped_because = f"unreadable record: {exc}"
     finally:
         out.finish()
