@@ -129,6 +129,16 @@ def test_every_option_parser_refuses_or_returns_a_sane_value(name, path, action,
     assert not accepted or _sane(value), f"{text!r} accepted as {value!r}"
 
 
+@pytest.mark.parametrize(("name", "path", "action"), OPTIONS_PENDING)
+def test_a_number_is_plain_ascii_decimal(name, path, action):
+    """float() and int() also read other scripts' digits and underscores: "١" is 1.0 to Python,
+    and nothing a user meant for a rover. An option that takes 1 refuses its look-alikes."""
+    if not _parse(action, "1")[0] or _parse(action, "x1")[0]:
+        pytest.skip("not a number option")
+    for look_alike in ("١", "۱", "１", "𝟏", "1_0", "¹"):
+        assert not _parse(action, look_alike)[0], look_alike
+
+
 def _in_process(argv: list[str]) -> tuple[int, str]:
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):

@@ -24,7 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-from archimede_description.arguments import finite_number, integer, parse_integer, positive_number
+from archimede_description.arguments import (
+    finite_number,
+    integer,
+    parse_finite,
+    parse_integer,
+    positive_number,
+)
 from archimede_description.inputs import InputFileError, load_json, shown
 from archimede_description.outputs import output_folder, replace_atomically
 
@@ -131,9 +137,10 @@ def write_run(out: Path, result, settings: dict, *, title: str, reference=None,
 
 def _speed(text: str) -> float:
     try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--speed must be one of 0.34, 1, 2 (m/s), got {text!r}") from None
+        value = parse_finite("--speed", text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"--speed must be one of 0.34, 1, 2 (m/s), got {shown(text)}") \
+            from None
     for allowed in OBSTACLE_SPEEDS:
         if abs(value - allowed) < 1e-9:
             return allowed
