@@ -25,7 +25,8 @@ SETTINGS = settings(max_examples=60, deadline=None,
 HOSTILE = st.one_of(
     st.sampled_from([10**400, -(10**400), 1e308, -1e308, 1e-320, -0.0, 0, "", "1e308", None, True, [], {},
                      [[[[]]]], [1e308] * 3, [0, 0, 0, 0], "thin_plate", "cubic", [1e-300, 1e-300],
-                     [0.0, 1e6, 0.0, 1e6]]),
+                     [0.0, 1e6, 0.0, 1e6], [10**400, 0], [[0, 0], [0, 10**400]],
+                     [[0, 0, 0]] * 2 + [[1, 1, 10**400]]]),
     st.integers(), st.floats(), st.text(max_size=12),
     st.lists(st.floats(), max_size=5), st.lists(st.lists(st.floats(), max_size=3), max_size=3),
 )
