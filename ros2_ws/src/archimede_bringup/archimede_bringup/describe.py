@@ -11,6 +11,7 @@ import json
 import sys
 
 from archimede_description import DescriptionError, load_rover
+from archimede_description.inputs import shown
 from archimede_description.rover import as_plain
 
 
@@ -33,7 +34,7 @@ def main(argv: list[str]) -> int:
     if args.key:
         for part in args.key.split("."):
             if not isinstance(data, dict) or part not in data:
-                print(f"archimede describe: {args.key}: unknown key", file=sys.stderr)
+                print(f"archimede describe: {shown(args.key)}: unknown key", file=sys.stderr)
                 return 1
             data = data[part]
     print(json.dumps(data, indent=2))

@@ -300,10 +300,10 @@ def with_overrides(rover: Rover, overrides: dict[str, object]) -> Rover:
         parts = dotted.split(".")
         for part in parts[:-1]:
             if not isinstance(node, dict) or part not in node:
-                raise DescriptionError(dotted, "unknown key")
+                raise DescriptionError(key_text(dotted), "unknown key")
             node = node[part]
         if not isinstance(node, dict) or parts[-1] not in node:
-            raise DescriptionError(dotted, "unknown key")
+            raise DescriptionError(key_text(dotted), "unknown key")
         node[parts[-1]] = value
     built = build(Rover, data)
     return dataclasses.replace(built, source=f"{rover.source} with {sorted(overrides)}")
