@@ -227,4 +227,4 @@ def test_a_bad_port_is_refused(ros_env):
     assert "Traceback" not in proc.stderr
     cli = subprocess.run([sys.executable, "-m", "archimede_bringup.cli", "view", "--port", "1e308"],
                          env=ros_env, capture_output=True, text=True, timeout=60)
-    assert cli.returncode == 2 and "--port must be an integer" in cli.stderr
+    assert cli.returncode == 2 and "--port must be a whole number" in cli.stderr

@@ -21,6 +21,7 @@ from pathlib import Path
 from archimede_bringup import discovery, security
 from archimede_bringup.stack import DEFAULT_PROFILE, HOST_ROLES, LINK, PROFILES, VIEW, ProcessSpec
 from archimede_description.arguments import positive_number
+from archimede_description.inputs import shown
 
 GRACE_S = 5.0
 
@@ -147,18 +148,21 @@ def apply_overrides(specs: tuple[ProcessSpec, ...], sets: list[str]) -> tuple[Pr
         key, sep, raw = item.partition("=")
         node, dot, param = key.partition(".")
         if not sep or not dot or not param:
-            raise LaunchError(f"--set {item!r}: expected NODE.PARAM=VALUE")
+            raise LaunchError(f"--set {shown(item)}: expected NODE.PARAM=VALUE")
         if node not in by_name:
-            raise LaunchError(f"--set {item!r}: no process named {node!r} (have {sorted(by_name)})")
+            raise LaunchError(f"--set {shown(item)}: no process named {shown(node)} (have {sorted(by_name)})")
         try:
             value = yaml.safe_load(raw)
         except yaml.YAMLError as exc:
-            raise LaunchError(f"--set {item!r}: the value is not YAML: {str(exc).splitlines()[0]}") from None
+            reason = str(exc).splitlines()[0]
+            raise LaunchError(f"--set {shown(item)}: the value is not YAML: {reason}") from None
+        except (ValueError, RecursionError):  # e.g. an integer of more digits than Python converts
+            raise LaunchError(f"--set {shown(item)}: the value is far beyond any parameter's range") from None
         spec = by_name[node]
         try:
             value = _checked(spec, param, value)
         except LaunchError as exc:
-            raise LaunchError(f"--set {item!r}: {exc}") from None
+            raise LaunchError(f"--set {shown(item)}: {exc}") from None
         if spec.ros:
             by_name[node] = replace(spec, parameters={**spec.parameters, param: value})
         else:
@@ -343,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
                         help="override a node parameter, e.g. --set driver.port=/dev/ttyUSB0")
     parser.add_argument("--dry-run", action="store_true", help="print the command lines and exit")
-    parser.add_argument("--duration", type=positive_number("--duration"), default=None,
+    parser.add_argument("--duration", type=positive_number("--duration", high=1e7, unit="s"), default=None,
                         help="stop everything after this many seconds (default: until Ctrl-C)")
     parser.add_argument("--view", action="store_true",
                         help="also serve the live view to Foxglove (robot_state + view, ws://127.0.0.1:8765)")

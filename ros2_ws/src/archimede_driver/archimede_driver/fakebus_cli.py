@@ -13,7 +13,7 @@ import signal
 import sys
 import threading
 
-from archimede_description import load_rover
+from archimede_description import DescriptionError, load_rover
 from archimede_driver import control_table as ct
 from archimede_driver.bus_host import BusHost, default_link
 from archimede_driver.fakebus_server import engine_chunk
@@ -30,7 +30,11 @@ def _baud(text: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    rover = load_rover()
+    try:
+        rover = load_rover()
+    except DescriptionError as err:
+        print(f"archimede fakebus: {err}", file=sys.stderr)
+        return 2
     parser = argparse.ArgumentParser(prog="archimede fakebus", description=__doc__.splitlines()[0])
     parser.add_argument("--link", help="path to make a symlink to the pseudo-terminal "
                                        "(default: one of this process's own, printed at start)")

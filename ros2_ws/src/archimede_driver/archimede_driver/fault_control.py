@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import socket
 import threading
 
+from archimede_description.arguments import parse_integer
+from archimede_description.inputs import parse_json, shown
 from archimede_driver.protocol import HardwareError
 
 
@@ -22,44 +23,47 @@ def parse_ids(text: str) -> list[int]:
     ids: list[int] = []
     for part in text.split(","):
         lo, _, hi = part.partition("-")
-        if not (lo.strip().isdigit() and (not hi or hi.strip().isdigit())) or len(part) > 16:
-            raise argparse.ArgumentTypeError(f"bad id range {part!r} (use e.g. 1-8 or 1,3,5-6)")
-        first, last = int(lo), int(hi or lo)
-        if not 0 <= first <= last <= 252:
-            raise argparse.ArgumentTypeError(f"ids must be numbers in 0..252, got {part!r}")
+        try:  # each end checked before the range is built: "1-99999999999999999999" is refused, not listed
+            first, last = (parse_integer("id", end.strip(), 0, 252) for end in (lo, hi or lo))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"bad id range {shown(part)} (use ids in 0..252, e.g. 1-8 or "
+                                             "1,3,5-6)") from None
         ids += list(range(first, last + 1))
     if not ids or len(set(ids)) != len(ids):
-        raise argparse.ArgumentTypeError(f"ids must be distinct numbers in 0..252, got {text!r}")
+        raise argparse.ArgumentTypeError(f"ids must be distinct numbers in 0..252, got {shown(text)}")
     return ids
+
+
+def _field(order: dict, key: str, default, low, high, kind=int):
+    """order[key] (or default) as a number of `kind` in [low, high]; ValueError names the key."""
+    value = order.get(key, default)
+    number = isinstance(value, int) if kind is int else isinstance(value, int | float)
+    if isinstance(value, bool) or not number:
+        what = "a whole number" if kind is int else "a number"
+        raise ValueError(f"{key} must be {what}, got {shown(value)}")
+    if not low <= value <= high:
+        raise ValueError(f"{key} must be in {low}..{high}, got {shown(value)}")
+    return kind(value)
 
 
 def apply_fault(server, order: dict) -> str:
     """Carry out one order on a FakeBusServer; a bad order is a ValueError naming what is wrong."""
     if not isinstance(order, dict):
-        raise ValueError("a control message must be a JSON object")
+        raise ValueError(f"a control message must be a JSON object, got {shown(order)}")
     kind = order.get("fault")
     faults = server.bus.faults
-    motor_id = order.get("id")
-    if motor_id is not None and (not isinstance(motor_id, int) or isinstance(motor_id, bool)):
-        raise ValueError(f"id must be an integer, got {motor_id!r}")
-    count = order.get("count", 1)
-    if not isinstance(count, int) or isinstance(count, bool) or not 1 <= count <= 1_000_000:
-        raise ValueError(f"count must be an integer in 1..1000000, got {count!r}")
+    motor_id = None if order.get("id") is None else _field(order, "id", None, 0, 252)
+    count = _field(order, "count", 1, 1, 1_000_000)
     if kind == "drop":
         faults.drop(count, motor_id)
     elif kind == "corrupt":
         faults.corrupt(count, motor_id)
     elif kind == "delay":
-        seconds = order.get("seconds")
-        if not isinstance(seconds, int | float) or isinstance(seconds, bool) or not 0.0 <= seconds <= 10.0:
-            raise ValueError(f"seconds must be a number in [0, 10], got {seconds!r}")
-        faults.delay(float(seconds), count, motor_id)
+        faults.delay(_field(order, "seconds", None, 0.0, 10.0, float), count, motor_id)
     elif kind == "hardware_error":
-        bits = order.get("bits", int(HardwareError.OVERLOAD))
-        if not isinstance(bits, int) or isinstance(bits, bool) or not 0 < bits < 256:
-            raise ValueError(f"bits must be an integer in 1..255, got {bits!r}")
         if motor_id is None:
             raise ValueError("hardware_error needs an id")
+        bits = _field(order, "bits", int(HardwareError.OVERLOAD), 0, 255)
         server.bus.raise_hardware_error(motor_id, HardwareError(bits))
     elif kind == "unplug":
         server.unplug()
@@ -68,7 +72,7 @@ def apply_fault(server, order: dict) -> str:
     elif kind == "clear":
         faults.clear()
     else:
-        raise ValueError(f"unknown fault {kind!r}")
+        raise ValueError(f"unknown fault {shown(kind)}")
     return f"applied {kind}"
 
 
@@ -84,9 +88,9 @@ def serve_control(server, path: str, stop: threading.Event) -> None:
         except TimeoutError:
             continue
         try:
-            print(apply_fault(server, json.loads(data)), flush=True)
-        except (ValueError, KeyError, TypeError, RecursionError) as err:
-            print(f"fakebus: ignored control message {data[:80]!r}: {err}", flush=True)
+            print(apply_fault(server, parse_json(data.decode("utf-8"))), flush=True)
+        except ValueError as err:  # bad JSON, not UTF-8, nested too deeply, a bad field: all named
+            print(f"fakebus: ignored control message {shown(data)}: {err}", flush=True)
     sock.close()
     with contextlib.suppress(FileNotFoundError):
         os.unlink(path)

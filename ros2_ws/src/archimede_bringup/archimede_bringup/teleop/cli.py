@@ -43,14 +43,15 @@ DEFAULT_HOLD_S = 0.6
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="archimede teleop", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--speed", type=positive_number("--speed"),
+    p.add_argument("--speed", type=positive_number("--speed", high=10.0, unit="m/s"),
                    help="linear speed of a key press or full stick [m/s] "
                         "(default: half the rover's top speed)")
-    p.add_argument("--turn", type=positive_number("--turn"),
+    p.add_argument("--turn", type=positive_number("--turn", high=20.0, unit="rad/s"),
                    help="turn rate of a key press or full stick [rad/s] (default: half the rover's top rate)")
-    p.add_argument("--hold", type=positive_number("--hold"), default=DEFAULT_HOLD_S,
+    p.add_argument("--hold", type=positive_number("--hold", high=60.0, unit="s"), default=DEFAULT_HOLD_S,
                    help=f"seconds a key drives after its last repeat (default {DEFAULT_HOLD_S})")
-    p.add_argument("--rate", type=positive_number("--rate"), default=20.0, help="command rate [Hz]")
+    p.add_argument("--rate", type=positive_number("--rate", high=1000.0, unit="Hz"), default=20.0,
+                   help="command rate [Hz]")
     p.add_argument("--joy", action="store_true", help=f"also drive from sensor_msgs/Joy on {JOY_TOPIC}")
     p.add_argument("--joy-map", type=Path, metavar="FILE",
                    help="YAML joystick map (axis_vx, axis_vy, axis_wz, deadman, modes, deadzone, timeout)")

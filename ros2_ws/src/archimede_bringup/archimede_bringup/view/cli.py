@@ -17,6 +17,7 @@ from archimede_bringup import discovery
 from archimede_bringup.launcher import Launcher, LaunchError
 from archimede_bringup.stack import VIEW
 from archimede_bringup.view.channels import DEFAULT_ADDRESS, DEFAULT_PORT
+from archimede_description.arguments import integer, positive_number
 
 
 def layout_path() -> Path:
@@ -32,21 +33,16 @@ def layout_path() -> Path:
     return Path(__file__).resolve().parents[2] / "config" / "foxglove-layout.json"
 
 
-def _port(text: str) -> int:
-    if not text.isdigit() or len(text) > 5 or int(text) > 65535:
-        raise argparse.ArgumentTypeError(f"--port must be an integer 0..65535, got {text!r}")
-    return int(text)
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="archimede view", description=__doc__.split("\n\n")[0])
-    p.add_argument("--port", type=_port, default=DEFAULT_PORT,
+    p.add_argument("--port", type=integer("--port", low=0, high=65535), default=DEFAULT_PORT,
                    help=f"WebSocket port (default {DEFAULT_PORT})")
     p.add_argument("--address", default=DEFAULT_ADDRESS,
                    help=f"address to serve on (default {DEFAULT_ADDRESS}; 0.0.0.0 to let other machines in)")
     p.add_argument("--no-state", action="store_true",
                    help="serve only (another robot_state, or robot_state_publisher, already runs)")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--duration", type=positive_number("--duration", high=1e7, unit="s"), default=None,
+                   help="stop after this many seconds")
     discovery.add_arguments(p)
     return p
 
