@@ -60,6 +60,31 @@ def report(commanded: dict, odom: tuple[Pose2D, Pose2D] | None,
     return out
 
 
+MOVED_SHARE = 0.5  # of the commanded motion, over the commands' simulated time: the rover drove
+ODOM_AGREEMENT = (0.1, 0.02)  # odometry within 10 % of the ground truth's travel plus 2 cm (or rad)
+
+
+def verdict(commanded: dict, summary: dict, sim_seconds: float) -> list[str]:
+    """What the ground truth says did not happen (empty: the drive did what was commanded, and
+    odometry saw it): at least MOVED_SHARE of the commanded distance and turn over the commands'
+    simulated duration, and odometry within ODOM_AGREEMENT of it."""
+    truth, odom = summary["ground_truth"], summary["odom"]
+    problems = []
+    distance = math.hypot(commanded["vx"], commanded["vy"]) * sim_seconds
+    turn = abs(commanded["wz"]) * sim_seconds
+    if distance > 0.01 and truth["distance"] < MOVED_SHARE * distance:
+        problems.append(f"the rover moved {truth['distance']:.3f} m of the {distance:.3f} m commanded")
+    if turn > 0.05 and abs(truth["yaw_change"]) < MOVED_SHARE * turn:
+        problems.append(f"the rover turned {truth['yaw_change']:.3f} rad of the {turn:.3f} rad commanded")
+    rel, absolute = ODOM_AGREEMENT
+    if abs(odom["distance"] - truth["distance"]) > rel * truth["distance"] + absolute:
+        problems.append(f"odometry says {odom['distance']:.3f} m, the ground truth {truth['distance']:.3f} m")
+    if abs(odom["yaw_change"] - truth["yaw_change"]) > rel * abs(truth["yaw_change"]) + absolute:
+        problems.append(f"odometry says {odom['yaw_change']:.3f} rad, the ground truth "
+                        f"{truth['yaw_change']:.3f} rad")
+    return problems
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="archimede drive", description=__doc__.split("\n\n")[0])
     p.add_argument("--vx", type=finite_number("--vx"), default=0.0, help="forward speed [m/s]")
@@ -75,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds to wait for a /cmd_vel subscriber (and, with --report, for /odom)")
     p.add_argument("--report", action="store_true", help="report odometry and ground truth travel")
     p.add_argument("--ground-truth", action="store_true",
-                   help=f"with --report, wait for {GROUND_TRUTH_TOPIC} (a simulator) and fail without it")
+                   help=f"with --report, wait for {GROUND_TRUTH_TOPIC} (a simulator), and fail (exit 1) "
+                        "unless the rover did what was commanded and odometry agrees")
     p.add_argument("--out", type=output_file("--out"), help="also write the report as JSON here")
     return p
 
@@ -87,11 +113,13 @@ class _Follower:
         from nav_msgs.msg import Odometry
 
         self.latest: Pose2D | None = None
+        self.stamp = 0.0  # of the latest, on the publisher's clock (simulated time in a simulation)
         node.create_subscription(Odometry, topic, self._on, 10)
 
     def _on(self, msg) -> None:
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         self.latest = Pose2D(p.x, p.y, yaw_of(q.x, q.y, q.z, q.w))
+        self.stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def _spin_for(executor, seconds: float, until=lambda: False) -> bool:
@@ -138,6 +166,7 @@ def run(args) -> int:
             else:  # take it if a simulator is already talking
                 _spin_for(executor, 0.5, lambda: truth.latest is not None)
         starts = (odom.latest, truth.latest) if odom is not None else (None, None)
+        truth_t0 = truth.stamp if truth is not None else 0.0
         command = Twist()
         command.linear.x, command.linear.y, command.angular.z = args.vx, args.vy, args.wz
         period = 1.0 / args.rate
@@ -153,8 +182,11 @@ def run(args) -> int:
         print(f"sent {sent} commands in {time.monotonic() - t0:.2f} s, then zero", flush=True)
         if odom is None:
             return 0
+        sim_seconds = truth.stamp - truth_t0  # the commands' duration on the simulator's clock
         _spin_for(executor, SETTLE_S)
         commanded = {"vx": args.vx, "vy": args.vy, "wz": args.wz, "duration": args.duration}
+        if args.ground_truth:
+            commanded["sim_duration"] = sim_seconds
         odom_pair = (starts[0], odom.latest)
         truth_pair = (starts[1], truth.latest) if starts[1] is not None and truth.latest is not None else None
         summary = report(commanded, odom_pair, truth_pair)
@@ -167,6 +199,11 @@ def run(args) -> int:
                 print(f"archimede drive: --out {args.out}: cannot write: {exc.strerror or exc}",
                       file=sys.stderr)
                 return 1
+        if args.ground_truth:
+            problems = verdict(commanded, summary, sim_seconds) if truth_pair else ["no ground truth"]
+            for problem in problems:
+                print(f"archimede drive: {problem}", file=sys.stderr)
+            return 1 if problems else 0
         return 0
     finally:
         executor.shutdown()
@@ -185,4 +222,4 @@ def main(argv: list[str]) -> int:
         return 130
 
 
-__all__ = ["Pose2D", "displacement", "main", "report", "yaw_of"]
+__all__ = ["Pose2D", "displacement", "main", "report", "verdict", "yaw_of"]

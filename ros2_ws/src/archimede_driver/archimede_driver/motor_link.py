@@ -103,10 +103,11 @@ class MotorLink:
 
     def take_events(self) -> list[tuple[str, int]]:
         now = self._events.copy()
-        due = [(EVENTS[k], i) for i in range(self.n) for k in range(len(EVENTS))
-               for _ in range(int(now[i, k] - self._seen_events[i, k]))]
+        new = now - self._seen_events
+        if not new.any():  # the usual case, every chunk: keep it cheap
+            return []
         self._seen_events = now
-        return due
+        return [(EVENTS[k], int(i)) for i, k in zip(*np.nonzero(new), strict=True) for _ in range(new[i, k])]
 
     def publish(self, clock: float, outputs: np.ndarray) -> None:
         slot = (int(self._header[1]) + 1) % SLOTS

@@ -354,7 +354,7 @@ def cmd_serve(args) -> int:
     finally:
         host.stop()
         pacing = host.runner.pacing
-        torque_on = sum(1 for k in range(8) if engine.firmware.enabled[k])
+        torque_on = engine.torque_on
         print(f"sim serve: stopped at sim time {engine.time:.3f} s after {pacing.wall_s:.3f} s of real time "
               f"(behind by {pacing.lag_s:.3f} s), {torque_on} motors with torque on", flush=True)
         executor.shutdown()

@@ -112,7 +112,7 @@ class GroundTruthNode(Node):
         d_sim, d_step, d_behind, d_wall = (a - b for a, b in zip(sample, self._last_diag, strict=True))
         self._last_diag = sample
         factor = d_sim / d_wall if d_wall > 0.0 else 1.0
-        torque_on = sum(1 for k in range(8) if engine.firmware.enabled[k])
+        torque_on = engine.torque_on
         status = DiagnosticStatus(name="sim: plant", hardware_id="archimede_sim")
         if factor < SLOW_FACTOR:
             status.level = DiagnosticStatus.WARN

@@ -43,6 +43,7 @@ MOTOR_Q = slice(STEER_Q, STEER_Q + 8)
 MOTOR_U = slice(NDOF + STEER_Q, NDOF + STEER_Q + 8)
 JOINT_NAMES = tuple(COORDINATES[6:])  # every joint of the model: bogie, S-structures, steer, wheels
 SETTLE_S = 0.3  # s on the ground, motors holding, before the bus takes over
+HEAT_EVERY_S = 0.05  # s of simulated time between updates of the motors' temperatures
 _dp = ctypes.POINTER(ctypes.c_double)
 _lp = ctypes.POINTER(ctypes.c_long)
 
@@ -153,13 +154,19 @@ class SimEngine:
         self._rtol, self._atol = stepper.rtol, stepper.atol
         self._substeps = stepper.substeps(CONTROL_PERIOD) if stepper.step else 1
         self._h, self._stats = stepper.h, stepper.stats
+        self._pointers = (self.x.ctypes.data_as(_dp), self._h.ctypes.data_as(_dp),
+                          self._stats.ctypes.data_as(_lp))
         limits = MotorLimits.from_rover(rover)
         direction, offset = np.ones(8), np.zeros(8)
         direction[self.sim_index], offset[self.sim_index] = self.direction, self.offset
         self.firmware = compiled_motors(MotorBank(limits, 8), direction, offset)
-        for k in range(8):
-            self.firmware.enabled[k] = 0  # a motor the bus does not have, or not yet switched on
+        # numpy views onto the firmware's arrays: registers in and present values out in one go.
+        self._fw = {name: np.ctypeslib.as_array(getattr(self.firmware, name))
+                    for name, kind in type(self.firmware)._fields_ if getattr(kind, "_length_", 0) == 8}
+        self._fw["enabled"][:] = 0  # a motor the bus does not have, or not yet switched on
+        self._firmware_p = ctypes.byref(self.firmware)
         self.thermal = Thermal(limits, self.n)
+        self._unheated = 0.0
         self.time = 0.0
         self.wall_stepping_s = 0.0  # wall time spent in run(), for the real-time capacity
         self._accel = np.zeros(3)
@@ -175,26 +182,21 @@ class SimEngine:
 
     # -- the engine seam ----------------------------------------------------------------------------
     def load(self, inputs: np.ndarray) -> None:
-        f = self.firmware
         for name, field in _FIRMWARE_INPUTS.items():
-            target = getattr(f, field)
-            for i, k in enumerate(self.sim_index):
-                value = float(inputs[name][i])
-                target[k] = int(value) if field in ("mode", "enabled") else value
+            self._fw[field][self.sim_index] = inputs[name]  # mode and enabled: cast to the C ints
 
     def reboot(self, index: int) -> None:
-        k = int(self.sim_index[index])
-        self.firmware.integral[k] = 0.0
-        self.firmware.was_active[k] = 0
+        k = self.sim_index[index]
+        self._fw["integral"][k] = 0.0
+        self._fw["was_active"][k] = 0
 
     def clear_turns(self, index: int) -> None:
         """A multi-turn CLEAR: the shaft reads within one turn again (the joint does not move)."""
-        k = int(self.sim_index[index])
-        f = self.firmware
-        shaft = f.direction[k] * (self.x[STEER_Q + k] - f.offset[k])
-        turns = shaft - (math.remainder(shaft, 2.0 * math.pi))
-        f.offset[k] += f.direction[k] * turns
-        f.position_trajectory[k] -= turns
+        k, f = self.sim_index[index], self._fw
+        shaft = f["direction"][k] * (self.x[STEER_Q + k] - f["offset"][k])
+        turns = shaft - math.remainder(shaft, 2.0 * math.pi)
+        f["offset"][k] += f["direction"][k] * turns
+        f["position_trajectory"][k] -= turns
 
     def run(self, until: float) -> None:
         n = math.floor((until - self.time) / CONTROL_PERIOD + 1e-9)
@@ -202,10 +204,10 @@ class SimEngine:
             return
         u0 = self.x[NDOF:NDOF + 3].copy()
         start = time.perf_counter()
+        x_p, h_p, stats_p = self._pointers
         done = self.model.lib.am_run(
-            self.model._ptr, ctypes.byref(self.firmware), self.x.ctypes.data_as(_dp), self.time, n,
-            CONTROL_PERIOD, C_METHODS[self.integrator], self._substeps, self._rtol, self._atol,
-            self._h.ctypes.data_as(_dp), self._stats.ctypes.data_as(_lp), None, None)
+            self.model._ptr, self._firmware_p, x_p, self.time, n, CONTROL_PERIOD,
+            C_METHODS[self.integrator], self._substeps, self._rtol, self._atol, h_p, stats_p, None, None)
         self.wall_stepping_s += time.perf_counter() - start
         if done != n:
             failed = self.time + (done + 1) * CONTROL_PERIOD
@@ -213,26 +215,29 @@ class SimEngine:
         dt = n * CONTROL_PERIOD
         self.time += dt
         self._accel = (self.x[NDOF:NDOF + 3] - u0) / dt
-        self.thermal.heat(self._motor_values("current"), dt)
+        self._unheated += dt
+        if self._unheated >= HEAT_EVERY_S:  # temperatures change over minutes
+            self.thermal.heat(self._motor_values("current"), self._unheated)
+            self._unheated = 0.0
         self._snapshot = (self.time, self.x.copy(), self._accel.copy())
 
     def _motor_values(self, field: str) -> np.ndarray:
-        values = getattr(self.firmware, field)
-        return np.array([values[k] for k in self.sim_index])
+        return self._fw[field][self.sim_index]
 
     def outputs(self) -> np.ndarray:
         out = np.empty(self.n, OUTPUT_DTYPE)
-        f = self.firmware
-        d = np.array([f.direction[k] for k in self.sim_index])
-        off = np.array([f.offset[k] for k in self.sim_index])
-        out["position"] = d * (self.x[MOTOR_Q][self.sim_index] - off)
-        out["velocity"] = d * self.x[MOTOR_U][self.sim_index]
-        out["current"] = self._motor_values("current")
-        out["duty"] = self._motor_values("duty")
-        out["position_trajectory"] = self._motor_values("position_trajectory")
-        out["velocity_trajectory"] = self._motor_values("velocity_trajectory")
+        f, k = self._fw, self.sim_index
+        out["position"] = f["direction"][k] * (self.x[MOTOR_Q][k] - f["offset"][k])
+        out["velocity"] = f["direction"][k] * self.x[MOTOR_U][k]
+        for name in ("current", "duty", "position_trajectory", "velocity_trajectory"):
+            out[name] = f[name][k]
         out["temperature"] = self.thermal.temperature
         return out
+
+    @property
+    def torque_on(self) -> int:
+        """How many motors have torque on."""
+        return int(np.count_nonzero(self._fw["enabled"]))
 
     # -- what a ground-truth publisher reads -------------------------------------------------------------
     @property
