@@ -17,14 +17,7 @@ from pathlib import Path
 
 from archimede_description import load_rover
 from archimede_driver import protocol as p
-from archimede_driver.wheel_driver import (
-    DIAG_EVERY,
-    GOAL_BLOCK,
-    HEALTH_BLOCK,
-    STATE_BLOCK,
-    DriverConfig,
-    WheelDriver,
-)
+from archimede_driver.wheel_driver import GOAL_BLOCK, STATE_BLOCK, DriverConfig, WheelDriver
 
 SECONDS = 1.5
 REPEATS = 3
@@ -32,6 +25,8 @@ RESULTS = Path(__file__).resolve().parent / "results" / "bench_driver_cycle.json
 
 
 def wire_bytes_per_cycle(ids: list[int], fast: bool) -> float:
+    """Bytes on the wire per cycle: the goals' sync write, the state read and its replies (the
+    driver's whole cycle: health rides in the state block)."""
     goal = p.sync_write(*GOAL_BLOCK, {i: bytes(GOAL_BLOCK[1]) for i in ids})
     state_req = p.sync_read(*STATE_BLOCK, ids, fast=fast)
     n = STATE_BLOCK[1]
@@ -39,11 +34,7 @@ def wire_bytes_per_cycle(ids: list[int], fast: bool) -> float:
         state_rep = len(p.encode_fast_status([(i, 0, bytes(n)) for i in ids]))
     else:
         state_rep = len(ids) * len(p.encode_status(1, 0, bytes(n)))
-    health = len(p.sync_read(*HEALTH_BLOCK, ids)) + len(ids) * len(
-        p.encode_status(1, 0, bytes(HEALTH_BLOCK[1]))
-    )
-    health += len(p.sync_read(70, 1, ids)) + len(ids) * len(p.encode_status(1, 0, b"\x00"))
-    return len(goal) + len(state_req) + state_rep + health / DIAG_EVERY
+    return len(goal) + len(state_req) + state_rep
 
 
 _ECHO = """

@@ -9,6 +9,7 @@ as anything but a `CommunicationError` or a `StatusError`.
 
 from __future__ import annotations
 
+import os
 import select
 import termios
 import time
@@ -22,6 +23,7 @@ from archimede_driver.fakebus import wire_time
 
 DEFAULT_MARGIN = 0.015  # s: USB CDC round trip plus scheduling jitter on the host
 MAX_MARGIN = 0.1  # s: the most the learnt reply latency may stretch a deadline to
+WRITE_TIMEOUT = 1.0  # s a full output buffer may hold a write up
 
 
 class ReplyLatency:
@@ -115,9 +117,21 @@ class DynamixelClient:
         try:
             self.serial.reset_input_buffer()
             self.decoder.discard()
-            self.serial.write(frame)
+            self._write(frame)
         except (serial.SerialException, OSError, termios.error) as err:
             raise PortError(f"{self.port_name}: write failed: {err}") from err
+
+    def _write(self, frame: bytes) -> None:
+        """Straight to the descriptor (pyserial's write costs more than the bytes' wire time at
+        1 Mbit/s); a full output buffer is waited on for at most WRITE_TIMEOUT."""
+        fd, view, deadline = self.serial.fileno(), memoryview(frame), time.monotonic() + WRITE_TIMEOUT
+        while view:
+            try:
+                view = view[os.write(fd, view):]
+            except BlockingIOError:
+                left = deadline - time.monotonic()
+                if left <= 0.0 or not select.select([], [fd], [], left)[1]:
+                    raise PortError(f"{self.port_name}: write timed out after {WRITE_TIMEOUT} s") from None
 
     def _collect(
         self, frame: bytes, ids: Sequence[int], reply_bytes: int, what: str, params: int | None = None,

@@ -158,6 +158,16 @@ _TABLE = [
     Register("present_temperature", 146, 1, R, False, 25, 0, 255, 1.0, si_unit="degC"),
     Register("backup_ready", 147, 1, R, False, 0, 0, 1),
 ]
+# Indirect Address n (2 bytes, the control-table address whose byte Indirect Data n stands for):
+# a read or write of Indirect Data n is one of that address. 1-28 then 29-56, two separate runs.
+INDIRECT_RUNS = ((168, 224, 28), (578, 634, 28))  # (first address register, first data byte, count)
+for _first_address, _first_data, _count in INDIRECT_RUNS:
+    for _k in range(_count):
+        _n = _k + 1 + (0 if _first_address == 168 else 28)
+        _TABLE.append(Register(f"indirect_address_{_n}", _first_address + 2 * _k, 2, R, True,
+                               _first_data + _k, 64, TABLE_SIZE - 1))
+        _TABLE.append(Register(f"indirect_data_{_n}", _first_data + _k, 1, R, True, 0, 0, 255))
+INDIRECT_DATA = {data + k: address + 2 * k for address, data, count in INDIRECT_RUNS for k in range(count)}
 
 REGISTERS: dict[str, Register] = {r.name: r for r in _TABLE}
 BAUD_RATES = {

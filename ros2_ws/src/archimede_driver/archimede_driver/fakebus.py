@@ -81,6 +81,11 @@ _REGISTERS = np.dtype({
     "itemsize": ct.TABLE_SIZE,
 })
 _DEFAULT_TABLE = np.frombuffer(bytes(ct.default_table()), np.uint8)
+_INDIRECT_DATA = np.array(sorted(ct.INDIRECT_DATA))  # indirect data bytes, and their address registers
+_INDIRECT_ADDRESS_LOW = np.array([ct.INDIRECT_DATA[a] for a in _INDIRECT_DATA])
+_INDIRECT_ADDRESS_HIGH = _INDIRECT_ADDRESS_LOW + 1
+_INDIRECT_ADDRESS_BYTES = np.concatenate([_INDIRECT_ADDRESS_LOW, _INDIRECT_ADDRESS_HIGH])
+_FIRST_INDIRECT_DATA = int(_INDIRECT_DATA[0])  # below it, no byte is an indirect one
 _INT32 = (-(2**31), 2**31 - 1)
 
 
@@ -164,6 +169,7 @@ class FakeDevice:
     def __init__(self, motor_id: int, baud_code: int, mem: np.ndarray | None = None):
         self.mem = mem if mem is not None else _DEFAULT_TABLE.copy()  # a row of the bus's tables
         self.mem[:] = _DEFAULT_TABLE
+        self._index_key, self._index_cache = b"", None
         self._set("id", motor_id)
         self._set("baud_rate", baud_code)
         self.registered: tuple[int, bytes] | None = None
@@ -208,26 +214,70 @@ class FakeDevice:
         if option == 0x02:
             self._set("baud_rate", keep_baud)
 
+    # ---- indirect addressing: Indirect Data n is the byte Indirect Address n names -------------
+    def _index(self) -> np.ndarray:
+        """Each table address's target (itself, or for indirect data the byte its address names),
+        rebuilt only when an indirect address changed: the state read goes through it every cycle."""
+        key = self.mem[_INDIRECT_ADDRESS_BYTES].tobytes()
+        if key != self._index_key:
+            index = np.arange(ct.TABLE_SIZE)
+            named = self.mem[_INDIRECT_ADDRESS_LOW].astype(np.int64) | self.mem[_INDIRECT_ADDRESS_HIGH] << 8
+            index[_INDIRECT_DATA] = np.minimum(named, ct.TABLE_SIZE - 1)
+            self._index_cache, self._index_key = index, key
+        return self._index_cache
+
+    def _runs(self, address: int, data: bytes) -> list[tuple[int, bytes]]:
+        """A write as runs of consecutive target bytes (indirect data written through)."""
+        runs: list[tuple[int, bytearray]] = []
+        for target, byte in zip(self._index()[address:address + len(data)], data, strict=True):
+            if runs and runs[-1][0] + len(runs[-1][1]) == target:
+                runs[-1][1].append(byte)
+            else:
+                runs.append((int(target), bytearray((byte,))))
+        return [(a, bytes(b)) for a, b in runs]
+
+    def read(self, address: int, length: int) -> bytes:
+        """The table's bytes as the firmware answers a read (indirect data read through)."""
+        if address + length <= _FIRST_INDIRECT_DATA:
+            return self.mem[address:address + length].tobytes()
+        return self.mem[self._index()[address:address + length]].tobytes()
+
     def check_write(self, address: int, data: bytes) -> int:
         """Error number a write would get (0 if accepted): the firmware's checks, in its order."""
+        if address < 0 or address + len(data) > ct.TABLE_SIZE:
+            return p.AccessError.code
+        if address + len(data) > _FIRST_INDIRECT_DATA:
+            for target, chunk in self._runs(address, data):
+                code = self._check_direct(target, chunk)
+                if code:
+                    return code
+            return 0
+        return self._check_direct(address, data)
+
+    def _check_direct(self, address: int, data: bytes) -> int:
         end = address + len(data)
         if address < 0 or end > ct.TABLE_SIZE:
             return p.AccessError.code
+        torque_on = tripped = None  # read once, and only if a register asks
         for r in ct.registers_in(address, len(data)):
             if r.address < address or r.address + r.size > end:
                 return p.DataLengthError.code
             if not r.writable:
                 return p.AccessError.code
-            if r.area is ct.Area.EEPROM and self.torque_on:
-                return p.AccessError.code
+            if r.area is ct.Area.EEPROM:
+                torque_on = self.torque_on if torque_on is None else torque_on
+                if torque_on:
+                    return p.AccessError.code
             raw = r.decode(data[r.address - address :])
             if not r.minimum <= raw <= r.maximum:
                 return p.DataRangeError.code
-            if r.name in _GOAL_REGISTERS and self.get("bus_watchdog") == -1:
-                return p.DataRangeError.code
-            limit = self._limit_error(r.name, raw)
-            if limit:
-                return limit
+            if r.name in _GOAL_REGISTERS:
+                tripped = self.get("bus_watchdog") == -1 if tripped is None else tripped
+                if tripped:
+                    return p.DataRangeError.code
+                limit = self._limit_error(r.name, raw)
+                if limit:
+                    return limit
             if r.name == "torque_enable" and raw == 1 and self.shut_down:
                 return p.ResultFail.code
         return 0
@@ -247,6 +297,13 @@ class FakeDevice:
         return 0
 
     def apply_write(self, address: int, data: bytes) -> None:
+        if address + len(data) > _FIRST_INDIRECT_DATA:
+            for target, chunk in self._runs(address, data):
+                self._apply_direct(target, chunk)
+            return
+        self._apply_direct(address, data)
+
+    def _apply_direct(self, address: int, data: bytes) -> None:
         old_mode = self.get("operating_mode")
         self.mem[address : address + len(data)] = np.frombuffer(data, np.uint8)
         if self.get("operating_mode") != old_mode:
@@ -469,7 +526,7 @@ class FakeBus:
     def _read(self, dev: FakeDevice, address: int, length: int) -> tuple[int, bytes]:
         if length < 1 or address + length > ct.TABLE_SIZE:
             return p.AccessError.code, b""
-        return 0, bytes(dev.mem[address : address + length])
+        return 0, dev.read(address, length)
 
     def _unicast(self, dev: FakeDevice, inst: int, params: bytes) -> bytes | None:
         if inst == Instruction.PING:

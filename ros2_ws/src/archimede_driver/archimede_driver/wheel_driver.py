@@ -2,8 +2,9 @@
 
 No rclpy here. `WheelDriver.step(now)` runs one cycle on the bus: a single sync write of every
 motor's goals (the contiguous block Goal Velocity..Goal Position, so steer and drive motors
-share it), a single (fast) sync read of Present Current..Present Position, and every
-`DIAG_EVERY` cycles a sync read of Hardware Error, voltage and temperature. Joint values are SI
+share it) and a single (fast) sync read of every motor's state and health, gathered into one
+block by the motors' indirect addresses (`STATE`): so each cycle is two packets and a hardware
+error or a tripped watchdog is seen within a cycle. Joint values are SI
 in `archimede_description.JOINT_NAMES` order; directions (mirrored right side) and steering
 offsets are applied here and nowhere else.
 """
@@ -22,7 +23,6 @@ from archimede_driver.motor_model import MotorLimits, OperatingMode
 from archimede_driver.protocol import ProtocolError, StatusError
 
 POLICIES = ("reboot", "safe")
-DIAG_EVERY = 10  # cycles between health reads
 LIMIT_TOLERANCE = 1e-9  # rad: rounding in the kinematics is not a limit violation (well under a tick)
 # s without a wheel command before the wheels are stopped (the kinematics sends at 50 Hz: a dozen
 # lost messages); the kinematics' own /cmd_vel timeout is what stops a rover whose teleop went quiet.
@@ -33,11 +33,20 @@ SCAN_ROUNDS = 5  # pings of each silent motor while configuring, before it is le
 RESCAN_FIRST, RESCAN_MAX = 10, 200  # cycles before a silent motor is pinged again, doubling per miss
 BOOT_PINGS = 20  # pings (each waits a reply timeout) for a rebooted motor to come back
 GOAL_BLOCK = (ct.reg("goal_velocity").address, 16)  # goal velocity, profile acc/vel, goal position
-# Realtime Tick (the motor's own millisecond clock) ... present current, velocity, position: a reply
-# whose tick has not moved is not a new reading (Protocol 2.0 has no sequence numbers, so a reply too
-# late for its own request would otherwise pass for the next one's).
-STATE_BLOCK = (ct.reg("realtime_tick").address, 16)
-HEALTH_BLOCK = (ct.reg("present_input_voltage").address, 3)  # voltage, temperature
+# What each cycle reads of every motor, in this order, through Indirect Data 1.. (the registers are
+# scattered over the table). The Realtime Tick (the motor's own millisecond clock) dates the reading:
+# one whose tick has not moved is not new (Protocol 2.0 has no sequence numbers, so a reply too late
+# for its own request would otherwise pass for the next one's).
+STATE = ("realtime_tick", "present_current", "present_velocity", "present_position",
+         "hardware_error_status", "bus_watchdog", "present_input_voltage", "present_temperature")
+STATE_OFFSETS = {}
+_offset = 0
+for _name in STATE:
+    STATE_OFFSETS[_name] = _offset
+    _offset += ct.reg(_name).size
+STATE_BLOCK = (ct.reg("indirect_data_1").address, _offset)  # the block the indirect addresses fill
+STATE_ADDRESSES = b"".join(  # Indirect Address 1.. : every byte of STATE, in order
+    (ct.reg(name).address + k).to_bytes(2, "little") for name in STATE for k in range(ct.reg(name).size))
 
 
 class CommandError(ValueError):
@@ -259,6 +268,7 @@ class WheelDriver:
         put("torque_enable", 0)
         put("bus_watchdog", 0)  # clears a trip (host gone): goal writes are refused until then
         put("return_delay_time", 0)
+        c.write(i, ct.reg("indirect_address_1").address, STATE_ADDRESSES)  # RAM: again after a reboot
         mode = OperatingMode.POSITION if joint.steer else OperatingMode.VELOCITY
         put("operating_mode", int(mode))
         put("homing_offset", self._homing_offset(joint))
@@ -290,8 +300,6 @@ class WheelDriver:
         try:
             self._write_goals(now)
             fresh = self._read_state()
-            if self.cycles % DIAG_EVERY == 0:
-                self._read_health()
             self._rescan()
             self._handle_hardware_errors()
         except PortError as err:
@@ -347,57 +355,42 @@ class WheelDriver:
             got = self.client.sync_read(*STATE_BLOCK, ids, fast=self.config.fast_read)
         except NoReply:
             return fresh
-        tick, cur = ct.reg("realtime_tick"), ct.reg("present_current")
-        vel, pos = ct.reg("present_velocity"), ct.reg("present_position")
+        regs = {name: ct.reg(name) for name in STATE}
+
+        def value(data: bytes, name: str) -> int:
+            return regs[name].decode(data[STATE_OFFSETS[name]:])
+
+        tripped = []
         for k, joint in enumerate(self.joints):
             if joint.motor_id not in got:
                 continue
             error, data = got[joint.motor_id]
-            if error & 0x80:  # alert: Hardware Error Status has something to say
+            h = self.health[joint.name]
+            h.hardware_error = value(data, "hardware_error_status")
+            if error & 0x80 or h.hardware_error:  # the alert bit, or Hardware Error Status itself
                 self._alerts.add(joint.name)
-            stamp = tick.decode(data[0:2])
+            h.voltage = regs["present_input_voltage"].to_si(value(data, "present_input_voltage"))
+            h.temperature = regs["present_temperature"].to_si(value(data, "present_temperature"))
+            if value(data, "bus_watchdog") == -1:  # a stalled host tripped it: stopped, refusing goals
+                tripped.append(joint.motor_id)
+            stamp = value(data, "realtime_tick")
             if stamp == self._ticks_read.get(joint.name):
                 continue  # the motor's clock has not moved: an old reply, not a new reading
             self._ticks_read[joint.name] = stamp
             d = joint.direction
-            ticks = pos.decode(data[12:16])
-            self.position[k] = d * (ticks - units.CENTRE_TICK) * units.RAD_PER_TICK
-            self.velocity[k] = d * vel.to_si(vel.decode(data[8:12]))
-            self.effort[k] = d * cur.to_si(cur.decode(data[6:8])) * self.limits.torque_per_amp
+            self.position[k] = d * (value(data, "present_position") - units.CENTRE_TICK) * units.RAD_PER_TICK
+            self.velocity[k] = d * regs["present_velocity"].to_si(value(data, "present_velocity"))
+            self.effort[k] = (d * regs["present_current"].to_si(value(data, "present_current"))
+                              * self.limits.torque_per_amp)
             fresh[k] = True
+        if tripped:
+            self.watchdog_trips += len(tripped)
+            active = {j.motor_id for j in self._active()}
+            self._arm_watchdog([i for i in tripped if i in active])
         for joint, ok in zip(self.joints, fresh, strict=True):
             if not ok and self.health[joint.name].responding:
                 self.health[joint.name].stale_reads += 1
         return fresh
-
-    def _read_health(self) -> None:
-        ids = self._responding_ids()
-        if not ids:
-            return
-        hw = ct.reg("hardware_error_status")
-        volt, temp = ct.reg("present_input_voltage"), ct.reg("present_temperature")
-        wd = ct.reg("bus_watchdog")
-        try:
-            got = self.client.sync_read(*HEALTH_BLOCK, ids)
-            errors = self.client.sync_read(hw.address, 1, ids)
-            watchdogs = self.client.sync_read(wd.address, 1, ids)
-        except NoReply:
-            return
-        # A stalled host (or a lost bus) tripped the watchdog: the motors stopped and refuse goals.
-        tripped = [i for i, (_, data) in watchdogs.items() if wd.decode(data) == -1]
-        if tripped:
-            self.watchdog_trips += len(tripped)
-            self._arm_watchdog([i for i in tripped if i in {j.motor_id for j in self._active()}])
-        for joint in self.joints:
-            h = self.health[joint.name]
-            if joint.motor_id in got:
-                data = got[joint.motor_id][1]
-                h.voltage = volt.to_si(volt.decode(data[0:2]))
-                h.temperature = temp.to_si(temp.decode(data[2:3]))
-            if joint.motor_id in errors:
-                h.hardware_error = errors[joint.motor_id][1][0]
-                if h.hardware_error:
-                    self._alerts.add(joint.name)
 
     def _handle_hardware_errors(self) -> None:
         if not self._alerts:

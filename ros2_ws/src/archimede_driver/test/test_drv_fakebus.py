@@ -241,3 +241,27 @@ def test_a_simulator_can_stand_in_for_the_free_shafts():
     torques = np.array(sim.torques)
     assert np.all(torques[:, 1] == 0.0)  # torque off: no push
     assert np.all(torques[-5:, 0] < 0.0)  # pushing back towards the goal, against the held joint
+
+
+def test_indirect_data_reads_and_writes_the_bytes_its_addresses_name(bus):
+    """Indirect Address n names a byte of the table; Indirect Data n reads it (and writes it, with
+    that register's own checks), so scattered registers read as one block."""
+    position, temperature = ct.reg("present_position"), ct.reg("present_temperature")
+    for k in range(4):
+        write(bus, 7, f"indirect_address_{k + 1}", position.address + k)
+    write(bus, 7, "indirect_address_5", temperature.address)
+    run_for(bus, 0.05)
+    block = status(bus, p.read(7, ct.reg("indirect_data_1").address, 5)).params
+    direct = status(bus, p.read(7, position.address, 4)).params
+    assert block[:4] == direct and block[4] == read(bus, 7, "present_temperature")
+    # Written through: a goal velocity beyond the limit is refused as a direct write would be.
+    write(bus, 7, "operating_mode", 1)
+    goal = ct.reg("goal_velocity")
+    for k in range(4):
+        write(bus, 7, f"indirect_address_{k + 6}", goal.address + k)
+    first = ct.reg("indirect_data_6").address
+    assert status(bus, p.write(7, first, goal.encode(100))).error == 0
+    assert read(bus, 7, "goal_velocity") == 100
+    too_fast = read(bus, 7, "velocity_limit") + 1
+    assert status(bus, p.write(7, first, goal.encode(too_fast))).error == p.DataLimitError.code
+    assert read(bus, 7, "goal_velocity") == 100

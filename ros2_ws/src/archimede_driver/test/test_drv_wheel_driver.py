@@ -89,7 +89,7 @@ def test_corrupt_missing_and_late_replies_are_counted_not_fatal(bench):
     driver, _, bus = bench
     cycle(driver, 0.1)
     bus.faults.corrupt(3)
-    bus.faults.drop(3, motor_id=ROVER.motors.wheels["rl"].drive_id)
+    bus.faults.drop(3)  # the cycle's one Fast Sync Read reply carries every motor
     bus.faults.delay(2 * MARGIN, 2)
     end = time.monotonic() + 20
     while bus.faults.pending and time.monotonic() < end:
