@@ -42,8 +42,10 @@ class BusHost:
             cmd += ["--control", self.control]
         if self.realtime:
             cmd.append("--realtime")
+        # A session of its own: kernels that share CPU time between sessions (autogroup) then never
+        # charge it for the engine's appetite. It dies with this process (PR_SET_PDEATHSIG).
         self.responder = subprocess.Popen(cmd, pass_fds=(self.link.fd,), stdout=subprocess.PIPE,
-                                          stderr=subprocess.STDOUT, text=True)
+                                          stderr=subprocess.STDOUT, text=True, start_new_session=True)
         line = self.responder.stdout.readline()  # its start-up line (" -> /dev/pts/N"), or its complaint
         if " -> " not in line:
             rest = (line + self.responder.stdout.read()).strip()

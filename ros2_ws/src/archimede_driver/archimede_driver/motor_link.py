@@ -15,6 +15,7 @@ increments and the engine acts on.
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 import os
 import threading
@@ -29,6 +30,7 @@ SLOTS = 3
 EVENTS = ("reboot", "clear_turns")
 _HEADER = 8  # int64 words: inputs published, outputs published, motors, the engine's pid, spare
 MAX_LAG_S = 0.1  # s the motors' clock may trail real time before it is let fall behind for good
+ENGINE_NICE = 5  # the engine thread's niceness: on a busy machine the physics yields first
 
 
 def _size(n: int) -> int:
@@ -190,6 +192,11 @@ class EngineRunner:
         return self._lock
 
     def run(self, stop: threading.Event) -> None:
+        """Step until `stop`. The thread first lowers its own priority (no privilege needed): when
+        the machine is busy, the processes that answer the bus and drive the rover go first and the
+        physics falls behind, which a stack on simulated time absorbs."""
+        with contextlib.suppress(OSError, AttributeError):
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), ENGINE_NICE)
         wall0 = self._clock()
         start = anchor = self.engine.time  # motor time the wall clock is measured from
         with self._lock:
