@@ -1,17 +1,18 @@
-"""The closed loop's speed: the simulator's real-time factor while driving, and command latency.
+"""The closed loop as users run it: latency, loop rate, stopping and the simulator's pace, idle and
+beside two CPU-bound processes.
 
-Two stacks, one after the other in this run, each as real processes on a pty and DDS (the
-`fake` and `sim` profiles' driver and kinematics, their parameters from archimede_bringup.stack):
-  fake: fakebus (free motor shafts) + driver + kinematics
-  sim:  sim serve (the 23-DOF rover) + driver + kinematics
-Per trial, from rest, this process starts publishing a 0.2 m/s forward /cmd_vel at 20 Hz and
-notes when (its own clock, on arrival) the first /joint_states shows all four wheels turning
-(5 % of v / R) and, for sim, the first /ground_truth/odom with the chassis moving (5 % of v);
-then it stops commanding and waits for rest. The fake stack's /cmd_vel -> /joint_states is the
-baseline: the sim's extra latency is what the rover's inertia and the tyres add, plus the
-ground-truth publishing period. The sim serve process reports (its /diagnostics) the sim seconds
-per wall second of plant stepping and that stepping's share of one core; the serve process's
-whole CPU share is read from /proc over the driving trials.
+Each stack is `archimede up fake` or `archimede up sim` as shipped (the real launcher, nothing
+overridden), one after the other in this run, first idle and then with two `while True: pass`
+processes beside it. Per trial, from rest, this process publishes a 0.2 m/s forward /cmd_vel at
+20 Hz for 1.5 s and then stops commanding; it notes:
+  - latency: from its first command (its own clock) to the first /joint_states with all four wheels
+    turning at 5 % of v / R;
+  - loop rate: /joint_states messages per second of the stack's clock while driving (simulated time
+    for sim: its stamps), against the driver's 100 Hz;
+  - stop delay: from the last command to the wheels below 0.05 rad/s for good, on the stack's clock
+    (sim: /ground_truth/joint_states, the wheels themselves; fake: /joint_states);
+  - for sim, the real-time factor while driving from its diagnostics (simulated s per wall s, and the
+    model's capacity: simulated s per wall s spent stepping).
 """
 
 from __future__ import annotations
@@ -19,200 +20,159 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 from _results import publish
 
-from archimede_bringup.launcher import ros_value
-from archimede_bringup.stack import PROFILES
 from archimede_description import load_rover
 
 RESULTS = Path(__file__).resolve().parent / "results" / "loop.json"
 SPEED = 0.2  # m/s
-MOVING = 0.05  # fraction of the commanded speed / wheel rate that counts as moving
-GROUND_TRUTH_HZ = 200.0
+DRIVE_S = 1.5
+MOVING = 0.05  # fraction of the wheel rate that counts as turning
+STOPPED_RATE = 0.05  # rad/s
 ROVER = load_rover()
+WHEELS = ("fl", "fr", "rl", "rr")
 
 
-def _node_command(spec, link) -> list[str]:
-    module = {"driver_node": "archimede_driver.node", "kinematics_node": "archimede_kinematics.node"}
-    params = dict(spec.parameters)
-    if "port" in params:
-        params["port"] = str(link)
-    cmd = [sys.executable, "-m", module[spec.executable], "--ros-args", "-r", f"__node:={spec.name}"]
-    for key, value in params.items():
-        cmd += ["-p", f"{key}:={ros_value(value)}"]
-    return cmd
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def _start(profile: str, link: Path, env: dict) -> list[subprocess.Popen]:
-    if profile == "sim":
-        bus = [sys.executable, "-m", "archimede_sim.cli", "serve", "--link", str(link),
-               "--rate", str(GROUND_TRUTH_HZ)]
-    else:
-        bus = [sys.executable, "-m", "archimede_driver.fakebus_cli", "--link", str(link)]
-    procs = [subprocess.Popen(bus, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
-    end = time.monotonic() + 60
-    while not link.exists():
-        if time.monotonic() > end or procs[0].poll() is not None:
-            raise RuntimeError(f"{profile}: the bus never made its link {link}")
-        time.sleep(0.05)
-    for spec in PROFILES[profile][1:]:
-        procs.append(subprocess.Popen(_node_command(spec, link), env=env, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL))
-    return procs
-
-
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for proc in reversed(procs):
-        proc.send_signal(2)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
-def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _measure(profile: str, trials: int) -> dict:
+def _measure(profile: str, trials: int, hogs: int) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Twist
-    from nav_msgs.msg import Odometry
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    rate_goal = SPEED / ROVER.geometry.wheel_radius
-    state = {"wheels_at": None, "truth_at": None, "wheels_still": True, "truth_still": True, "diag": []}
+    sim = profile == "sim"
+    rate_goal = SPEED / ROVER.geometry.rolling_radius
+    got = {"joints": [], "wheels": [], "diag": [], "clock": [0.0], "first_turning": None}
+
+    def rates(msg):
+        index = {n: k for k, n in enumerate(msg.name)}
+        return [msg.velocity[index[f"wheel_{w}"]] for w in WHEELS if f"wheel_{w}" in index]
 
     def on_joints(msg):
-        rates = dict(zip(msg.name, msg.velocity, strict=True))
-        moving = all(rates[f"wheel_{w}"] > MOVING * rate_goal for w in ("fl", "fr", "rl", "rr"))
-        if moving and state["wheels_at"] is None:
-            state["wheels_at"] = time.perf_counter()
-        state["wheels_still"] = all(abs(rates[f"wheel_{w}"]) < 0.01 for w in ("fl", "fr", "rl", "rr"))
+        got["joints"].append(msg)
+        r = rates(msg)
+        if len(r) == 4 and all(v > MOVING * rate_goal for v in r) and got["first_turning"] is None:
+            got["first_turning"] = time.perf_counter()
+        if not sim:
+            got["wheels"].append((_stamp(msg), max(abs(v) for v in r) if r else 0.0))
 
     def on_truth(msg):
-        vx = msg.twist.twist.linear.x
-        if vx > MOVING * SPEED and state["truth_at"] is None:
-            state["truth_at"] = time.perf_counter()
-        state["truth_still"] = abs(vx) < 0.002
+        got["wheels"].append((_stamp(msg), max(abs(v) for v in rates(msg))))
 
     def on_diag(msg):
         for s in msg.status:
-            if s.name == "sim: plant" and state.get("driving"):
-                state["diag"].append({kv.key: kv.value for kv in s.values})
+            if s.name == "sim: plant":
+                got["diag"].append({kv.key: kv.value for kv in s.values} | {"driving": got.get("driving")})
 
-    with tempfile.TemporaryDirectory() as tmp:
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
-        procs = _start(profile, Path(tmp) / "bus", env)
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx)
-        node = rclpy.create_node(f"bench_loop_{profile}", context=ctx)
-        node.create_subscription(JointState, "/joint_states", on_joints, 50)
-        node.create_subscription(Odometry, "/ground_truth/odom", on_truth, 50)
-        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
-        pub = node.create_publisher(Twist, "/cmd_vel", 10)
-        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-
-        def spin_until(predicate, timeout, every=None):
-            end, next_call = time.monotonic() + timeout, 0.0
-            while time.monotonic() < end:
-                if every is not None and time.monotonic() >= next_call:
-                    every()
-                    next_call = time.monotonic() + 0.05
-                executor.spin_once(timeout_sec=0.002)
-                if predicate():
-                    return True
-            return False
-
-        go, halt = Twist(), Twist()
-        go.linear.x = SPEED
-        sim = profile == "sim"
-        try:
-            # Discovery: the driver is up and the wheels report, the subscription to /cmd_vel is matched.
-            if not spin_until(lambda: pub.get_subscription_count() > 0 and state["wheels_still"], 60):
-                raise RuntimeError(f"{profile}: the stack never came up")
-            spin_until(lambda: False, 2.0)
-            wheels, truth = [], []
-            cpu0, wall0, driving_wall = _cpu_seconds(procs[0].pid), time.monotonic(), 0.0
-            for _ in range(trials):
-                state.update(wheels_at=None, truth_at=None, driving=True)
-                start = time.perf_counter()
-                pub.publish(go)
-                done = (lambda: state["wheels_at"] and state["truth_at"]) if sim else (
-                    lambda: state["wheels_at"])
-                if not spin_until(done, 5.0, every=lambda: pub.publish(go)):
-                    raise RuntimeError(f"{profile}: no motion within 5 s of a command")
-                wheels.append(state["wheels_at"] - start)
-                if sim:
-                    truth.append(state["truth_at"] - start)
-                spin_until(lambda: False, 0.5, every=lambda: pub.publish(go))  # keep driving a little
-                driving_wall += time.perf_counter() - start
-                state["driving"] = False
-                pub.publish(halt)
-                still = (lambda: state["wheels_still"] and state["truth_still"]) if sim else (
-                    lambda: state["wheels_still"])
-                spin_until(still, 5.0)
-                spin_until(lambda: False, 0.2 + random.random() * 0.1)  # decorrelate from the bus cycles
-            cpu_share = (_cpu_seconds(procs[0].pid) - cpu0) / (time.monotonic() - wall0)
-        finally:
-            node.destroy_node()
-            rclpy.shutdown(context=ctx)
-            _stop(procs)
-
-    def pct(values):
-        a = np.array(values) * 1e3
-        return {"p50_ms": round(float(np.percentile(a, 50)), 2),
-                "p99_ms": round(float(np.percentile(a, 99)), 2), "n": len(values)}
-
-    out = {"cmd_vel_to_joint_states": pct(wheels), "bus_process_core_share": round(cpu_share, 3)}
+    load = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(hogs)]
+    stack = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", "up", profile],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node(f"bench_loop_{profile}", context=ctx)
+    node.create_subscription(JointState, "/joint_states", on_joints, 100)
     if sim:
-        def finite(key):
-            return [float(d[key]) for d in state["diag"] if d[key] != "inf"]
+        node.create_subscription(JointState, "/ground_truth/joint_states", on_truth, 100)
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+        node.create_subscription(Clock, "/clock",
+                                 lambda m: got["clock"].append(m.clock.sec + 1e-9 * m.clock.nanosec),
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    pub = node.create_publisher(Twist, "/cmd_vel", 10)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
 
-        rtf, share, cpu_rtf = finite("real_time_factor"), finite("stepping_core_share"), finite(
-            "cpu_real_time_factor")
-        out["cmd_vel_to_ground_truth_motion"] = pct(truth)
-        out["plant_real_time_factor_while_driving"] = {"median": round(float(np.median(rtf)), 2),
-                                                       "min": round(float(np.min(rtf)), 2),
-                                                       "windows": len(rtf)}
-        out["plant_cpu_real_time_factor_while_driving"] = round(float(np.median(cpu_rtf)), 2)
-        out["plant_stepping_core_share_while_driving"] = round(float(np.median(share)), 4)
-        out["skipped_s"] = float(state["diag"][-1]["skipped_s"]) if state["diag"] else None
-        out["driving_wall_s"] = round(driving_wall, 2)
+    def spin_for(seconds, every=None):
+        end, next_call = time.monotonic() + seconds, 0.0
+        while time.monotonic() < end:
+            if every is not None and time.monotonic() >= next_call:
+                every()
+                next_call = time.monotonic() + 0.05
+            executor.spin_once(timeout_sec=0.002)
+
+    def now_on_stack_clock():
+        return got["clock"][-1] if sim else time.time()
+
+    go = Twist()
+    go.linear.x = SPEED
+    latencies, loop_rates, stops = [], [], []
+    try:
+        end = time.monotonic() + 120
+        while not (got["joints"] and pub.get_subscription_count() > 0) and time.monotonic() < end:
+            spin_for(0.1)
+        spin_for(3.0)
+        for _ in range(trials):
+            got["first_turning"] = None
+            got["driving"] = True
+            n0 = len(got["joints"])
+            start = time.perf_counter()
+            spin_for(DRIVE_S, every=lambda: pub.publish(go))
+            last = now_on_stack_clock()
+            got["driving"] = False
+            driving = got["joints"][n0:]
+            if got["first_turning"] is not None:
+                latencies.append(got["first_turning"] - start)
+            if len(driving) > 2:
+                span = _stamp(driving[-1]) - _stamp(driving[0])
+                loop_rates.append((len(driving) - 1) / span)
+            spin_for(2.0)
+            after = [(t, r) for t, r in got["wheels"] if t >= last]
+            moving = [t for t, r in after if r >= STOPPED_RATE]
+            stops.append((moving[-1] - last) if moving else 0.0)
+            spin_for(0.3 + random.random() * 0.2)  # decorrelate from the stack's cycles
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        os.killpg(stack.pid, signal.SIGINT)
+        stack.wait(timeout=60)
+        for proc in load:
+            proc.kill()
+
+    def pct(values, scale=1e3, unit="ms"):
+        a = np.array(values) * scale
+        return {f"p50_{unit}": round(float(np.percentile(a, 50)), 2),
+                f"max_{unit}": round(float(a.max()), 2), "n": len(values)} if len(a) else None
+
+    out = {"cmd_vel_to_wheels_turning": pct(latencies),
+           "joint_states_per_second_of_stack_clock": round(float(np.median(loop_rates)), 1)
+           if loop_rates else None,
+           "stop_delay_at_the_wheel": pct(stops, 1.0, "s"),
+           "load_average_1": round(os.getloadavg()[0], 2)}
+    if sim:
+        driving = [d for d in got["diag"] if d.get("driving")]
+        rtf = [float(d["real_time_factor"]) for d in driving]
+        capacity = [float(d["capacity_real_time_factor"]) for d in driving
+                    if d["capacity_real_time_factor"] != "inf"]
+        out["real_time_factor_while_driving"] = {"median": round(float(np.median(rtf)), 2),
+                                                 "min": round(float(np.min(rtf)), 2), "windows": len(rtf)}
+        out["capacity_real_time_factor_while_driving"] = round(float(np.median(capacity)), 2)
+        out["behind_real_time_s_at_end"] = (float(got["diag"][-1]["behind_real_time_s"]) if got["diag"]
+                                            else None)
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--trials", type=int, default=20, help="commands per stack (default 20)")
+    parser.add_argument("--trials", type=int, default=10, help="drives per stack and load (default 10)")
     args = parser.parse_args(argv)
     # A private domain, loopback only, so the bench hears neither another run nor a user's stack.
     os.environ["ROS_DOMAIN_ID"] = str(1 + (os.getpid() + random.randrange(1000)) % 101)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    fake = _measure("fake", args.trials)
-    sim = _measure("sim", args.trials)
-    ratio = (sim["cmd_vel_to_ground_truth_motion"]["p50_ms"] / fake["cmd_vel_to_joint_states"]["p50_ms"])
-    figures = {
-        "speed_m_s": SPEED,
-        "ground_truth_hz": GROUND_TRUTH_HZ,
-        "load_average_1_5_15": [round(x, 2) for x in os.getloadavg()],
-        "fake": fake,
-        "sim": sim,
-        "sim_ground_truth_p50_over_fake_joint_states_p50": round(ratio, 2),
-        "sim_joint_states_p50_over_fake_joint_states_p50": round(
-            sim["cmd_vel_to_joint_states"]["p50_ms"] / fake["cmd_vel_to_joint_states"]["p50_ms"], 2),
-    }
+    figures = {"speed_m_s": SPEED, "drive_s": DRIVE_S, "driver_rate_hz": 100.0, "cpus": os.cpu_count()}
+    for hogs in (0, 2):
+        for profile in ("fake", "sim"):
+            figures[f"{profile}, {hogs} CPU hogs"] = _measure(profile, args.trials, hogs)
     publish(RESULTS, figures)
     return 0
 
