@@ -15,12 +15,6 @@ from archimede_driver.fakebus_server import FakeBusServer
 POS, LED = ct.reg("present_position"), ct.reg("led")
 
 
-@pytest.fixture(autouse=True)
-def patient_sdk(monkeypatch):
-    """The SDK's reply timeout is 2 x its USB latency timer (16 ms); allow a loaded test machine more."""
-    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 100)
-
-
 @pytest.fixture
 def sdk_port():
     with FakeBusServer(FakeBus(range(1, 9), 1_000_000)) as server:
@@ -147,3 +141,14 @@ def test_sdk_parses_our_fast_sync_read_reply(captured):
         4,
         b"\x03\x04",
     )
+
+
+def test_garbage_that_looks_like_a_long_packet_does_not_swallow_the_next_ping(sdk_port):
+    """A header claiming 255 bytes, then nothing: the motors give up on it after a moment of silence
+    and resynchronise, so the SDK's next ping is answered and a reboot still works."""
+    port, ph, _ = sdk_port
+    port.writePort(list(b"\xff\xff\xfd\x00\x01\xff\x00\x03\x84"))  # LEN 255, then silence
+    model, result, error = ph.ping(port, 5)
+    assert (model, result, error) == (1020, sdk.COMM_SUCCESS, 0)
+    assert ph.reboot(port, 5) == (sdk.COMM_SUCCESS, 0)
+    assert ph.ping(port, 5)[1] == sdk.COMM_SUCCESS
