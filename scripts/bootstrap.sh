@@ -53,7 +53,7 @@ if newer "$STAMPS/workarounds" scripts/fix_ros_wheels.py; then
 fi
 
 # With --symlink-install, edits to Python modules need no rebuild; only what colcon installs does.
-mapfile -t BUILD_INPUTS < <(find ros2_ws/src ros2_ws/compat \( -name package.xml -o -name setup.py \
+mapfile -t BUILD_INPUTS < <(find ros2_ws/src ros2_ws/compat \( -name package.xml -o -name setup.py -o -path "*/native/*.c" \
   -o -name setup.cfg -o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -path '*/config/*' \
   -o -path '*/launch/*' -o -path '*/terrains/*' -o -path '*/resource/*' \) -type f)
 if newer "$STAMPS/colcon" "${BUILD_INPUTS[@]}" scripts/bootstrap.sh; then

@@ -1,4 +1,4 @@
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = "archimede_driver"
 
@@ -10,6 +10,8 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
     ],
+    # The packet CRC in C (protocol.crc16 in Python is the reference and the fallback).
+    ext_modules=[Extension(f"{PACKAGE}._crc", [f"{PACKAGE}/native/crc.c"], extra_compile_args=["-O2"])],
     install_requires=["setuptools"],
     zip_safe=False,
     maintainer="Archimede stack maintainers",

@@ -158,11 +158,18 @@ def _crc_table() -> tuple[int, ...]:
 _CRC_TABLE = _crc_table()
 
 
-def crc16(data: bytes | bytearray | memoryview, crc: int = 0) -> int:
+def crc16_python(data: bytes | bytearray | memoryview, crc: int = 0) -> int:
+    """The reference: what the compiled `_crc.crc16` computes, byte for byte (a test holds them equal)."""
     table = _CRC_TABLE
     for byte in data:
         crc = ((crc << 8) ^ table[((crc >> 8) ^ byte) & 0xFF]) & 0xFFFF
     return crc
+
+
+try:  # compiled by the package's build (setup.py): the bus checks every packet on both ends
+    from archimede_driver._crc import crc16
+except ImportError:  # a source tree nobody built: the same CRC, slower
+    crc16 = crc16_python
 
 
 # ---------------------------------------------------------------------------------------------

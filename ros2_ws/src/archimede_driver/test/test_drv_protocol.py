@@ -137,3 +137,19 @@ def test_builders_refuse_bad_arguments():
         p.sync_write(116, 4, {1: b"\x00\x00\x00"})
     with pytest.raises(ValueError, match="option"):
         p.factory_reset(1, 0x03)
+
+
+def test_the_compiled_crc_is_built_and_equals_the_reference():
+    """The package's build compiles the CRC (a missing build would silently cost 40 us a packet);
+    it agrees with the pure-Python reference on any data and any starting value."""
+    import random
+
+    from archimede_driver import _crc
+
+    assert p.crc16 is _crc.crc16
+    rng = random.Random(5)
+    for n in (0, 1, 2, 7, 64, 255, 1000):
+        data = bytes(rng.randrange(256) for _ in range(n))
+        start = rng.randrange(65536)
+        assert _crc.crc16(data, start) == p.crc16_python(data, start)
+        assert _crc.crc16(bytearray(data)) == _crc.crc16(memoryview(data)) == p.crc16_python(data)
