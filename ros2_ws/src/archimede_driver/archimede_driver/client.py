@@ -79,6 +79,7 @@ class DynamixelClient:
         self.timeouts: Counter[int] = Counter()
         self.status_errors: Counter[int] = Counter()
         self.late_replies = 0  # replies that came after their request had timed out (discarded)
+        self._queued = b""  # packets without a reply, sent together with the next request
         self._late_until: float | None = None  # a timed-out request's reply may still come until then
         self.retries = retries
         try:
@@ -114,6 +115,7 @@ class DynamixelClient:
     def _send(self, frame: bytes) -> None:
         if self._late_until is not None:
             self._drain_late_reply()
+        frame, self._queued = self._queued + frame, b""
         try:
             self.serial.reset_input_buffer()
             self.decoder.discard()
@@ -138,10 +140,11 @@ class DynamixelClient:
         probe: bool = False,
     ) -> dict[int, p.Packet]:
         """Send `frame`, gather one status per id until all came or the deadline passed."""
+        queued = len(self._queued)  # on the wire before this request
         self._send(frame)
         sent = time.monotonic()
         wanted = set(ids)
-        due = wire_time(len(frame) + reply_bytes, self.baudrate) + len(ids) * self.return_delay
+        due = wire_time(queued + len(frame) + reply_bytes, self.baudrate) + len(ids) * self.return_delay
         margin = self.latency.margin
         deadline = sent + due + margin
         got: dict[int, p.Packet] = {}
@@ -223,9 +226,20 @@ class DynamixelClient:
     def reboot(self, motor_id: int) -> None:
         self._one(p.reboot(motor_id), motor_id, 0, "reboot")
 
-    def sync_write(self, address: int, length: int, data: Mapping[int, bytes]) -> None:
-        """No status comes back; the passthrough queues the next packet behind this one."""
-        self._send(p.sync_write(address, length, data))
+    def sync_write(self, address: int, length: int, data: Mapping[int, bytes], defer: bool = False) -> None:
+        """No status comes back. With defer the packet waits and leaves in the same write as the
+        next request (or `flush`): the bytes are back to back on the line, as the passthrough
+        would put them, and the other end is woken once."""
+        frame = p.sync_write(address, length, data)
+        if defer:
+            self._queued += frame
+        else:
+            self._send(frame)
+
+    def flush(self) -> None:
+        """Send what sync_write(defer=True) left waiting."""
+        if self._queued:
+            self._send(b"")
 
     def sync_read(
         self, address: int, length: int, ids: Sequence[int], fast: bool = False

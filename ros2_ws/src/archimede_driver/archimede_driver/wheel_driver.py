@@ -340,8 +340,8 @@ class WheelDriver:
                     + gp.encode(0)
                 )
             data[joint.motor_id] = block
-        if data:
-            self.client.sync_write(*GOAL_BLOCK, data)
+        if data:  # leaves with the state read's request
+            self.client.sync_write(*GOAL_BLOCK, data, defer=True)
 
     def _responding_ids(self) -> list[int]:
         return [j.motor_id for j in self.joints if self.health[j.name].responding]
@@ -350,6 +350,7 @@ class WheelDriver:
         fresh = [False] * len(self.joints)
         ids = self._responding_ids()
         if not ids:
+            self.client.flush()
             return fresh
         try:
             got = self.client.sync_read(*STATE_BLOCK, ids, fast=self.config.fast_read)

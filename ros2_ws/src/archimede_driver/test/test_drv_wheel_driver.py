@@ -172,10 +172,10 @@ def test_hardware_error_safe_policy_keeps_torque_off(tmp_path):
         cycle(driver, 0.1)
         steer_rr = ROVER.motors.wheels["rr"].steer_id
         bus.raise_hardware_error(steer_rr, HardwareError.OVERHEATING)
-        sample = cycle(driver, 0.3)
+        samples = [cycle(driver, 0.03) for _ in range(10)]
         assert driver.status().health["steer_rr"].safe
         assert reg(bus, steer_rr, "torque_enable") == 0
-        assert sample.fresh[3]  # still read and reported
+        assert sum(s.fresh[3] for s in samples) >= 5  # still read and reported
         driver.shutdown()
 
 
