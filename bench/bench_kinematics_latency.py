@@ -20,7 +20,7 @@ import rclpy
 from _results import publish
 from geometry_msgs.msg import Twist
 
-from archimede_kinematics import topics
+from archimede_description import topics
 from archimede_kinematics.model import default_model
 from archimede_msgs.msg import WheelCommands
 

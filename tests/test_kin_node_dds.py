@@ -34,7 +34,7 @@ def peer(node_process, spin_until):
     from sensor_msgs.msg import JointState
     from tf2_msgs.msg import TFMessage
 
-    from archimede_kinematics import topics
+    from archimede_description import topics
     from archimede_msgs.msg import KinematicsStatus, WheelCommands
     from archimede_msgs.srv import SetMode
 
@@ -43,7 +43,7 @@ def peer(node_process, spin_until):
     node = rclpy.create_node("kin_test_peer", context=ctx)
     got = {"wheels": [], "status": [], "odom": [], "tf": []}
     node.create_subscription(WheelCommands, topics.WHEEL_COMMANDS, got["wheels"].append, 50)
-    node.create_subscription(KinematicsStatus, topics.STATUS, got["status"].append, 50)
+    node.create_subscription(KinematicsStatus, topics.KINEMATICS_STATUS, got["status"].append, 50)
     node.create_subscription(Odometry, topics.ODOM, got["odom"].append, 50)
     node.create_subscription(TFMessage, topics.TF, got["tf"].append, 50)
     pubs = {"cmd": node.create_publisher(Twist, topics.CMD_VEL, 10),

@@ -15,7 +15,7 @@ def test_stamped_twist_and_drive_command_move_the_rover(ros_env, spin_until):
     import rclpy
     from geometry_msgs.msg import TwistStamped
 
-    from archimede_kinematics import topics
+    from archimede_description import topics
     from archimede_msgs.msg import DriveCommand, KinematicsStatus, WheelCommands
 
     proc = subprocess.Popen([sys.executable, "-m", "archimede_kinematics.node", "--ros-args",
@@ -26,7 +26,7 @@ def test_stamped_twist_and_drive_command_move_the_rover(ros_env, spin_until):
     node = rclpy.create_node("kin_stamped_peer", context=ctx)
     wheels, status = [], []
     node.create_subscription(WheelCommands, topics.WHEEL_COMMANDS, wheels.append, 50)
-    node.create_subscription(KinematicsStatus, topics.STATUS, status.append, 50)
+    node.create_subscription(KinematicsStatus, topics.KINEMATICS_STATUS, status.append, 50)
     cmd = node.create_publisher(TwistStamped, topics.CMD_VEL, 10)
     drive = node.create_publisher(DriveCommand, topics.DRIVE_COMMAND, 10)
     executor = rclpy.executors.SingleThreadedExecutor(context=ctx)

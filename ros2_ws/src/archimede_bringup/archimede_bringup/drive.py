@@ -18,13 +18,12 @@ import sys
 import time
 from dataclasses import dataclass
 
+from archimede_description import topics
 from archimede_description.arguments import finite_number, positive_number
 from archimede_description.outputs import output_file, replace_atomically
 
-ODOM_TOPIC = "/odom"
-JOINT_STATES_TOPIC = "/joint_states"
-GROUND_TRUTH_TOPIC = "/ground_truth/odom"
-CMD_VEL_TOPIC = "/cmd_vel"
+ODOM_TOPIC, JOINT_STATES_TOPIC = topics.ODOM, topics.JOINT_STATES
+GROUND_TRUTH_TOPIC, CMD_VEL_TOPIC = topics.GROUND_TRUTH_ODOM, topics.CMD_VEL
 SETTLE_S = 1.0  # s after the zero twist before the end poses are taken: the rover stops
 
 

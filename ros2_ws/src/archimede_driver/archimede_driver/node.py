@@ -12,7 +12,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from archimede_description import load_rover
+from archimede_description import load_rover, topics
 from archimede_description.ros_parameters import declare
 from archimede_description.ros_shell import run_node
 from archimede_driver.parameters import driver_parameters
@@ -53,9 +53,9 @@ class DriverNode(Node):
         self.driver = WheelDriver(rover, self.config)
         sim_time = self.get_parameter("use_sim_time").value
         self._timing = self.get_clock() if sim_time else Clock(clock_type=ClockType.STEADY_TIME)
-        self.joint_pub = self.create_publisher(JointState, "/joint_states", 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(WheelCommands, "/wheel_commands", self._on_command, 10)
+        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self.create_subscription(WheelCommands, topics.WHEEL_COMMANDS, self._on_command, 10)
         self.create_timer(1.0 / self.config.rate_hz, self._cycle)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._last_message = ""

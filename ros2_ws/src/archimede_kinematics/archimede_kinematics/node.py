@@ -18,12 +18,11 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from tf2_msgs.msg import TFMessage
 
-from archimede_description import DRIVE_JOINTS, STEER_JOINTS, load_rover
+from archimede_description import DRIVE_JOINTS, STEER_JOINTS, load_rover, topics
 from archimede_description.names import FRAME_BASE, FRAME_ODOM
 from archimede_description.parameters import ParameterError
 from archimede_description.ros_parameters import declare
 from archimede_description.ros_shell import run_node
-from archimede_kinematics import topics
 from archimede_kinematics.controller import CommandError, ControllerConfig, ControlOutput, DriveController
 from archimede_kinematics.model import Twist, model_from_rover
 from archimede_kinematics.modes import parse_mode
@@ -54,7 +53,7 @@ class KinematicsNode(Node):
         self._joint_stamp: float | None = None
 
         self.pub_wheels = self.create_publisher(WheelCommands, topics.WHEEL_COMMANDS, 10)
-        self.pub_status = self.create_publisher(KinematicsStatus, topics.STATUS, 10)
+        self.pub_status = self.create_publisher(KinematicsStatus, topics.KINEMATICS_STATUS, 10)
         self.pub_odom = self.create_publisher(Odometry, topics.ODOM, 10)
         self.pub_tf = self.create_publisher(TFMessage, topics.TF, 10)
         if params["use_stamped"]:

@@ -20,6 +20,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
+from archimede_description import topics
 from archimede_description.names import FRAME_BASE, FRAME_ODOM
 from archimede_sim.plant import JOINT_NAMES, OdomFrame, SimEngine
 
@@ -56,12 +57,12 @@ class GroundTruthNode(Node):
         self.engine, self.runner = engine, runner
         self.frame = OdomFrame(engine)
         # /clock as rclpy's time source subscribes to it: the latest value is all that matters.
-        self.clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(depth=1,
+        self.clock_pub = self.create_publisher(Clock, topics.CLOCK, QoSProfile(depth=1,
                                                reliability=ReliabilityPolicy.BEST_EFFORT))
-        self.odom_pub = self.create_publisher(Odometry, "/ground_truth/odom", 10)
-        self.joints_pub = self.create_publisher(JointState, "/ground_truth/joint_states", 10)
-        self.imu_pub = self.create_publisher(Imu, "/imu", 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.odom_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH_ODOM, 10)
+        self.joints_pub = self.create_publisher(JointState, topics.GROUND_TRUTH_JOINT_STATES, 10)
+        self.imu_pub = self.create_publisher(Imu, topics.IMU, 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         self.create_timer(1.0 / clock_hz, self._publish_clock)
         self.create_timer(1.0 / rate_hz, self._publish)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)

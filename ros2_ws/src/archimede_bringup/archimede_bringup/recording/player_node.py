@@ -18,13 +18,15 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from archimede_description import topics
+
 from .bagfile import BagError
 from .message_types import TypeNotFound, import_message_type
 from .qos import for_playback
 from .reader import PlaybackClock, RecordedTopic, iter_recording, read_recording_topics, recording_time_range
 from .ros_qos import to_rclpy
 
-CLOCK_TOPIC = "/clock"
+CLOCK_TOPIC = topics.CLOCK
 MAX_SLEEP_NS = 50_000_000  # re-check the stop flag this often while waiting
 ACK_TIMEOUT_NS = 2_000_000_000  # at most this long for reliable subscribers to acknowledge at the end
 

@@ -29,12 +29,11 @@ from archimede_bringup.teleop.core import (
     help_text,
     joy_map_from_dict,
 )
+from archimede_description import topics
 from archimede_description.arguments import positive_number
 
-CMD_VEL_TOPIC = "/cmd_vel"
-DRIVE_COMMAND_TOPIC = "/drive_command"
-STATUS_TOPIC = "/kinematics/status"
-JOY_TOPIC = "/joy"
+CMD_VEL_TOPIC, DRIVE_COMMAND_TOPIC = topics.CMD_VEL, topics.DRIVE_COMMAND
+STATUS_TOPIC, JOY_TOPIC = topics.KINEMATICS_STATUS, topics.JOY
 # s of no key repeat after which a held key counts as released: longer than the usual autorepeat
 # delay of a terminal or desktop (250-600 ms), shorter than the time a rover needs to matter.
 DEFAULT_HOLD_S = 0.6

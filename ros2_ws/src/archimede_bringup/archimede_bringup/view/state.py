@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from archimede_description import topics
 from archimede_description.frames import Pose
 from archimede_description.names import DRIVE_JOINTS, PASSIVE_JOINTS, STEER_JOINTS
 from archimede_description.robot import RobotModel
@@ -18,7 +19,7 @@ from archimede_description.robot import RobotModel
 MOTOR_JOINTS = frozenset(STEER_JOINTS + DRIVE_JOINTS)
 GROUND_TRUTH_PREFIX = "ground_truth/"  # the simulator's twin of the link tree in /tf
 TOPICS = {
-    "description": "/robot_description", "tf": "/tf", "tf_static": "/tf_static",
+    "description": topics.ROBOT_DESCRIPTION, "tf": topics.TF, "tf_static": topics.TF_STATIC,
     "joints": "/view/joint_states", "attitude": "/view/attitude",
     "odom_path": "/view/odom_path", "ground_truth_path": "/view/ground_truth_path",
 }

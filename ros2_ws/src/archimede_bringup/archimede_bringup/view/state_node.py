@@ -32,7 +32,7 @@ from archimede_bringup.view.state import (
     fixed_poses,
     roll_pitch_yaw,
 )
-from archimede_description import load_rover
+from archimede_description import load_rover, topics
 from archimede_description.frames import quaternion
 from archimede_description.names import FRAME_BASE, FRAME_ODOM
 from archimede_description.robot import robot_model
@@ -72,11 +72,11 @@ class RobotStateNode(Node):
         self.pub_attitude = pub(Vector3Stamped, TOPICS["attitude"], 10)
         self.pub_paths = {"odom": pub(Path, TOPICS["odom_path"], 1),
                           "ground_truth": pub(Path, TOPICS["ground_truth_path"], 1)}
-        self.create_subscription(JointState, "/joint_states", self._on_motors, 10)
-        self.create_subscription(JointState, "/ground_truth/joint_states", self._on_passive, 10)
-        self.create_subscription(Odometry, "/odom", self._on_odom, 10)
-        self.create_subscription(Odometry, "/ground_truth/odom", self._on_truth, 10)
-        self.create_subscription(Imu, "/imu", self._on_imu, 10)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_motors, 10)
+        self.create_subscription(JointState, topics.GROUND_TRUTH_JOINT_STATES, self._on_passive, 10)
+        self.create_subscription(Odometry, topics.ODOM, self._on_odom, 10)
+        self.create_subscription(Odometry, topics.GROUND_TRUTH_ODOM, self._on_truth, 10)
+        self.create_subscription(Imu, topics.IMU, self._on_imu, 10)
         self.pub_description.publish(String(data=self.model.urdf()))
         self._publish_static()
         self.create_timer(1.0 / float(rate), self._tick)
