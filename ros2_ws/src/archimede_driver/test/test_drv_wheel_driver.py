@@ -295,3 +295,18 @@ def test_a_missing_motor_is_reported_the_others_run_and_it_joins_when_it_appears
         assert all(sample.fresh)
         assert late.get("operating_mode") == 1 and late.get("torque_enable") == 1
         driver.shutdown()
+
+
+def test_the_first_scan_asks_silent_motors_again_at_once():
+    """Replies a busy host lost are not missing motors: the scan asks again within the configuration,
+    so all eight run from the first cycle (not after rescans spread over seconds)."""
+    bus = FakeBus(range(1, 9), ROVER.motors.baudrate)
+    for motor_id in (2, 5, 7):
+        bus.faults.drop(2, motor_id=motor_id)  # their first two pings go unanswered
+    with FakeBusServer(bus) as server:
+        driver = WheelDriver(ROVER, DriverConfig(port=server.path, margin=MARGIN))
+        driver.set_command(STEER, RATES, time.monotonic())
+        sample = driver.step(time.monotonic())
+        assert sample is not None and bus.faults.pending == 0
+        assert all(h.responding for h in driver.status().health.values()), driver.message
+        driver.shutdown()
