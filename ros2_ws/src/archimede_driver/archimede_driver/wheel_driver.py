@@ -12,6 +12,7 @@ offsets are applied here and nowhere else.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -39,12 +40,10 @@ GOAL_BLOCK = (ct.reg("goal_velocity").address, 16)  # goal velocity, profile acc
 # for its own request would otherwise pass for the next one's).
 STATE = ("realtime_tick", "present_current", "present_velocity", "present_position",
          "hardware_error_status", "bus_watchdog", "present_input_voltage", "present_temperature")
-STATE_OFFSETS = {}
-_offset = 0
-for _name in STATE:
-    STATE_OFFSETS[_name] = _offset
-    _offset += ct.reg(_name).size
-STATE_BLOCK = (ct.reg("indirect_data_1").address, _offset)  # the block the indirect addresses fill
+STATE_FORMAT = struct.Struct("<" + "".join(
+    {1: "b", 2: "h", 4: "i"}[ct.reg(n).size] if ct.reg(n).signed else {1: "B", 2: "H", 4: "I"}[ct.reg(n).size]
+    for n in STATE))
+STATE_BLOCK = (ct.reg("indirect_data_1").address, STATE_FORMAT.size)  # what the indirect addresses fill
 STATE_ADDRESSES = b"".join(  # Indirect Address 1.. : every byte of STATE, in order
     (ct.reg(name).address + k).to_bytes(2, "little") for name in STATE for k in range(ct.reg(name).size))
 
@@ -171,6 +170,8 @@ class WheelDriver:
         self.watchdog_trips = 0
         self._rescan_at: dict[str, tuple[int, int]] = {}  # joint -> (next rescan cycle, current gap)
         self._ticks_read: dict[str, int] = {}  # joint -> Realtime Tick of its last reading
+        self._goal_key: tuple | None = None  # what the cached goal blocks were built for
+        self._goal_data: dict[int, bytes] = {}
 
     # ---- commands -------------------------------------------------------------------------------
     def set_command(self, steer_angle: Sequence[float], wheel_rate: Sequence[float], now: float) -> None:
@@ -319,6 +320,16 @@ class WheelDriver:
 
     def _write_goals(self, now: float) -> None:
         stale = now - self._command_time > self.config.command_timeout
+        active = tuple(self._active())
+        steer = tuple(self._steer_goal)
+        rates = (0.0,) * 4 if stale else tuple(self._rate_goal)
+        key = (active, steer, rates)
+        if key != self._goal_key:  # the goals' packet is built when they change, not every cycle
+            self._goal_key, self._goal_data = key, self._goal_blocks(active, steer, rates)
+        if self._goal_data:  # leaves with the state read's request
+            self.client.sync_write(*GOAL_BLOCK, self._goal_data, defer=True)
+
+    def _goal_blocks(self, active, steer, rates) -> dict[int, bytes]:
         gv, pa, pv, gp = (
             ct.reg(n) for n in ("goal_velocity", "profile_acceleration", "profile_velocity", "goal_position")
         )
@@ -326,22 +337,19 @@ class WheelDriver:
         # Drive motors ramp to their goal speed in the firmware (1 kHz): no wheel-spin at a step.
         drive_ramp = pa.from_si(self.rover.steering.max_wheel_acceleration)
         data = {}
-        active = self._active()
         for k, joint in enumerate(self.joints):
             if joint not in active:
                 continue
             if joint.steer:
                 block = gv.encode(0) + pa.encode(0) + pv.encode(steer_profile)
-                block += gp.encode(self._ticks(joint, self._steer_goal[k]))
+                block += gp.encode(self._ticks(joint, steer[k]))
             else:
-                rate = 0.0 if stale else self._rate_goal[k - 4]
                 block = (
-                    gv.encode(gv.from_si(joint.direction * rate)) + pa.encode(drive_ramp) + pv.encode(0)
-                    + gp.encode(0)
+                    gv.encode(gv.from_si(joint.direction * rates[k - 4])) + pa.encode(drive_ramp)
+                    + pv.encode(0) + gp.encode(0)
                 )
             data[joint.motor_id] = block
-        if data:  # leaves with the state read's request
-            self.client.sync_write(*GOAL_BLOCK, data, defer=True)
+        return data
 
     def _responding_ids(self) -> list[int]:
         return [j.motor_id for j in self.joints if self.health[j.name].responding]
@@ -357,31 +365,28 @@ class WheelDriver:
         except NoReply:
             return fresh
         regs = {name: ct.reg(name) for name in STATE}
-
-        def value(data: bytes, name: str) -> int:
-            return regs[name].decode(data[STATE_OFFSETS[name]:])
-
         tripped = []
         for k, joint in enumerate(self.joints):
             if joint.motor_id not in got:
                 continue
             error, data = got[joint.motor_id]
+            value = dict(zip(STATE, STATE_FORMAT.unpack(data), strict=True)).__getitem__
             h = self.health[joint.name]
-            h.hardware_error = value(data, "hardware_error_status")
+            h.hardware_error = value("hardware_error_status")
             if error & 0x80 or h.hardware_error:  # the alert bit, or Hardware Error Status itself
                 self._alerts.add(joint.name)
-            h.voltage = regs["present_input_voltage"].to_si(value(data, "present_input_voltage"))
-            h.temperature = regs["present_temperature"].to_si(value(data, "present_temperature"))
-            if value(data, "bus_watchdog") == -1:  # a stalled host tripped it: stopped, refusing goals
+            h.voltage = regs["present_input_voltage"].to_si(value("present_input_voltage"))
+            h.temperature = regs["present_temperature"].to_si(value("present_temperature"))
+            if value("bus_watchdog") == -1:  # a stalled host tripped it: stopped, refusing goals
                 tripped.append(joint.motor_id)
-            stamp = value(data, "realtime_tick")
+            stamp = value("realtime_tick")
             if stamp == self._ticks_read.get(joint.name):
                 continue  # the motor's clock has not moved: an old reply, not a new reading
             self._ticks_read[joint.name] = stamp
             d = joint.direction
-            self.position[k] = d * (value(data, "present_position") - units.CENTRE_TICK) * units.RAD_PER_TICK
-            self.velocity[k] = d * regs["present_velocity"].to_si(value(data, "present_velocity"))
-            self.effort[k] = (d * regs["present_current"].to_si(value(data, "present_current"))
+            self.position[k] = d * (value("present_position") - units.CENTRE_TICK) * units.RAD_PER_TICK
+            self.velocity[k] = d * regs["present_velocity"].to_si(value("present_velocity"))
+            self.effort[k] = (d * regs["present_current"].to_si(value("present_current"))
                               * self.limits.torque_per_amp)
             fresh[k] = True
         if tripped:
