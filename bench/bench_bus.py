@@ -21,6 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import _echo
 import numpy as np
 import serial
 from _results import publish
@@ -31,23 +32,11 @@ from archimede_driver.fakebus import wire_time
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_bus.json"
 BAUD = 1_000_000
 HOG = "while True: pass"
-_ECHO = """
-import os, sys, tty
-master, slave = os.openpty()
-tty.setraw(slave)
-link = sys.argv[1]
-os.symlink(os.ttyname(slave), link + ".tmp")
-os.replace(link + ".tmp", link)
-while True:
-    data = os.read(master, 4096)
-    os.write(master, data[:14])  # a ping's reply is 14 bytes
-"""
-
-
 def _serve(kind: str, link: Path) -> subprocess.Popen:
+    if kind == "echo":
+        return _echo.start(link, cut=14)  # a ping's reply is 14 bytes
     cmd = {"fakebus": [sys.executable, "-m", "archimede_driver.fakebus_cli", "--link", str(link)],
-           "sim": [sys.executable, "-m", "archimede_sim.cli", "serve", "--link", str(link)],
-           "echo": [sys.executable, "-c", _ECHO, str(link)]}[kind]
+           "sim": [sys.executable, "-m", "archimede_sim.cli", "serve", "--link", str(link)]}[kind]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     end = time.monotonic() + 120
     while not link.exists():

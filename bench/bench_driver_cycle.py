@@ -15,6 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import _echo
+
 from archimede_description import load_rover
 from archimede_driver import protocol as p
 from archimede_driver.wheel_driver import GOAL_BLOCK, STATE_BLOCK, DriverConfig, WheelDriver
@@ -37,29 +39,14 @@ def wire_bytes_per_cycle(ids: list[int], fast: bool) -> float:
     return len(goal) + len(state_req) + state_rep
 
 
-_ECHO = """
-import os, sys, tty
-master, slave = os.openpty()
-tty.setraw(slave)
-link = sys.argv[1]
-os.symlink(os.ttyname(slave), link + ".tmp")
-os.replace(link + ".tmp", link)
-while True:
-    os.write(master, os.read(master, 4096))
-"""
-
-
 def round_trip_floor(samples: int = 500) -> float:
     """Median s for 15 bytes to a trivial echo process on a pty and back: the host's own latency."""
     import serial
 
     with tempfile.TemporaryDirectory() as tmp:
         link = Path(tmp) / "echo"
-        echo = subprocess.Popen([sys.executable, "-c", _ECHO, str(link)])
+        echo = _echo.start(link)
         try:
-            end = time.monotonic() + 20
-            while not link.exists() and time.monotonic() < end:
-                time.sleep(0.05)
             port = serial.Serial(str(link), 1_000_000, timeout=1.0)
             times = []
             for _ in range(samples):

@@ -29,12 +29,12 @@ import numpy as np
 
 from archimede_description import WHEELS
 from archimede_description.names import steer_joint
-from archimede_driver.motor_engine import OUTPUT_DTYPE, Thermal
+from archimede_driver.motor_engine import INPUTS, OUTPUT_DTYPE, Thermal
 from archimede_driver.motor_model import MotorBank, MotorLimits
 from archimede_sim.derive import COORDINATES
 from archimede_sim.friction import makkar_gammas
 from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper
-from archimede_sim.model import C_METHODS, NDOF, Model, compiled_motors
+from archimede_sim.model import BANK_FIELDS, C_METHODS, NDOF, Model, compiled_motors
 from archimede_sim.scenarios import CONTROL_PERIOD, rest_state, simulate
 from archimede_sim.terrain import Terrain
 
@@ -105,15 +105,9 @@ def motor_map(rover, ids: Iterable[int]) -> tuple[np.ndarray, np.ndarray, np.nda
             np.array([float(r[2]) for r in rows]))
 
 
-_FIRMWARE_INPUTS = {  # engine input -> am_motors field
-    "mode": "mode", "torque_enabled": "enabled", "goal_position": "goal_position",
-    "goal_velocity": "goal_velocity", "profile_velocity": "profile_velocity",
-    "profile_acceleration": "profile_acceleration", "velocity_limit": "velocity_limit",
-    "current_limit": "current_limit", "goal_current": "goal_current", "goal_duty": "goal_duty",
-    "position_p_gain": "pos_p", "position_i_gain": "pos_i", "position_d_gain": "pos_d",
-    "velocity_p_gain": "vel_p", "velocity_i_gain": "vel_i", "feedforward_1st_gain": "ff1",
-    "feedforward_2nd_gain": "ff2",
-}
+# The engine's inputs are the goal registers MotorBank holds under the same names (motor_engine.INPUTS):
+# each goes to its am_motors field.
+_FIRMWARE_INPUTS = {name: BANK_FIELDS[name] for name in INPUTS}
 
 
 class SimEngine:
