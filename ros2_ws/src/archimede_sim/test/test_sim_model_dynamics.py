@@ -153,3 +153,75 @@ def test_static_rest_height_equals_an_independent_equilibrium(rover):
     z_sim = result.channels["Bl_z"][-1]
     assert abs(result.channels["Bl_z"][-1] - result.channels["Bl_z"][-100]) < 2e-5  # at rest
     assert abs(z_sim - z_static) < 1e-4
+
+
+LEGS = [(7 + 2 * w, 8 + 2 * w, 15 + w, 19 + w) for w in range(4)]  # beta_1, beta_2, steer, wheel
+
+
+def _arrow_mask():
+    """True where a leg's speed meets another leg's: the entries the compiled solves take as zero."""
+    other = np.zeros((NDOF, NDOF), dtype=bool)
+    for a, leg in enumerate(LEGS):
+        for b, leg2 in enumerate(LEGS):
+            if a != b:
+                other[np.ix_(leg, leg2)] = True
+    return other
+
+
+def test_mass_matrix_and_force_slopes_keep_the_arrow_pattern(rover):
+    """Legs couple only through the base: the structured Cholesky and LU rely on it."""
+    model = Model(rover, Terrain.flat(0.0, half_size=2.0), gammas=(0.3, 2e3, 1e3, 0.2, 1e3, 0.01))
+    rng = np.random.default_rng(5)
+    other = _arrow_mask()
+    for _ in range(10):
+        x = drop_state("horizontal")
+        x[2] = 0.15  # the wheels in the ground
+        x[3:7] += rng.normal(0.0, 0.02, 4)
+        x[7:NDOF] += rng.normal(0.0, 0.1, NDOF - 7)
+        x[NDOF:] = rng.normal(0.0, 0.5, NDOF)
+        M, _ = model.mass_and_force(x)
+        D, _ = model.force_slopes(x)
+        assert model.sim.n_contacts >= 2 and np.count_nonzero(D[7:, :7]) > 0  # the contact is in D
+        assert not np.any(M[other]) and not np.any(D[other])
+
+
+def test_structured_solves_equal_dense_ones(rover):
+    """The accelerations (structured Cholesky) and the iteration-matrix solves (structured LU, with its
+    dense fallback for a leg block that pivoting within the block cannot handle) equal numpy's."""
+    import ctypes
+
+    model = Model(rover, Terrain.flat(0.0, half_size=2.0))
+    rng = np.random.default_rng(11)
+    x = drop_state("horizontal")
+    x[2] = 0.2
+    x[NDOF:] = rng.normal(0.0, 0.5, NDOF)
+    M, f = model.mass_and_force(x)
+    np.testing.assert_allclose(model.rhs(0.0, x)[NDOF:], np.linalg.solve(M, f), rtol=1e-10, atol=1e-12)
+    solve = model.lib.am_arrow_solve
+    dp = ctypes.POINTER(ctypes.c_double)
+    solve.argtypes, solve.restype = [dp, dp], ctypes.c_int
+    other = _arrow_mask()
+
+    def arrow_solve(A, b):
+        A, x = np.ascontiguousarray(A, dtype=float), np.array(b, dtype=float)
+        path = solve(A.ctypes.data_as(dp), x.ctypes.data_as(dp))
+        return path, x
+
+    for _ in range(5):
+        A = rng.normal(0.0, 1.0, (NDOF, NDOF)) + 5 * np.eye(NDOF)
+        A[other] = 0.0
+        b = rng.normal(0.0, 1.0, NDOF)
+        path, sol = arrow_solve(A, b)
+        assert path == 1
+        np.testing.assert_allclose(sol, np.linalg.solve(A, b), rtol=1e-9, atol=1e-12)
+    # a singular leg block in a regular matrix: the base rows and columns carry the rank
+    A = np.eye(NDOF)
+    A[np.ix_(LEGS[1], LEGS[1])] = 0.0
+    for k, j in enumerate(LEGS[1]):
+        A[j, k], A[k, j] = 1.0, 1.0
+    A[:4, :4] = 0.0
+    b = rng.normal(0.0, 1.0, NDOF)
+    path, sol = arrow_solve(A, b)
+    assert path == 2
+    np.testing.assert_allclose(sol, np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+    assert arrow_solve(np.zeros((NDOF, NDOF)), b)[0] == 0

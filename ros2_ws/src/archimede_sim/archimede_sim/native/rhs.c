@@ -114,6 +114,7 @@ static double local_zrange(const am_sim *s, double x, double y, double r, double
 /* Makkar eq. (8): mu(v) and mu(v)/v, mu'(v), robust at v -> 0. */
 static void makkar(const double *g, double v, double *mu, double *mu_over_v, double *dmu)
 {
+    if (g[0] == 0.0 && g[3] == 0.0 && g[5] == 0.0) { *mu = *mu_over_v = *dmu = 0.0; return; } /* friction off */
     double t2 = tanh(g[1] * v), t3 = tanh(g[2] * v), t5 = tanh(g[4] * v);
     *mu = g[0] * (t2 - t3) + g[3] * t5 + g[5] * v;
     *dmu = g[0] * (g[1] * (1 - t2 * t2) - g[2] * (1 - t3 * t3)) + g[3] * g[4] * (1 - t5 * t5) + g[5];
@@ -258,22 +259,23 @@ static void wheel_contact(am_sim *s, int wheel, const double *wk, const double *
         while (start < count && d[start] > 0.0) start++;
         if (start == count) start = 0;
     }
-    double W2 = 0, W3 = 0, cP[3] = {0, 0, 0}, cN[3] = {0, 0, 0};
+    /* the sums in scalars (registers, not memory: this loop is most of the contact's cost) */
+    double W2 = 0, W3 = 0, p0 = 0, p1 = 0, p2 = 0, n0 = 0, n1 = 0, n2 = 0;
     int open = 0;
-    for (int m = 0; m < count; m++) {
-        int i = (start + m) % count;
-        if (d[i] > 0.0) {
+    for (int m = 0, i = start; m <= count; m++, i = i + 1 < count ? i + 1 : 0) {
+        if (m < count && d[i] > 0.0) {
             double w2 = d[i] * d[i];
             W2 += w2; W3 += w2 * d[i];
-            for (int a = 0; a < 3; a++) { cP[a] += w2 * P[i][a]; cN[a] += w2 * Nn[i][a]; }
+            p0 += w2 * P[i][0]; p1 += w2 * P[i][1]; p2 += w2 * P[i][2];
+            n0 += w2 * Nn[i][0]; n1 += w2 * Nn[i][1]; n2 += w2 * Nn[i][2];
             open = 1;
         } else if (open) {
+            const double cP[3] = {p0, p1, p2}, cN[3] = {n0, n1, n2};
             add_region(s, wk, cols, u, W2, W3, cP, cN);
-            W2 = W3 = 0; memset(cP, 0, sizeof cP); memset(cN, 0, sizeof cN);
+            W2 = W3 = p0 = p1 = p2 = n0 = n1 = n2 = 0.0;
             open = 0;
         }
     }
-    if (open) add_region(s, wk, cols, u, W2, W3, cP, cN);
 }
 
 /* ------------------------------------------------------------------ forces */
@@ -309,34 +311,107 @@ static void applied(am_sim *s, double t, const double *q, const double *u)
     am_extensions(t, q, u, s->ep, s->Q, s->want_jac ? s->D : NULL, s->want_jac ? s->Kb : NULL);
 }
 
-/* Cholesky of the packed lower triangle into s->L; returns 0 if M is not positive definite. */
-static int cholesky(am_sim *s, const double *tri)
+/* ------------------------------------------------------------------ structured linear algebra */
+/* M(q), and with it the stiff integrators' iteration matrix, is an arrow: each leg's four speeds
+ * (beta_1, beta_2, steer, wheel) couple only with themselves and with the seven base speeds (G's
+ * velocity, the chassis rates, the bogie rate), never with another leg's; contact, friction, motors
+ * and extensions keep that pattern (a wheel's contact point depends on the base, the bogie and its
+ * own leg). With the legs eliminated first neither Cholesky nor LU fills in: four 4 x 4 blocks and a
+ * 7 x 7 Schur complement, about a third of the dense work in fixed-size loops the compiler unrolls.
+ * test_sim_model_dynamics.py holds the pattern and these solves to numpy's. */
+#define NB 7 /* base speeds 0..6 */
+static const int LEG[4][4] = {{7, 8, 15, 19}, {9, 10, 16, 20}, {11, 12, 17, 21}, {13, 14, 18, 22}};
+#define TRI(tri, i, j) (tri)[(i) * ((i) + 1) / 2 + (j)] /* packed lower triangle, i >= j */
+/* layout of the Cholesky factor in s->L: leg blocks L_ll (4 x 16), W_l = M_bl L_ll^-T (4 x 7 x 4),
+ * the base block's factor (7 x 7), then the reciprocal diagonals (16 + 7) */
+#define CH_W 64
+#define CH_B 176
+#define CH_R 225
+
+/* Dense Cholesky of an n x n row-major lower triangle in place; the reciprocal diagonal in rd. */
+static int chol_dense(double *A, int n, double *rd)
 {
-    double *L = s->L;
-    for (int i = 0; i < NDOF; i++)
+    for (int i = 0; i < n; i++)
         for (int j = 0; j <= i; j++) {
-            double sum = tri[i * (i + 1) / 2 + j];
-            for (int k = 0; k < j; k++) sum -= L[i * NDOF + k] * L[j * NDOF + k];
+            double sum = A[i * n + j];
+            for (int k = 0; k < j; k++) sum -= A[i * n + k] * A[j * n + k];
             if (i == j) {
-                if (sum <= 0.0) return 0;
-                L[i * NDOF + i] = sqrt(sum);
-            } else L[i * NDOF + j] = sum / L[j * NDOF + j];
+                if (!(sum > 0.0)) return 0;
+                A[i * n + i] = sqrt(sum);
+                rd[i] = 1.0 / A[i * n + i];
+            } else A[i * n + j] = sum * rd[j];
         }
     return 1;
 }
 
+/* Cholesky of the packed mass matrix into s->L; returns 0 if M is not positive definite. */
+static int cholesky(am_sim *s, const double *tri)
+{
+    double *L = s->L, *rd = L + CH_R, *S = L + CH_B;
+    for (int i = 0; i < NB; i++)
+        for (int j = 0; j <= i; j++) S[i * NB + j] = TRI(tri, i, j);
+    for (int l = 0; l < 4; l++) {
+        const int *ix = LEG[l];
+        double *Ll = L + 16 * l, *W = L + CH_W + 28 * l, *r = rd + 4 * l;
+        for (int a = 0; a < 4; a++)
+            for (int c = 0; c <= a; c++) Ll[a * 4 + c] = TRI(tri, ix[a], ix[c]);
+        if (!chol_dense(Ll, 4, r)) return 0;
+        for (int i = 0; i < NB; i++) /* W row i: L_ll w = M[ix, i] */
+            for (int a = 0; a < 4; a++) {
+                double sum = TRI(tri, ix[a], i);
+                for (int k = 0; k < a; k++) sum -= Ll[a * 4 + k] * W[i * 4 + k];
+                W[i * 4 + a] = sum * r[a];
+            }
+        for (int i = 0; i < NB; i++)
+            for (int j = 0; j <= i; j++)
+                S[i * NB + j] -= W[i * 4] * W[j * 4] + W[i * 4 + 1] * W[j * 4 + 1] + W[i * 4 + 2] * W[j * 4 + 2]
+                                 + W[i * 4 + 3] * W[j * 4 + 3];
+    }
+    return chol_dense(S, NB, rd + 16);
+}
+
+/* Solves M x = b in place with the factor of cholesky(). */
 static void chol_solve(const double *L, double *b)
 {
-    for (int i = 0; i < NDOF; i++) {
-        double sum = b[i];
-        for (int k = 0; k < i; k++) sum -= L[i * NDOF + k] * b[k];
-        b[i] = sum / L[i * NDOF + i];
+    const double *rd = L + CH_R, *Lb = L + CH_B, *rb = rd + 16;
+    double y[4][4], xb[NB];
+    for (int i = 0; i < NB; i++) xb[i] = b[i];
+    for (int l = 0; l < 4; l++) {
+        const double *Ll = L + 16 * l, *W = L + CH_W + 28 * l, *r = rd + 4 * l;
+        for (int a = 0; a < 4; a++) {
+            double sum = b[LEG[l][a]];
+            for (int k = 0; k < a; k++) sum -= Ll[a * 4 + k] * y[l][k];
+            y[l][a] = sum * r[a];
+        }
+        for (int i = 0; i < NB; i++)
+            xb[i] -= W[i * 4] * y[l][0] + W[i * 4 + 1] * y[l][1] + W[i * 4 + 2] * y[l][2] + W[i * 4 + 3] * y[l][3];
     }
-    for (int i = NDOF - 1; i >= 0; i--) {
-        double sum = b[i];
-        for (int k = i + 1; k < NDOF; k++) sum -= L[k * NDOF + i] * b[k];
-        b[i] = sum / L[i * NDOF + i];
+    for (int i = 0; i < NB; i++) {
+        double sum = xb[i];
+        for (int k = 0; k < i; k++) sum -= Lb[i * NB + k] * xb[k];
+        xb[i] = sum * rb[i];
     }
+    for (int i = NB - 1; i >= 0; i--) {
+        double sum = xb[i];
+        for (int k = i + 1; k < NB; k++) sum -= Lb[k * NB + i] * xb[k];
+        xb[i] = sum * rb[i];
+    }
+    for (int l = 0; l < 4; l++) {
+        const double *Ll = L + 16 * l, *W = L + CH_W + 28 * l, *r = rd + 4 * l;
+        double t[4];
+        for (int a = 0; a < 4; a++) {
+            double sum = y[l][a];
+            for (int i = 0; i < NB; i++) sum -= W[i * 4 + a] * xb[i];
+            t[a] = sum;
+        }
+        for (int a = 3; a >= 0; a--) {
+            double sum = t[a];
+            for (int k = a + 1; k < 4; k++) sum -= Ll[k * 4 + a] * t[k];
+            t[a] = sum * r[a];
+            b[LEG[l][a]] = t[a];
+        }
+    }
+    for (int i = 0; i < NB; i++) b[i] = xb[i];
 }
 
 /* x' = f(t, x). Returns 0 on a singular mass matrix. */
@@ -400,42 +475,125 @@ int am_rk4(am_sim *s, double *x, double t, int n, double h)
     return n;
 }
 
-/* LU with partial pivoting of an NDOF x NDOF matrix (in place), then solves with it. */
-static int lu_factor(double *A, int *piv)
+/* LU with partial pivoting of an n x n row-major matrix (in place), then solves with it. */
+static int lu_factor(double *A, int n, int *piv)
 {
-    for (int c = 0; c < NDOF; c++) {
+    for (int c = 0; c < n; c++) {
         int p = c;
-        double best = fabs(A[c * NDOF + c]);
-        for (int r = c + 1; r < NDOF; r++)
-            if (fabs(A[r * NDOF + c]) > best) { best = fabs(A[r * NDOF + c]); p = r; }
+        double best = fabs(A[c * n + c]);
+        for (int r = c + 1; r < n; r++)
+            if (fabs(A[r * n + c]) > best) { best = fabs(A[r * n + c]); p = r; }
         if (best == 0.0) return 0;
         piv[c] = p;
         if (p != c)
-            for (int k = 0; k < NDOF; k++) {
-                double tmp = A[c * NDOF + k]; A[c * NDOF + k] = A[p * NDOF + k]; A[p * NDOF + k] = tmp;
+            for (int k = 0; k < n; k++) {
+                double tmp = A[c * n + k]; A[c * n + k] = A[p * n + k]; A[p * n + k] = tmp;
             }
-        double inv = 1.0 / A[c * NDOF + c];
-        for (int r = c + 1; r < NDOF; r++) {
-            double f = (A[r * NDOF + c] *= inv);
+        double inv = 1.0 / A[c * n + c];
+        for (int r = c + 1; r < n; r++) {
+            double f = (A[r * n + c] *= inv);
             if (f == 0.0) continue;
-            for (int k = c + 1; k < NDOF; k++) A[r * NDOF + k] -= f * A[c * NDOF + k];
+            for (int k = c + 1; k < n; k++) A[r * n + k] -= f * A[c * n + k];
         }
     }
     return 1;
 }
 
-static void lu_apply(const double *A, const int *piv, double *b)
+static void lu_apply(const double *A, int n, const int *piv, double *b)
 {
     /* whole rows (multipliers included) were swapped, so apply every interchange first */
-    for (int c = 0; c < NDOF; c++)
+    for (int c = 0; c < n; c++)
         if (piv[c] != c) { double tmp = b[c]; b[c] = b[piv[c]]; b[piv[c]] = tmp; }
-    for (int c = 0; c < NDOF; c++)
-        for (int r = c + 1; r < NDOF; r++) b[r] -= A[r * NDOF + c] * b[c];
-    for (int r = NDOF - 1; r >= 0; r--) {
+    for (int c = 0; c < n; c++)
+        for (int r = c + 1; r < n; r++) b[r] -= A[r * n + c] * b[c];
+    for (int r = n - 1; r >= 0; r--) {
         double sum = b[r];
-        for (int k = r + 1; k < NDOF; k++) sum -= A[r * NDOF + k] * b[k];
-        b[r] = sum / A[r * NDOF + r];
+        for (int k = r + 1; k < n; k++) sum -= A[r * n + k] * b[k];
+        b[r] = sum / A[r * n + r];
     }
+}
+
+/* The iteration matrix factored along the arrow (see cholesky): per leg the 4 x 4 block's LU and
+ * X_l = A_ll^-1 A_lb, A_bl kept; the 7 x 7 Schur complement S = A_bb - sum A_bl X_l factored. Partial
+ * pivoting acts within each block only, so where a leg block's pivot is tiny against its entries
+ * (possible in principle: the Stribeck slope of the friction can make A indefinite) the whole
+ * matrix is factored densely instead. */
+typedef struct {
+    double leg[4][16], X[4][28], Abl[4][28], S[NB * NB];
+    int pleg[4][4], pS[NB];
+    int dense;
+    double full[NDOF * NDOF];
+    int piv[NDOF];
+} am_lu;
+
+static int arrow_factor(const double *A, am_lu *f)
+{
+    f->dense = 0;
+    for (int i = 0; i < NB; i++)
+        for (int j = 0; j < NB; j++) f->S[i * NB + j] = A[i * NDOF + j];
+    for (int l = 0; l < 4 && !f->dense; l++) {
+        const int *ix = LEG[l];
+        double *B = f->leg[l], *X = f->X[l], *Abl = f->Abl[l], scale = 0.0;
+        for (int a = 0; a < 4; a++)
+            for (int c = 0; c < 4; c++) {
+                B[a * 4 + c] = A[ix[a] * NDOF + ix[c]];
+                if (fabs(B[a * 4 + c]) > scale) scale = fabs(B[a * 4 + c]);
+            }
+        if (!lu_factor(B, 4, f->pleg[l])) { f->dense = 1; break; }
+        for (int a = 0; a < 4; a++)
+            if (!(fabs(B[a * 4 + a]) > 1e-10 * scale)) f->dense = 1;
+        if (f->dense) break;
+        for (int j = 0; j < NB; j++) {
+            double col[4];
+            for (int a = 0; a < 4; a++) col[a] = A[ix[a] * NDOF + j];
+            lu_apply(B, 4, f->pleg[l], col);
+            for (int a = 0; a < 4; a++) X[a * NB + j] = col[a];
+        }
+        for (int i = 0; i < NB; i++)
+            for (int a = 0; a < 4; a++) Abl[i * 4 + a] = A[i * NDOF + ix[a]];
+        for (int i = 0; i < NB; i++)
+            for (int j = 0; j < NB; j++)
+                f->S[i * NB + j] -= Abl[i * 4] * X[j] + Abl[i * 4 + 1] * X[NB + j] + Abl[i * 4 + 2] * X[2 * NB + j]
+                                    + Abl[i * 4 + 3] * X[3 * NB + j];
+    }
+    if (!f->dense && lu_factor(f->S, NB, f->pS)) return 1;
+    f->dense = 1;
+    memcpy(f->full, A, sizeof f->full);
+    return lu_factor(f->full, NDOF, f->piv);
+}
+
+static void arrow_apply(const am_lu *f, double *b)
+{
+    if (f->dense) { lu_apply(f->full, NDOF, f->piv, b); return; }
+    double z[4][4], xb[NB];
+    for (int i = 0; i < NB; i++) xb[i] = b[i];
+    for (int l = 0; l < 4; l++) {
+        const double *Abl = f->Abl[l];
+        for (int a = 0; a < 4; a++) z[l][a] = b[LEG[l][a]];
+        lu_apply(f->leg[l], 4, f->pleg[l], z[l]);
+        for (int i = 0; i < NB; i++)
+            xb[i] -= Abl[i * 4] * z[l][0] + Abl[i * 4 + 1] * z[l][1] + Abl[i * 4 + 2] * z[l][2] + Abl[i * 4 + 3] * z[l][3];
+    }
+    lu_apply(f->S, NB, f->pS, xb);
+    for (int l = 0; l < 4; l++) {
+        const double *X = f->X[l];
+        for (int a = 0; a < 4; a++) {
+            double sum = z[l][a];
+            for (int j = 0; j < NB; j++) sum -= X[a * NB + j] * xb[j];
+            b[LEG[l][a]] = sum;
+        }
+    }
+    for (int i = 0; i < NB; i++) b[i] = xb[i];
+}
+
+/* Solves A x = b (NDOF x NDOF, row-major, the arrow pattern) in place as the integrators do; returns
+ * 0 if singular, 1 along the arrow, 2 after falling back to the dense LU. For the tests. */
+int am_arrow_solve(const double *A, double *b)
+{
+    am_lu f;
+    if (!arrow_factor(A, &f)) return 0;
+    arrow_apply(&f, b);
+    return 1 + f.dense;
 }
 
 /* A = M - g D - g^2 K from the last evaluation: D = dQ/du, K = dQ/dq of the springs (on the
@@ -458,7 +616,7 @@ static void iteration_matrix(const am_sim *s, double g, double *A)
 int am_implicit_euler(am_sim *s, double *x, double t, int n, double h)
 {
     double A[NDOF * NDOF], b[NDOF], qd[NDOF];
-    int piv[NDOF];
+    am_lu lu;
     double *q = x, *u = x + NDOF;
     s->want_jac = 1;
     for (int step = 0; step < n; step++) {
@@ -468,8 +626,8 @@ int am_implicit_euler(am_sim *s, double *x, double t, int n, double h)
         iteration_matrix(s, h, A);
         for (int i = 0; i < NDOF; i++) b[i] = h * (s->mf[NTRI + i] + s->Q[i]);
         for (int j = 0; j < 8; j++) b[7 + j] += h * h * s->Kb[j] * u[7 + j];
-        if (!lu_factor(A, piv)) { s->want_jac = 0; return step; }
-        lu_apply(A, piv, b);
+        if (!arrow_factor(A, &lu)) { s->want_jac = 0; return step; }
+        arrow_apply(&lu, b);
         for (int i = 0; i < NDOF; i++) u[i] += b[i];
         am_qdot(q, u, qd);
         for (int i = 0; i < NDOF; i++) q[i] += h * qd[i];
@@ -483,13 +641,13 @@ int am_implicit_euler(am_sim *s, double *x, double t, int n, double h)
  * evaluation: q rows dq' = T(q) du, u rows M du' = K dq + D du (K: the springs on beta). Eliminating
  * the q part, (M - g D - g^2 K) ku = Mru + g K rq, kq = rq + g T ku. `lu` is that matrix, factored;
  * Mru is M r_u; rq is r_q (beta rows used). */
-static void rosenbrock_stage(const double *lu, const int *piv, const double *Kb, const double *q,
-                             double g, const double *Mru, const double *rq, double *kq, double *ku)
+static void rosenbrock_stage(const am_lu *lu, const double *Kb, const double *q, double g,
+                             const double *Mru, const double *rq, double *kq, double *ku)
 {
     double Tk[NDOF];
     memcpy(ku, Mru, NDOF * sizeof(double));
     for (int j = 0; j < 8; j++) ku[7 + j] += g * Kb[j] * rq[7 + j];
-    lu_apply(lu, piv, ku);
+    arrow_apply(lu, ku);
     am_qdot(q, ku, Tk);
     for (int i = 0; i < NDOF; i++) kq[i] = rq[i] + g * Tk[i];
 }
@@ -497,18 +655,19 @@ static void rosenbrock_stage(const double *lu, const int *piv, const double *Kb,
 /* out = M v for M as a packed lower triangle. */
 static void mass_times(const double *tri, const double *v, double *out)
 {
-    for (int i = 0; i < NDOF; i++) {
-        double sum = 0.0;
-        for (int j = 0; j < NDOF; j++) sum += (j <= i ? tri[i * (i + 1) / 2 + j] : tri[j * (j + 1) / 2 + i]) * v[j];
-        out[i] = sum;
+    memset(out, 0, NDOF * sizeof(double));
+    for (int i = 0, k = 0; i < NDOF; i++) {
+        double sum = 0.0, vi = v[i];
+        for (int j = 0; j < i; j++, k++) { sum += tri[k] * v[j]; out[j] += tri[k] * vi; }
+        out[i] += sum + tri[k++] * vi;
     }
 }
 
 /* What every Rosenbrock-W step starts with: M, F + Q and their partial Jacobian at x, the iteration
  * matrix for g = gamma h factored into A / piv, and copies of M (packed) and the spring slopes, since
  * the stages' evaluations overwrite the work arrays. Returns 0 on a singular matrix. */
-static int rosenbrock_setup(am_sim *s, const double *x, double t, double g, double *A, int *piv,
-                            double *Mn, double *Kb)
+static int rosenbrock_setup(am_sim *s, const double *x, double t, double g, am_lu *lu, double *Mn,
+                            double *Kb)
 {
     const double *q = x, *u = x + NDOF;
     s->n_rhs++;
@@ -516,8 +675,9 @@ static int rosenbrock_setup(am_sim *s, const double *x, double t, double g, doub
     am_mass_forcing(q, u, s->p, s->mf);
     applied(s, t, q, u);
     s->want_jac = 0;
+    double A[NDOF * NDOF];
     iteration_matrix(s, g, A);
-    if (!lu_factor(A, piv)) return 0;
+    if (!arrow_factor(A, lu)) return 0;
     memcpy(Mn, s->mf, NTRI * sizeof(double));
     memcpy(Kb, s->Kb, 8 * sizeof(double));
     return 1;
@@ -534,20 +694,20 @@ static int rosenbrock_setup(am_sim *s, const double *x, double t, double g, doub
 static int rosenbrock2_step(am_sim *s, const double *x, double t, double h, double *x1, double *err)
 {
     const double g = (1.0 - sqrt(0.5)) * h;
-    double A[NDOF * NDOF], Mn[NTRI], Kb[8], Mru[NDOF], rq[NDOF], d[NDOF], y[NX], f1[NX];
+    double Mn[NTRI], Kb[8], Mru[NDOF], rq[NDOF], d[NDOF], y[NX], f1[NX];
+    am_lu lu[1];
     double kq1[NDOF], ku1[NDOF], kq2[NDOF], ku2[NDOF];
-    int piv[NDOF];
     const double *q = x, *u = x + NDOF;
-    if (!rosenbrock_setup(s, x, t, g, A, piv, Mn, Kb)) return 0;
+    if (!rosenbrock_setup(s, x, t, g, lu, Mn, Kb)) return 0;
     for (int i = 0; i < NDOF; i++) Mru[i] = s->mf[NTRI + i] + s->Q[i];
     am_qdot(q, u, rq);
-    rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, kq1, ku1);
+    rosenbrock_stage(lu, Kb, q, g, Mru, rq, kq1, ku1);
     for (int i = 0; i < NDOF; i++) { y[i] = q[i] + h * kq1[i]; y[NDOF + i] = u[i] + h * ku1[i]; }
     if (!am_rhs(s, t + h, y, f1)) return 0;
     /* r2 = f(y0 + h k1) - 2 k1; its u part enters multiplied by M(y0) */
     for (int i = 0; i < NDOF; i++) { rq[i] = f1[i] - 2.0 * kq1[i]; d[i] = f1[NDOF + i] - 2.0 * ku1[i]; }
     mass_times(Mn, d, Mru);
-    rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, kq2, ku2);
+    rosenbrock_stage(lu, Kb, q, g, Mru, rq, kq2, ku2);
     for (int i = 0; i < NDOF; i++) {
         x1[i] = q[i] + h * (1.5 * kq1[i] + 0.5 * kq2[i]);
         x1[NDOF + i] = u[i] + h * (1.5 * ku1[i] + 0.5 * ku2[i]);
@@ -556,7 +716,7 @@ static int rosenbrock2_step(am_sim *s, const double *x, double t, double h, doub
      * L-stable), where y1 itself is fine: filter it through W^-1, as Hairer-Wanner's Radau5 does. */
     for (int i = 0; i < NDOF; i++) { rq[i] = 0.5 * h * (kq1[i] + kq2[i]); d[i] = 0.5 * h * (ku1[i] + ku2[i]); }
     mass_times(Mn, d, Mru);
-    rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, err, err + NDOF);
+    rosenbrock_stage(lu, Kb, q, g, Mru, rq, err, err + NDOF);
     return 1;
 }
 
@@ -642,11 +802,11 @@ static const double RW_E[4] = {2.7774994764797034e-01, -1.4032398951759986e+00, 
 static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x1, double *err)
 {
     const double g = RW_GAMMA * h;
-    double A[NDOF * NDOF], Mn[NTRI], Kb[8], Mru[NDOF], rq[NDOF], d[NDOF], y[NX], fy[NX];
+    double Mn[NTRI], Kb[8], Mru[NDOF], rq[NDOF], d[NDOF], y[NX], fy[NX];
+    am_lu lu[1];
     double U[4][NX];
-    int piv[NDOF];
     const double *q = x, *u = x + NDOF;
-    if (!rosenbrock_setup(s, x, t, g, A, piv, Mn, Kb)) return 0;
+    if (!rosenbrock_setup(s, x, t, g, lu, Mn, Kb)) return 0;
     for (int stage = 0; stage < 4; stage++) {
         if (stage == 0) { /* f(y0): q part T(q) u, u part M f_u = F + Q exactly */
             am_qdot(q, u, rq);
@@ -667,7 +827,7 @@ static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x
             }
             mass_times(Mn, d, Mru);
         }
-        rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, U[stage], U[stage] + NDOF);
+        rosenbrock_stage(lu, Kb, q, g, Mru, rq, U[stage], U[stage] + NDOF);
         for (int i = 0; i < NX; i++) U[stage][i] *= g;
     }
     for (int i = 0; i < NX; i++) {
@@ -677,7 +837,7 @@ static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x
         if (i < NDOF) rq[i] = e; else d[i - NDOF] = e;
     }
     mass_times(Mn, d, Mru);
-    rosenbrock_stage(A, piv, Kb, q, g, Mru, rq, err, err + NDOF);
+    rosenbrock_stage(lu, Kb, q, g, Mru, rq, err, err + NDOF);
     return 1;
 }
 
