@@ -32,7 +32,9 @@ DROP_ATTITUDES = {
 AUTHORS_JOINT_DAMPING = (0.01, 0.005)
 AUTHORS_BOGIE_ANGLE = 0.0189
 OBSTACLE_START_X = 0.0  # m: G starts here; the shipped obstacle's foot is at x = 0.8 m
-OBSTACLE_RUN_LENGTH = 2.0  # m driven in the default duration
+# m driven in the default duration: the rear right wheel leaves the obstacle's trailing foot
+# (x = 1.65 m) at x_G = 2.05 m, so the run also shows the rover settling on level ground after it
+OBSTACLE_RUN_LENGTH = 2.5
 
 
 @dataclass

@@ -162,3 +162,23 @@ def test_the_ramp_climbs_at_its_angle():
     n = ramp.normal(1.5, 0.3)
     assert math.degrees(math.acos(n[2])) == pytest.approx(10.0, abs=1e-3)
     assert ramp.height(50.0, 3.0) == pytest.approx(0.3)
+
+
+def test_the_default_obstacle_run_covers_the_whole_negotiation():
+    """The paper's plots run until both right wheels are back on level ground: so does the default run
+    (the fastest speed has the shortest default duration)."""
+    from archimede_sim.scenarios import drop_model, run_obstacle
+
+    rover = load_rover()
+    obstacle = load_terrain(terrain_path("trapezoid_obstacle"))
+    y_right = -rover.geometry.track / 2
+    x = np.linspace(0.0, 3.0, 3001)
+    trailing_foot = x[obstacle.height(x, y_right) > 1e-6][-1]
+    result = run_obstacle(2.0)
+    model, _ = drop_model()
+    wheels = np.array([model.wheel_kinematics(s)[:, 0] for s in result.states])  # centre x, fl fr rl rr
+    down = np.nonzero(wheels[:, 3] > trailing_foot + rover.geometry.wheel_radius)[0]
+    assert down.size and result.t[-1] - result.t[down[0]] > 0.1  # rear right down, and for a while
+    assert np.all(wheels[-1, [1, 3]] > trailing_foot)
+    # the right pin back where it started once both right wheels are on the level ground
+    assert abs(result.channels["Br_z"][-1] - result.channels["Br_z"][0]) < 0.01
