@@ -239,43 +239,53 @@ static void wheel_contact(am_sim *s, int wheel, const double *wk, const double *
     int count = k1 - k0 + 1;
     if (count > n) count = n;
     if (count > MAX_RIM) count = MAX_RIM;
-    /* sample depths; for a full circle start the scan at a sample that does not penetrate */
+    /* Rim samples in order; contiguous penetrating runs are the contact arcs. A window that starts at
+     * the arc's edge is scanned once, accumulating as it goes; a full circle is sampled first, then
+     * scanned from a sample that does not penetrate (an arc may wrap past the window's end). */
     double P[MAX_RIM][3], Nn[MAX_RIM][3], d[MAX_RIM];
     double th0 = k0 * step, ct = cos(th0), st = sin(th0), cs = cos(step), sn = sin(step);
+    /* the sums in scalars (registers, not memory: this loop is most of the contact's cost) */
+    double W2 = 0, W3 = 0, p0 = 0, p1 = 0, p2 = 0, n0 = 0, n1 = 0, n2 = 0;
+    int open = 0;
+#define RIM_ADD(dd, PP, NN) do { \
+        double w2_ = (dd) * (dd); \
+        W2 += w2_; W3 += w2_ * (dd); \
+        p0 += w2_ * (PP)[0]; p1 += w2_ * (PP)[1]; p2 += w2_ * (PP)[2]; \
+        n0 += w2_ * (NN)[0]; n1 += w2_ * (NN)[1]; n2 += w2_ * (NN)[2]; \
+        open = 1; } while (0)
+#define RIM_CLOSE() do { \
+        const double cP_[3] = {p0, p1, p2}, cN_[3] = {n0, n1, n2}; \
+        add_region(s, wk, cols, u, W2, W3, cP_, cN_); \
+        W2 = W3 = p0 = p1 = p2 = n0 = n1 = n2 = 0.0; open = 0; } while (0)
     for (int i = 0; i < count; i++) {
         if (i > 0 && (i & 31) == 0) { /* re-anchor the recurrence against rounding drift */
             double th = (k0 + i) * step;
             ct = cos(th); st = sin(th);
         }
-        for (int a = 0; a < 3; a++) P[i][a] = C[a] + rad * (ct * e1[a] + st * e2[a]);
+        double *Pi = full ? P[i] : P[0], *Ni = full ? Nn[i] : Nn[0];
+        for (int a = 0; a < 3; a++) Pi[a] = C[a] + rad * (ct * e1[a] + st * e2[a]);
         double c_next = ct * cs - st * sn;
         st = st * cs + ct * sn;
         ct = c_next;
-        if (flat) { d[i] = zmax - P[i][2]; Nn[i][0] = 0.0; Nn[i][1] = 0.0; Nn[i][2] = 1.0; }
-        else d[i] = terrain_depth(s, P[i], Nn[i]); /* along the normal; only its sign if < 0 */
+        double di;
+        if (flat) { di = zmax - Pi[2]; Ni[0] = 0.0; Ni[1] = 0.0; Ni[2] = 1.0; }
+        else di = terrain_depth(s, Pi, Ni); /* along the normal; only its sign if < 0 */
+        if (full) d[i] = di;
+        else if (di > 0.0) RIM_ADD(di, Pi, Ni);
+        else if (open) RIM_CLOSE();
     }
-    int start = 0;
     if (full) {
+        int start = 0;
         while (start < count && d[start] > 0.0) start++;
         if (start == count) start = 0;
-    }
-    /* the sums in scalars (registers, not memory: this loop is most of the contact's cost) */
-    double W2 = 0, W3 = 0, p0 = 0, p1 = 0, p2 = 0, n0 = 0, n1 = 0, n2 = 0;
-    int open = 0;
-    for (int m = 0, i = start; m <= count; m++, i = i + 1 < count ? i + 1 : 0) {
-        if (m < count && d[i] > 0.0) {
-            double w2 = d[i] * d[i];
-            W2 += w2; W3 += w2 * d[i];
-            p0 += w2 * P[i][0]; p1 += w2 * P[i][1]; p2 += w2 * P[i][2];
-            n0 += w2 * Nn[i][0]; n1 += w2 * Nn[i][1]; n2 += w2 * Nn[i][2];
-            open = 1;
-        } else if (open) {
-            const double cP[3] = {p0, p1, p2}, cN[3] = {n0, n1, n2};
-            add_region(s, wk, cols, u, W2, W3, cP, cN);
-            W2 = W3 = p0 = p1 = p2 = n0 = n1 = n2 = 0.0;
-            open = 0;
+        for (int m = 0, i = start; m < count; m++, i = i + 1 < count ? i + 1 : 0) {
+            if (d[i] > 0.0) RIM_ADD(d[i], P[i], Nn[i]);
+            else if (open) RIM_CLOSE();
         }
     }
+    if (open) RIM_CLOSE();
+#undef RIM_ADD
+#undef RIM_CLOSE
 }
 
 /* ------------------------------------------------------------------ forces */
