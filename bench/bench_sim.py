@@ -1,13 +1,18 @@
 """Simulator benchmark: derivation and build, per-call costs, integrators on the drop, obstacle run.
 
-Run: scripts/run.sh python bench/bench_sim.py   (writes bench/results/sim.json and prints it)
+Run: scripts/run.sh python bench/bench_sim.py [--sections a,b] [--baseline REV]
+(writes bench/results/sim.json and prints it; --sections reruns some sections into the existing file).
 Every speed figure comes with an in-run baseline (the same M and F through sympy's lambdify with
-CSE and numpy, as a pure-Python implementation would do) so figures can be read as ratios; the
-accuracy of each integrator is the left bogie pin's largest deviation from a tight-tolerance run.
+CSE and numpy, as a pure-Python implementation would do; the previous runtime built from git) so
+figures can be read as ratios; the accuracy of each integrator is the bogie pins' largest deviation
+from a tight-tolerance run.
 """
 
 from __future__ import annotations
 
+import argparse
+import contextlib
+import json
 import os
 import subprocess
 import sys
@@ -19,7 +24,13 @@ import numpy as np
 from _results import publish
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
+REPO = Path(__file__).resolve().parent.parent
+RUNTIME = "ros2_ws/src/archimede_sim/archimede_sim/native/rhs.c"
 SLOW = ("rk45", "radau", "rk4")  # run once
+# The runtime (rhs.c) before issue 9's speed work: dense Cholesky and LU, two-pass contact scan, one
+# default tolerance pair for every configuration. `against_previous` builds it beside the current one.
+BASELINE_REVISION = "6ffef6f"
+PREVIOUS_TOLERANCES = (1e-3, 3e-4)  # ros34pw2's default for every configuration then
 
 
 def _best(fn, repeat=5, number=1):
@@ -153,6 +164,17 @@ def drop_integrators(out: dict):
     errors = [_max_deviation(run_drop(rtol=rtol * a, atol=atol * b), reference, "Bl_z")
               for a in (0.7, 1.0, 1.4) for b in (0.7, 1.0, 1.4)]
     rows["default_tolerance_neighbourhood"] = {"left_pin_max_error_m": max(errors), "errors_m": errors}
+    # The authors' configuration has its own defaults (scenarios.AUTHORS_TOLERANCES): the same check
+    # against its own reference, on both pins.
+    from archimede_sim.scenarios import authors_tolerances
+
+    authors_ref = run_drop(authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
+    rtol, atol = authors_tolerances(DEFAULT_INTEGRATOR)
+    runs = [run_drop(authors_config=True, rtol=rtol * a, atol=atol * b) for a in (0.7, 1.0, 1.4)
+            for b in (0.7, 1.0, 1.4)]
+    errors = [max(_max_deviation(r, authors_ref, pin) for pin in ("Bl_z", "Br_z")) for r in runs]
+    rows["authors_config_tolerance_neighbourhood"] = {
+        "rtol": rtol, "atol": atol, "pin_max_error_m": max(errors), "errors_m": errors}
     out["drop_1s_horizontal"] = rows
 
 
@@ -178,6 +200,90 @@ def obstacle(out: dict):
     out["obstacle_2mps"] = rows
 
 
+@contextlib.contextmanager
+def _runtime_source(text: str):
+    """Models built inside use this runtime source (rhs.c) instead of the package's."""
+    from archimede_sim import model
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "rhs.c"
+        path.write_text(text)
+        saved, model.RUNTIME_C = model.RUNTIME_C, path
+        try:
+            yield
+        finally:
+            model.RUNTIME_C = saved
+
+
+def _configurations():
+    """Each shipped configuration as (name, run(**solver), tight reference run, pins compared)."""
+    from archimede_sim.scenarios import rest_state, run_drop, run_obstacle, simulate
+    from archimede_sim.terrain import Terrain
+
+    def drive(**kw):
+        """Driving straight at 0.2 m/s on level ground, motors in the loop: the closed loop's plant."""
+        from archimede_description import load_rover
+        from archimede_sim.model import Model
+        from archimede_sim.scenarios import _gammas
+
+        rover = load_rover()
+        model = Model(rover, Terrain.flat(0.0, half_size=3.0), gammas=_gammas(rover, True))
+        x0 = simulate(model, rest_state(model), 0.3, **kw).states[-1].copy()
+        return simulate(model, x0, 1.0, drive_rate=0.2 / rover.geometry.wheel_radius, **kw)
+
+    tight = {"integrator": "dopri5", "rtol": 1e-8, "atol": 1e-10}
+    return [
+        ("drop_horizontal_nominal", lambda **kw: run_drop(**kw), tight),
+        ("drop_horizontal_authors", lambda **kw: run_drop(authors_config=True, **kw), tight),
+        ("drop_skewed_nominal", lambda **kw: run_drop("skewed", **kw), tight),
+        ("drop_skewed_authors", lambda **kw: run_drop("skewed", authors_config=True, **kw), tight),
+        ("obstacle_2mps", lambda **kw: run_obstacle(2.0, **kw),
+         {"integrator": "dopri5", "rtol": 1e-7, "atol": 1e-9}),
+        ("driving_flat_0.2mps", drive, tight),
+    ]
+
+
+def _figures(results, reference) -> dict:
+    first = results[0]
+    return {"real_time_factor_median": float(np.median([r.real_time_factor for r in results])),
+            "wall_s": [r.wall_s for r in results], "rtol": first.rtol, "atol": first.atol,
+            "steps": first.info.get("accepted_steps", 0) + first.info.get("rejected_steps", 0),
+            "rhs_evaluations": first.info["rhs_evaluations"],
+            **{f"{pin}_max_error_m": _max_deviation(first, reference, pin) for pin in ("Bl_z", "Br_z")}}
+
+
+def against_previous(out: dict, revision: str = BASELINE_REVISION):
+    """Every shipped configuration at its defaults, the current runtime against the previous one
+    (built from git, run with the defaults of then), interleaved run by run: real-time factors,
+    the same-run ratio and both pins' largest deviation from a tight reference."""
+    shown = subprocess.run(["git", "show", f"{revision}:{RUNTIME}"], cwd=REPO, capture_output=True, text=True)
+    rows: dict = {"baseline_revision": revision, "load_average_before": list(os.getloadavg())}
+    if shown.returncode != 0:
+        rows["baseline_unavailable"] = shown.stderr.strip()
+        out["against_previous"] = rows
+        return
+    previous = {"rtol": PREVIOUS_TOLERANCES[0], "atol": PREVIOUS_TOLERANCES[1]}
+    for name, run, tight in _configurations():
+        reference = run(**tight)
+        now, then = [], []
+        try:
+            for _ in range(3):
+                now.append(run())
+                with _runtime_source(shown.stdout):
+                    then.append(run(**previous))
+        except RuntimeError as exc:  # the previous runtime no longer fits today's bindings
+            rows[name] = {"baseline_unavailable": str(exc)}
+            continue
+
+        rows[name] = {"current": _figures(now, reference), "previous": _figures(then, reference),
+                      "sim_s": now[0].sim_s, "reference": tight,
+                      "wall_ratio_current_over_previous_median":
+                          float(np.median([a.wall_s / b.wall_s for a, b in zip(now, then, strict=True)]))}
+        print(name, rows[name], flush=True)
+    rows["load_average_after"] = list(os.getloadavg())
+    out["against_previous"] = rows
+
+
 def real_data(out: dict):
     from archimede_sim.integrators import DEFAULT_INTEGRATOR
     from archimede_sim.metrics import drop_indices, load_reference, marker_offset
@@ -198,12 +304,28 @@ def real_data(out: dict):
     out["real_data_horizontal_drop"] = rows
 
 
+SECTIONS = ("cold_start", "warm_start", "per_call", "drop_integrators", "obstacle", "against_previous",
+            "real_data")
+
+
 def main() -> int:
-    out: dict = {"machine": {"cpus": os.cpu_count(), "load_average": list(os.getloadavg())}}
-    for step in (cold_start, warm_start, per_call, drop_integrators, obstacle, real_data):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sections", help=f"comma-separated subset of {','.join(SECTIONS)} (default: all)")
+    parser.add_argument("--baseline", default=BASELINE_REVISION, help="git revision of the previous runtime")
+    args = parser.parse_args()
+    names = SECTIONS if not args.sections else tuple(args.sections.split(","))
+    unknown = sorted(set(names) - set(SECTIONS))
+    if unknown:
+        parser.error(f"--sections: unknown {', '.join(unknown)} (choose from {', '.join(SECTIONS)})")
+    out: dict = {}
+    if args.sections and RESULTS.is_file():
+        out = json.loads(RESULTS.read_text())
+    out["machine"] = {"cpus": os.cpu_count(), "load_average": list(os.getloadavg())}
+    for name in names:
         t = time.perf_counter()
-        step(out)
-        print(f"{step.__name__}: {time.perf_counter() - t:.1f} s", flush=True)
+        step = globals()[name]
+        step(out, args.baseline) if name == "against_previous" else step(out)
+        print(f"{name}: {time.perf_counter() - t:.1f} s", flush=True)
     publish(RESULTS, out)
     return 0
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper
+from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper, tolerances
 from archimede_sim.model import NDOF, NX, STATE_NAMES, Model, compiled_motors
 
 CONTROL_PERIOD = 1e-3  # s: the XM430 firmware loop order; torques are held over it
@@ -31,6 +31,13 @@ DROP_ATTITUDES = {
 # friction off, module damping 0.01 (tau_1) and 0.005 (tau_2) N m s/rad, initial bogie angle.
 AUTHORS_JOINT_DAMPING = (0.01, 0.005)
 AUTHORS_BOGIE_ANGLE = 0.0189
+# Default (rtol, atol) of the authors' configuration where they differ from the integrator's. With
+# friction off there is no stick-slip whose catching point the landing depends on (what bounds the
+# nominal drop's tolerance), while the lightly damped legs ring at up to 2 kHz against their preload
+# stops for half a second, and resolving that ringing is where the steps go: ROS34PW2 at the
+# nominal's (1e-3, 3e-4) lands within 0.06 mm of the reference, at these within 0.3 mm over the
+# tolerance neighbourhood of bench/bench_sim.py in half the steps (docs/sim-model.md).
+AUTHORS_TOLERANCES = {"ros34pw2": (1e-2, 2e-3)}
 OBSTACLE_START_X = 0.0  # m: G starts here; the shipped obstacle's foot is at x = 0.8 m
 # m driven in the default duration: the rear right wheel leaves the obstacle's trailing foot
 # (x = 1.65 m) at x_G = 2.05 m, so the run also shows the rover settling on level ground after it
@@ -160,11 +167,22 @@ def drop_model(attitude: str = "horizontal", *, authors_config: bool = False, ov
     return model, drop_state(attitude, AUTHORS_BOGIE_ANGLE if authors_config else 0.0)
 
 
+def authors_tolerances(integrator: str) -> tuple[float, float]:
+    """The (rtol, atol) the authors' configuration runs at by default with this integrator."""
+    return AUTHORS_TOLERANCES.get(integrator) or tolerances(integrator, None, None)
+
+
 def run_drop(attitude: str = "horizontal", *, authors_config: bool = False,
              overrides: dict[str, float] | None = None, integrator: str = DEFAULT_INTEGRATOR,
              rtol: float | None = None, atol: float | None = None, duration: float = 1.0,
              rover=None, extensions=(), extension_values=None, step: float | None = None) -> SimResult:
-    """The paper's drop test from Table 2's initial conditions, motors holding."""
+    """The paper's drop test from Table 2's initial conditions, motors holding. Tolerances not given
+    take the configuration's defaults (`authors_tolerances` for the authors' configuration as shipped;
+    with extensions, which were not part of that check, the integrator's)."""
+    if authors_config and not extensions:
+        default_rtol, default_atol = authors_tolerances(integrator)
+        rtol = default_rtol if rtol is None else rtol
+        atol = default_atol if atol is None else atol
     model, x0 = drop_model(attitude, authors_config=authors_config, overrides=overrides, rover=rover,
                            extensions=extensions, extension_values=extension_values)
     result = simulate(model, x0, duration, integrator=integrator, rtol=rtol, atol=atol, step=step)
@@ -232,4 +250,5 @@ def run_obstacle(speed: float = 1.0, *, overrides=None, integrator=DEFAULT_INTEG
     return result
 
 
-__all__ = ["SimResult", "drop_model", "drop_state", "rest_state", "run_drop", "run_obstacle", "simulate"]
+__all__ = ["AUTHORS_TOLERANCES", "SimResult", "authors_tolerances", "drop_model", "drop_state", "rest_state",
+           "run_drop", "run_obstacle", "simulate"]

@@ -15,7 +15,10 @@ def reference():
 
 
 @pytest.mark.parametrize("integrator, tolerance", [
-    ("dopri5", 5e-4), ("implicit_euler", 5e-4), ("rk4", 5e-4), ("rk45", 1e-3),
+    # implicit Euler at its 5e-5 s: first order, so where the friction catches the sliding wheels
+    # (docs/sim-model.md) is off by up to a millimetre, by how much depends on the last bits (the start
+    # height moved by 1e-12 m moves its error between 0.2 and 0.8 mm)
+    ("dopri5", 5e-4), ("implicit_euler", 1.5e-3), ("rk4", 5e-4), ("rk45", 1e-3),
 ])
 def test_left_pin_follows_the_reference(reference, integrator, tolerance):
     rtol = 1e-4 if integrator == "dopri5" else 1e-3
@@ -55,6 +58,26 @@ def test_rosenbrock_w_follows_the_skewed_drop(integrator):
     reference = run_drop("skewed", integrator="dopri5", rtol=1e-8, atol=1e-10, duration=DURATION)
     result = run_drop("skewed", integrator=integrator, duration=DURATION)
     assert np.max(np.abs(result.channels["Bl_z"] - reference.channels["Bl_z"])) < 5e-4
+
+
+def test_the_authors_configuration_runs_at_its_own_tolerances():
+    """Friction off and light damping: the legs ring against their preload stops for half a second.
+    At its own defaults the whole drop stays within 0.5 mm of a tight reference on both pins, in
+    far fewer steps than at the nominal's tolerances; with an extension (not part of that check) the
+    integrator's defaults apply."""
+    from archimede_sim.extensions import steer_hub_compliance
+    from archimede_sim.scenarios import AUTHORS_TOLERANCES
+
+    reference = run_drop(authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
+    result = run_drop(authors_config=True)
+    assert (result.rtol, result.atol) == AUTHORS_TOLERANCES[DEFAULT_INTEGRATOR]
+    for pin in ("Bl_z", "Br_z"):
+        assert np.max(np.abs(result.channels[pin] - reference.channels[pin])) < 5e-4
+    rtol, atol = DEFAULT_TOLERANCES[DEFAULT_INTEGRATOR]
+    tighter = run_drop(authors_config=True, rtol=rtol, atol=atol)
+    assert result.info["accepted_steps"] < 0.7 * tighter.info["accepted_steps"]
+    extended = run_drop(authors_config=True, extensions=(steer_hub_compliance(),), duration=0.01)
+    assert (extended.rtol, extended.atol) == (rtol, atol)
 
 
 def test_ros34pw2_is_third_order_on_the_model_with_its_partial_jacobian():
