@@ -187,7 +187,8 @@ def test_mass_matrix_and_force_slopes_keep_the_arrow_pattern(rover):
 
 def test_structured_solves_equal_dense_ones(rover):
     """The accelerations (structured Cholesky) and the iteration-matrix solves (structured LU, with its
-    dense fallback for a leg block that pivoting within the block cannot handle) equal numpy's."""
+    dense fallback for a leg block that pivoting within the block cannot handle, or an entry off the
+    arrow) equal numpy's."""
     import ctypes
 
     model = Model(rover, Terrain.flat(0.0, half_size=2.0))
@@ -224,4 +225,11 @@ def test_structured_solves_equal_dense_ones(rover):
     path, sol = arrow_solve(A, b)
     assert path == 2
     np.testing.assert_allclose(sol, np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+    # a slope coupling two legs (none of the shipped forces has one) is solved densely too
+    A = rng.normal(0.0, 1.0, (NDOF, NDOF)) + 5 * np.eye(NDOF)
+    A[other] = 0.0
+    A[LEGS[0][1], LEGS[2][3]] = 0.5
+    path, sol = arrow_solve(A, b)
+    assert path == 2
+    np.testing.assert_allclose(sol, np.linalg.solve(A, b), rtol=1e-9, atol=1e-12)
     assert arrow_solve(np.zeros((NDOF, NDOF)), b)[0] == 0

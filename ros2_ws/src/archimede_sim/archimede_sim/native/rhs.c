@@ -526,8 +526,8 @@ static void lu_apply(const double *A, int n, const int *piv, double *b)
 /* The iteration matrix factored along the arrow (see cholesky): per leg the 4 x 4 block's LU and
  * X_l = A_ll^-1 A_lb, A_bl kept; the 7 x 7 Schur complement S = A_bb - sum A_bl X_l factored. Partial
  * pivoting acts within each block only, so where a leg block's pivot is tiny against its entries
- * (possible in principle: the Stribeck slope of the friction can make A indefinite) the whole
- * matrix is factored densely instead. */
+ * (possible in principle: the Stribeck slope of the friction can make A indefinite), or where an
+ * entry couples two legs (a slope no shipped force has), the whole matrix is factored densely. */
 typedef struct {
     double leg[4][16], X[4][28], Abl[4][28], S[NB * NB];
     int pleg[4][4], pS[NB];
@@ -539,6 +539,11 @@ typedef struct {
 static int arrow_factor(const double *A, am_lu *f)
 {
     f->dense = 0;
+    for (int l = 0; l < 4; l++)
+        for (int m = 0; m < 4; m++)
+            if (m != l)
+                for (int a = 0; a < 4; a++)
+                    for (int c = 0; c < 4; c++) f->dense |= A[LEG[l][a] * NDOF + LEG[m][c]] != 0.0;
     for (int i = 0; i < NB; i++)
         for (int j = 0; j < NB; j++) f->S[i * NB + j] = A[i * NDOF + j];
     for (int l = 0; l < 4 && !f->dense; l++) {
