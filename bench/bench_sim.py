@@ -168,13 +168,14 @@ def drop_integrators(out: dict):
     # against its own reference, on both pins.
     from archimede_sim.scenarios import authors_tolerances
 
-    authors_ref = run_drop(authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
     rtol, atol = authors_tolerances(DEFAULT_INTEGRATOR)
-    runs = [run_drop(authors_config=True, rtol=rtol * a, atol=atol * b) for a in (0.7, 1.0, 1.4)
-            for b in (0.7, 1.0, 1.4)]
-    errors = [max(_max_deviation(r, authors_ref, pin) for pin in ("Bl_z", "Br_z")) for r in runs]
-    rows["authors_config_tolerance_neighbourhood"] = {
-        "rtol": rtol, "atol": atol, "pin_max_error_m": max(errors), "errors_m": errors}
+    for attitude in ("horizontal", "skewed"):
+        authors_ref = run_drop(attitude, authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
+        runs = [run_drop(attitude, authors_config=True, rtol=rtol * a, atol=atol * b) for a in (0.7, 1.0, 1.4)
+                for b in (0.7, 1.0, 1.4)]
+        errors = [max(_max_deviation(r, authors_ref, pin) for pin in ("Bl_z", "Br_z")) for r in runs]
+        rows[f"authors_config_tolerance_neighbourhood_{attitude}"] = {
+            "rtol": rtol, "atol": atol, "pin_max_error_m": max(errors), "errors_m": errors}
     out["drop_1s_horizontal"] = rows
 
 

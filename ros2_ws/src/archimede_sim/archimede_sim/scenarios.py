@@ -35,9 +35,10 @@ AUTHORS_BOGIE_ANGLE = 0.0189
 # friction off there is no stick-slip whose catching point the landing depends on (what bounds the
 # nominal drop's tolerance), while the lightly damped legs ring at up to 2 kHz against their preload
 # stops for half a second, and resolving that ringing is where the steps go: ROS34PW2 at the
-# nominal's (1e-3, 3e-4) lands within 0.06 mm of the reference, at these within 0.3 mm over the
-# tolerance neighbourhood of bench/bench_sim.py in half the steps (docs/sim-model.md).
-AUTHORS_TOLERANCES = {"ros34pw2": (1e-2, 2e-3)}
+# nominal's (1e-3, 3e-4) lands within 0.06 mm of the reference, at these within 0.22 mm on both
+# pins over bench/bench_sim.py's tolerance neighbourhood, horizontal and skewed, in 0.65 x the steps
+# (docs/sim-model.md; an atol of 2e-3 is 0.9 mm off on the skewed drop).
+AUTHORS_TOLERANCES = {"ros34pw2": (5e-3, 1e-3)}
 OBSTACLE_START_X = 0.0  # m: G starts here; the shipped obstacle's foot is at x = 0.8 m
 # m driven in the default duration: the rear right wheel leaves the obstacle's trailing foot
 # (x = 1.65 m) at x_G = 2.05 m, so the run also shows the rover settling on level ground after it

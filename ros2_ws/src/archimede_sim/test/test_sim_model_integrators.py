@@ -68,14 +68,15 @@ def test_the_authors_configuration_runs_at_its_own_tolerances():
     from archimede_sim.extensions import steer_hub_compliance
     from archimede_sim.scenarios import AUTHORS_TOLERANCES
 
-    reference = run_drop(authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
-    result = run_drop(authors_config=True)
-    assert (result.rtol, result.atol) == AUTHORS_TOLERANCES[DEFAULT_INTEGRATOR]
-    for pin in ("Bl_z", "Br_z"):
-        assert np.max(np.abs(result.channels[pin] - reference.channels[pin])) < 5e-4
+    for attitude in ("horizontal", "skewed"):
+        reference = run_drop(attitude, authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
+        result = run_drop(attitude, authors_config=True)
+        assert (result.rtol, result.atol) == AUTHORS_TOLERANCES[DEFAULT_INTEGRATOR]
+        for pin in ("Bl_z", "Br_z"):
+            assert np.max(np.abs(result.channels[pin] - reference.channels[pin])) < 5e-4
     rtol, atol = DEFAULT_TOLERANCES[DEFAULT_INTEGRATOR]
-    tighter = run_drop(authors_config=True, rtol=rtol, atol=atol)
-    assert result.info["accepted_steps"] < 0.7 * tighter.info["accepted_steps"]
+    tighter = run_drop("skewed", authors_config=True, rtol=rtol, atol=atol)
+    assert result.info["accepted_steps"] < 0.8 * tighter.info["accepted_steps"]
     extended = run_drop(authors_config=True, extensions=(steer_hub_compliance(),), duration=0.01)
     assert (extended.rtol, extended.atol) == (rtol, atol)
 
