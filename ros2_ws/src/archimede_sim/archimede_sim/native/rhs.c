@@ -60,10 +60,11 @@ typedef struct {
 /* ------------------------------------------------------------------ terrain */
 /* Depth of point P below the terrain, measured along the terrain normal, which it writes to n; for
  * a point above the terrain only the (negative) height difference h - P_z is returned and n is left
- * alone: most rim samples tested are above the ground and need neither the gradient nor the sqrt. */
-static double terrain_depth(const am_sim *s, const double *P, double *n)
+ * alone: most rim samples tested are above the ground and need neither the gradient nor the sqrt.
+ * idx, idy: the reciprocal grid spacings (divisions were most of a look-up's cost). */
+static double terrain_depth(const am_sim *s, const double *P, double *n, double idx, double idy)
 {
-    double fx = (P[0] - s->x0) / s->dx, fy = (P[1] - s->y0) / s->dy;
+    double fx = (P[0] - s->x0) * idx, fy = (P[1] - s->y0) * idy;
     int cx = 1, cy = 1; /* 0 when clamped: no slope across that edge */
     double xmax = (double)(s->nx - 1), ymax = (double)(s->ny - 1);
     if (fx < 0.0) { fx = 0.0; cx = 0; } else if (fx > xmax) { fx = xmax; cx = 0; }
@@ -76,8 +77,8 @@ static double terrain_depth(const am_sim *s, const double *P, double *n)
     double h00 = r0[0], h10 = r0[1], h01 = r1[0], h11 = r1[1];
     double h = (h00 * (1 - tx) + h10 * tx) * (1 - ty) + (h01 * (1 - tx) + h11 * tx) * ty;
     if (h <= P[2]) return h - P[2];
-    double gx = cx ? ((h10 - h00) * (1 - ty) + (h11 - h01) * ty) / s->dx : 0.0;
-    double gy = cy ? ((h01 - h00) * (1 - tx) + (h11 - h10) * tx) / s->dy : 0.0;
+    double gx = cx ? ((h10 - h00) * (1 - ty) + (h11 - h01) * ty) * idx : 0.0;
+    double gy = cy ? ((h01 - h00) * (1 - tx) + (h11 - h10) * tx) * idy : 0.0;
     double inv = 1.0 / sqrt(1.0 + gx * gx + gy * gy);
     n[0] = -gx * inv; n[1] = -gy * inv; n[2] = inv;
     return (h - P[2]) * inv;
@@ -243,6 +244,7 @@ static void wheel_contact(am_sim *s, int wheel, const double *wk, const double *
      * the arc's edge is scanned once, accumulating as it goes; a full circle is sampled first, then
      * scanned from a sample that does not penetrate (an arc may wrap past the window's end). */
     double P[MAX_RIM][3], Nn[MAX_RIM][3], d[MAX_RIM];
+    const double idx = 1.0 / s->dx, idy = 1.0 / s->dy;
     double th0 = k0 * step, ct = cos(th0), st = sin(th0), cs = cos(step), sn = sin(step);
     /* the sums in scalars (registers, not memory: this loop is most of the contact's cost) */
     double W2 = 0, W3 = 0, p0 = 0, p1 = 0, p2 = 0, n0 = 0, n1 = 0, n2 = 0;
@@ -269,7 +271,7 @@ static void wheel_contact(am_sim *s, int wheel, const double *wk, const double *
         ct = c_next;
         double di;
         if (flat) { di = zmax - Pi[2]; Ni[0] = 0.0; Ni[1] = 0.0; Ni[2] = 1.0; }
-        else di = terrain_depth(s, Pi, Ni); /* along the normal; only its sign if < 0 */
+        else di = terrain_depth(s, Pi, Ni, idx, idy); /* along the normal; only its sign if < 0 */
         if (full) d[i] = di;
         else if (di > 0.0) RIM_ADD(di, Pi, Ni);
         else if (open) RIM_CLOSE();
