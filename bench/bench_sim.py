@@ -31,6 +31,7 @@ SLOW = ("rk45", "radau", "rk4")  # run once
 # default tolerance pair for every configuration. `against_previous` builds it beside the current one.
 BASELINE_REVISION = "6ffef6f"
 PREVIOUS_TOLERANCES = (1e-3, 3e-4)  # ros34pw2's default for every configuration then
+REPEATS = 5  # interleaved runs of each configuration with each runtime (medians; the machine is shared)
 
 
 def _best(fn, repeat=5, number=1):
@@ -247,7 +248,10 @@ def _configurations():
 def _figures(results, reference) -> dict:
     first = results[0]
     return {"real_time_factor_median": float(np.median([r.real_time_factor for r in results])),
-            "wall_s": [r.wall_s for r in results], "rtol": first.rtol, "atol": first.atol,
+            "cpu_real_time_factor_median": float(np.median([r.sim_s / r.info["cpu_s"] for r in results])),
+            "real_time_factor_best": float(max(r.real_time_factor for r in results)),  # least disturbed
+            "wall_s": [r.wall_s for r in results], "cpu_s": [r.info["cpu_s"] for r in results],
+            "rtol": first.rtol, "atol": first.atol,
             "steps": first.info.get("accepted_steps", 0) + first.info.get("rejected_steps", 0),
             "rhs_evaluations": first.info["rhs_evaluations"],
             **{f"{pin}_max_error_m": _max_deviation(first, reference, pin) for pin in ("Bl_z", "Br_z")}}
@@ -255,7 +259,7 @@ def _figures(results, reference) -> dict:
 
 def against_previous(out: dict, revision: str = BASELINE_REVISION):
     """Every shipped configuration at its defaults, the current runtime against the previous one
-    (built from git, run with the defaults of then), interleaved run by run: real-time factors,
+    (built from git, run with the defaults of then), interleaved run by run: median real-time factors,
     the same-run ratio and both pins' largest deviation from a tight reference."""
     shown = subprocess.run(["git", "show", f"{revision}:{RUNTIME}"], cwd=REPO, capture_output=True, text=True)
     rows: dict = {"baseline_revision": revision, "load_average_before": list(os.getloadavg())}
@@ -268,7 +272,7 @@ def against_previous(out: dict, revision: str = BASELINE_REVISION):
         reference = run(**tight)
         now, then = [], []
         try:
-            for _ in range(3):
+            for _ in range(REPEATS):
                 now.append(run())
                 with _runtime_source(shown.stdout):
                     then.append(run(**previous))
@@ -279,7 +283,10 @@ def against_previous(out: dict, revision: str = BASELINE_REVISION):
         rows[name] = {"current": _figures(now, reference), "previous": _figures(then, reference),
                       "sim_s": now[0].sim_s, "reference": tight,
                       "wall_ratio_current_over_previous_median":
-                          float(np.median([a.wall_s / b.wall_s for a, b in zip(now, then, strict=True)]))}
+                          float(np.median([a.wall_s / b.wall_s for a, b in zip(now, then, strict=True)])),
+                      "cpu_ratio_current_over_previous_median":
+                          float(np.median([a.info["cpu_s"] / b.info["cpu_s"]
+                                           for a, b in zip(now, then, strict=True)]))}
         print(name, rows[name], flush=True)
     rows["load_average_after"] = list(os.getloadavg())
     out["against_previous"] = rows

@@ -116,7 +116,7 @@ def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str =
     states[0] = x
     rhs0 = model.n_rhs
     motors = compiled_motors(bank) if integrator in COMPILED_LOOP else None
-    start = time.perf_counter()
+    start, start_cpu = time.perf_counter(), time.thread_time()
     if motors is not None:
         states[1:], contacts[1:] = model.run(motors, x, 0.0, n, CONTROL_PERIOD, integrator,
                                              stepper.substeps(CONTROL_PERIOD) if stepper.step else 1,
@@ -132,12 +132,14 @@ def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str =
                 raise FloatingPointError(f"state became non-finite at t={(k + 1) * CONTROL_PERIOD:.4f} s")
             states[k + 1] = x
             contacts[k + 1] = model.sim.n_contacts
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.thread_time() - start_cpu
     t = np.arange(n + 1) * CONTROL_PERIOD
     pts = model.points(states)
     channels = {"Bl_z": pts[:, 1, 2].copy(), "Br_z": pts[:, 2, 2].copy(), "G_z": pts[:, 0, 2].copy(),
                 "pitch": states[:, 4].copy(), "roll": states[:, 5].copy(), "contacts": contacts}
-    info = {"rhs_evaluations": model.n_rhs - rhs0, "accepted_steps": int(stepper.stats[0]),
+    # cpu_s: this thread's processor time over the same span; on a shared machine it is what the run
+    # cost, where wall_s also counts the time other processes held the processor
+    info = {"cpu_s": cpu, "rhs_evaluations": model.n_rhs - rhs0, "accepted_steps": int(stepper.stats[0]),
             "rejected_steps": int(stepper.stats[1]), "compiled_loop": motors is not None}
     if integrator == "ros34pw2":
         info["ros2_periods"] = int(stepper.stats[2])
