@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
             with tempfile.TemporaryDirectory() as tmp:
                 link = Path(tmp) / "bus"
                 server = _serve(kind, link)
-                load = [subprocess.Popen([sys.executable, "-c", HOG]) for _ in range(hogs)]
+                load = [subprocess.Popen([sys.executable, "-c", HOG], start_new_session=True)
+                        for _ in range(hogs)]
                 try:
                     trips = _round_trips(link, args.pings, list(range(1, 9)))
                 finally:

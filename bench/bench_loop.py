@@ -76,7 +76,8 @@ def _measure(profile: str, trials: int, hogs: int) -> dict:
             if s.name == "sim: plant":
                 got["diag"].append({kv.key: kv.value for kv in s.values} | {"driving": got.get("driving")})
 
-    load = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(hogs)]
+    load = [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+            for _ in range(hogs)]
     stack = subprocess.Popen([sys.executable, "-m", "archimede_bringup.cli", "up", profile],
                              stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True)
     ctx = rclpy.Context()

@@ -16,7 +16,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -27,7 +26,7 @@ pytestmark = pytest.mark.dds
 
 ROVER = load_rover()
 SPEED = 0.2  # m/s forward
-DRIVE_S = 3.0  # s of commands (real time; the stack may live fewer simulated seconds meanwhile)
+DRIVE_S = 3.0  # s of commands, simulated time
 TURN_RATE = 0.3  # rad/s
 ODOM_TOLERANCE = (0.05, 0.01)  # kinematics odometry against ground truth: 5 % of the distance + 1 cm
 YAW_TOLERANCE = 0.02  # odometry's turn within 2 % of the ground truth's
@@ -49,8 +48,11 @@ def _yaw(pose) -> float:
 
 @pytest.fixture(scope="module")
 def hogs():
-    """Two CPU-bound processes beside the stack for the whole module, as on a busy 2-core machine."""
-    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(HOGS)]
+    """Two CPU-bound processes beside the stack for the whole module, as on a busy 2-core machine:
+    other programs, in sessions of their own (a kernel that shares CPU time between sessions would
+    otherwise take their share from this test's own peer rather than from the stack)."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+             for _ in range(HOGS)]
     yield procs
     for p in procs:
         p.kill()
@@ -121,13 +123,14 @@ def peer(stack, spin_until):
             return spin_until(executor, predicate, timeout, every, stack["proc"])
 
         def drive(self, vx, wz, seconds, vy=0.0):
-            """Publish the twist at 20 Hz for `seconds` of real time, then stop publishing; returns the
-            simulated times of the first and the last command."""
+            """Publish the twist at 20 Hz (real time) until `seconds` of simulated time have passed,
+            then stop publishing; returns the simulated times of the first and the last command."""
             msg = Twist()
             msg.linear.x, msg.linear.y, msg.angular.z = float(vx), float(vy), float(wz)
             first = got["clock"][-1]
-            end = time.monotonic() + seconds
-            self.spin_until(lambda: time.monotonic() >= end, seconds + 1.0, every=lambda: pub.publish(msg))
+            done = lambda: got["clock"][-1] - first >= seconds  # noqa: E731
+            assert self.spin_until(done, 20 * seconds + 10, every=lambda: pub.publish(msg)), (
+                f"simulated time moved {got['clock'][-1] - first:.3f} s in {20 * seconds + 10:g} s")
             return first, got["clock"][-1]
 
         def settle(self):

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from archimede_sim.cli import LOCKSTEP_S
+
 LINK = "{link}"  # the bus's pseudo-terminal link: a path of the launch's own (launcher.bus_link)
 HARDWARE_PORT = "/dev/ttyACM0"
 BUS_READY = " -> /dev/"  # what a bus program prints once its link exists ("... on LINK -> /dev/pts/N")
@@ -60,7 +62,8 @@ PROFILES: dict[str, tuple[ProcessSpec, ...]] = {
     # the rover has settled, about 2 s after start on an idle machine.
     "sim": (
         ProcessSpec("sim", "archimede_sim", "sim_serve",
-                    options={"link": LINK, "terrain": "flat", "x": 0.0, "y": 0.0, "realtime": False},
+                    options={"link": LINK, "terrain": "flat", "x": 0.0, "y": 0.0, "lockstep": LOCKSTEP_S,
+                             "realtime": False},
                     ros=False, settle_s=90.0, ready=BUS_READY),
         _driver(LINK, use_sim_time=True),
         _kinematics(use_sim_time=True),

@@ -24,11 +24,12 @@ class BusHost:
     the engine then steps in real time in a thread of this process until stop()."""
 
     def __init__(self, engine, ids: Sequence[int], baud: int, path: str, *, chunk: float,
-                 control: str | None = None, realtime: bool = False, name: str = "fakebus"):
+                 control: str | None = None, realtime: bool = False, name: str = "fakebus",
+                 lockstep: float = 0.0):
         self.engine, self.ids, self.baud, self.path = engine, list(ids), int(baud), str(path)
         self.control, self.realtime, self.name = control, realtime, name
         self.link = MotorLink.create(len(self.ids))
-        self.runner = EngineRunner(engine, self.link, chunk)
+        self.runner = EngineRunner(engine, self.link, chunk, lockstep=lockstep)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.responder: subprocess.Popen | None = None

@@ -485,6 +485,7 @@ class FakeBus:
                 self.refresh()
             baud = host_baud or self.baudrate
             devices = self._listening(host_baud)
+            self.link.host_contact(self.now)
             for d in devices:
                 if packet.id in (d.motor_id, p.BROADCAST_ID):  # what the watchdog counts as contact
                     d.last_instruction_time = self.now

@@ -33,9 +33,12 @@ MAX_LAG_S = 0.1  # s the motors' clock may trail real time before it is let fall
 ENGINE_NICE = 5  # the engine thread's niceness: on a busy machine the physics yields first
 
 
+FREE_RUN_AFTER_S = 0.5  # s of real time without a packet from the host: lockstep lets the engine run free
+
+
 def _size(n: int) -> int:
     return 8 * _HEADER + SLOTS * n * INPUT_DTYPE.itemsize + SLOTS * 8 + SLOTS * n * OUTPUT_DTYPE.itemsize \
-        + n * len(EVENTS) * 8
+        + n * len(EVENTS) * 8 + 2 * 8
 
 
 class MotorLink:
@@ -49,11 +52,11 @@ class MotorLink:
         self._buffer = buffer if buffer is not None else bytearray(_size(n))
         views, offset = [], 0
         for dtype, shape in ((np.int64, (_HEADER,)), (INPUT_DTYPE, (SLOTS, n)), (np.float64, (SLOTS,)),
-                             (OUTPUT_DTYPE, (SLOTS, n)), (np.int64, (n, len(EVENTS)))):
+                             (OUTPUT_DTYPE, (SLOTS, n)), (np.int64, (n, len(EVENTS))), (np.float64, (2,))):
             count = int(np.prod(shape))
             views.append(np.frombuffer(self._buffer, dtype, count, offset).reshape(shape))
             offset += count * np.dtype(dtype).itemsize
-        self._header, self._inputs, self._times, self._outputs, self._events = views
+        self._header, self._inputs, self._times, self._outputs, self._events, self._contact = views
         if fresh:
             self._header[2] = n
         self._seen_events = self._events.copy()
@@ -80,6 +83,15 @@ class MotorLink:
 
     def send_event(self, kind: str, index: int) -> None:
         self._events[index, EVENTS.index(kind)] += 1
+
+    def host_contact(self, clock: float) -> None:
+        """A packet from the host arrived, at the motors' `clock`: lockstep's reference."""
+        self._contact[1] = time.monotonic()
+        self._contact[0] = clock
+
+    def last_contact(self) -> tuple[float, float]:
+        """(motors' clock, real time) at the host's last packet; real time 0 before any."""
+        return float(self._contact[0]), float(self._contact[1])
 
     def receive(self) -> tuple[float, np.ndarray] | None:
         """(the motors' clock [s], outputs) as last published, or None before the engine's first."""
@@ -136,7 +148,7 @@ class MotorLink:
 
     def close(self) -> None:
         if isinstance(self._buffer, mmap.mmap):
-            del self._header, self._inputs, self._times, self._outputs, self._events
+            del self._header, self._inputs, self._times, self._outputs, self._events, self._contact
             self._buffer.close()
         if self.fd is not None:
             os.close(self.fd)
@@ -163,6 +175,7 @@ class Pacing:
     wall_s: float = 0.0  # real time elapsed since the runner started
     motor_s: float = 0.0  # motor (simulated) time advanced meanwhile
     fell_behind_s: float = 0.0  # real time the motors' clock was let fall behind by (beyond MAX_LAG_S)
+    held_s: float = 0.0  # real time the engine waited for a host behind it (lockstep)
 
     @property
     def lag_s(self) -> float:
@@ -176,12 +189,21 @@ class EngineRunner:
     The engine runs in chunks of `chunk` seconds of motor time towards the wall clock. When it
     cannot keep up, its clock is let fall behind instead of racing to catch up (a stack on
     simulated time then simply runs slower); `pacing` counts by how much. Nothing is skipped.
+
+    With `lockstep` (s of motor time, > 0) the engine also never runs further than that ahead of the
+    host's last packet, as a simulator behind a controller does (PX4's and Gazebo's lockstep): a
+    host that a busy machine holds back slows the motors' clock to its pace instead of finding, when
+    it comes back, that the rover drove on unattended for a tenth of a second. A host silent for
+    FREE_RUN_AFTER_S of real time (none yet, or stopped) lets the engine run free.
     """
 
-    def __init__(self, engine, link: MotorLink, chunk: float, clock=time.monotonic):
+    def __init__(self, engine, link: MotorLink, chunk: float, clock=time.monotonic, lockstep: float = 0.0):
         if not chunk > 0.0:
             raise ValueError(f"chunk must be positive, got {chunk!r}")
+        if not (lockstep == 0.0 or lockstep >= chunk):
+            raise ValueError(f"lockstep must be 0 (off) or at least the chunk {chunk} s, got {lockstep!r}")
         self.engine, self.link, self.chunk, self._clock = engine, link, float(chunk), clock
+        self.lockstep = float(lockstep)
         self.pacing = Pacing()
         self._inputs_seen = 0
         self._lock = threading.Lock()  # held only while stepping: readers of the engine use it
@@ -210,8 +232,21 @@ class EngineRunner:
             if behind < self.chunk:
                 time.sleep(self.chunk - behind)
                 continue
+            if self._held():
+                self.pacing.held_s += self.chunk / 2
+                time.sleep(self.chunk / 2)
+                continue
             with self._lock:
                 self._inputs_seen = couple(self.engine, self.link, self.engine.time + self.chunk,
                                            self._inputs_seen)
             self.pacing.wall_s = self._clock() - wall0
             self.pacing.motor_s = self.engine.time - start
+
+    def _held(self) -> bool:
+        """Lockstep: is the next chunk more than the lead ahead of a host that is still talking?"""
+        if not self.lockstep:
+            return False
+        contact_clock, contact_wall = self.link.last_contact()
+        if not contact_wall or time.monotonic() - contact_wall > FREE_RUN_AFTER_S:
+            return False
+        return self.engine.time + self.chunk > contact_clock + self.lockstep

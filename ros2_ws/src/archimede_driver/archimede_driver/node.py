@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -70,7 +71,8 @@ class DriverNode(Node):
             self.get_logger().error(f"refused wheel command: {err}", throttle_duration_sec=1.0)
 
     def _cycle(self) -> None:
-        sample = self.driver.step(self._now())
+        now = self._now()
+        sample = self.driver.step(now)
         if self.driver.message != self._last_message:
             self._last_message = self.driver.message
             if self.driver.connected:
@@ -82,7 +84,10 @@ class DriverNode(Node):
         # Only what this cycle read: a joint whose read failed is left out, never repeated as new.
         fresh = [k for k, ok in enumerate(sample.fresh) if ok]
         msg = JointState()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        # Stamped when the motors took the readings (their own clocks, mapped onto ours), not when
+        # they arrived: a loaded host receives them late by a varying amount.
+        age = Duration(nanoseconds=int(max(0.0, self._now() - sample.stamp) * 1e9))
+        msg.header.stamp = (self.get_clock().now() - age).to_msg()
         msg.name = [sample.names[k] for k in fresh]
         msg.position = [sample.position[k] for k in fresh]
         msg.velocity = [sample.velocity[k] for k in fresh]

@@ -22,6 +22,7 @@ from archimede_driver import units
 from archimede_driver.client import DEFAULT_MARGIN, CommunicationError, DynamixelClient, NoReply, PortError
 from archimede_driver.motor_model import MotorLimits, OperatingMode
 from archimede_driver.protocol import ProtocolError, StatusError
+from archimede_driver.tick_clock import TickClock
 
 POLICIES = ("reboot", "safe")
 LIMIT_TOLERANCE = 1e-9  # rad: rounding in the kinematics is not a limit violation (well under a tick)
@@ -126,6 +127,7 @@ class JointSample:
     velocity: list[float]
     effort: list[float]  # N m at the joint
     fresh: list[bool]  # answered in this cycle
+    stamp: float = math.nan  # when the motors took these readings, on the clock step() was given
 
 
 @dataclass
@@ -170,6 +172,8 @@ class WheelDriver:
         self.watchdog_trips = 0
         self._rescan_at: dict[str, tuple[int, int]] = {}  # joint -> (next rescan cycle, current gap)
         self._ticks_read: dict[str, int] = {}  # joint -> Realtime Tick of its last reading
+        self._clocks = {j.name: TickClock() for j in self.joints}  # each motor's tick -> our clock
+        self._stamps: list[float] = []  # this cycle's readings' times
         self._goal_key: tuple | None = None  # what the cached goal blocks were built for
         self._goal_data: dict[int, bytes] = {}
 
@@ -215,6 +219,8 @@ class WheelDriver:
             self._lose_port(now, f"cannot initialise the bus on {self.config.port}: {err}")
             return False
         self._backoff = BACKOFF_START
+        for clock in self._clocks.values():  # the motors may have been powered off meanwhile
+            clock.reset()
         self.message = f"running on {self.config.port} at {self.config.baudrate} bit/s"
         missing = [j.name for j in self.joints if not self.health[j.name].responding]
         if missing:
@@ -300,20 +306,18 @@ class WheelDriver:
             return None
         try:
             self._write_goals(now)
-            fresh = self._read_state()
+            fresh = self._read_state(now)
             self._rescan()
             self._handle_hardware_errors()
         except PortError as err:
             self._lose_port(now, f"port lost: {err}; reconnecting")
             return None
         self.cycles += 1
-        return JointSample(
-            tuple(j.name for j in self.joints),
-            list(self.position),
-            list(self.velocity),
-            list(self.effort),
-            fresh,
-        )
+        # One packet carries every motor: their readings are of one instant (the median drops a motor
+        # whose clock mapping is still settling).
+        stamp = float(sorted(self._stamps)[len(self._stamps) // 2]) if self._stamps else math.nan
+        return JointSample(tuple(j.name for j in self.joints), list(self.position), list(self.velocity),
+                           list(self.effort), fresh, stamp)
 
     def _active(self) -> list[Joint]:
         return [j for j in self.joints if self.health[j.name].responding and not self.health[j.name].safe]
@@ -354,8 +358,9 @@ class WheelDriver:
     def _responding_ids(self) -> list[int]:
         return [j.motor_id for j in self.joints if self.health[j.name].responding]
 
-    def _read_state(self) -> list[bool]:
+    def _read_state(self, now: float) -> list[bool]:
         fresh = [False] * len(self.joints)
+        self._stamps = []
         ids = self._responding_ids()
         if not ids:
             self.client.flush()
@@ -383,6 +388,7 @@ class WheelDriver:
             if stamp == self._ticks_read.get(joint.name):
                 continue  # the motor's clock has not moved: an old reply, not a new reading
             self._ticks_read[joint.name] = stamp
+            self._stamps.append(self._clocks[joint.name].stamp(stamp, now))
             d = joint.direction
             self.position[k] = d * (value("present_position") - units.CENTRE_TICK) * units.RAD_PER_TICK
             self.velocity[k] = d * regs["present_velocity"].to_si(value("present_velocity"))
@@ -416,6 +422,7 @@ class WheelDriver:
                 h.reboots += 1
                 try:
                     self.client.reboot(joint.motor_id)
+                    self._clocks[name].reset()  # its tick starts again
                     self._await_boot(joint.motor_id)
                     self._configure_motor(joint)
                     # A reboot clears the Bus Watchdog: without it the motor would keep the last

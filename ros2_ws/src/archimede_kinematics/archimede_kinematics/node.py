@@ -26,7 +26,7 @@ from archimede_description.ros_shell import run_node
 from archimede_kinematics.controller import CommandError, ControllerConfig, ControlOutput, DriveController
 from archimede_kinematics.model import Twist, model_from_rover
 from archimede_kinematics.modes import parse_mode
-from archimede_kinematics.odometry import PoseIntegrator, TwistEstimator, planar_to_6x6
+from archimede_kinematics.odometry import PoseIntegrator, TwistEstimator, mean_twist, planar_to_6x6
 from archimede_kinematics.parameters import KINEMATICS_PARAMETERS
 from archimede_msgs.msg import DriveCommand, KinematicsStatus, WheelCommands
 from archimede_msgs.srv import SetMode
@@ -51,6 +51,7 @@ class KinematicsNode(Node):
         self.odom = PoseIntegrator()
         self.estimator = TwistEstimator(self.model, params["odom_velocity_std"])
         self._joint_stamp: float | None = None
+        self._last_twist = Twist(0.0, 0.0, 0.0)
 
         self.pub_wheels = self.create_publisher(WheelCommands, topics.WHEEL_COMMANDS, 10)
         self.pub_status = self.create_publisher(KinematicsStatus, topics.KINEMATICS_STATUS, 10)
@@ -150,8 +151,12 @@ class KinematicsNode(Node):
             self.get_logger().warning(f"{topics.JOINT_STATES}: {exc}: ignored", throttle_duration_sec=5.0)
             return
         if self._joint_stamp is not None and stamp > self._joint_stamp:
-            self.odom.update(fit.twist, fit.covariance, stamp - self._joint_stamp)
-        self._joint_stamp = stamp if self._joint_stamp is None else max(stamp, self._joint_stamp)
+            # The interval's mean twist (trapezoid): readings come at 100 Hz or sparser, and the wheels
+            # spin up and down within a few of them.
+            twist = mean_twist(self._last_twist, fit.twist)
+            self.odom.update(twist, fit.covariance, stamp - self._joint_stamp)
+        if self._joint_stamp is None or stamp > self._joint_stamp:
+            self._joint_stamp, self._last_twist = stamp, fit.twist
         self._publish_odom(msg.header.stamp if msg.header.stamp.sec or msg.header.stamp.nanosec
                            else self.get_clock().now().to_msg(), fit)
 

@@ -59,6 +59,12 @@ class TwistEstimator:
         return TwistFit(Twist(float(t[0]), float(t[1]), float(t[2])), rms, sigma2 * self._ata_inv)
 
 
+def mean_twist(a: Twist, b: Twist) -> Twist:
+    """The twist halfway between two readings: held over the interval between them, it integrates
+    a linearly changing twist exactly in its first order (the trapezoid rule)."""
+    return Twist(0.5 * (a.vx + b.vx), 0.5 * (a.vy + b.vy), 0.5 * (a.wz + b.wz))
+
+
 class PoseIntegrator:
     """Pose (x, y, yaw) of base_link in odom, integrated exactly for a twist constant over dt."""
 

@@ -27,6 +27,7 @@ import numpy as np
 from archimede_description.arguments import (
     finite_number,
     integer,
+    non_negative_number,
     parse_finite,
     parse_integer,
     positive_number,
@@ -35,6 +36,9 @@ from archimede_description.inputs import InputFileError, load_json, shown
 from archimede_description.outputs import output_folder, replace_atomically
 
 CHANNELS = ("Bl_z", "Br_z", "G_z", "pitch", "roll")
+# s of simulated time the rover may run ahead of the driver's last packet (sim serve --lockstep): three
+# of its 100 Hz cycles, so a driver on time is never held, one held back by a busy machine is waited for.
+LOCKSTEP_S = 0.03
 OBSTACLE_SPEEDS = (0.34, 1.0, 2.0)   # m/s, the paper's case 2
 PAPER_HORIZONTAL_DROP = {"at_rest_error": 0.007, "deflection_error": 0.126}  # Table 3, SA model
 # Default sweep grids, as multiples of the description's f and c_q (Table 1's values at 1).
@@ -282,6 +286,10 @@ def build_parser() -> argparse.ArgumentParser:
                        default=200.0, help="/clock publishing rate [Hz of real time] (default 200)")
     serve.add_argument("--realtime", action="store_true",
                        help="ask for real-time scheduling of the bus's responder (needs privileges)")
+    serve.add_argument("--lockstep", type=non_negative_number("--lockstep", high=1.0, unit="s"),
+                       default=LOCKSTEP_S,
+                       help=f"the most simulated time the rover may run ahead of the driver's last packet "
+                            f"(default {LOCKSTEP_S:g} s; 0: real time whatever the driver does)")
     from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR
 
     serve.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=COMPILED_LOOP,
@@ -327,8 +335,12 @@ def cmd_serve(args) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     link = args.link or default_link("simbus")
-    host = BusHost(engine, engine.ids, engine.rover.motors.baudrate, link,
-                   chunk=engine_chunk(engine.physics_step), realtime=args.realtime, name="sim serve")
+    chunk = engine_chunk(engine.physics_step)
+    if 0.0 < args.lockstep < chunk:
+        raise UsageError(f"--lockstep must be 0 (off) or at least the engine's chunk, {chunk:g} s; got "
+                         f"{args.lockstep:g}")
+    host = BusHost(engine, engine.ids, engine.rover.motors.baudrate, link, chunk=chunk,
+                   realtime=args.realtime, name="sim serve", lockstep=args.lockstep)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

@@ -131,6 +131,8 @@ class GroundTruthNode(Node):
             # Since the start: how far simulated time trails real time (nothing is ever skipped).
             "behind_real_time_s": f"{pacing.lag_s:.6f}",
             "fell_behind_last_period_s": f"{d_behind:.6f}",
+            # Real time the physics waited for a driver behind it (lockstep), since the start.
+            "held_by_host_s": f"{pacing.held_s:.6f}",
             "motors_torque_on": str(torque_on),
         }
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]

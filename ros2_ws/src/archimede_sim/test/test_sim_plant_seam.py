@@ -225,3 +225,28 @@ def test_ground_truth_names_every_joint_of_the_model():
     gt = engine.ground_truth
     assert len(JOINT_NAMES) == len(gt.joint_position) == len(gt.joint_velocity) == 17
     assert JOINT_NAMES[0] == "phi" and "steer_fl" in JOINT_NAMES and "wheel_rr" in JOINT_NAMES
+
+
+def test_lockstep_holds_the_engine_to_a_host_that_is_still_talking():
+    """With a lead of 30 ms the engine waits for a host that has talked within the last half second
+    and not for the last 30 ms of motor time; a host that has gone quiet does not hold it."""
+    import threading
+    import time
+
+    engine = SimEngine(range(1, 9), settle=0.0)
+    link = MotorLink(8)
+    runner = EngineRunner(engine, link, chunk=2 * CONTROL_PERIOD, lockstep=0.03)
+    link.host_contact(0.0)  # the host spoke at motor time 0, just now
+    stop = threading.Event()
+    thread = threading.Thread(target=runner.run, args=(stop,))
+    thread.start()
+    time.sleep(0.3)
+    held_at = engine.time
+    assert held_at <= 0.03 + 1e-9 and runner.pacing.held_s > 0.0  # waited for the host
+    link.host_contact(held_at)  # the host comes back: the engine moves on by the lead again
+    time.sleep(0.2)
+    assert held_at < engine.time <= held_at + 0.03 + 1e-9
+    time.sleep(1.0)  # silent for longer than FREE_RUN_AFTER_S: free-running again
+    assert engine.time > held_at + 0.1
+    stop.set()
+    thread.join()
