@@ -12,12 +12,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "ros2_ws/src"
 OURS = {"archimede_description", "archimede_kinematics", "archimede_driver", "archimede_sim",
-        "archimede_bringup", "archimede_msgs"}
+        "archimede_fidelity", "archimede_bringup", "archimede_msgs"}
 ALLOWED = {
     "archimede_description": set(),
     "archimede_kinematics": {"archimede_description", "archimede_msgs"},
     "archimede_driver": {"archimede_description", "archimede_msgs"},
     "archimede_sim": {"archimede_description", "archimede_driver", "archimede_msgs"},
+    # the fidelity tool sits above the simulator and uses only its public interfaces
+    "archimede_fidelity": {"archimede_description", "archimede_sim", "archimede_msgs"},
     "archimede_bringup": OURS - {"archimede_bringup"},
 }
 

@@ -22,8 +22,12 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "kinematics": ("archimede_kinematics.cli", "solve or plot the inverse kinematics of a driving mode"),
     "fakebus": ("archimede_driver.fakebus_cli", "serve a fake OpenCR Dynamixel bus on a pseudo-terminal"),
     "driver": ("archimede_driver.cli", "talk to motors on a serial port: scan, ping, read, write"),
-    "sim": ("archimede_sim.cli", "run the Kane-model simulator: drop, obstacle and sweep studies"),
+    "sim": ("archimede_sim.cli", "run the Kane-model simulator: drop, obstacle and sweep studies; "
+                                 "`sim fidelity`: the model against a drop recording"),
 }
+# `archimede sim fidelity ...` lives in archimede_fidelity (it sits above the simulator, which must
+# not import it), so it is routed here rather than by the simulator's own command line.
+FIDELITY = ("archimede_fidelity.cli", "where a drop recording and the model differ, and why")
 
 
 def _usage() -> str:
@@ -40,10 +44,12 @@ def main(argv: list[str] | None = None) -> int:
         print(_usage())
         return 0
     name, rest = argv[0], argv[1:]
-    if name not in SUBCOMMANDS:
+    if name == "sim" and rest[:1] == ["fidelity"]:  # the fidelity tool's own package, above the simulator
+        name, rest = "fidelity", rest[1:]
+    elif name not in SUBCOMMANDS:
         print(f"archimede: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
-    module_name = SUBCOMMANDS[name][0]
+    module_name = FIDELITY[0] if name == "fidelity" else SUBCOMMANDS[name][0]
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:

@@ -1,7 +1,8 @@
-"""`archimede sim`: drop and obstacle runs, the Section 3.5 sweeps, the fidelity tool, to a folder.
+"""`archimede sim`: drop and obstacle runs and the Section 3.5 sweeps, to a folder.
 
-The thin shell around the runners (`archimede_sim.scenarios`), the indices (`metrics`), the
-figures (`plots`) and the studies (`sweep`; the fidelity tool's shell is fidelity_cli): it
+(`archimede sim fidelity` is the archimede_fidelity package's, above this one; the stack's
+command line routes it there.) The thin shell around the runners (`archimede_sim.scenarios`),
+the indices (`metrics`), the figures (`plots`) and the studies (`sweep`): it
 parses and checks the arguments, runs, and writes every output atomically (a temporary file
 renamed into place), so an interrupted run leaves either the previous file or none, never a
 truncated one.
@@ -210,7 +211,7 @@ def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | No
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="archimede sim", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True,
-                                metavar="{drop,obstacle,sweep,fidelity,terrains,serve}")
+                                metavar="{drop,obstacle,sweep,terrains,serve}")
 
     drop = sub.add_parser("drop", help="the paper's drop test (Table 2 initial conditions)")
     drop.add_argument("--attitude", choices=("horizontal", "skewed"), default="horizontal")
@@ -248,10 +249,6 @@ def build_parser() -> argparse.ArgumentParser:
                        help="seconds to wait for --scheduler (default 10)")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_solver_options(sweep, 1.0)
-
-    from archimede_sim import fidelity_cli  # its module imports this one's helpers
-
-    fidelity_cli.add_parser(sub, _add_solver_options)
 
     terrains = sub.add_parser("terrains", help="regenerate the shipped terrain files")
     terrains.add_argument("--out", type=Path, help="folder (default: the package's terrains/)")
@@ -356,19 +353,21 @@ def _solver_kwargs(args) -> dict:
     return kwargs
 
 
-def _load_fitted(path: Path | None, rover):
-    """The setup a fidelity report fitted (candidates.fitted_setup), or an empty one."""
-    from archimede_sim.candidates import Setup, fitted_setup
+def _load_fitted(path: Path | None):
+    """The model variant a fidelity report fitted (its final.model, extensions.Variant), or none."""
+    from archimede_sim.extensions import Variant
 
     if path is None:
-        return Setup(), {}
+        return Variant(), {}
+    if path.is_dir():
+        raise UsageError(f"--fitted: {path} is a directory, not a `sim fidelity` report")
     try:
-        fitted = json.loads(path.read_text())["final"]["fitted"]
-        return fitted_setup(rover, fitted), fitted
+        model = json.loads(path.read_text())["final"]["model"]
+        return Variant.from_dict(model), model
     except OSError as exc:
         raise UsageError(f"--fitted: cannot read {path}: {exc.strerror}") from None
-    except (json.JSONDecodeError, KeyError, TypeError, AttributeError):
-        raise UsageError(f"--fitted: {path} is not a `sim fidelity` report (no final.fitted)") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError, KeyError, TypeError, AttributeError):
+        raise UsageError(f"--fitted: {path} is not a `sim fidelity` report (no final.model)") from None
     except ValueError as exc:
         raise UsageError(f"--fitted: {path}: {exc}") from None
 
@@ -376,11 +375,11 @@ def _load_fitted(path: Path | None, rover):
 def cmd_drop(args) -> int:
     overrides, rover = _overridden(args.overrides)
     reference = _load_reference(args.reference)
-    fitted_model, fitted = _load_fitted(args.fitted, rover)
-    from archimede_sim.candidates import Setup
+    fitted_model, fitted = _load_fitted(args.fitted)
+    from archimede_sim.extensions import Variant
     from archimede_sim.scenarios import run_drop
 
-    setup = fitted_model.plus(Setup(overrides=overrides))  # --set on top of what was fitted
+    setup = fitted_model.plus(Variant(overrides=overrides))  # --set on top of what was fitted
     result = run_drop(args.attitude, authors_config=args.authors_config, overrides=setup.overrides or None,
                       extensions=setup.extensions, extension_values=setup.extension_values,
                       duration=args.duration, **_solver_kwargs(args))
@@ -522,10 +521,9 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse has printed the message naming the argument
         return int(exc.code or 0)
-    from archimede_sim.fidelity_cli import cmd_fidelity
 
-    commands = {"drop": cmd_drop, "obstacle": cmd_obstacle, "sweep": cmd_sweep, "fidelity": cmd_fidelity,
-                "terrains": cmd_terrains, "serve": cmd_serve}
+    commands = {"drop": cmd_drop, "obstacle": cmd_obstacle, "sweep": cmd_sweep, "terrains": cmd_terrains,
+                "serve": cmd_serve}
     try:
         return commands[args.command](args)
     except UsageError as exc:

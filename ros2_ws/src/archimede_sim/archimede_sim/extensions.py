@@ -8,14 +8,25 @@ extension SOURCE makes a new build (the compiled library is cached on the source
 
 Writing one: `body` is C code run at every right-hand-side evaluation with these in scope:
   t (double, s), q[23], u[23] (const double *: the state, see derive.COORDINATES / SPEEDS),
-  Q[23] (double *: ADD your generalised forces to it), and each parameter as a const double named
-  as registered. Index helpers: IDX_BETA (7: beta fl1, fl2, fr1, ..., rr2), IDX_STEER (15: fl, fr,
-  rl, rr), IDX_WHEEL (19), IDX_PHI (6). A joint torque tau on joint coordinate i is simply
-  Q[i] += tau (the coordinates are relative joint angles). An extension may also replace an actuator
+  Q[23] (double *: ADD your generalised forces to it), each parameter as a const double named
+  as registered, and the model's own numbers as it runs (after any override): the S-structure
+  springs m0[8], k_spring[8], sharpness[8] (joint order fl1, fl2, fr1, ..., rr2) and the ground's
+  kg, cg, sigma. The spring law itself is am_s_spring(m0, k, f, beta, &slope) (native/s_spring.h,
+  eq. 1 written once): an extension that changes how the springs act calls it rather than
+  re-writing it, so it always acts on the preloads the model has, never on a copy.
+  Index helpers: IDX_BETA (7: beta fl1, fl2, fr1, ..., rr2), IDX_STEER (15: fl, fr, rl, rr),
+  IDX_WHEEL (19), IDX_PHI (6). A joint torque tau on joint coordinate i is simply Q[i] += tau (the
+  coordinates are relative joint angles). An extension may also replace an actuator
   (`replaces` = ("steer_motors",) or ("drive_motors",)): the runner then leaves those motors off.
 Stiff terms (a steep friction curve, a hard spring) should also give their slopes to the stiff
 integrators, or those take tiny steps: ADD_DQDU(i, d) adds d = dQ[i]/du[i], ADD_DQDBETA(j, d) adds
 d = dQ[IDX_BETA + j]/dbeta_j (j = 0..7); both do nothing in evaluations that need no Jacobian.
+
+`contact` (optional) is C code run for every wheel-ground contact region with `pen` (double, the
+geometric penetration [m], which it may replace by the ground's share of it), `dpen` (double *,
+multiply in d(new pen)/d(old pen)), kg, sigma and the parameters in scope: a compliance in series
+with the ground contact (a tyre) without a state of its own, the massless series spring solved
+where the contact is (see `tyre_compliance`).
 
 Example: `steer_hub_compliance()` below, tested in test_sim_model_extensions.py.
 """
@@ -24,9 +35,11 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from pathlib import Path
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 ACTUATORS = ("steer_motors", "drive_motors")
+SPRING_H = Path(__file__).resolve().parent / "native" / "s_spring.h"
 
 PRELUDE = """
 #include <math.h>
@@ -37,6 +50,11 @@ PRELUDE = """
 #define ADD_DQDU(i, d) do { if (D) D[(i) * 23 + (i)] += (d); } while (0)
 #define ADD_DQDBETA(j, d) do { if (Kb) Kb[j] += (d); } while (0)
 """
+_SCOPE = ("double t, const double *q, const double *u, const double *ep, const double *m0, "
+          "const double *k_spring, const double *sharpness, double kg, double cg, double sigma, "
+          "double *Q, double *D, double *Kb")
+_UNUSED = ("    (void)t; (void)q; (void)u; (void)ep; (void)m0; (void)k_spring; (void)sharpness; (void)kg; "
+           "(void)cg; (void)sigma; (void)Q; (void)D; (void)Kb;\n")
 
 
 @dataclass(frozen=True)
@@ -48,6 +66,7 @@ class Extension:
     parameters: dict[str, float] = field(default_factory=dict)  # name -> default value
     replaces: tuple[str, ...] = ()
     doc: str = ""
+    contact: str = ""  # C run per contact region (see the module docstring), or nothing
 
     def __post_init__(self) -> None:
         if not _IDENT.match(self.name):
@@ -61,25 +80,28 @@ class Extension:
 
 
 def c_source(extensions: tuple[Extension, ...]) -> str:
-    """The C dispatcher `am_extensions` that runs every registered extension in order."""
+    """The C dispatchers: `am_extensions` runs every registered extension's body in order, and
+    `am_contact_penetration` every contact hook in order (the identity without one)."""
     names = [e.name for e in extensions]
     if len(set(names)) != len(names):
         raise ValueError(f"extension names must be unique, got {names}")
-    parts = [PRELUDE]
+    parts = [PRELUDE, SPRING_H.read_text()]
     offset = 0
-    calls = []
+    calls, hooks = [], []
     for ext in extensions:
         decls = "".join(f"    const double {p} = ep[{i}];\n" for i, p in enumerate(ext.parameters))
-        parts.append(
-            f"static void ext_{ext.name}(double t, const double *q, const double *u, const double *ep,"
-            f" double *Q, double *D, double *Kb)\n{{\n{decls}"
-            f"    (void)t; (void)q; (void)u; (void)ep; (void)D; (void)Kb;\n{ext.body}\n}}\n")
-        calls.append(f"    ext_{ext.name}(t, q, u, ep + {offset}, Q, D, Kb);")
+        parts.append(f"static void ext_{ext.name}({_SCOPE})\n{{\n{decls}{_UNUSED}{ext.body}\n}}\n")
+        calls.append(f"    ext_{ext.name}(t, q, u, ep + {offset}, m0, k_spring, sharpness, kg, cg, sigma, Q, D, Kb);")
+        if ext.contact:
+            parts.append(f"static double contact_{ext.name}(const double *ep, double pen, double kg, double sigma,"
+                         f" double *dpen)\n{{\n{decls}    (void)ep; (void)kg; (void)sigma; (void)dpen;\n"
+                         f"{ext.contact}\n    return pen;\n}}\n")
+            hooks.append(f"    pen = contact_{ext.name}(ep + {offset}, pen, kg, sigma, dpen);")
         offset += len(ext.parameters)
-    parts.append("void am_extensions(double t, const double *q, const double *u, const double *ep,"
-                 " double *Q, double *D, double *Kb)\n{\n"
-                 "    (void)t; (void)q; (void)u; (void)ep; (void)Q; (void)D; (void)Kb;\n"
-                 + "\n".join(calls) + "\n}\n")
+    parts.append(f"void am_extensions({_SCOPE})\n{{\n{_UNUSED}" + "\n".join(calls) + "\n}\n")
+    parts.append("double am_contact_penetration(const double *ep, double pen, double kg, double sigma, "
+                 "double *dpen)\n{\n    (void)ep; (void)kg; (void)sigma; (void)dpen;\n"
+                 + "\n".join(hooks) + "\n    return pen;\n}\n")
     return "\n".join(parts)
 
 
@@ -164,62 +186,215 @@ def module_joint_friction(torque: float = 0.1, smoothing: float = 0.05) -> Exten
     )
 
 
-def _with_preloads(name: str, preloads, parameters: dict[str, float]) -> tuple[dict[str, float], str]:
-    """An S-structure extension's parameters with the eight preloads m0_0..m0_7 added (run-time
-    values, so the description stays their one source), and the C line gathering them as m0[8]."""
-    preloads = [float(m) for m in preloads]
-    if len(preloads) != 8:
-        raise ValueError(f"{name}: needs 8 preloads, got {len(preloads)}")
-    names = ", ".join(f"m0_{j}" for j in range(8))
-    return ({**parameters, **{f"m0_{j}": m for j, m in enumerate(preloads)}},
-            f"    const double m0[8] = {{{names}}};\n")
-
-
-def s_structure_backlash(preloads, stiffness: float, sharpness: float, gap: float = 0.0) -> Extension:
+def s_structure_backlash(gap: float = 0.0) -> Extension:
     """Backlash in the S-structures: each module joint turns freely through +-gap [rad] before its
     preloaded spring (eq. 1) engages, the built-in law shifted outwards by the gap. Written as the
-    difference to the built-in law, so the description's springs stay the one source; `preloads`
-    are the eight m0 [N m] in joint order (fl1, fl2, ..., rr2), `stiffness` and `sharpness` eq. 1's."""
-    parameters, gather = _with_preloads("s_structure_backlash", preloads,
-                                        {"gap": gap, "stiffness": stiffness, "sharpness": sharpness})
+    difference to the built-in law at the model's own spring numbers (in scope), so a re-tuned
+    preload or sharpness is the one the backlash shifts."""
     return Extension(
         name="s_structure_backlash",
-        parameters=parameters,
-        body=(gather
-              + "    for (int j = 0; j < 8; j++) {\n"
-              "        const double b = q[IDX_BETA + j], a = 2.0 * m0[j] / M_PI;\n"
+        parameters={"gap": gap},
+        body=("    for (int j = 0; j < 8; j++) {\n"
+              "        const double b = q[IDX_BETA + j];\n"
               "        const double e = b > gap ? b - gap : (b < -gap ? b + gap : 0.0);\n"
-              "        const double fb = sharpness * b, fe = sharpness * e;\n"
-              "        Q[IDX_BETA + j] += (a * atan(fb) + stiffness * b) - (a * atan(fe) + stiffness * e);\n"
-              "        double slope = (a * sharpness / (1.0 + fb * fb) + stiffness);\n"
-              "        if (e != 0.0) slope -= a * sharpness / (1.0 + fe * fe) + stiffness;\n"
-              "        ADD_DQDBETA(j, slope);\n"
+              "        double sb, se;\n"
+              "        const double tb = am_s_spring(m0[j], k_spring[j], sharpness[j], b, &sb);\n"
+              "        const double te = am_s_spring(m0[j], k_spring[j], sharpness[j], e, &se);\n"
+              "        Q[IDX_BETA + j] += te - tb;\n"
+              "        ADD_DQDBETA(j, (e != 0.0 ? se : 0.0) - sb);\n"
               "    }"),
-        doc="S-structure backlash [rad] (preloads, stiffness and sharpness from the description)",
+        doc="S-structure backlash [rad] (on the model's springs)",
     )
 
 
-def preload_rate_softening(preloads, sharpness: float, rate: float = 1.0) -> Extension:
+def preload_rate_softening(rate: float = 1.0) -> Extension:
     """The S-structures' preload reaching the joint only as fast as its elastic cable stretches
     (paper Section 3.5: elastic steel cables, a cable loop, backlash make the preload engage
     smoothly). A series-elastic cable would need a state of its own; this is its quasi-static
-    stand-in: of the preload torque (eq. 1's atan term) a share w^2 / (1 + w^2) is missing while
-    the joint turns at w = beta' / rate, so a leg folding fast at impact meets little of its
-    preload, and a leg at rest all of it (the rest height is unchanged). `preloads` are the eight
-    m0 [N m] in joint order, `sharpness` eq. 1's f, `rate` [rad/s]."""
-    parameters, gather = _with_preloads("preload_rate_softening", preloads,
-                                        {"rate": rate, "sharpness": sharpness})
+    stand-in: of the preload torque (eq. 1's atan term, at the model's own m0 and f) a share
+    w^2 / (1 + w^2) is missing while the joint turns at w = beta' / rate, so a leg folding fast at
+    impact meets little of its preload, and a leg at rest all of it (the rest height is unchanged)."""
     return Extension(
         name="preload_rate_softening",
-        parameters=parameters,
-        body=(gather
-              + "    for (int j = 0; j < 8; j++) {\n"
+        parameters={"rate": rate},
+        body=("    for (int j = 0; j < 8; j++) {\n"
               "        const int i = IDX_BETA + j;\n"
-              "        const double a = 2.0 * m0[j] / M_PI, fb = sharpness * q[i], w = u[i] / rate;\n"
-              "        const double pre = a * atan(fb), missing = w * w / (1.0 + w * w);\n"
-              "        Q[i] += pre * missing;\n"
-              "        ADD_DQDBETA(j, a * sharpness / (1.0 + fb * fb) * missing);\n"
-              "        ADD_DQDU(i, pre * 2.0 * w / ((1.0 + w * w) * (1.0 + w * w)) / rate);\n"
+              "        double sp;\n"
+              "        const double b = q[i], w = u[i] / rate;\n"
+              "        /* the preload part of eq. 1: the whole law less its linear part */\n"
+              "        const double pre = am_s_spring(m0[j], k_spring[j], sharpness[j], b, &sp) + k_spring[j] * b;\n"
+              "        const double missing = w * w / (1.0 + w * w);\n"
+              "        Q[i] -= pre * missing;\n"
+              "        ADD_DQDBETA(j, -(sp + k_spring[j]) * missing);\n"
+              "        ADD_DQDU(i, -pre * 2.0 * w / ((1.0 + w * w) * (1.0 + w * w)) / rate);\n"
               "    }"),
-        doc="S-structure preload engaging at a finite rate [rad/s] (preloads and f from the description)",
+        doc="S-structure preload engaging at a finite rate [rad/s] (on the model's springs)",
     )
+
+
+def leg_module_compliance(stiffness: float = 50.0) -> Extension:
+    """The leg modules bending in series with their S-structure spring: joint angle beta = the
+    spring's own deflection s plus the link's bending |tau(s)| / stiffness [N m/rad]. Massless (the
+    link's mass is already the module's), so solved where it acts: Newton on s at every
+    evaluation, then the spring's torque at s replaces the model's at beta. Softer at impact,
+    and the rest height drops a little: the links bend under the standing load."""
+    return Extension(
+        name="leg_module_compliance",
+        parameters={"stiffness": stiffness},
+        body=("    for (int j = 0; j < 8; j++) {\n"
+              "        const double b = q[IDX_BETA + j];\n"
+              "        double sb, ss;\n"
+              "        const double tb = am_s_spring(m0[j], k_spring[j], sharpness[j], b, &sb);\n"
+              "        /* g(s) = s - tau(s)/kc - b rises monotonically, g(0) = -b, g(b) has b's sign: the\n"
+              "         * root lies between 0 and b; Newton kept inside that bracket (atan makes a bare Newton\n"
+              "         * cycle) */\n"
+              "        double lo = b < 0.0 ? b : 0.0, hi = b < 0.0 ? 0.0 : b;\n"
+              "        double s = b / (1.0 - sb / stiffness);\n"
+              "        for (int it = 0; it < 60 && hi > lo; it++) {\n"
+              "            const double ts = am_s_spring(m0[j], k_spring[j], sharpness[j], s, &ss);\n"
+              "            const double g = s - ts / stiffness - b;\n"
+              "            if (g > 0.0) hi = s; else lo = s;\n"
+              "            double ns = s - g / (1.0 - ss / stiffness);\n"
+              "            if (!(ns > lo && ns < hi)) ns = 0.5 * (lo + hi);\n"
+              "            if (fabs(ns - s) < 1e-14) { s = ns; break; }\n"
+              "            s = ns;\n"
+              "        }\n"
+              "        const double ts = am_s_spring(m0[j], k_spring[j], sharpness[j], s, &ss);\n"
+              "        Q[IDX_BETA + j] += ts - tb;\n"
+              "        /* d ts / d b = ss * ds/db, ds/db = 1 / (1 - ss / kc) */\n"
+              "        ADD_DQDBETA(j, ss / (1.0 - ss / stiffness) - sb);\n"
+              "    }"),
+        doc="leg-module bending compliance in series with the S-structure springs [N m/rad]",
+    )
+
+
+def tyre_compliance(stiffness: float = 2.0e4) -> Extension:
+    """A radially compliant wheel (tyre, spokes) in series with the ground contact: a massless
+    linear spring [N/m] between rim and ground, solved per contact: of the geometric penetration p
+    the ground takes p_g with kg p_g^sigma = stiffness (p - p_g), so the normal force is the series
+    spring's. Why without a state: the tyre's own mass is part of the wheel's already, and a
+    massless series spring is exactly a static solve; a state would add a fast mode of the
+    tyre's mass on its spring that the stiff integrator would have to resolve, for nothing a
+    filmed drop could see. The spring acts on the contact's penetration measure (the arc
+    centroid's by default, about a third of the arc's depth), so the wheel centre sinks about
+    three times force / stiffness."""
+    return Extension(
+        name="tyre_compliance",
+        parameters={"stiffness": stiffness},
+        body="",
+        contact=("    if (pen <= 0.0) return pen;\n"
+                 "    /* h(x) = x + kg x^sigma / kt - pen = 0 on (0, pen]; h increasing, concave start: Newton\n"
+                 "     * from the linear estimate, kept inside the bracket */\n"
+                 "    double x = pen * stiffness / (stiffness + kg * pow(pen, sigma - 1.0)), lo = 0.0, hi = pen;\n"
+                 "    for (int it = 0; it < 40; it++) {\n"
+                 "        const double xs = pow(x, sigma - 1.0);\n"
+                 "        const double h = x + kg * xs * x / stiffness - pen, dh = 1.0 + kg * sigma * xs / stiffness;\n"
+                 "        if (h > 0.0) hi = x; else lo = x;\n"
+                 "        double nx = x - h / dh;\n"
+                 "        if (!(nx > lo && nx < hi)) nx = 0.5 * (lo + hi);\n"
+                 "        if (fabs(nx - x) < 1e-15 + 1e-12 * pen) { x = nx; break; }\n"
+                 "        x = nx;\n"
+                 "    }\n"
+                 "    *dpen *= 1.0 / (1.0 + kg * sigma * pow(x, sigma - 1.0) / stiffness);\n"
+                 "    pen = x;"),
+        doc="tyre radial compliance in series with the ground [N/m]",
+    )
+
+
+def drive_torque_limit(torque_limit: float = 1.0, gain: float = 5.0) -> Extension:
+    """The drive motors holding their wheels still with a lower torque than the description's
+    stall torque (a current limit, a weak gearbox clutch): a stiff speed hold (gain [N m s/rad])
+    saturating at torque_limit [N m], so a wheel loaded beyond it turns on impact."""
+    return Extension(
+        name="drive_torque_limit",
+        parameters={"torque_limit": torque_limit, "gain": gain},
+        replaces=("drive_motors",),
+        body=("    for (int k = 0; k < 4; k++) {\n"
+              "        const int i = IDX_WHEEL + k;\n"
+              "        double tau = -gain * u[i];\n"
+              "        if (tau > torque_limit) tau = torque_limit;\n"
+              "        else if (tau < -torque_limit) tau = -torque_limit;\n"
+              "        else ADD_DQDU(i, -gain);\n"
+              "        Q[i] += tau;\n"
+              "    }"),
+        doc="drive-motor torque limit [N m] with a stiff speed hold [N m s/rad]",
+    )
+
+
+def centre_of_mass_offset(dx: float = 0.0, dy: float = 0.0, mass: float = 0.0, gravity: float = 9.81) -> Extension:
+    """Gravity's moment about G of `mass` [kg] sitting at (dx, dy) [m] in the chassis frame
+    (forward, left): a payload off the centre. Its weight at G and its inertia are the chassis
+    mass and inertia overrides (see archimede_fidelity's payload candidate); the moment is what a
+    centred mass change cannot give. The coupling of its offset with the chassis accelerations
+    (m r x a) is left out: an explicit force term cannot see accelerations, and for 0.2 kg at 3 cm
+    it is under 1 % of the chassis inertia."""
+    return Extension(
+        name="centre_of_mass_offset",
+        parameters={"dx": dx, "dy": dy, "mass": mass, "gravity": gravity},
+        body=("    /* body-frame gravity of the mass: R^T (0, 0, -m g), R = Rz(yaw) Ry(pitch) Rx(roll) */\n"
+              "    const double sp = sin(q[4]), cp = cos(q[4]), sr = sin(q[5]), cr = cos(q[5]);\n"
+              "    const double w = mass * gravity;\n"
+              "    const double g0 = w * sp, g1 = -w * cp * sr, g2 = -w * cp * cr;\n"
+              "    /* moment r x g in body axes, r = (dx, dy, 0); u[3..5] are the body rates */\n"
+              "    Q[3] += dy * g2;\n"
+              "    Q[4] += -dx * g2;\n"
+              "    Q[5] += dx * g1 - dy * g0;"),
+        doc="gravity moment of an off-centre payload [m, m, kg, m/s^2]",
+    )
+
+
+# Every named physics a saved model may name (a fidelity report's fitted model), by name: the
+# factory with its defaults; a report gives the values.
+LIBRARY = {f.__name__: f for f in (
+    steer_hub_compliance, wheel_rate_servo, drive_train_play, module_joint_friction, s_structure_backlash,
+    preload_rate_softening, leg_module_compliance, tyre_compliance, drive_torque_limit, centre_of_mass_offset)}
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A model variant as a run takes it: extensions with their values, and description overrides.
+    What a fit adds to the model, saved in plain data (`as_dict`) so any run can rebuild it."""
+
+    extensions: tuple[Extension, ...] = ()
+    extension_values: dict[str, float] = field(default_factory=dict)
+    overrides: dict[str, float] = field(default_factory=dict)
+
+    def plus(self, other: Variant) -> Variant:
+        """Both variants' extensions, values and overrides in one (other's win on a clash)."""
+        names = {e.name for e in self.extensions}
+        return Variant(self.extensions + tuple(e for e in other.extensions if e.name not in names),
+                       {**self.extension_values, **other.extension_values},
+                       {**self.overrides, **other.overrides})
+
+    def as_dict(self) -> dict:
+        unknown = [e.name for e in self.extensions if e.name not in LIBRARY]
+        if unknown:
+            raise ValueError(f"extension {unknown[0]!r} is not in extensions.LIBRARY: it cannot be saved by name")
+        return {"extensions": {e.name: {p: float(self.extension_values.get(f"{e.name}.{p}", d))
+                                        for p, d in e.parameters.items()} for e in self.extensions},
+                "overrides": {k: float(v) for k, v in self.overrides.items()}}
+
+    @classmethod
+    def from_dict(cls, data) -> Variant:
+        """The variant `as_dict` wrote; anything else fails naming what is wrong."""
+        if not isinstance(data, dict) or set(data) - {"extensions", "overrides"}:
+            raise ValueError("a model variant is {'extensions': {name: {parameter: value}}, 'overrides': {...}}")
+        exts, values = [], {}
+        for name, params in (data.get("extensions") or {}).items():
+            if name not in LIBRARY:
+                raise ValueError(f"unknown extension {name!r}; known: {', '.join(LIBRARY)}")
+            ext = LIBRARY[name]()
+            if not isinstance(params, dict) or set(params) - set(ext.parameters):
+                raise ValueError(f"{name}: parameters must be among {sorted(ext.parameters)}, got {params!r}")
+            for p, v in params.items():
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or abs(v) == float("inf"):
+                    raise ValueError(f"{name}.{p}: must be a finite number, got {v!r}")
+                values[f"{name}.{p}"] = float(v)
+            exts.append(ext)
+        overrides = data.get("overrides") or {}
+        if not isinstance(overrides, dict):
+            raise ValueError(f"overrides must be a mapping of description keys, got {overrides!r}")
+        for k, v in overrides.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f"override {k}: must be a number, got {v!r}")
+        return cls(tuple(exts), values, {str(k): float(v) for k, v in overrides.items()})

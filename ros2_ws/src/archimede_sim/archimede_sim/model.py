@@ -26,6 +26,7 @@ NDOF = derive.N_DOF
 NX = 2 * NDOF
 PACKAGE_DIR = Path(__file__).resolve().parent
 RUNTIME_C = PACKAGE_DIR / "native" / "rhs.c"
+SPRING_H = PACKAGE_DIR / "native" / "s_spring.h"  # eq. (1), pasted into rhs.c and the extensions
 CFLAGS = ("-O3", "-shared", "-fPIC", "-std=c99", "-D_DEFAULT_SOURCE", "-fno-math-errno")
 # Penetration p of eq. (7) per contact arc: "centroid" (the paper's Fig. 7 and the authors' code:
 # at the arc's contact centroid, p = R - |centroid - centre|) or "depth" (the arc's deepest point).
@@ -107,8 +108,8 @@ def _sources(extensions: tuple[Extension, ...]) -> dict[str, str]:
     if not derive.GENERATED_C.is_file():
         raise FileNotFoundError(f"generated model source missing: {derive.GENERATED_C} "
                                 "(run python -m archimede_sim.derive)")
-    return {"model.c": derive.GENERATED_C.read_text(), "rhs.c": RUNTIME_C.read_text(),
-            "extensions.c": c_source(extensions)}
+    runtime = RUNTIME_C.read_text().replace('#include "s_spring.h"', SPRING_H.read_text())
+    return {"model.c": derive.GENERATED_C.read_text(), "rhs.c": runtime, "extensions.c": c_source(extensions)}
 
 
 def _digest(*parts: str) -> str:

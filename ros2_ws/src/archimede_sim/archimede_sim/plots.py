@@ -117,37 +117,3 @@ def plot_band(path, t, mean, std, *, samples=None, reference=None, title: str = 
     if title:
         ax.set_title(title)
     return _save(plt, fig, path)
-
-
-def plot_fidelity(path, t_ref, z_ref, series, phases, *, title: str = "") -> Path:
-    """The recording against the model before and after each fitted extension, on the recording's
-    clock (each run moved by its fitted shift), drop phases shaded; below, each run's difference.
-
-    `series`: (label, t, z, shift) with t on the simulation clock; `phases`: objects with name,
-    start, end on the recording's clock.
-    """
-    plt, fig, (top, bottom) = _figure(2, 6.5)
-    t_ref, z_ref = np.asarray(t_ref), np.asarray(z_ref)
-    end = max(float(np.asarray(t)[-1]) - shift for _, t, _, shift in series)
-    shown = t_ref <= end
-    for k, p in enumerate(phases):
-        for ax in (top, bottom):
-            ax.axvspan(p.start, min(p.end, end), color="0.9" if k % 2 else "0.97", zorder=0)
-        top.text(0.5 * (p.start + min(p.end, end)), float(z_ref.max()), p.name, ha="center", va="top",
-                 fontsize="x-small", color="0.4")
-    top.plot(t_ref[shown], z_ref[shown], "k.", markersize=3, label="recording")
-    for label, t, z, shift in series:
-        t, z = np.asarray(t), np.asarray(z)
-        top.plot(t - shift, z, "-", linewidth=1.2, label=label)
-        bottom.plot(t_ref[shown], np.interp(t_ref[shown] + shift, t, z) - z_ref[shown], "-", linewidth=1.0,
-                    label=label)
-    top.set_ylabel("marker height [m]")
-    top.legend(loc="lower right", fontsize="small")
-    top.grid(True, alpha=0.3)
-    if title:
-        top.set_title(title)
-    bottom.axhline(0.0, color="k", linewidth=0.6)
-    bottom.set_xlabel("time on the recording's clock [s]")
-    bottom.set_ylabel("model - recording [m]")
-    bottom.grid(True, alpha=0.3)
-    return _save(plt, fig, path)

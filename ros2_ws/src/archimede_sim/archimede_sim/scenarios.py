@@ -135,17 +135,23 @@ def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str =
                      rtol, atol, info)
 
 
-def drop_state(attitude: str, bogie_angle: float = 0.0) -> np.ndarray:
+def drop_state(attitude: str, bogie_angle: float = 0.0, initial: dict[str, float] | None = None) -> np.ndarray:
+    """The state at the release: Table 2's attitude, or `initial` on top of it ({"G_z": m, "pitch":
+    rad, "roll": rad}, REP 103: a recorded set-up that differs from the table within its tolerance)."""
     if attitude not in DROP_ATTITUDES:
         raise ValueError(f"attitude: must be one of {list(DROP_ATTITUDES)}, got {attitude!r}")
     z, chi, psi = DROP_ATTITUDES[attitude]
+    values = {"G_z": z, "pitch": -chi, "roll": psi, **(initial or {})}
+    unknown = set(values) - {"G_z", "pitch", "roll"}
+    if unknown:
+        raise ValueError(f"initial: unknown key {sorted(unknown)[0]!r}; known: G_z, pitch, roll")
     x = np.zeros(NX)
-    x[2], x[4], x[5], x[6] = z, -chi, psi, bogie_angle
+    x[2], x[4], x[5], x[6] = values["G_z"], values["pitch"], values["roll"], bogie_angle
     return x
 
 
 def drop_model(attitude: str = "horizontal", *, authors_config: bool = False, overrides=None, rover=None,
-               extensions=(), extension_values=None) -> tuple[Model, np.ndarray]:
+               extensions=(), extension_values=None, initial=None) -> tuple[Model, np.ndarray]:
     """The model and initial state of a Table 2 drop (nominal or the authors' configuration)."""
     from archimede_sim.terrain import Terrain
 
@@ -155,16 +161,18 @@ def drop_model(attitude: str = "horizontal", *, authors_config: bool = False, ov
         damping = np.tile(AUTHORS_JOINT_DAMPING, 4)
     model = Model(rover, Terrain.flat(0.0, half_size=2.0), gammas=_gammas(rover, not authors_config),
                   joint_damping=damping, extensions=tuple(extensions), extension_values=extension_values)
-    return model, drop_state(attitude, AUTHORS_BOGIE_ANGLE if authors_config else 0.0)
+    return model, drop_state(attitude, AUTHORS_BOGIE_ANGLE if authors_config else 0.0, initial)
 
 
 def run_drop(attitude: str = "horizontal", *, authors_config: bool = False,
              overrides: dict[str, float] | None = None, integrator: str = DEFAULT_INTEGRATOR,
              rtol: float | None = None, atol: float | None = None, duration: float = 1.0,
-             rover=None, extensions=(), extension_values=None, step: float | None = None) -> SimResult:
-    """The paper's drop test from Table 2's initial conditions, motors holding."""
+             rover=None, extensions=(), extension_values=None, step: float | None = None,
+             initial: dict[str, float] | None = None) -> SimResult:
+    """The paper's drop test from Table 2's initial conditions (or `initial`, see drop_state),
+    motors holding."""
     model, x0 = drop_model(attitude, authors_config=authors_config, overrides=overrides, rover=rover,
-                           extensions=extensions, extension_values=extension_values)
+                           extensions=extensions, extension_values=extension_values, initial=initial)
     result = simulate(model, x0, duration, integrator=integrator, rtol=rtol, atol=atol, step=step)
     result.info.update(attitude=attitude, authors_config=authors_config)
     return result

@@ -45,10 +45,10 @@ def test_compliant_hub_lets_the_wheels_turn_on_impact():
     assert np.abs(soft.states[:, steer]).max() > 10 * np.abs(stiff.states[:, steer]).max()
 
 
-def _force_difference(extension, values, x):
+def _force_difference(extension, values, x, rover=None):
     """Q with the extension minus Q without, the extension's slopes as the model reports them, and a
     function giving the same slopes by central differences of that force difference."""
-    rover = load_rover()
+    rover = rover or load_rover()
     flat = Terrain.flat(-10.0, half_size=1.0)  # far below: no contact
     plain, ext = Model(rover, flat), Model(rover, flat, extensions=(extension,), extension_values=values)
     (_, f0), (_, f1) = plain.mass_and_force(x), ext.mass_and_force(x)
@@ -93,39 +93,48 @@ def test_module_joint_friction_opposes_the_hinge_rate_with_its_slope():
         assert dd[7 + j, 7 + j] == pytest.approx(numeric(NDOF + 7 + j)[7 + j], rel=1e-5)
 
 
-def test_s_structure_backlash_frees_the_joint_inside_the_gap_and_shifts_the_spring_beyond():
-    from archimede_description import WHEELS
-    from archimede_sim.extensions import s_structure_backlash
+def _retuned_rover():
+    """The description with its preloads and sharpness re-tuned, as a fit adopts them: an
+    extension acting on the springs must act on these, not on the file's (issue: Eq. (1) once)."""
+    from archimede_description import WHEELS, with_overrides
 
     rover = load_rover()
+    pre = rover.s_structure.preload
+    over = {f"s_structure.preload.{w}.{tau}.m0": getattr(pre[w], tau).m0 * 0.7
+            for w in WHEELS for tau in ("tau_1", "tau_2")}
+    rover = with_overrides(rover, {**over, "s_structure.sharpness": 300.0})
+    m0 = np.array([getattr(rover.s_structure.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")])
+    return rover, m0
+
+
+def test_s_structure_backlash_frees_the_joint_inside_the_gap_and_shifts_the_model_spring_beyond():
+    from archimede_sim.extensions import s_structure_backlash
+
+    rover, m0 = _retuned_rover()
     ss = rover.s_structure
-    m0 = [getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")]
-    ext_def = s_structure_backlash(m0, ss.stiffness, ss.sharpness)
     gap = 0.01
     x = np.zeros(NX)
     x[7:15] = [0.005, -0.004, 0.03, -0.05, 0.0, 0.009, -0.02, 0.1]
-    dq, _, dk, numeric = _force_difference(ext_def, {"s_structure_backlash.gap": gap}, x)
+    dq, _, dk, numeric = _force_difference(s_structure_backlash(), {"s_structure_backlash.gap": gap}, x, rover)
     beta = x[7:15]
     e = np.sign(beta) * np.maximum(np.abs(beta) - gap, 0.0)
-    law = lambda b: -(2 * np.asarray(m0) / np.pi) * np.arctan(ss.sharpness * b) - ss.stiffness * b  # noqa: E731
+    law = lambda b: -(2 * m0 / np.pi) * np.arctan(ss.sharpness * b) - ss.stiffness * b  # noqa: E731
     assert np.allclose(dq[7:15], law(e) - law(beta), atol=1e-9)  # the law shifted out by the gap
     assert np.allclose(np.delete(dq, range(7, 15)), 0.0, atol=1e-12)
     for j in range(8):
         assert dk[j] == pytest.approx(numeric(7 + j, h=1e-9)[7 + j], rel=1e-3, abs=1e-2)
 
 
-def test_preload_rate_softening_removes_the_preload_share_of_a_fast_joint_only():
-    from archimede_description import WHEELS
+def test_preload_rate_softening_removes_the_model_preload_share_of_a_fast_joint_only():
     from archimede_sim.extensions import preload_rate_softening
 
-    rover = load_rover()
+    rover, m0 = _retuned_rover()
     ss = rover.s_structure
-    m0 = np.array([getattr(ss.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")])
     x = np.zeros(NX)
     x[7:15] = [0.01, -0.02, 0.0005, 0.03, -0.001, 0.2, -0.05, 0.0]
     x[NDOF + 7:NDOF + 15] = [0.0, 0.5, -2.0, 4.0, 0.1, -0.3, 10.0, 1.0]
-    dq, dd, dk, numeric = _force_difference(preload_rate_softening(m0, ss.sharpness),
-                                            {"preload_rate_softening.rate": 2.0}, x)
+    dq, dd, dk, numeric = _force_difference(preload_rate_softening(), {"preload_rate_softening.rate": 2.0}, x,
+                                            rover)
     w = x[NDOF + 7:NDOF + 15] / 2.0
     pre = (2 * m0 / np.pi) * np.arctan(ss.sharpness * x[7:15])
     assert np.allclose(dq[7:15], pre * w**2 / (1 + w**2), atol=1e-12)  # at rest (w = 0) nothing
@@ -133,3 +142,42 @@ def test_preload_rate_softening_removes_the_preload_share_of_a_fast_joint_only()
     for j in range(8):
         assert dk[j] == pytest.approx(numeric(7 + j, h=1e-9)[7 + j], rel=1e-3, abs=1e-2)
         assert dd[7 + j, 7 + j] == pytest.approx(numeric(NDOF + 7 + j)[7 + j], rel=1e-4, abs=1e-9)
+
+
+def test_leg_module_compliance_is_the_model_spring_in_series_with_the_link():
+    """At every joint angle the torque it leaves is the model's spring at s, where s plus the link's
+    bending |tau(s)| / k equals the joint angle (checked by solving that independently here)."""
+    from scipy.optimize import brentq
+
+    from archimede_sim.extensions import leg_module_compliance
+
+    rover, m0 = _retuned_rover()
+    ss = rover.s_structure
+    kc = 20.0
+    x = np.zeros(NX)
+    x[7:15] = [0.005, -0.004, 0.03, -0.05, 0.0, 0.09, -0.2, 0.1]
+    dq, _, dk, numeric = _force_difference(leg_module_compliance(), {"leg_module_compliance.stiffness": kc}, x,
+                                           rover)
+    for j, b in enumerate(x[7:15]):
+        law = lambda s, j=j: -(2 * m0[j] / np.pi) * np.arctan(ss.sharpness * s) - ss.stiffness * s  # noqa: E731
+        s = brentq(lambda s, b=b, law=law: s - law(s) / kc - b, min(b, 0.0) - 1e-12, max(b, 0.0) + 1e-12,
+                   xtol=1e-15) if b else 0.0
+        assert dq[7 + j] == pytest.approx(law(s) - law(b), rel=1e-9, abs=1e-9)
+        assert dk[j] == pytest.approx(numeric(7 + j, h=1e-9)[7 + j], rel=1e-3, abs=1e-2)
+
+
+def test_tyre_compliance_puts_a_spring_in_series_with_the_ground():
+    """Resting on a compliant tyre the rover stands lower, by about its weight over the four tyre
+    springs, and a stiffer tyre gives back the rigid wheel."""
+    from archimede_sim.extensions import tyre_compliance
+
+    rigid = run_drop(duration=0.8)
+    soft = run_drop(duration=0.8, extensions=(tyre_compliance(),),
+                    extension_values={"tyre_compliance.stiffness": 2.0e4})
+    hard = run_drop(duration=0.8, extensions=(tyre_compliance(),),
+                    extension_values={"tyre_compliance.stiffness": 1.0e9})
+    drop = rigid.channels["G_z"][-1] - soft.channels["G_z"][-1]
+    # ~11 N per wheel on 2e4 N/m is 0.55 mm of the contact's penetration measure, the centroid's
+    # (a third of the arc's depth), so the wheel centre sinks about three times that
+    assert 1.0e-3 < drop < 2.5e-3
+    assert abs(rigid.channels["G_z"][-1] - hard.channels["G_z"][-1]) < 2e-5

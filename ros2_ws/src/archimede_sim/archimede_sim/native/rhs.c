@@ -11,6 +11,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "s_spring.h"
+
 #define NDOF 23
 #define NX 46
 #define NTRI 276
@@ -21,8 +23,13 @@ void am_mass_forcing(const double *q, const double *u, const double *p, double *
 void am_qdot(const double *q, const double *u, double *out);
 void am_wheel_kinematics(const double *q, const double *p, double *out);
 void am_points(const double *q, const double *p, double *out);
-void am_extensions(double t, const double *q, const double *u, const double *ep, double *Q, double *D,
-                   double *Kb);
+/* The extensions (archimede_sim.extensions): generalised forces, given the model's spring numbers
+ * (m0, k, f: 8 each, joint order) and ground numbers (kg, cg, sigma); and the contact hook, which
+ * may turn the geometric penetration into the ground's share of it (a compliance in series). */
+void am_extensions(double t, const double *q, const double *u, const double *ep, const double *m0,
+                   const double *k_spring, const double *sharpness, double kg, double cg, double sigma,
+                   double *Q, double *D, double *Kb);
+double am_contact_penetration(const double *ep, double pen, double kg, double sigma, double *dpen);
 
 typedef struct {
     const double *p;       /* generated-model parameters */
@@ -148,6 +155,8 @@ static void add_region(am_sim *s, const double *wk, const int *cols, const doubl
         double a = acos(cosa);
         pen = a > 1e-4 ? rr * (1.0 - sin(a) / a) : pen / 3.0;
     }
+    double dpen = 1.0; /* d(ground penetration)/d(geometric penetration): 1 unless a compliance in series */
+    pen = am_contact_penetration(s->ep, pen, s->kg, s->sigma, &dpen);
     double r[3] = {c[0] - C[0], c[1] - C[1], c[2] - C[2]};
     /* contact-point Jacobian Jc = Jv - [r]x Jw, on the wheel's columns only (3 x NCOLS) */
     double Jc[3 * NCOLS];
@@ -168,7 +177,7 @@ static void add_region(am_sim *s, const double *wk, const int *cols, const doubl
     double vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2];
     double ramp = 1.0;
     if (pen < s->damping_depth) { double z = pen / s->damping_depth; ramp = z * z * (3.0 - 2.0 * z); }
-    double cg = s->cg * ramp;
+    double cg = s->cg * ramp * dpen; /* the ground's damping acts on the ground's own deformation rate */
     double fn = s->kg * pow(pen, s->sigma) - cg * vn;
     int pushing = fn > 0.0;
     if (!pushing) fn = 0.0;
@@ -283,13 +292,12 @@ static void applied(am_sim *s, double t, const double *q, const double *u)
     memset(s->Q, 0, sizeof s->Q);
     if (s->want_jac) memset(s->D, 0, sizeof s->D);
     for (int j = 0; j < 8; j++) {
-        double b = q[7 + j], db = u[7 + j];
-        s->Q[7 + j] = -(2.0 * s->m0[j] / M_PI) * atan(s->sharpness[j] * b) - s->k_spring[j] * b
-                      - s->c_joint[j] * db;
+        double slope;
+        s->Q[7 + j] = am_s_spring(s->m0[j], s->k_spring[j], s->sharpness[j], q[7 + j], &slope)
+                      - s->c_joint[j] * u[7 + j];
         if (s->want_jac) {
-            double fb = s->sharpness[j] * b;
             s->D[(7 + j) * NDOF + 7 + j] -= s->c_joint[j];
-            s->Kb[j] = -(2.0 * s->m0[j] / M_PI) * s->sharpness[j] / (1.0 + fb * fb) - s->k_spring[j];
+            s->Kb[j] = slope;
         }
     }
     for (int k = 0; k < 8; k++) {
@@ -306,7 +314,8 @@ static void applied(am_sim *s, double t, const double *q, const double *u)
     am_wheel_kinematics(q, s->p, s->wk);
     s->n_contacts = 0;
     for (int w = 0; w < 4; w++) wheel_contact(s, w, s->wk + w * NWK, u);
-    am_extensions(t, q, u, s->ep, s->Q, s->want_jac ? s->D : NULL, s->want_jac ? s->Kb : NULL);
+    am_extensions(t, q, u, s->ep, s->m0, s->k_spring, s->sharpness, s->kg, s->cg, s->sigma, s->Q,
+                  s->want_jac ? s->D : NULL, s->want_jac ? s->Kb : NULL);
 }
 
 /* Cholesky of the packed lower triangle into s->L; returns 0 if M is not positive definite. */

@@ -1,0 +1,230 @@
+"""A simulated drop against a recording, every recorded channel, with the nuisances fitted.
+
+What a comparison fits besides the physics, for every run (a candidate at its values):
+  time shift   the simulation releases at t = 0; the recording's release (events.free_fall) maps
+               there when its free fall is ballistic, else its impact is aligned with the run's;
+               the shift is then searched SHIFT_FRAMES frames either side and reported with the
+               interval its chi^2 curvature gives.
+  offsets      each channel's vertical (or angle) offset between what was filmed and the model's
+               point: solved in closed form per shift, pulled towards the free fall's own offset
+               (the mean difference between release and impact) by the set-up tolerance of the
+               release (a release 1.5 mm off moves the free fall, not the rest): never held fixed
+               from one sample.
+  discrepancy  with a calibration (identify.calibrate), what the calibrated model still misses on
+               another recording of the same rig is added to every run (model and rig never agree
+               exactly in form; a lab diagnoses the change against that).
+The cost is chi^2: residuals over each channel's noise sigma, from the impact on (before it only
+gravity acts, so a difference there is the measurement's), plus the offsets' priors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from archimede_fidelity.events import PHASES, Phase
+from archimede_fidelity.recording import CHANNELS, Recording
+
+SHIFT_FRAMES = 1.5     # frames either side of the alignment the shift may move
+SHIFT_STEP = 5e-4      # s: grid of the shift search before its parabolic refinement
+
+
+@dataclass(frozen=True)
+class Setting:
+    """What stays fixed over a diagnosis: the recording, its noise, events, phases and window."""
+
+    recording: Recording
+    sigma: dict[str, float]          # channel -> noise sigma used as weight (recording and calibration)
+    release: float                   # recording clock
+    impact: float
+    align: str                       # "release" or "impact"
+    phases: list[Phase]
+    window_end: float                # simulation clock
+    gravity: float
+    tolerance: dict[str, float]      # channel -> prior sigma of its offset
+    holdout_from: float | None = None
+    discrepancy: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # ch -> (t_sim, d)
+
+    @property
+    def channels(self) -> list[str]:
+        return list(self.recording.channels)
+
+
+@dataclass
+class Comparison:
+    setting: Setting
+    shift: float
+    shift_sigma: float
+    offsets: dict[str, tuple[float, float]]   # channel -> (offset, sigma): added to the run
+    chi2: float                               # fitted samples plus offset priors
+    n: int                                    # fitted samples, all channels
+    residuals: dict[str, np.ndarray]          # channel -> run + offset - recording, every sample in the window
+    masks: dict[str, np.ndarray]              # channel -> samples in the window
+    t_sim: np.ndarray
+    sim: dict[str, np.ndarray]                # the run's channels (recording names), discrepancy added
+    holdout_chi2: float | None = None
+    holdout_n: int = 0
+    raw: dict[str, np.ndarray] = field(default_factory=dict)  # every channel of the run (simulator names)
+
+    @property
+    def reduced(self) -> float:
+        return self.chi2 / max(self.n, 1)
+
+    def fitted_mask(self, ch: str) -> np.ndarray:
+        t = self.setting.recording.t[self.masks[ch]]
+        m = t >= self.setting.impact
+        if self.setting.holdout_from is not None:
+            m &= t < self.setting.holdout_from
+        return m
+
+    def rms(self, ch: str) -> float:
+        r = self.residuals[ch][self.fitted_mask(ch)]
+        return float(np.sqrt(np.mean(r ** 2))) if r.size else 0.0
+
+    def weighted_residual(self) -> np.ndarray:
+        """Every fitted residual over its sigma, channels in order (for intervals)."""
+        return np.concatenate([self.residuals[c][self.fitted_mask(c)] / self.setting.sigma[c]
+                               for c in self.setting.channels])
+
+    def phase_errors(self) -> list[dict]:
+        """Per phase: its share of the fitted chi^2 (free fall against the same total, outside the
+        fit), and per channel RMS and mean difference."""
+        total = sum(float(np.sum((self.residuals[c][self.fitted_mask(c)] / self.setting.sigma[c]) ** 2))
+                    for c in self.setting.channels) or 1.0
+        rows = []
+        t_all = self.setting.recording.t
+        for p in self.setting.phases:
+            last = p.name == PHASES[-1]
+            row = {"phase": p.name, "start": p.start, "end": p.end, "share": 0.0, "channels": {}}
+            for c in self.setting.channels:
+                t = t_all[self.masks[c]]
+                m = (t >= p.start) & (t <= p.end if last else t < p.end)
+                if self.setting.holdout_from is not None and p.name != "free fall":
+                    m &= t < self.setting.holdout_from
+                r = self.residuals[c][m]
+                row["share"] += float(np.sum((r / self.setting.sigma[c]) ** 2)) / total
+                row["channels"][c] = {"samples": int(m.sum()),
+                                      "rms": float(np.sqrt(np.mean(r ** 2))) if r.size else 0.0,
+                                      "mean_difference": float(np.mean(r)) if r.size else 0.0}
+            rows.append(row)
+        return rows
+
+    def summary(self) -> dict:
+        return {"chi2": self.chi2, "samples": self.n, "reduced_chi2": self.reduced,
+                "shift": self.shift, "shift_sigma": self.shift_sigma,
+                "offsets": {c: {"value": v, "sigma": s} for c, (v, s) in self.offsets.items()},
+                "rms": {c: self.rms(c) for c in self.setting.channels},
+                "holdout_chi2": self.holdout_chi2, "holdout_samples": self.holdout_n}
+
+
+def sim_channels(t_sim, channels: dict[str, np.ndarray], names) -> dict[str, np.ndarray]:
+    """The run's channels under the recording's names."""
+    return {n: np.asarray(channels[CHANNELS[n]], float) for n in names}
+
+
+def sim_impact(t_sim, z_sim, setting: Setting) -> float:
+    """The run's impact found the way the recording's was (same detector, same noise threshold)."""
+    from archimede_fidelity.events import free_fall
+
+    ch = setting.recording.primary()
+    step = max(setting.recording.frame / 4, float(np.median(np.diff(t_sim))))
+    tt = np.arange(t_sim[0], min(t_sim[-1], setting.window_end), step)
+    return free_fall(tt, np.interp(tt, t_sim, z_sim), setting.gravity, setting.sigma[ch]).impact
+
+
+def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
+    """The run (recording channel names, simulation clock) against the recording, nuisances fitted."""
+    rec = setting.recording
+    t_sim = np.asarray(t_sim, float)
+    sim = {c: np.asarray(v, float) + (np.interp(t_sim, *setting.discrepancy[c])
+                                       if c in setting.discrepancy else 0.0) for c, v in sim.items()}
+    if setting.align == "release":
+        s0 = -setting.release
+    else:
+        s0 = sim_impact(t_sim, sim[rec.primary()], setting) - setting.impact
+    frame = rec.frame
+    grid = s0 + np.arange(-SHIFT_FRAMES * frame, SHIFT_FRAMES * frame + 1e-12, SHIFT_STEP)
+    end = min(setting.window_end, float(t_sim[-1]))
+    masks = {c: (rec.t + grid.max() <= end) & (rec.t + grid.min() >= t_sim[0]) for c in rec.channels}
+
+    def evaluate(shift: float, keep: bool = False):
+        chi2, n, offsets, resid = 0.0, 0, {}, {}
+        hchi2, hn = 0.0, 0
+        for c, z_rec in rec.channels.items():
+            m = masks[c]
+            t = rec.t[m]
+            zs = np.interp(t + shift, t_sim, sim[c])
+            diff = z_rec[m] - zs
+            w = 1.0 / setting.sigma[c] ** 2
+            fit = t >= setting.impact
+            if setting.holdout_from is not None:
+                held = t >= setting.holdout_from
+                fit &= ~held
+            pre = (t > setting.release + frame) & (t < setting.impact)
+            tau = setting.tolerance[c]
+            prior_w = 1.0 / tau ** 2 if pre.any() else 0.0
+            c0 = float(np.mean(diff[pre])) if pre.any() else 0.0
+            sw = w * int(fit.sum()) + prior_w
+            off = (w * float(np.sum(diff[fit])) + prior_w * c0) / sw if sw > 0 else 0.0
+            r = zs + off - z_rec[m]
+            chi2 += w * float(np.sum(r[fit] ** 2)) + prior_w * (off - c0) ** 2
+            n += int(fit.sum())
+            if setting.holdout_from is not None:
+                hchi2 += w * float(np.sum(r[held] ** 2))
+                hn += int(held.sum())
+            if keep:
+                offsets[c] = (off, 1.0 / math.sqrt(sw) if sw > 0 else math.inf)
+                resid[c] = r
+        return chi2, n, offsets, resid, hchi2, hn
+
+    costs = np.array([evaluate(s)[0] for s in grid])
+    k = int(np.argmin(costs))
+    shift, sigma_s = float(grid[k]), SHIFT_STEP
+    if 0 < k < grid.size - 1:
+        c0, c1, c2 = costs[k - 1], costs[k], costs[k + 1]
+        curv = (c0 - 2 * c1 + c2) / SHIFT_STEP ** 2
+        if curv > 0:
+            shift += 0.5 * SHIFT_STEP * (c0 - c2) / (c0 - 2 * c1 + c2)
+            sigma_s = math.sqrt(2.0 / curv)
+    else:
+        sigma_s = math.inf  # at the edge of the search: the alignment is not where the data says
+    chi2, n, offsets, resid, hchi2, hn = evaluate(shift, keep=True)
+    return Comparison(setting, shift, sigma_s, offsets, chi2, n, resid, masks, t_sim, sim,
+                      hchi2 if setting.holdout_from is not None else None, hn)
+
+
+def setting_for(recording: Recording, *, gravity: float, window_end: float, holdout: str | None = None,
+                extra_sigma: dict[str, float] | None = None,
+                discrepancy: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> Setting:
+    """The fixed part of a diagnosis: noise (the scenario's, else measured), events, phases, priors.
+    `extra_sigma` adds (in quadrature) the noise of a calibration recording whose discrepancy is
+    added to every run."""
+    from archimede_fidelity.events import drop_phases, free_fall, noise_sigma
+    from archimede_fidelity.recording import HEIGHTS, RecordingError
+
+    primary = recording.primary()
+    if primary not in HEIGHTS:
+        raise RecordingError(f"{recording.source}: needs a height channel ({', '.join(HEIGHTS)}) to find "
+                             "the release and the impact")
+    scen = recording.scenario
+    z = recording.channels[primary]
+    rough = noise_sigma(recording.t, z)
+    sigma0 = scen.noise.get(primary, rough)
+    ff = free_fall(recording.t, z, gravity, sigma0)
+    sigma = {}
+    for c, v in recording.channels.items():
+        s = scen.noise.get(c) or noise_sigma(recording.t, v, ff.release if ff.hang_samples >= 8 else None)
+        sigma[c] = math.hypot(s, (extra_sigma or {}).get(c, 0.0))
+    ballistic = ff.samples >= 4 and not ff.excludes(gravity)
+    phases = drop_phases(recording.t, z, ff.impact, sigma[primary], start=ff.release)
+    holdout_from = None
+    if holdout is not None:
+        names = [p.name for p in phases]
+        if holdout not in names[1:]:
+            raise ValueError(f"holdout: must be one of {names[2:]}, got {holdout!r}")
+        holdout_from = phases[names.index(holdout)].start
+    tolerance = {c: scen.tolerance(c) for c in recording.channels}
+    return Setting(recording, sigma, ff.release, ff.impact, "release" if ballistic else "impact", phases,
+                   window_end, gravity, tolerance, holdout_from, dict(discrepancy or {}))

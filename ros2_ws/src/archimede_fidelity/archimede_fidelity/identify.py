@@ -1,0 +1,440 @@
+"""Which physics the model left out, how sure that is, and how much fitting it helps.
+
+  diagnose  every candidate on its coarse grid, then the best REFINE_PER_KIND of each kind
+            (extension, description) refined by a short fit, nuisances fitted in every run;
+  decide    candidates ranked by an information criterion on chi^2 scaled by the dispersion of
+            the best fit over the residual's effective sample count (a smooth model error is not
+            N independent samples): support = what a candidate's chi^2 gains over the model as it
+            is, less k ln(N_eff) for its k parameters. Supported only beyond SUPPORT; two within
+            TIE of each other cannot be told apart on this recording (and the measurement that
+            would separate them is named); none supported: "nothing missing" when the model is
+            within the noise, else "not explained by the catalog";
+  fit       the chosen candidate, bounded Nelder-Mead in the unit cube of its ranges, and its
+            parameters' 95 % intervals from the chi^2 curvature;
+  improve   rounds of the above, each adopting its verdict into the model the next starts from;
+  calibrate what a model calibrated on another recording of the same rig still misses there,
+            added to every run on the recording diagnosed (compare.Setting.discrepancy).
+Each run goes through an Evaluator: a run function (a drop) and a compare.Setting.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from archimede_fidelity.candidates import Candidate
+from archimede_fidelity.compare import Comparison, Setting, compare
+from archimede_fidelity.locate import Location, locate
+from archimede_fidelity.recording import CHANNELS
+from archimede_sim.extensions import Variant
+
+REFINE_PER_KIND = 2
+REFINE_BUDGET = 10   # runs per refinement
+SUPPORT = 10.0       # information-criterion units a candidate must gain to be named
+TIE = 2.0            # within this of the best: cannot be told apart on this recording
+NOISE_MATCH = 1.5    # reduced chi^2 at or below: the model matches within the noise
+UNEXPLAINED = 4.0    # reduced chi^2 above this after the rounds: residual left unexplained (RMS > 2 sigma)
+
+RunFunction = Callable[[Variant], tuple[np.ndarray, dict[str, np.ndarray]]]
+
+
+@dataclass
+class Trial:
+    values: dict[str, float]
+    chi2: float
+    shift: float
+    wall_s: float
+
+
+class Evaluator:
+    """Runs the model (its base variant plus a candidate at values) and compares every run with the
+    recording; counts runs and their wall time."""
+
+    def __init__(self, run: RunFunction, rover, setting: Setting):
+        self.run, self.rover, self.setting = run, rover, setting
+        self.base = Variant()
+        self.runs = 0
+        self.wall_s = 0.0
+        self.samples = 1
+        self.base_chi2 = math.nan
+
+    def setting_n(self) -> int:
+        return self.samples
+
+    def variant(self, candidate: Candidate | None, values: dict[str, float] | None) -> Variant:
+        return self.base if candidate is None else self.base.plus(candidate.variant(self.rover, values))
+
+    def compare(self, candidate: Candidate | None = None, values: dict[str, float] | None = None) -> Comparison:
+        start = time.perf_counter()
+        try:
+            t, raw = self.run(self.variant(candidate, values))
+        finally:
+            self.runs += 1
+            self.wall_s += time.perf_counter() - start
+        names = self.setting.channels
+        comp = compare(self.setting, t, {n: raw[CHANNELS[n]] for n in names})
+        comp.raw = raw
+        self.samples = comp.n
+        return comp
+
+    def trial(self, candidate: Candidate, values: dict[str, float]) -> tuple[Trial, Comparison | None]:
+        start = time.perf_counter()
+        try:
+            comp = self.compare(candidate, values)
+        except (FloatingPointError, ValueError):  # a run the integrator (or the events) cannot carry
+            return Trial(dict(values), math.inf, math.nan, time.perf_counter() - start), None
+        return Trial(dict(values), comp.chi2, comp.shift, time.perf_counter() - start), comp
+
+
+@dataclass
+class Score:
+    candidate: Candidate
+    trials: list[Trial]
+    comparison: Comparison | None = None    # of the best trial
+    support: float = -math.inf
+    refined: bool = False
+
+    @property
+    def name(self) -> str:
+        return self.candidate.name
+
+    @property
+    def kind(self) -> str:
+        return self.candidate.kind
+
+    @property
+    def best(self) -> Trial:
+        return min(self.trials, key=lambda tr: tr.chi2)
+
+    def as_dict(self, chi2_base: float) -> dict:
+        b = self.best
+        return {"name": self.name, "kind": self.kind, "physics": self.candidate.physics,
+                "support": self.support, "refined": self.refined,
+                "explained": 1.0 - b.chi2 / chi2_base if chi2_base > 0 else 0.0,
+                "best": asdict(b), "trials": [asdict(t) for t in self.trials]}
+
+
+def _fmt(values: dict[str, float]) -> str:
+    return " ".join(f"{k}={v:.4g}" for k, v in values.items())
+
+
+def diagnose(evaluator: Evaluator, candidates: list[Candidate], progress: Callable[[str], None] | None = None,
+             refine_budget: int = REFINE_BUDGET) -> list[Score]:
+    """Every candidate on its coarse grid, then the best REFINE_PER_KIND of each kind refined, so
+    that a grid which misses a number the model has cannot make new physics look necessary (nor
+    the reverse)."""
+    scores = []
+    for cand in candidates:
+        score = Score(cand, [])
+        for values in cand.scan_points():
+            tr, comp = evaluator.trial(cand, values)
+            score.trials.append(tr)
+            if comp is not None and (score.comparison is None or comp.chi2 < score.comparison.chi2):
+                score.comparison = comp
+            if progress:
+                progress(f"{cand.name} {_fmt(values)}: chi2/N {tr.chi2 / max(evaluator.setting_n(), 1):.3g}")
+        scores.append(score)
+    base = evaluator.base_chi2
+    for kind in ("extension", "description"):
+        ranked = sorted((s for s in scores if s.kind == kind and math.isfinite(s.best.chi2)),
+                        key=lambda s: s.best.chi2)
+        for rank_k, score in enumerate(ranked[:REFINE_PER_KIND]):
+            if refine_budget < 1:
+                break
+            # the runner-up only when its grid gain is at least half the leader's: a refinement
+            # can close such a gap, not a larger one
+            if rank_k and math.isfinite(base) and (base - score.best.chi2) < 0.5 * (base - ranked[0].best.chi2):
+                break
+            result = fit(evaluator, score.candidate, score.best.values, budget=refine_budget, progress=progress)
+            score.trials.extend(result.history)
+            score.refined = True
+            if result.comparison is not None and (score.comparison is None
+                                                  or result.comparison.chi2 < score.comparison.chi2):
+                score.comparison = result.comparison
+    return scores
+
+
+def _effective_samples(comp: Comparison) -> float:
+    """N (1 - rho) / (1 + rho), rho the lag-one autocorrelation of the weighted residual per channel:
+    a smooth residual is few independent samples, white noise all of them."""
+    total = 0.0
+    for c in comp.setting.channels:
+        r = comp.residuals[c][comp.fitted_mask(c)]
+        if r.size < 3:
+            total += r.size
+            continue
+        r = r - r.mean()
+        denom = float(r @ r)
+        rho = float(r[1:] @ r[:-1]) / denom if denom > 0 else 0.0
+        rho = min(max(rho, 0.0), 0.98)
+        total += r.size * (1 - rho) / (1 + rho)
+    return max(total, 2.0)
+
+
+def rank(scores: list[Score], current: Comparison) -> dict:
+    """Supports (see the module docstring) and the decision: the verdict's kind, the candidate, the
+    candidates it cannot be told apart from, and the figures behind it."""
+    finite = [s for s in scores if s.comparison is not None and math.isfinite(s.best.chi2)]
+    best_chi2 = min([s.best.chi2 for s in finite] + [current.chi2])
+    best_comp = min([s.comparison for s in finite] + [current], key=lambda c: c.chi2)
+    n_eff = _effective_samples(best_comp)
+    phi = max(1.0, best_chi2 / n_eff)
+    for s in finite:
+        k = len(s.candidate.parameters)
+        s.support = (current.chi2 - s.best.chi2) / phi - k * math.log(max(n_eff, 2.0))
+    ranked = sorted(finite, key=lambda s: -s.support)
+    info = {"dispersion": phi, "effective_samples": n_eff, "reduced_chi2": current.reduced,
+            "ranking": [(s.name, s.support) for s in ranked]}
+    if not ranked or ranked[0].support < SUPPORT:
+        kind = "nothing" if current.reduced <= NOISE_MATCH else "unexplained"
+        return {**info, "verdict": kind, "candidate": None, "tied": []}
+    top = ranked[0]
+    tied = [s.name for s in ranked[1:] if top.support - s.support < TIE]
+    return {**info, "verdict": top.kind, "candidate": top.name, "tied": tied}
+
+
+def separating_measurement(a: Comparison, b: Comparison) -> str:
+    """Where two candidates' best runs differ most against the noise: the channel (recorded or not)
+    and the time, so the next recording can tell them apart."""
+    s = a.setting
+    sig_h = min((v for c, v in s.sigma.items() if c.endswith("_z")), default=3e-4)
+    sig_a = min((v for c, v in s.sigma.items() if not c.endswith("_z")), default=1e-3)
+    best = (0.0, "", 0.0, 0.0)
+    for name, sim_name in CHANNELS.items():
+        ra, rb = getattr(a, "raw", {}).get(sim_name), getattr(b, "raw", {}).get(sim_name)
+        if ra is None or rb is None:
+            continue
+        tt = np.linspace(0.0, min(a.t_sim[-1], b.t_sim[-1], s.window_end), 600)
+        d = np.interp(tt, a.t_sim, ra) - np.interp(tt, b.t_sim, rb)
+        d = d - np.median(d[-100:])  # an offset is fitted anyway
+        sig = sig_h if name.endswith("_z") else sig_a
+        k = int(np.argmax(np.abs(d)))
+        if abs(d[k]) / sig > best[0]:
+            best = (abs(d[k]) / sig, name, float(tt[k]), float(d[k]))
+    if not best[1]:
+        return "no channel separates them"
+    unit, scale = ("mm", 1e3) if best[1].endswith("_z") else ("mrad", 1e3)
+    recorded = "recorded here, " if best[1] in s.channels else "not recorded here: "
+    return (f"{best[1]} ({recorded}they differ by {abs(best[3]) * scale:.2f} {unit}, {best[0]:.1f} sigma, "
+            f"at {best[2]:.3f} s after the release)")
+
+
+@dataclass
+class FitResult:
+    candidate: str
+    values: dict[str, float]
+    chi2_before: float
+    chi2_after: float
+    runs: int
+    wall_s: float
+    history: list[Trial] = field(default_factory=list)
+    comparison: Comparison | None = None
+    intervals: dict[str, tuple[float, float]] = field(default_factory=dict)  # 95 %
+    identifiable: dict[str, bool] = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        return {"candidate": self.candidate, "values": self.values, "chi2_before": self.chi2_before,
+                "chi2_after": self.chi2_after, "runs": self.runs, "wall_s": self.wall_s,
+                "intervals": {k: list(v) for k, v in self.intervals.items()},
+                "identifiable": self.identifiable,
+                "rms_after": self.comparison.summary()["rms"] if self.comparison else None,
+                "holdout_chi2_after": self.comparison.holdout_chi2 if self.comparison else None}
+
+
+def fit(evaluator: Evaluator, candidate: Candidate, start: dict[str, float], *, budget: int = 30,
+        progress: Callable[[str], None] | None = None) -> FitResult:
+    """Bounded Nelder-Mead on chi^2 over the unit cube of the candidate's ranges, from `start`, at
+    most `budget` runs. Why Nelder-Mead: each run is an adaptive-step simulation whose chi^2 has
+    small steps in it as step sequences change, which finite-difference gradients would chase."""
+    from scipy.optimize import minimize
+
+    if budget < 1:
+        raise ValueError(f"budget must be at least 1 run, got {budget}")
+    history: list[Trial] = []
+    runs0, wall0 = evaluator.runs, evaluator.wall_s
+    best: list = [math.inf, None, None]
+
+    def objective(s):
+        values = candidate.values(s)
+        tr, comp = evaluator.trial(candidate, values)
+        history.append(tr)
+        if tr.chi2 < best[0]:
+            best[:] = [tr.chi2, values, comp]
+        if progress:
+            progress(f"fit {candidate.name} {_fmt(values)}: chi2/N {tr.chi2 / max(evaluator.setting_n(), 1):.4g}")
+        return tr.chi2 if math.isfinite(tr.chi2) else 1e30
+
+    x0 = np.array([p.to_unit(start[p.name]) for p in candidate.parameters])
+    n = x0.size
+    simplex = [x0] + [x0 + np.eye(n)[i] * (0.12 if x0[i] < 0.88 else -0.12) for i in range(n)]
+    minimize(objective, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * n,
+             options={"maxfev": budget, "xatol": 0.003, "fatol": 1e-3,
+                      "initial_simplex": np.clip(np.array(simplex), 0.0, 1.0)})
+    return FitResult(candidate.name, best[1] or dict(start), evaluator.base_chi2, best[0], evaluator.runs - runs0,
+                     evaluator.wall_s - wall0, history, best[2])
+
+
+def intervals(evaluator: Evaluator, candidate: Candidate, result: FitResult, phi: float,
+              step: float = 0.03) -> None:
+    """95 % intervals of the fitted parameters from the chi^2 curvature along each (unit-cube step
+    `step` either side; correlations between parameters are left out), scaled by the dispersion
+    phi. A parameter whose chi^2 does not curve upwards is marked not identifiable here."""
+    u0 = np.array([p.to_unit(result.values[p.name]) for p in candidate.parameters])
+    c0 = result.chi2_after
+    for i, p in enumerate(candidate.parameters):
+        lo_u, hi_u = max(u0[i] - step, 0.0), min(u0[i] + step, 1.0)
+        chis = []
+        for u in (lo_u, hi_u):
+            point = u0.copy()
+            point[i] = u
+            tr, _ = evaluator.trial(candidate, candidate.values(point))
+            chis.append(tr.chi2)
+        h1, h2 = u0[i] - lo_u, hi_u - u0[i]
+        if h1 <= 0 or h2 <= 0 or not all(math.isfinite(c) for c in chis):
+            curv = (chis[1] - c0) / h2 ** 2 * 2 if h1 <= 0 and h2 > 0 else (chis[0] - c0) / max(h1, 1e-9) ** 2 * 2
+        else:
+            curv = 2 * (h2 * (chis[0] - c0) + h1 * (chis[1] - c0)) / (h1 * h2 * (h1 + h2))
+        if not math.isfinite(curv) or curv <= 0:
+            result.intervals[p.name] = (p.low, p.high)
+            result.identifiable[p.name] = False
+            continue
+        half = 1.96 * math.sqrt(2.0 * phi / curv)
+        lo, hi = p.from_unit(u0[i] - half), p.from_unit(u0[i] + half)
+        result.intervals[p.name] = (lo, hi)
+        value = result.values[p.name]
+        result.identifiable[p.name] = (u0[i] - half > 0 or u0[i] + half < 1) and half < 0.25 and (
+            value == 0 or (hi - lo) < abs(value) * 1.0)
+
+
+# ------------------------------------------------------------------ the whole loop
+
+@dataclass
+class Round:
+    location: Location
+    scores: list[Score]
+    decision: dict
+    text: str
+    fit: FitResult | None = None
+    adopted: bool = False
+
+    def as_dict(self, chi2_base: float) -> dict:
+        return {"location": self.location.as_dict(), "decision": self.decision, "verdict": self.text,
+                "candidates": [s.as_dict(chi2_base) for s in sorted(self.scores, key=lambda s: -s.support)],
+                "fit": self.fit.as_dict() if self.fit else None, "adopted": self.adopted}
+
+
+def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
+    by = {s.name: s for s in scores}
+    if decision["verdict"] == "nothing":
+        return (f"nothing missing: the model matches within the noise (chi^2/N {current.reduced:.2f}); "
+                "no candidate is supported")
+    if decision["verdict"] == "unexplained":
+        best = decision["ranking"][0] if decision["ranking"] else ("none", 0.0)
+        return (f"not explained by the catalog: chi^2/N {current.reduced:.1f} is left and the best candidate "
+                f"({best[0]}) gains only {best[1]:.1f} (needs {SUPPORT:.0f})")
+    top = by[decision["candidate"]]
+    word = "left out" if top.kind == "extension" else "re-tune"
+    text = f"{word}: {top.name} ({top.candidate.physics}); support {top.support:.0f}"
+    others = [s for s in scores if s.kind != top.kind and math.isfinite(s.support)]
+    if others:
+        rival = max(others, key=lambda s: s.support)
+        text += f", the best {'re-tuning' if top.kind == 'extension' else 'new physics'} ({rival.name}) {rival.support:.0f}"
+    if decision["tied"]:
+        names = ", ".join(decision["tied"])
+        text += (f"; it cannot be told apart from {names} on this recording (within {TIE:.0f} of its support)")
+        seps = [separating_measurement(top.comparison, by[n].comparison) for n in decision["tied"]
+                if by[n].comparison is not None and top.comparison is not None]
+        if seps:
+            text += "; the measurement that would separate them: " + "; ".join(seps)
+    return text
+
+
+def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 3, budget: int = 30,
+            progress: Callable[[str], None] | None = None,
+            refine_budget: int = REFINE_BUDGET) -> tuple[Comparison, list[Round], str]:
+    """Rounds of locate, diagnose, decide and fit, each adopting its verdict into the model the
+    next round starts from (a greedy forward selection). Stops when the model matches within the
+    noise, when nothing is supported, or (with a held-out part) when a fit predicts the held-out
+    part worse (reported, not adopted). Returns the untouched model's comparison, the rounds and
+    the closing verdict."""
+    baseline = evaluator.compare()
+    current = baseline
+    done: list[Round] = []
+    remaining = list(candidates)
+    closing = ""
+    for k in range(rounds):
+        location = locate(current)
+        if current.reduced <= NOISE_MATCH:
+            done.append(Round(location, [], {"verdict": "nothing", "candidate": None, "tied": [],
+                                             "reduced_chi2": current.reduced},
+                              f"nothing {'more ' if k else ''}missing: the model matches within the noise "
+                              f"(chi^2/N {current.reduced:.2f})"))
+            break
+        if not remaining:
+            break
+        evaluator.base_chi2 = current.chi2
+        if progress:
+            progress(f"round {k + 1}: chi^2/N {current.reduced:.3g}; scanning {len(remaining)} candidates")
+        scores = diagnose(evaluator, remaining, progress, refine_budget)
+        decision = rank(scores, current)
+        text = _text(decision, scores, current)
+        if decision["candidate"] is None:
+            if k and decision["verdict"] == "nothing":
+                text = "nothing more missing: " + text.split(": ", 1)[1]
+            done.append(Round(location, scores, decision, text))
+            break
+        chosen = next(s for s in scores if s.name == decision["candidate"])
+        result = fit(evaluator, chosen.candidate, chosen.best.values, budget=budget, progress=progress)
+        if result.comparison is None or (chosen.comparison is not None and chosen.comparison.chi2 < result.chi2_after):
+            result.values, result.chi2_after = dict(chosen.best.values), chosen.best.chi2
+            result.comparison = chosen.comparison
+        result.chi2_before = current.chi2
+        intervals(evaluator, chosen.candidate, result, decision["dispersion"])
+        held, held_now = result.comparison.holdout_chi2, current.holdout_chi2
+        if held is not None and held_now is not None and held > held_now:
+            text = (f"rejected: {chosen.name} fits the seen part better (chi^2 {current.chi2:.0f} -> "
+                    f"{result.chi2_after:.0f}) but predicts the held-out part worse ({held_now:.0f} -> {held:.0f})")
+            done.append(Round(location, scores, decision, text, result))
+            break
+        done.append(Round(location, scores, decision, text, result, adopted=True))
+        evaluator.base = evaluator.variant(chosen.candidate, result.values)
+        current = result.comparison
+        remaining = [c for c in remaining if c.name != chosen.name]
+    if current.reduced > UNEXPLAINED:
+        rows = current.phase_errors()
+        worst = max(rows[1:], key=lambda r: r["share"])
+        closing = (f"not explained by the catalog: after {sum(r.adopted for r in done)} adopted candidate(s) "
+                   f"chi^2/N {current.reduced:.1f} is left (RMS "
+                   + ", ".join(f"{c} {current.rms(c) * (1e3):.2f} m{'m' if c.endswith('_z') else 'rad'}"
+                               for c in current.setting.channels)
+                   + f"); {worst['share'] * 100:.0f} % of it in the {worst['phase']} phase")
+    elif any(r.adopted for r in done):
+        closing = "explained: " + " + ".join(r.fit.candidate for r in done if r.adopted) + \
+                  f" (chi^2/N {baseline.reduced:.2f} -> {current.reduced:.2f})"
+    else:
+        closing = done[-1].text if done else "no rounds run"
+    return baseline, done, closing
+
+
+def outcome(baseline: Comparison, rounds: list[Round]) -> tuple[Comparison, dict[str, dict[str, float]]]:
+    adopted = [r for r in rounds if r.adopted]
+    final = adopted[-1].fit.comparison if adopted else baseline
+    return final, {r.fit.candidate: r.fit.values for r in adopted}
+
+
+def discrepancy(comp: Comparison) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """What a (calibrated) run still misses on its recording, on the simulation clock, per channel:
+    the recording less the run and the fitted offset, from the impact on (zero before it: the free
+    fall is gravity's). Added to every run on another recording of the same rig."""
+    s = comp.setting
+    out = {}
+    for c in s.channels:
+        t = s.recording.t[comp.masks[c]] + comp.shift
+        d = -comp.residuals[c]
+        d = np.where(t - comp.shift >= s.impact, d, 0.0)
+        out[c] = (t, d)
+    return out
