@@ -7,8 +7,10 @@ Run: scripts/run.sh python bench/bench_fidelity.py   (writes bench/results/fidel
   overhead     the 1 s nominal drop with a zero-force extension compiled in, against without;
   slopes       the drop with module-hinge dry friction (0.2 N m, steep at 0.05 rad/s) whose slope
                reaches the stiff integrator's iteration matrix, against the same force without it;
-  real drop    the whole `sim fidelity` loop on the prototype's drop, nominal and authors' configs:
-               runs, wall time, RMS and the paper's deflection and at-rest errors before and after.
+  real drop    the whole `sim fidelity` diagnosis (archimede_fidelity) on the prototype's drop: runs,
+               wall time, verdicts, what was fitted with its 95 % intervals, RMS and the paper's
+               deflection and at-rest errors before and after; and held out from the settling on.
+(The blind proof on concealed-effect recordings is bench_fidelity_blind.py.)
 """
 
 from __future__ import annotations
@@ -23,9 +25,10 @@ import numpy as np
 from _results import publish
 
 from archimede_description import load_rover
-from archimede_sim import candidates as C
-from archimede_sim import fidelity as F
-from archimede_sim import identify, metrics, model
+from archimede_fidelity.candidates import select
+from archimede_fidelity.diagnosis import run_diagnosis
+from archimede_fidelity.recording import load_recording
+from archimede_sim import model
 from archimede_sim.cli import default_reference
 from archimede_sim.extensions import Extension, module_joint_friction
 from archimede_sim.scenarios import run_drop
@@ -90,40 +93,30 @@ def bench_slopes() -> dict:
             "max_pin_difference_m": float(np.max(np.abs(r1.channels["Bl_z"] - r0.channels["Bl_z"])))}
 
 
-def bench_real(authors_config: bool, holdout: str | None = None) -> dict:
-    rover = load_rover()
-    ref = metrics.load_reference(default_reference())
-    g = rover.ground.gravity
-    run = F.drop_runner(authors_config=authors_config, duration=1.0)
-    start = time.perf_counter()
-    t, z = run(C.Setup())
-    offset = metrics.marker_offset(t, z, ref.t, ref.z, g)
-    phases = F.drop_phases(ref.t, ref.z, g)
-    holdout_from = next((p.start for p in phases if p.name == holdout), None)
-    evaluator = identify.Evaluator(run, rover, ref.t, ref.z, window_end=1.0, offset=offset,
-                                   phases=phases, gravity=g, holdout_from=holdout_from)
-    baseline, rounds = identify.improve(evaluator, list(C.CANDIDATES.values()), rounds=3, budget=40)
-    wall = time.perf_counter() - start
-    final, fitted = identify.outcome(baseline, rounds)
-    before, after = F.indices(baseline, ref.t, ref.z, g), F.indices(final, ref.t, ref.z, g)
-    return {"runs": evaluator.runs, "wall_s": wall, "runs_per_s": evaluator.runs / wall,
-            "added": fitted,
-            "verdicts": [r.verdict["text"] for r in rounds],
-            "rms_before_m": baseline.rms, "rms_after_m": final.rms, "rms_ratio": final.rms / baseline.rms,
-            "deflection_error_before": before["deflection_error"],
-            "deflection_error_after": after["deflection_error"],
-            "at_rest_error_before": before["at_rest_error"], "at_rest_error_after": after["at_rest_error"],
-            "holdout": holdout, "holdout_rms_before_m": baseline.holdout_rms,
-            "holdout_rms_after_m": final.holdout_rms}
+def bench_real(holdout: str | None = None) -> dict:
+    rec = load_recording(default_reference())
+    report = run_diagnosis(rec, select(None), rover=load_rover(), rounds=3, budget=30, holdout=holdout)
+    report.pop("_comparisons")
+    b, f = report["baseline"], report["final"]
+    return {"runs": report["runs"], "wall_s": report["wall_s"], "runs_per_s": report["runs"] / report["wall_s"],
+            "added": f["fitted"], "intervals": f["intervals"], "verdicts": [r["verdict"] for r in report["rounds"]],
+            "verdict": report["verdict"], "alignment": report["alignment"], "noise_m": report["noise"],
+            "free_fall": report["rounds"][0]["location"]["free_fall"] if report["rounds"] else None,
+            "rms_before_m": b["rms"]["left_pin_z"], "rms_after_m": f["rms"]["left_pin_z"],
+            "rms_ratio": f["rms"]["left_pin_z"] / b["rms"]["left_pin_z"],
+            "deflection_error_before": b["indices"]["deflection_error"],
+            "deflection_error_after": f["indices"]["deflection_error"],
+            "at_rest_error_before": b["indices"]["at_rest_error"], "at_rest_error_after": f["indices"]["at_rest_error"],
+            "holdout": holdout, "holdout_chi2_before": b["holdout_chi2"], "holdout_chi2_after": f["holdout_chi2"],
+            "holdout_samples": f["holdout_samples"]}
 
 
 def main() -> None:
     figures = {"build": bench_build(), "overhead": bench_overhead(), "slopes": bench_slopes()}
     if default_reference() is not None:
-        figures["real_drop_nominal"] = bench_real(False)
-        figures["real_drop_authors_config"] = bench_real(True)
+        figures["real_drop"] = bench_real()
         # Fitted on the impact and rebound only: how well does it predict settling and rest?
-        figures["real_drop_nominal_holdout_settling"] = bench_real(False, "settling")
+        figures["real_drop_holdout_settling"] = bench_real("settling")
     figures["load_average"] = os.getloadavg()
     publish(RESULTS, figures)
 

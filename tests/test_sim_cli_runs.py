@@ -90,29 +90,29 @@ def test_obstacle_run_on_a_given_terrain_lifts_the_right_side(tmp_path):
 
 
 def test_fidelity_names_the_missing_physics_and_writes_its_report(tmp_path):
-    """`sim fidelity` on the real drop with two candidates and a small budget: it writes its report
-    and figure, its verdict is one of the candidates, and the fitted model is no worse."""
+    """`sim fidelity` on the real drop (routed to archimede_fidelity) with two candidates and a
+    small budget: it writes its report and figure, its verdict is one of the candidates with an
+    interval, and the fitted model is no worse; run as a plain drop, it gives the report's indices."""
     out = tmp_path / "fid"
-    result = _sim("fidelity", "--out", str(out), "--candidates", "drive_train_play,module_damping",
-                  "--rounds", "1", "--budget", "4", "--quiet")
+    result = _sim("fidelity", "--out", str(out), "--candidates", "preload_rate_softening,module_damping",
+                  "--rounds", "1", "--budget", "6", "--quiet")
     assert result.returncode == 0, result.stderr
     assert sorted(p.name for p in out.iterdir()) == ["fidelity.json", "fidelity.png"]
     assert (out / "fidelity.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = json.loads((out / "fidelity.json").read_text())
     (first,) = report["rounds"]
-    assert first["verdict"]["candidate"] in ("drive_train_play", "module_damping")
+    assert report["named"] in ("preload_rate_softening", "module_damping")
     assert [p["phase"] for p in first["location"]["phases"]] == [
         "free fall", "compression", "rebound", "settling", "rest"]
-    assert report["final"]["rms"] <= report["baseline"]["rms"]
-    assert report["runs"] == sum(len(c["trials"]) for c in first["candidates"]) + 1 + (
-        first["fit"]["runs"] if first["fit"] else 0)
+    assert report["final"]["chi2"] <= report["baseline"]["chi2"]
+    low, high = first["fit"]["intervals"][next(iter(first["fit"]["values"]))]
+    assert low <= next(iter(first["fit"]["values"].values())) <= high
     assert "which:" in result.stdout and "with the fitted physics" in result.stdout
-    # The fitted model, run as a plain drop, gives the report's final indices.
     drop = tmp_path / "drop"
     again = _sim("drop", "--fitted", str(out / "fidelity.json"), "--reference", str(_reference_copy()),
                  "--out", str(drop))
     assert again.returncode == 0, again.stderr
     summary = json.loads((drop / "summary.json").read_text())
-    assert summary["fitted"] == report["final"]["fitted"]
+    assert summary["fitted"] == report["final"]["model"]
     for key in ("deflection_error", "at_rest_error"):
         assert summary["indices_marker"][key] == pytest.approx(report["final"]["indices"][key], abs=1e-6)

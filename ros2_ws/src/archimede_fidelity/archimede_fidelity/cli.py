@@ -1,14 +1,14 @@
 """`archimede sim fidelity`: where a drop recording and the model differ, which physics the model
 left out, fitted with intervals (docs/fidelity.md); and `make-case`, the blind proof's generator.
 
-  archimede sim fidelity [--reference REC.csv] [--scenario S.json] [--calibration CAL.csv] ... --out DIR
+  archimede sim fidelity [--reference REC.csv] [--scenario S.json] [--calibration CAL.csv ...] ... --out DIR
       fidelity.json  settings, noise, alignment, initial conditions, the calibration, the model as
                      described, every round (location, candidates with their trials and support,
                      decision, verdict, fit with intervals), the closing verdict, and final.model
                      (what `archimede sim drop --fitted` runs)
       fidelity.png   every channel against the model before and after the rounds
   archimede sim fidelity make-case --out DIR --answers DIR [--simulator own|mujoco] [--effect E] [--seed N]
-      DIR/<case>/recording.csv (+ .scenario.json) and calibration.csv; the answer in --answers,
+      DIR/<case>/recording.csv (+ .scenario.json), calibration.csv and calibration2.csv; the answer in --answers,
       apart: nothing the diagnosis reads.
 Every output is written whole, then moved into place. Bad input fails naming what is wrong,
 before any file is written.
@@ -58,9 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reference", type=Path,
                    help="the recording (CSV, docs/fidelity.md; default: the package's left-pin experiment)")
     p.add_argument("--scenario", type=Path, help="its scenario JSON (default: <recording>.scenario.json if any)")
-    p.add_argument("--calibration", type=Path,
+    p.add_argument("--calibration", type=Path, action="append",
                    help="a recording of the same rig with nothing changed: what the model misses there is "
-                        "added to every run (its scenario beside it)")
+                        "added to every run (its scenario beside it); give two for the repeatability floor")
     p.add_argument("--candidates", help=f"comma-separated candidates (default all: {', '.join(CANDIDATES)})")
     p.add_argument("--rounds", type=_positive_int("--rounds"), default=3, help="rounds (default 3)")
     p.add_argument("--budget", type=_positive_int("--budget"), default=30, help="runs per fit (default 30)")
@@ -111,7 +111,8 @@ def cmd_make_case(args) -> int:
     if not args.name.replace("-", "").replace("_", "").isalnum():
         raise UsageError(f"--name: letters, digits, - and _ only, got {args.name[:40]!r}")
     case = generator.write_case(args.out, args.answers, args.name, args.simulator, effect, args.seed, load_rover())
-    print(f"wrote {case / 'recording.csv'}, {case / 'calibration.csv'} (answer sealed in {args.answers})")
+    print(f"wrote {case / 'recording.csv'}, {case / 'calibration.csv'}, {case / 'calibration2.csv'} "
+          f"(answer sealed in {args.answers})")
     return 0
 
 
@@ -137,13 +138,13 @@ def cmd_diagnose(args) -> int:
         raise UsageError("--reference: needed (this install carries no experiment copy)")
     try:
         rec = load_recording(path, args.scenario)
-        cal = load_recording(args.calibration) if args.calibration is not None else None
+        cals = [load_recording(c) for c in args.calibration or ()]
     except RecordingError as exc:
         raise UsageError(f"--reference/--calibration: {exc}") from None
     progress = None if args.quiet else (lambda line: print(f"  {line}", flush=True))
     try:
         report = run_diagnosis(rec, candidates, rover=rover, duration=args.duration, rounds=args.rounds,
-                               budget=args.budget, holdout=args.holdout, calibration=cal, overrides=overrides,
+                               budget=args.budget, holdout=args.holdout, calibrations=cals, overrides=overrides,
                                progress=progress)
     except (RecordingError, EventError) as exc:
         raise UsageError(f"the recording: {exc}") from None

@@ -46,6 +46,7 @@ class Setting:
     tolerance: dict[str, float]      # channel -> prior sigma of its offset
     holdout_from: float | None = None
     discrepancy: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # ch -> (t_sim, d)
+    floor: float | None = None       # chi^2/N the calibrations could not get below between themselves
 
     @property
     def channels(self) -> list[str]:
@@ -197,7 +198,8 @@ def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
 
 def setting_for(recording: Recording, *, gravity: float, window_end: float, holdout: str | None = None,
                 extra_sigma: dict[str, float] | None = None,
-                discrepancy: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> Setting:
+                discrepancy: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                floor: float | None = None) -> Setting:
     """The fixed part of a diagnosis: noise (the scenario's, else measured), events, phases, priors.
     `extra_sigma` adds (in quadrature) the noise of a calibration recording whose discrepancy is
     added to every run."""
@@ -227,4 +229,4 @@ def setting_for(recording: Recording, *, gravity: float, window_end: float, hold
         holdout_from = phases[names.index(holdout)].start
     tolerance = {c: scen.tolerance(c) for c in recording.channels}
     return Setting(recording, sigma, ff.release, ff.impact, "release" if ballistic else "impact", phases,
-                   window_end, gravity, tolerance, holdout_from, dict(discrepancy or {}))
+                   window_end, gravity, tolerance, holdout_from, dict(discrepancy or {}), floor)

@@ -1,5 +1,10 @@
 """One diagnosis of a drop recording, end to end: set-up, (calibration,) rounds, report.
 
+Calibration (a lab's way when model and rig never agree exactly in form): one or more drops of
+the same rig with nothing changed; what the model misses on them (their mean) is added to every
+run on the recording diagnosed, and with two or more, how well one drop's discrepancy predicts
+the other's sets the floor below which nothing can be called missing.
+
 The run function is the simulator's drop (archimede_sim.scenarios.run_drop) from the recording's
 own initial conditions: the scenario's, with the attitude the recording itself shows between its
 release and its impact where it has pitch and roll channels (a measured set-up beats a nominal
@@ -64,29 +69,93 @@ def calibrate(rec: Recording, *, gravity: float, duration: float, overrides: Var
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, overrides)
     t, raw = run(Variant())
     comp = cmp.compare(setting, t, {n: raw[cmp.CHANNELS[n]] for n in setting.channels})
-    return {"discrepancy": identify.discrepancy(comp), "sigma": dict(setting.sigma),
-            "summary": {"source": rec.source, **comp.summary(), "initial": init}}
+    return {"discrepancy": identify.discrepancy(comp), "sigma": dict(setting.sigma), "setting": setting,
+            "run": (t, raw), "summary": {"source": rec.source, **comp.summary(), "initial": init}}
+
+
+def calibration(recordings: list[Recording], channels: list[str], *, gravity: float, duration: float,
+                overrides: Variant, solver: dict | None = None) -> dict:
+    """The discrepancy of one or more calibration recordings (their mean, on a 1 ms grid of the
+    simulation clock) and, with two or more, the repeatability floor: chi^2/N of each calibration
+    predicted with another's discrepancy (the set-up spread and the model-form error that does not
+    transfer from one drop to the next; the noise floor a diagnosis cannot go below)."""
+    cals = [calibrate(r, gravity=gravity, duration=duration, overrides=overrides, solver=solver) for r in recordings]
+    common = [c for c in channels if all(c in k["discrepancy"] for k in cals)]
+    grid = np.arange(0.0, duration + 1e-9, 1e-3)
+    disc = {c: (grid, np.mean([np.interp(grid, *k["discrepancy"][c]) for k in cals], axis=0)) for c in common}
+    sigma = {c: math.sqrt(sum(k["sigma"][c] ** 2 for k in cals)) / len(cals) for c in common}
+    transfers = []
+    for i, a in enumerate(cals):
+        for j, b in enumerate(cals):
+            if i == j:
+                continue
+            s = b["setting"]
+            extra = {c: a["sigma"][c] for c in s.channels if c in a["discrepancy"]}
+            other = cmp.setting_for(s.recording, gravity=gravity, window_end=duration, extra_sigma=extra,
+                                    discrepancy={c: a["discrepancy"][c] for c in extra})
+            t, raw = b["run"]
+            transfers.append(cmp.compare(other, t, {n: raw[cmp.CHANNELS[n]] for n in other.channels}).reduced)
+    return {"discrepancy": disc, "sigma": sigma, "floor": max(transfers) if transfers else None,
+            "summaries": [k["summary"] for k in cals], "transfers": transfers}
+
+
+def paper_indices(comp: cmp.Comparison) -> dict | None:
+    """The paper's drop indices (eq. 10, 11, RMS; impact-aligned, the marker placed by the release
+    heights) of a compared run's left pin, exactly as `archimede sim drop --reference` reports
+    them, when the recording has the left pin (the paper's channel)."""
+    from archimede_sim import metrics
+
+    rec = comp.setting.recording
+    if "left_pin_z" not in rec.channels:
+        return None
+    z, g = comp.raw["Bl_z"], comp.setting.gravity
+    t_ref, z_ref = rec.t, rec.channels["left_pin_z"]
+    try:
+        offset = metrics.marker_offset(comp.t_sim, z, t_ref, z_ref, g)
+        return metrics.drop_indices(comp.t_sim, z, t_ref, z_ref, gravity=g, marker_offset=offset).as_dict()
+    except ValueError:  # a recording too short for the paper's 1 s rest time, or without its release
+        return None
+
+
+def evaluate(rec: Recording, model: Variant, *, rover, duration: float = 1.0,
+             calibrations: list[Recording] = (), overrides: dict | None = None) -> dict:
+    """How a model (a report's final.model) predicts another recording it was not fitted on."""
+    base = Variant(overrides=dict(overrides or {}))
+    disc, extra = None, None
+    if calibrations:
+        cal = calibration(list(calibrations), list(rec.channels), gravity=rover.ground.gravity, duration=duration,
+                          overrides=base)
+        disc, extra = cal["discrepancy"], cal["sigma"]
+    setting = cmp.setting_for(rec, gravity=rover.ground.gravity, window_end=duration, extra_sigma=extra,
+                              discrepancy=disc)
+    init = initial_conditions(rec, setting)
+    run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, None, base)
+    out = {}
+    for label, variant in (("as_described", Variant()), ("fitted", model)):
+        t, raw = run(variant)
+        out[label] = cmp.compare(setting, t, {n: raw[cmp.CHANNELS[n]] for n in setting.channels}).summary()
+    return out
 
 
 def run_diagnosis(rec: Recording, candidates: list[Candidate], *, rover, duration: float = 1.0,
                   rounds: int = 3, budget: int = 30, holdout: str | None = None,
-                  calibration: Recording | None = None, overrides: dict | None = None,
+                  calibrations: list[Recording] = (), overrides: dict | None = None,
                   solver: dict | None = None, progress: Callable[[str], None] | None = None) -> dict:
     """The whole diagnosis of `rec`; returns the report (plain data) with the comparisons kept
     under the private key "_comparisons" for plotting."""
     start = time.perf_counter()
     gravity = rover.ground.gravity
     base = Variant(overrides=dict(overrides or {}))
-    extra, disc, cal_summary = None, None, None
-    if calibration is not None:
+    extra, disc, cal_summary, floor = None, None, None, None
+    if calibrations:
         if progress:
-            progress(f"calibrating on {calibration.source}")
-        cal = calibrate(calibration, gravity=gravity, duration=duration, overrides=base, solver=solver)
-        disc = {c: v for c, v in cal["discrepancy"].items() if c in rec.channels}
-        extra = {c: cal["sigma"][c] for c in disc}
-        cal_summary = cal["summary"]
+            progress(f"calibrating on {', '.join(c.source for c in calibrations)}")
+        cal = calibration(list(calibrations), list(rec.channels), gravity=gravity, duration=duration,
+                          overrides=base, solver=solver)
+        disc, extra, floor = cal["discrepancy"], cal["sigma"], cal["floor"]
+        cal_summary = {"recordings": cal["summaries"], "transfer_reduced_chi2": cal["transfers"], "floor": floor}
     setting = cmp.setting_for(rec, gravity=gravity, window_end=duration, holdout=holdout, extra_sigma=extra,
-                              discrepancy=disc)
+                              discrepancy=disc, floor=floor)
     init = initial_conditions(rec, setting)
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, base)
     evaluator = identify.Evaluator(run, rover, setting)
@@ -100,14 +169,14 @@ def run_diagnosis(rec: Recording, candidates: list[Candidate], *, rover, duratio
                      "attitude": rec.scenario.attitude, "window_end": duration,
                      "candidates": [c.name for c in candidates], "rounds": rounds, "budget": budget,
                      "holdout": holdout, "holdout_from": setting.holdout_from, "overrides": dict(overrides or {}),
-                     "calibration": calibration.source if calibration is not None else None},
+                     "calibrations": [c.source for c in calibrations]},
         "noise": setting.sigma, "alignment": setting.align, "initial": init, "calibration": cal_summary,
-        "baseline": baseline.summary(),
+        "baseline": {**baseline.summary(), "indices": paper_indices(baseline)},
         "rounds": [r.as_dict(baseline.chi2) for r in done],
         "verdict": closing,
         "named": first.fit.candidate if first else None,
         "tied": first.decision.get("tied", []) if first else [],
-        "final": {**final.summary(), "fitted": fitted, "model": model,
+        "final": {**final.summary(), "fitted": fitted, "model": model, "indices": paper_indices(final),
                   "intervals": {r.fit.candidate: {k: list(v) for k, v in r.fit.intervals.items()}
                                 for r in done if r.adopted},
                   "phases": final.phase_errors()},

@@ -9,9 +9,10 @@ a few noisy samples give any gravity one likes. Here:
   release   the hang level and the release time fitted jointly with the free fall's arc at the
             scenario's g, z = h for t < tr and h - g (t - tr)^2 / 2 after: tr comes from the whole
             arc, not from the first sample that moved.
-  impact    the first of two consecutive samples more than IMPACT_SIGMAS standard deviations above
-            the free fall's own arc (gravity free, refitted on every sample before it; the
-            deviation counts the arc's extrapolation uncertainty besides the noise).
+  impact    found by a test: the first of two consecutive samples more than IMPACT_SIGMAS
+            standard deviations (noise and the arc's extrapolation) above the free fall's own arc
+            (gravity free); then placed by a two-piece fit, the arc before and a short quadratic
+            for the braking after, at the sample that leaves the least squared residual.
   gravity   the free fall fitted with g free, with its standard error: "not ballistic" only when
             the 95 % interval excludes the description's g.
 Pure functions of arrays.
@@ -135,11 +136,30 @@ def free_fall(t, z, g: float, sigma: float) -> FreeFall:
         hits = [i for i in range(ahead.size) if above[i] and (i + 1 >= ahead.size or above[i + 1])]
         return int(ahead[hits[0]]) if hits else low
 
-    # Twice: from the sure part (whose arc extrapolates far, so its test is loose), then from the
-    # arc of every sample up to two before what that found (braking starts gently: the samples
-    # just before a detection are already slowing, and would drag the arc after them).
-    first = first_braking(stop)
-    impact = first_braking(max(stop, first - 2)) if first - 2 > stop else first
+    def sse(idx, centre):
+        if idx.size < 4:
+            return 0.0
+        coef, _, _ = _quadratic(t[idx], z[idx], sigma, centre)
+        x = t[idx] - centre
+        r = z[idx] - (coef[0] + coef[1] * x + coef[2] * x * x)
+        return float(r @ r)
+
+    # The test from the sure part finds the braking, late by however far that arc's extrapolation
+    # is uncertain; the impact is then placed where a two-piece fit (the arc before, a short
+    # quadratic for the braking after) leaves the least squared residual, searched back from there.
+    found = first_braking(stop)
+    _, tr, _ = _release(t, z, g, stop)
+    after = max(4, int(round(0.02 / frame)))
+    best, impact = math.inf, found
+    end = min(found + 3, t.size)  # every candidate's braking piece runs to the same sample
+    for k in range(max(stop, found - after), found + 1):
+        before = np.nonzero((t > tr + frame / 2) & (np.arange(t.size) < k))[0]
+        braking = np.arange(k, max(end, k + 4))
+        if before.size < 4 or braking.size < 4:
+            continue
+        cost = sse(before, tr) + sse(braking, float(t[k]))
+        if cost < best:
+            best, impact = cost, k
     _, tr, h = _release(t, z, g, impact)
     fall = np.nonzero((t > tr + frame / 2) & (np.arange(t.size) < impact))[0]
     hang = np.nonzero(t < tr - frame / 2)[0]

@@ -10,8 +10,8 @@ Two simulators make them:
             friction, spring form and effects.
 Every case has a random magnitude, noise per channel, a random hang before the release, a random
 camera rate and phase, a spread of the set-up within its tolerance, offsets of the filmed points,
-every channel; and a calibration recording of the same rig with nothing changed (its own set-up
-and noise), as a lab would make one. The answer (effect, magnitudes, the catalog names that would
+every channel; and two calibration recordings of the same rig with nothing changed (each with its
+own set-up and noise), as a lab would make them. The answer (effect, magnitudes, the catalog names that would
 count as right) is written apart, in a file the diagnosis never reads.
 """
 
@@ -243,7 +243,7 @@ def film(t_sim, sim: dict[str, np.ndarray], rng, nominal: dict[str, float]) -> R
 
 
 def make_case(name: str, simulator: str, effect: str, seed: int, rover) -> tuple[Recording, Recording, dict]:
-    """(recording, calibration recording, answer) of one concealed-effect case."""
+    """(recording, two calibration recordings, a second recording, answer) of one concealed-effect case."""
     from archimede_sim.scenarios import DROP_ATTITUDES
 
     rng = np.random.default_rng(seed)
@@ -257,22 +257,31 @@ def make_case(name: str, simulator: str, effect: str, seed: int, rover) -> tuple
     init = spread()
     t, ch = simulate(simulator, effect, p, init, rover)
     rec = film(t, ch, rng, nominal)
-    init_cal = spread()
-    tc, chc = simulate(simulator, "none", {}, init_cal, rover)
-    cal = film(tc, chc, rng, nominal)
+    cals, init_cals = [], []
+    for _ in range(2):
+        init_cals.append(spread())
+        tc, chc = simulate(simulator, "none", {}, init_cals[-1], rover)
+        cals.append(film(tc, chc, rng, nominal))
+    init_2 = spread()
+    t2, ch2 = simulate(simulator, effect, p, init_2, rover)
+    second = film(t2, ch2, rng, nominal)
     answer = {"case": name, "simulator": simulator, "effect": effect, "magnitudes": p, "right": list(RIGHT[effect]),
-              "initial": init, "calibration_initial": init_cal, "seed": seed}
-    return rec, cal, answer
+              "initial": init, "calibration_initial": init_cals, "second_initial": init_2, "seed": seed}
+    return rec, cals, second, answer
 
 
 def write_case(folder: Path, answers: Path, name: str, simulator: str, effect: str, seed: int, rover) -> Path:
-    """The case's recording and calibration under folder/name/, its answer under answers/ (apart)."""
+    """The case's recording and calibrations under folder/name/; under answers/ (apart) its answer
+    and a second recording of the same effect (another set-up and noise) for checking a fitted
+    model on data it was not fitted on."""
     from archimede_sim.cli import atomic_write_text
 
-    rec, cal, answer = make_case(name, simulator, effect, seed, rover)
+    rec, cals, second, answer = make_case(name, simulator, effect, seed, rover)
     case = Path(folder) / name
     write_recording(case / "recording.csv", rec)
-    write_recording(case / "calibration.csv", cal)
+    write_recording(case / "calibration.csv", cals[0])
+    write_recording(case / "calibration2.csv", cals[1])
+    write_recording(Path(answers) / f"{name}.second.csv", second)
     atomic_write_text(Path(answers) / f"{name}.json", json.dumps(answer, indent=2) + "\n")
     return case
 

@@ -36,6 +36,7 @@ REFINE_PER_KIND = 2
 REFINE_BUDGET = 10   # runs per refinement
 SUPPORT = 10.0       # information-criterion units a candidate must gain to be named
 TIE = 2.0            # within this of the best: cannot be told apart on this recording
+RELATIVE_TIE = 0.05  # or within this share of the best's support: model-form detail, not evidence
 NOISE_MATCH = 1.5    # reduced chi^2 at or below: the model matches within the noise
 UNEXPLAINED = 4.0    # reduced chi^2 above this after the rounds: residual left unexplained (RMS > 2 sigma)
 
@@ -175,6 +176,15 @@ def _effective_samples(comp: Comparison) -> float:
     return max(total, 2.0)
 
 
+def match_level(comp: Comparison) -> float:
+    """chi^2/N at or below which the model matches: the noise's, or the calibrations' floor."""
+    return NOISE_MATCH * max(1.0, comp.setting.floor or 0.0)
+
+
+def matches(comp: Comparison) -> bool:
+    return comp.reduced <= match_level(comp)
+
+
 def rank(scores: list[Score], current: Comparison) -> dict:
     """Supports (see the module docstring) and the decision: the verdict's kind, the candidate, the
     candidates it cannot be told apart from, and the figures behind it."""
@@ -189,11 +199,11 @@ def rank(scores: list[Score], current: Comparison) -> dict:
     ranked = sorted(finite, key=lambda s: -s.support)
     info = {"dispersion": phi, "effective_samples": n_eff, "reduced_chi2": current.reduced,
             "ranking": [(s.name, s.support) for s in ranked]}
-    if not ranked or ranked[0].support < SUPPORT:
-        kind = "nothing" if current.reduced <= NOISE_MATCH else "unexplained"
+    if not ranked or ranked[0].support < SUPPORT or matches(current):
+        kind = "nothing" if matches(current) or current.reduced <= NOISE_MATCH else "unexplained"
         return {**info, "verdict": kind, "candidate": None, "tied": []}
     top = ranked[0]
-    tied = [s.name for s in ranked[1:] if top.support - s.support < TIE]
+    tied = [s.name for s in ranked[1:] if top.support - s.support < max(TIE, RELATIVE_TIE * top.support)]
     return {**info, "verdict": top.kind, "candidate": top.name, "tied": tied}
 
 
@@ -330,8 +340,8 @@ class Round:
 def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
     by = {s.name: s for s in scores}
     if decision["verdict"] == "nothing":
-        return (f"nothing missing: the model matches within the noise (chi^2/N {current.reduced:.2f}); "
-                "no candidate is supported")
+        return (f"nothing missing: the model matches within the noise (chi^2/N {current.reduced:.2f}, at most "
+                f"{match_level(current):.2f}); no candidate is supported")
     if decision["verdict"] == "unexplained":
         best = decision["ranking"][0] if decision["ranking"] else ("none", 0.0)
         return (f"not explained by the catalog: chi^2/N {current.reduced:.1f} is left and the best candidate "
@@ -368,11 +378,11 @@ def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 
     closing = ""
     for k in range(rounds):
         location = locate(current)
-        if current.reduced <= NOISE_MATCH:
+        if matches(current):
             done.append(Round(location, [], {"verdict": "nothing", "candidate": None, "tied": [],
                                              "reduced_chi2": current.reduced},
                               f"nothing {'more ' if k else ''}missing: the model matches within the noise "
-                              f"(chi^2/N {current.reduced:.2f})"))
+                              f"(chi^2/N {current.reduced:.2f}, at most {match_level(current):.2f})"))
             break
         if not remaining:
             break
@@ -404,7 +414,7 @@ def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 
         evaluator.base = evaluator.variant(chosen.candidate, result.values)
         current = result.comparison
         remaining = [c for c in remaining if c.name != chosen.name]
-    if current.reduced > UNEXPLAINED:
+    if current.reduced > UNEXPLAINED * max(1.0, current.setting.floor or 0.0):
         rows = current.phase_errors()
         worst = max(rows[1:], key=lambda r: r["share"])
         closing = (f"not explained by the catalog: after {sum(r.adopted for r in done)} adopted candidate(s) "

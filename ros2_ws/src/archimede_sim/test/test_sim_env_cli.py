@@ -21,15 +21,6 @@ from archimede_sim.terrain import source_terrain_dir
     (["drop", "--out", "x", "--set", "s_structure.damping"], "--set: expected key=value"),
     (["drop", "--out", "x", "--reference", "no/such/file.csv"], "--reference: cannot read"),
     (["obstacle", "--speed", "1", "--out", "x", "--terrain", "no/such.json"], "--terrain: cannot read"),
-    (["fidelity", "--out", "x", "--candidates", "drive_train_play,bogus"],
-     "--candidates: unknown candidate 'bogus'"),
-    (["fidelity", "--out", "x", "--rounds", "0"], "--rounds"),
-    (["fidelity", "--out", "x", "--holdout", "landing"], "--holdout"),
-    (["fidelity", "--out", "x", "--attitude", "skewed"], "--reference: needed for a skewed drop"),
-    (["fidelity", "--out", "x", "--holdout", "rest", "--duration", "0.3"],
-     "--holdout rest: that phase starts"),
-    (["fidelity", "--out", "x", "--budget", "many"], "--budget"),
-    (["fidelity", "--out", "x", "--reference", "no/such/file.csv"], "--reference: cannot read"),
     (["drop", "--out", "x", "--fitted", "no/such/fidelity.json"], "--fitted: cannot read"),
     (["sweep", "--out", "x", "--workers", "0"], "--workers"),
     (["sweep", "--out", "x", "--damping", "0.1,abc"], "--damping"),
@@ -86,23 +77,15 @@ def test_a_failed_write_keeps_the_previous_file_and_leaves_no_temporary(tmp_path
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
 
-def test_fidelity_refuses_a_recording_that_does_not_fall(tmp_path, capsys, monkeypatch):
-    """A well-formed recording of a rover that never drops: the tool names the reference and why."""
-    monkeypatch.chdir(tmp_path)
-    flat = tmp_path / "still.csv"
-    flat.write_text("Time,Amplitude,Smoothed\n" + "".join(f"{0.01 * k:.2f},0.2,0.2\n" for k in range(50)))
-    assert main(["fidelity", "--out", "x", "--reference", str(flat), "--candidates", "module_damping"]) == 2
-    err = capsys.readouterr().err
-    assert "--reference: " in err and "does not fall" in err
-    assert not (tmp_path / "x").exists()
-
-
 @pytest.mark.parametrize(("report", "named"), [
     ({"final": {}}, "is not a `sim fidelity` report"),
-    ({"final": {"fitted": {"bogus": {"x": 1.0}}}}, "bogus: unknown candidate"),
-    ({"final": {"fitted": {"preload_scale": {"scale": 3.0}}}}, "preload_scale.scale: must be a number in"),
-    ({"final": {"fitted": {"preload_scale": {"factor": 0.8}}}},
-     "preload_scale: needs exactly the parameters"),
+    ({"final": {"model": {"extensions": {"bogus": {"x": 1.0}}}}}, "unknown extension 'bogus'"),
+    ({"final": {"model": {"extensions": {"s_structure_backlash": {"gap": "wide"}}}}},
+     "s_structure_backlash.gap: must be a finite number"),
+    ({"final": {"model": {"extensions": {"s_structure_backlash": {"width": 0.1}}}}},
+     "s_structure_backlash: parameters must be among"),
+    ({"final": {"model": {"overrides": {"s_structure.damping": [1]}}}}, "override s_structure.damping"),
+    ({"final": {"model": {"extensions": [], "colour": 1}}}, "a model variant is"),
 ])
 def test_drop_refuses_a_bad_fitted_report_naming_what_is_wrong(report, named, tmp_path, capsys,
                                                                monkeypatch):
@@ -116,20 +99,20 @@ def test_drop_refuses_a_bad_fitted_report_naming_what_is_wrong(report, named, tm
     assert not (tmp_path / "x").exists()
 
 
-def test_a_fitted_report_becomes_the_same_extensions_and_overrides():
-    from archimede_description import WHEELS
-    from archimede_sim.candidates import fitted_setup
+def test_a_fitted_model_round_trips_through_plain_data():
+    from archimede_sim.extensions import Variant, drive_train_play, s_structure_backlash
 
-    rover = load_rover()
-    setup = fitted_setup(rover, {"preload_scale": {"scale": 0.8},
-                                 "drive_train_play": {"gap": 0.1, "stiffness": 2.0}})
-    pre = rover.s_structure.preload
-    scaled = {f"s_structure.preload.{w}.{tau}.m0": pytest.approx(getattr(pre[w], tau).m0 * 0.8)
-              for w in WHEELS for tau in ("tau_1", "tau_2")}
-    assert setup.overrides == scaled
-    assert [e.name for e in setup.extensions] == ["drive_train_play"]
-    assert setup.extension_values["drive_train_play.gap"] == 0.1
-    assert setup.extension_values["drive_train_play.stiffness"] == 2.0
+    variant = Variant((drive_train_play(), s_structure_backlash()),
+                      {"drive_train_play.gap": 0.1, "s_structure_backlash.gap": 0.01},
+                      {"s_structure.damping": 0.2})
+    data = variant.as_dict()
+    assert data["extensions"]["drive_train_play"]["gap"] == 0.1
+    assert data["extensions"]["drive_train_play"]["stiffness"] == 1.0  # a default, saved too
+    again = Variant.from_dict(data)
+    assert [e.name for e in again.extensions] == ["drive_train_play", "s_structure_backlash"]
+    assert [e.body for e in again.extensions] == [e.body for e in variant.extensions]
+    assert again.overrides == {"s_structure.damping": 0.2}
+    assert again.extension_values["s_structure_backlash.gap"] == 0.01
 
 
 def test_json_outputs_are_strict_json_with_null_for_non_finite_numbers(tmp_path):

@@ -1,0 +1,195 @@
+"""The fidelity tool, proven blind: concealed-effect drops it has never seen, answers read last.
+
+Run: nice scripts/run.sh python bench/bench_fidelity_blind.py [--cases 32] [--workers 2] [--seed 7]
+(writes bench/results/fidelity_blind.json, prints it; about a minute per case per worker)
+
+  1. makes the cases (archimede_fidelity.generator): half by the project's own simulator with effects
+     written independently of the catalog, half by an independent MuJoCo rig (its own contact,
+     friction, spring form and effects); each with two calibration drops of the same rig with nothing
+     changed. The answers (and a second recording of each effect, for the held-out check) go to a
+     separate folder;
+  2. diagnoses every case from its recording and calibrations alone, as `archimede sim fidelity
+     --calibration A --calibration B` does (each in a worker process that is given the case folder only);
+  3. only then reads the answers: named-effect accuracy (the first adopted candidate among the
+     effect's right names; "nothing missing" for no-effect cases), the true effect among the ones it
+     could not tell apart, parameter error where a fitted parameter is the effect's own magnitude and
+     identifiable, the fitted model's RMS on the second recording against the model as described
+     (held out: no fit saw it), and the wall time per diagnosis.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _results import publish
+
+RESULTS = Path(__file__).resolve().parent / "results" / "fidelity_blind.json"
+ROUNDS, BUDGET = 2, 20
+
+# (effect, catalog candidate, parameter): how the answer's magnitude compares with the fitted one,
+# per simulator (None: the rig's number means something else than the catalog's)
+def _true_value(answer: dict, rover) -> tuple[str, float] | None:
+    e, m, sim = answer["effect"], answer["magnitudes"], answer["simulator"]
+    if e == "payload":
+        return "mass", m["mass"]
+    if e == "backlash":
+        return "gap", m["gap"]
+    if e == "axle_play":
+        return "gap", m["gap"]
+    if e == "hinge_friction":
+        return "torque", m["torque"]
+    if e == "damping":
+        return "damping", rover.s_structure.damping * m["factor"]
+    if e == "preloads":
+        return "scale", statistics.fmean(m["factors"])
+    if e == "low_friction":
+        return "scale", m["factor"]
+    if e == "weak_drive":
+        return "torque_limit", m["torque"]
+    if e == "soft_floor" and sim == "own":
+        return "stiffness_scale", m["stiffness_factor"]
+    if e == "steer_hub":
+        return "stiffness", m["stiffness"]
+    return None
+
+
+def _diagnose(case: str) -> dict:
+    """One case, from its folder alone (the answers are elsewhere and not named here)."""
+    from archimede_description import load_rover
+    from archimede_fidelity.candidates import select
+    from archimede_fidelity.diagnosis import run_diagnosis
+    from archimede_fidelity.recording import load_recording
+
+    folder = Path(case)
+    rec = load_recording(folder / "recording.csv")
+    cals = [load_recording(folder / "calibration.csv"), load_recording(folder / "calibration2.csv")]
+    start = time.perf_counter()
+    try:
+        report = run_diagnosis(rec, select(None), rover=load_rover(), rounds=ROUNDS, budget=BUDGET,
+                               calibrations=cals)
+    except Exception as exc:  # noqa: BLE001 - a failed diagnosis is a figure too, not a crash of the bench
+        return {"case": folder.name, "error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - start}
+    report.pop("_comparisons")
+    adopted = [r for r in report["rounds"] if r["adopted"]]
+    return {"case": folder.name, "named": report["named"], "tied": report["tied"], "verdict": report["verdict"],
+            "adopted": [r["fit"]["candidate"] for r in adopted],
+            "fits": {r["fit"]["candidate"]: {"values": r["fit"]["values"], "intervals": r["fit"]["intervals"],
+                                             "identifiable": r["fit"]["identifiable"]} for r in adopted},
+            "model": report["final"]["model"], "baseline_reduced_chi2": report["baseline"]["reduced_chi2"],
+            "final_reduced_chi2": report["final"]["reduced_chi2"], "runs": report["runs"],
+            "wall_s": time.perf_counter() - start}
+
+
+def _held_out(args) -> dict:
+    """The fitted model against the model as described on the second recording."""
+    second, folder, model = args
+    from archimede_description import load_rover
+    from archimede_fidelity.diagnosis import evaluate
+    from archimede_fidelity.recording import load_recording
+    from archimede_sim.extensions import Variant
+
+    out = evaluate(load_recording(Path(second)), Variant.from_dict(model), rover=load_rover(),
+                   calibrations=[load_recording(Path(folder) / n) for n in ("calibration.csv", "calibration2.csv")])
+    return {k: {"reduced_chi2": v["reduced_chi2"], "rms": v["rms"]} for k, v in out.items()}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cases", type=int, default=32)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=7)
+    args = ap.parse_args()
+    from archimede_description import load_rover
+    from archimede_fidelity import candidates, diagnosis, generator, rig  # noqa: F401 - loaded before the workers fork
+    from archimede_sim import extensions  # noqa: F401
+
+    rover = load_rover()
+    with tempfile.TemporaryDirectory() as cases_dir, tempfile.TemporaryDirectory() as answers_dir:
+        start = time.perf_counter()
+        plan = generator.plan(args.cases, args.seed)
+        folders = []
+        for name, sim, effect, seed in plan:
+            folders.append(str(generator.write_case(Path(cases_dir), Path(answers_dir), name, sim, effect, seed, rover)))
+            print(f"[blind] made {name}", flush=True)
+        made_s = time.perf_counter() - start
+        start = time.perf_counter()
+        with multiprocessing.get_context("fork").Pool(args.workers) as pool:
+            results = []
+            for res in pool.imap(_diagnose, folders):
+                results.append(res)
+                print(f"[blind] {res['case']}: {res.get('named') or res.get('error') or 'nothing'} "
+                      f"({res['wall_s']:.0f} s)", flush=True)
+        diag_s = time.perf_counter() - start
+        # only now: the answers
+        answers = {r["case"]: json.loads((Path(answers_dir) / f"{r['case']}.json").read_text()) for r in results}
+        jobs = [(str(Path(answers_dir) / f"{r['case']}.second.csv"), f, r["model"])
+                for r, f in zip(results, folders, strict=True) if "error" not in r]
+        with multiprocessing.get_context("fork").Pool(args.workers) as pool:
+            held = dict(zip([r["case"] for r in results if "error" not in r], pool.map(_held_out, jobs), strict=True))
+    rows = []
+    for r in results:
+        a = answers[r["case"]]
+        row = {"case": r["case"], "simulator": a["simulator"], "effect": a["effect"], "right": a["right"],
+               "magnitudes": a["magnitudes"], **{k: v for k, v in r.items() if k not in ("model",)}}
+        if "error" in r:
+            row["correct"] = False
+        elif a["effect"] == "none":
+            row["correct"] = r["named"] is None and not r["verdict"].startswith("not explained")
+        else:
+            row["correct"] = r["named"] in a["right"]
+            row["among_tied"] = r["named"] in a["right"] or any(t in a["right"] for t in r["tied"])
+        truth = _true_value(a, rover)
+        if truth and "error" not in r and r["named"] in a["right"]:
+            name, value = truth
+            fit = r["fits"][r["named"]]
+            row["parameter"] = {"name": name, "true": value, "fitted": fit["values"][name],
+                                "interval": fit["intervals"][name], "identifiable": fit["identifiable"][name],
+                                "relative_error": abs(fit["values"][name] - value) / abs(value)}
+        if r["case"] in held:
+            h = held[r["case"]]
+            row["held_out"] = h
+            row["held_out_rms_ratio"] = statistics.fmean(
+                h["fitted"]["rms"][c] / h["as_described"]["rms"][c] for c in h["fitted"]["rms"])
+        rows.append(row)
+
+    def acc(sel):
+        sel = list(sel)
+        return {"right": sum(r["correct"] for r in sel), "of": len(sel),
+                "share": sum(r["correct"] for r in sel) / len(sel) if sel else None}
+
+    effect_rows = [r for r in rows if r["effect"] != "none"]
+    none_rows = [r for r in rows if r["effect"] == "none"]
+    params = [r["parameter"] for r in rows if "parameter" in r and r["parameter"]["identifiable"]]
+    changed = [r for r in effect_rows if r["named"] and "held_out_rms_ratio" in r]
+    figures = {
+        "cases": len(rows), "workers": args.workers, "seed": args.seed, "rounds": ROUNDS, "budget": BUDGET,
+        "named_effect_accuracy": acc(effect_rows),
+        "named_effect_accuracy_own": acc(r for r in effect_rows if r["simulator"] == "own"),
+        "named_effect_accuracy_mujoco": acc(r for r in effect_rows if r["simulator"] == "mujoco"),
+        "true_effect_among_tied": sum(r.get("among_tied", False) for r in effect_rows),
+        "nothing_missing_on_no_effect": acc(none_rows),
+        "parameter_error": {"identifiable_right_named": len(params),
+                            "within_20_percent": sum(p["relative_error"] <= 0.2 for p in params),
+                            "median_relative_error": statistics.median([p["relative_error"] for p in params])
+                            if params else None},
+        "held_out_rms_ratio_median": statistics.median([r["held_out_rms_ratio"] for r in changed]) if changed else None,
+        "held_out_improved": sum(r["held_out_rms_ratio"] < 1.0 for r in changed), "held_out_of": len(changed),
+        "diagnosis_wall_s": {"mean": statistics.fmean(r["wall_s"] for r in rows),
+                             "max": max(r["wall_s"] for r in rows)},
+        "make_cases_s": made_s, "diagnose_all_s": diag_s, "load_average": os.getloadavg(),
+        "rows": rows,
+    }
+    publish(RESULTS, figures)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

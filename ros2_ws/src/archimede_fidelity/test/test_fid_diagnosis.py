@@ -1,0 +1,43 @@
+"""Diagnoses of small concealed-effect cases: made by the generator (effects written apart from the
+catalog), diagnosed from the recording alone, the answer compared last. Few candidates each, so
+that every test runs in seconds; bench/bench_fidelity_blind.py is the full blind proof."""
+
+import numpy as np
+import pytest
+
+from archimede_description import load_rover
+from archimede_fidelity import generator
+from archimede_fidelity.candidates import select
+from archimede_fidelity.diagnosis import run_diagnosis
+
+ROVER = load_rover()
+NOMINAL = {"G_z": 0.281, "pitch": -0.039, "roll": 0.0042}
+
+
+def _case(simulator, effect, p, seed, initial=None):
+    rng = np.random.default_rng(seed)
+    init = {k: v + rng.uniform(-generator.TOLERANCE[k], generator.TOLERANCE[k]) for k, v in NOMINAL.items()}
+    t, ch = generator.simulate(simulator, effect, p, initial or init, ROVER)
+    return generator.film(t, ch, rng, NOMINAL)
+
+
+def test_a_drop_with_nothing_changed_is_nothing_missing():
+    rec = _case("own", "none", {}, 11)
+    report = run_diagnosis(rec, select(["payload", "module_damping", "s_structure_backlash"]), rover=ROVER,
+                           rounds=1, budget=6)
+    assert report["named"] is None
+    assert report["verdict"].startswith("nothing missing"), report["verdict"]
+    assert report["baseline"]["reduced_chi2"] < 1.5
+
+
+def test_a_concealed_payload_is_named_with_its_mass_within_20_percent():
+    p = {"mass": 0.4, "dx": 0.02, "dy": -0.01, "dz": 0.02, "box": [0.1, 0.08, 0.04]}
+    rec = _case("own", "payload", p, 12)
+    report = run_diagnosis(rec, select(["payload", "preload_scale", "s_structure_backlash"]), rover=ROVER,
+                           rounds=1, budget=12)
+    assert report["named"] == "payload", report["verdict"]
+    fit = report["rounds"][0]["fit"]
+    assert fit["values"]["mass"] == pytest.approx(0.4, rel=0.2)
+    low, high = fit["intervals"]["mass"]
+    assert low < fit["values"]["mass"] < high
+    assert report["final"]["reduced_chi2"] < report["baseline"]["reduced_chi2"] / 3
