@@ -98,16 +98,18 @@ def bench_real(holdout: str | None = None) -> dict:
     report = run_diagnosis(rec, select(None), rover=load_rover(), rounds=3, budget=30, holdout=holdout)
     report.pop("_comparisons")
     b, f = report["baseline"], report["final"]
-    return {"runs": report["runs"], "wall_s": report["wall_s"], "runs_per_s": report["runs"] / report["wall_s"],
-            "added": f["fitted"], "intervals": f["intervals"], "verdicts": [r["verdict"] for r in report["rounds"]],
+    return {"runs": report["runs"], "wall_s": report["wall_s"],
+            "runs_per_s": report["runs"] / report["wall_s"], "added": f["fitted"],
+            "intervals": f["intervals"], "verdicts": [r["verdict"] for r in report["rounds"]],
             "verdict": report["verdict"], "alignment": report["alignment"], "noise_m": report["noise"],
             "free_fall": report["rounds"][0]["location"]["free_fall"] if report["rounds"] else None,
             "rms_before_m": b["rms"]["left_pin_z"], "rms_after_m": f["rms"]["left_pin_z"],
             "rms_ratio": f["rms"]["left_pin_z"] / b["rms"]["left_pin_z"],
             "deflection_error_before": b["indices"]["deflection_error"],
             "deflection_error_after": f["indices"]["deflection_error"],
-            "at_rest_error_before": b["indices"]["at_rest_error"], "at_rest_error_after": f["indices"]["at_rest_error"],
-            "holdout": holdout, "holdout_chi2_before": b["holdout_chi2"], "holdout_chi2_after": f["holdout_chi2"],
+            "at_rest_error_before": b["indices"]["at_rest_error"],
+            "at_rest_error_after": f["indices"]["at_rest_error"], "holdout": holdout,
+            "holdout_chi2_before": b["holdout_chi2"], "holdout_chi2_after": f["holdout_chi2"],
             "holdout_samples": f["holdout_samples"]}
 
 

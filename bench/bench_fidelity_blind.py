@@ -34,6 +34,7 @@ from _results import publish
 RESULTS = Path(__file__).resolve().parent / "results" / "fidelity_blind.json"
 ROUNDS, BUDGET = 2, 20
 
+
 # (effect, catalog candidate, parameter): how the answer's magnitude compares with the fitted one,
 # per simulator (None: the rig's number means something else than the catalog's)
 def _true_value(answer: dict, rover) -> tuple[str, float] | None:
@@ -73,19 +74,37 @@ def _diagnose(case: str) -> dict:
     cals = [load_recording(folder / "calibration.csv"), load_recording(folder / "calibration2.csv")]
     start = time.perf_counter()
     try:
-        report = run_diagnosis(rec, select(None), rover=load_rover(), rounds=ROUNDS, budget=BUDGET,
-                               calibrations=cals)
-    except Exception as exc:  # noqa: BLE001 - a failed diagnosis is a figure too, not a crash of the bench
-        return {"case": folder.name, "error": f"{type(exc).__name__}: {exc}", "wall_s": time.perf_counter() - start}
+        report = run_diagnosis(
+            rec, select(None), rover=load_rover(), rounds=ROUNDS, budget=BUDGET, calibrations=cals
+        )
+    except Exception as exc:  # a failed diagnosis is a figure too, not a crash of the bench
+        return {
+            "case": folder.name,
+            "error": f"{type(exc).__name__}: {exc}",
+            "wall_s": time.perf_counter() - start,
+        }
     report.pop("_comparisons")
     adopted = [r for r in report["rounds"] if r["adopted"]]
-    return {"case": folder.name, "named": report["named"], "tied": report["tied"], "verdict": report["verdict"],
-            "adopted": [r["fit"]["candidate"] for r in adopted],
-            "fits": {r["fit"]["candidate"]: {"values": r["fit"]["values"], "intervals": r["fit"]["intervals"],
-                                             "identifiable": r["fit"]["identifiable"]} for r in adopted},
-            "model": report["final"]["model"], "baseline_reduced_chi2": report["baseline"]["reduced_chi2"],
-            "final_reduced_chi2": report["final"]["reduced_chi2"], "runs": report["runs"],
-            "wall_s": time.perf_counter() - start}
+    return {
+        "case": folder.name,
+        "named": report["named"],
+        "tied": report["tied"],
+        "verdict": report["verdict"],
+        "adopted": [r["fit"]["candidate"] for r in adopted],
+        "fits": {
+            r["fit"]["candidate"]: {
+                "values": r["fit"]["values"],
+                "intervals": r["fit"]["intervals"],
+                "identifiable": r["fit"]["identifiable"],
+            }
+            for r in adopted
+        },
+        "model": report["final"]["model"],
+        "baseline_reduced_chi2": report["baseline"]["reduced_chi2"],
+        "final_reduced_chi2": report["final"]["reduced_chi2"],
+        "runs": report["runs"],
+        "wall_s": time.perf_counter() - start,
+    }
 
 
 def _held_out(args) -> dict:
@@ -96,8 +115,12 @@ def _held_out(args) -> dict:
     from archimede_fidelity.recording import load_recording
     from archimede_sim.extensions import Variant
 
-    out = evaluate(load_recording(Path(second)), Variant.from_dict(model), rover=load_rover(),
-                   calibrations=[load_recording(Path(folder) / n) for n in ("calibration.csv", "calibration2.csv")])
+    out = evaluate(
+        load_recording(Path(second)),
+        Variant.from_dict(model),
+        rover=load_rover(),
+        calibrations=[load_recording(Path(folder) / n) for n in ("calibration.csv", "calibration2.csv")],
+    )
     return {k: {"reduced_chi2": v["reduced_chi2"], "rms": v["rms"]} for k, v in out.items()}
 
 
@@ -117,7 +140,9 @@ def main() -> int:
         plan = generator.plan(args.cases, args.seed)
         folders = []
         for name, sim, effect, seed in plan:
-            folders.append(str(generator.write_case(Path(cases_dir), Path(answers_dir), name, sim, effect, seed, rover)))
+            folders.append(
+                str(generator.write_case(Path(cases_dir), Path(answers_dir), name, sim, effect, seed, rover))
+            )
             print(f"[blind] made {name}", flush=True)
         made_s = time.perf_counter() - start
         start = time.perf_counter()
@@ -125,20 +150,36 @@ def main() -> int:
             results = []
             for res in pool.imap(_diagnose, folders):
                 results.append(res)
-                print(f"[blind] {res['case']}: {res.get('named') or res.get('error') or 'nothing'} "
-                      f"({res['wall_s']:.0f} s)", flush=True)
+                print(
+                    f"[blind] {res['case']}: {res.get('named') or res.get('error') or 'nothing'} "
+                    f"({res['wall_s']:.0f} s)",
+                    flush=True,
+                )
         diag_s = time.perf_counter() - start
         # only now: the answers
-        answers = {r["case"]: json.loads((Path(answers_dir) / f"{r['case']}.json").read_text()) for r in results}
-        jobs = [(str(Path(answers_dir) / f"{r['case']}.second.csv"), f, r["model"])
-                for r, f in zip(results, folders, strict=True) if "error" not in r]
+        answers = {
+            r["case"]: json.loads((Path(answers_dir) / f"{r['case']}.json").read_text()) for r in results
+        }
+        jobs = [
+            (str(Path(answers_dir) / f"{r['case']}.second.csv"), f, r["model"])
+            for r, f in zip(results, folders, strict=True)
+            if "error" not in r
+        ]
         with multiprocessing.get_context("fork").Pool(args.workers) as pool:
-            held = dict(zip([r["case"] for r in results if "error" not in r], pool.map(_held_out, jobs), strict=True))
+            held = dict(
+                zip([r["case"] for r in results if "error" not in r], pool.map(_held_out, jobs), strict=True)
+            )
     rows = []
     for r in results:
         a = answers[r["case"]]
-        row = {"case": r["case"], "simulator": a["simulator"], "effect": a["effect"], "right": a["right"],
-               "magnitudes": a["magnitudes"], **{k: v for k, v in r.items() if k not in ("model",)}}
+        row = {
+            "case": r["case"],
+            "simulator": a["simulator"],
+            "effect": a["effect"],
+            "right": a["right"],
+            "magnitudes": a["magnitudes"],
+            **{k: v for k, v in r.items() if k not in ("model",)},
+        }
         if "error" in r:
             row["correct"] = False
         elif a["effect"] == "none":
@@ -150,41 +191,64 @@ def main() -> int:
         if truth and "error" not in r and r["named"] in a["right"]:
             name, value = truth
             fit = r["fits"][r["named"]]
-            row["parameter"] = {"name": name, "true": value, "fitted": fit["values"][name],
-                                "interval": fit["intervals"][name], "identifiable": fit["identifiable"][name],
-                                "relative_error": abs(fit["values"][name] - value) / abs(value)}
+            row["parameter"] = {
+                "name": name,
+                "true": value,
+                "fitted": fit["values"][name],
+                "interval": fit["intervals"][name],
+                "identifiable": fit["identifiable"][name],
+                "relative_error": abs(fit["values"][name] - value) / abs(value),
+            }
         if r["case"] in held:
             h = held[r["case"]]
             row["held_out"] = h
             row["held_out_rms_ratio"] = statistics.fmean(
-                h["fitted"]["rms"][c] / h["as_described"]["rms"][c] for c in h["fitted"]["rms"])
+                h["fitted"]["rms"][c] / h["as_described"]["rms"][c] for c in h["fitted"]["rms"]
+            )
         rows.append(row)
 
     def acc(sel):
         sel = list(sel)
-        return {"right": sum(r["correct"] for r in sel), "of": len(sel),
-                "share": sum(r["correct"] for r in sel) / len(sel) if sel else None}
+        return {
+            "right": sum(r["correct"] for r in sel),
+            "of": len(sel),
+            "share": sum(r["correct"] for r in sel) / len(sel) if sel else None,
+        }
 
     effect_rows = [r for r in rows if r["effect"] != "none"]
     none_rows = [r for r in rows if r["effect"] == "none"]
     params = [r["parameter"] for r in rows if "parameter" in r and r["parameter"]["identifiable"]]
     changed = [r for r in effect_rows if r["named"] and "held_out_rms_ratio" in r]
     figures = {
-        "cases": len(rows), "workers": args.workers, "seed": args.seed, "rounds": ROUNDS, "budget": BUDGET,
+        "cases": len(rows),
+        "workers": args.workers,
+        "seed": args.seed,
+        "rounds": ROUNDS,
+        "budget": BUDGET,
         "named_effect_accuracy": acc(effect_rows),
         "named_effect_accuracy_own": acc(r for r in effect_rows if r["simulator"] == "own"),
         "named_effect_accuracy_mujoco": acc(r for r in effect_rows if r["simulator"] == "mujoco"),
         "true_effect_among_tied": sum(r.get("among_tied", False) for r in effect_rows),
         "nothing_missing_on_no_effect": acc(none_rows),
-        "parameter_error": {"identifiable_right_named": len(params),
-                            "within_20_percent": sum(p["relative_error"] <= 0.2 for p in params),
-                            "median_relative_error": statistics.median([p["relative_error"] for p in params])
-                            if params else None},
-        "held_out_rms_ratio_median": statistics.median([r["held_out_rms_ratio"] for r in changed]) if changed else None,
-        "held_out_improved": sum(r["held_out_rms_ratio"] < 1.0 for r in changed), "held_out_of": len(changed),
-        "diagnosis_wall_s": {"mean": statistics.fmean(r["wall_s"] for r in rows),
-                             "max": max(r["wall_s"] for r in rows)},
-        "make_cases_s": made_s, "diagnose_all_s": diag_s, "load_average": os.getloadavg(),
+        "parameter_error": {
+            "identifiable_right_named": len(params),
+            "within_20_percent": sum(p["relative_error"] <= 0.2 for p in params),
+            "median_relative_error": statistics.median([p["relative_error"] for p in params])
+            if params
+            else None,
+        },
+        "held_out_rms_ratio_median": statistics.median([r["held_out_rms_ratio"] for r in changed])
+        if changed
+        else None,
+        "held_out_improved": sum(r["held_out_rms_ratio"] < 1.0 for r in changed),
+        "held_out_of": len(changed),
+        "diagnosis_wall_s": {
+            "mean": statistics.fmean(r["wall_s"] for r in rows),
+            "max": max(r["wall_s"] for r in rows),
+        },
+        "make_cases_s": made_s,
+        "diagnose_all_s": diag_s,
+        "load_average": os.getloadavg(),
         "rows": rows,
     }
     publish(RESULTS, figures)

@@ -61,8 +61,8 @@ class Parameter:
 @dataclass(frozen=True)
 class Candidate:
     name: str
-    kind: str                    # "extension" (new physics) or "description" (re-tuned number)
-    physics: str                 # what it is and what it would change
+    kind: str  # "extension" (new physics) or "description" (re-tuned number)
+    physics: str  # what it is and what it would change
     parameters: tuple[Parameter, ...]
     variant: Callable[[object, dict[str, float]], Variant]  # (rover, values) -> Variant
 
@@ -84,8 +84,13 @@ def _preload_scale(rover, values):
     from archimede_description import WHEELS
 
     pre = rover.s_structure.preload
-    return Variant(overrides={f"s_structure.preload.{w}.{tau}.m0": getattr(pre[w], tau).m0 * values["scale"]
-                              for w in WHEELS for tau in ("tau_1", "tau_2")})
+    return Variant(
+        overrides={
+            f"s_structure.preload.{w}.{tau}.m0": getattr(pre[w], tau).m0 * values["scale"]
+            for w in WHEELS
+            for tau in ("tau_1", "tau_2")
+        }
+    )
 
 
 def _payload(rover, values):
@@ -94,101 +99,170 @@ def _payload(rover, values):
     moment about G comes from the centre_of_mass_offset extension."""
     m, dx, dy = values["mass"], values["dx"], values["dy"]
     c = rover.chassis
-    over = {"chassis.mass": c.mass + m,
-            "chassis.inertia.xx": max(c.inertia.xx + m * dx * dx, 0.2 * c.inertia.xx),
-            "chassis.inertia.yy": max(c.inertia.yy + m * dy * dy, 0.2 * c.inertia.yy),
-            "chassis.inertia.zz": max(c.inertia.zz + m * (dx * dx + dy * dy), 0.2 * c.inertia.zz)}
+    over = {
+        "chassis.mass": c.mass + m,
+        "chassis.inertia.xx": max(c.inertia.xx + m * dx * dx, 0.2 * c.inertia.xx),
+        "chassis.inertia.yy": max(c.inertia.yy + m * dy * dy, 0.2 * c.inertia.yy),
+        "chassis.inertia.zz": max(c.inertia.zz + m * (dx * dx + dy * dy), 0.2 * c.inertia.zz),
+    }
     e = ext.centre_of_mass_offset(gravity=rover.ground.gravity)
-    return Variant((e,), {"centre_of_mass_offset.dx": dx, "centre_of_mass_offset.dy": dy,
-                          "centre_of_mass_offset.mass": c.mass + m}, over)
+    return Variant(
+        (e,),
+        {
+            "centre_of_mass_offset.dx": dx,
+            "centre_of_mass_offset.dy": dy,
+            "centre_of_mass_offset.mass": c.mass + m,
+        },
+        over,
+    )
 
 
 def _ground(rover, values):
     g = rover.ground
-    return Variant(overrides={"ground.stiffness": g.stiffness * values["stiffness_scale"],
-                              "ground.damping": g.damping * values["damping_scale"]})
+    return Variant(
+        overrides={
+            "ground.stiffness": g.stiffness * values["stiffness_scale"],
+            "ground.damping": g.damping * values["damping_scale"],
+        }
+    )
 
 
 def _friction(rover, values):
     f = rover.friction
-    return Variant(overrides={"friction.mu_static": f.mu_static * values["scale"],
-                              "friction.mu_kinetic": f.mu_kinetic * values["scale"]})
+    return Variant(
+        overrides={
+            "friction.mu_static": f.mu_static * values["scale"],
+            "friction.mu_kinetic": f.mu_kinetic * values["scale"],
+        }
+    )
 
 
 P = Parameter
-CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
-    Candidate("drive_train_play", "extension",
-              "play and wind-up in each drive train (paper Section 4: wheel-axle play): a wheel held by its "
-              "motor still turns a little on its axle, so a foot can roll instead of being braced",
-              (P("gap", 0.0, 0.6, (0.05, 0.2, 0.5), unit="rad"),
-               P("stiffness", 0.05, 100.0, (0.5, 10.0), log=True, unit="N m/rad")),
-              lambda r, v: _with(ext.drive_train_play(torque_limit=r.motors.stall_torque), v)),
-    Candidate("steer_hub_compliance", "extension",
-              "a torsional spring-damper at each steering hub in place of the stiff steer loop (paper "
-              "Section 4: the wheels turned about their steer axes on impact)",
-              (P("stiffness", 0.1, 50.0, (0.3, 2.0, 10.0), log=True, unit="N m/rad"),),
-              lambda r, v: _with(ext.steer_hub_compliance(), v)),
-    Candidate("s_structure_backlash", "extension",
-              "a free gap in each S-structure before its preloaded spring engages (paper Section 4): the "
-              "legs start folding under a lighter load",
-              (P("gap", 0.0, 0.05, (0.003, 0.01, 0.03), unit="rad"),),
-              lambda r, v: _with(ext.s_structure_backlash(), v)),
-    Candidate("preload_rate_softening", "extension",
-              "the S-structure preload reaching the joint only as fast as its elastic cable stretches "
-              "(paper Section 3.5): a leg folding fast at impact meets little of its preload, at rest all",
-              (P("rate", 0.1, 30.0, (0.5, 1.5, 5.0), log=True, unit="rad/s"),),
-              lambda r, v: _with(ext.preload_rate_softening(), v)),
-    Candidate("module_joint_friction", "extension",
-              "dry friction in the eight module hinges: a folding leg loses energy at a constant torque, "
-              "so it stops ringing in a few periods",
-              (P("torque", 0.0, 0.5, (0.05, 0.15, 0.3), unit="N m"),),
-              lambda r, v: _with(ext.module_joint_friction(), v)),
-    Candidate("tyre_compliance", "extension",
-              "radially compliant wheels (tyre, spokes) in series with the ground contact: a softer "
-              "landing and a lower stance by the tyres' deflection",
-              (P("stiffness", 2.0e3, 1.0e6, (5.0e3, 3.0e4, 2.0e5), log=True, unit="N/m"),),
-              lambda r, v: _with(ext.tyre_compliance(), v)),
-    Candidate("leg_module_compliance", "extension",
-              "the leg modules bending in series with their S-structure springs: the legs give before "
-              "the preload is met, and stand a little lower",
-              (P("stiffness", 3.0, 1000.0, (10.0, 50.0, 300.0), log=True, unit="N m/rad"),),
-              lambda r, v: _with(ext.leg_module_compliance(), v)),
-    Candidate("drive_torque_limit", "extension",
-              "drive motors that hold their wheels with less torque than the description's stall torque "
-              "(a current limit, a slipping clutch): loaded wheels turn at impact",
-              (P("torque_limit", 0.02, 4.1, (0.1, 0.4, 1.5), log=True, unit="N m"),),
-              lambda r, v: _with(ext.drive_torque_limit(), v)),
-    Candidate("module_damping", "description",
-              "the module joints' viscous damping c_q (s_structure.damping) re-tuned",
-              (P("damping", 1e-3, 1.0, (0.02, 0.07, 0.4), log=True, unit="N m s/rad"),),
-              lambda r, v: Variant(overrides={"s_structure.damping": v["damping"]})),
-    Candidate("preload_scale", "description",
-              "the eight S-structure preloads m0 scaled together (the paper measured them with some "
-              "uncertainty): a leg folds under a load its preload sets",
-              (P("scale", 0.4, 1.6, (0.7, 0.85, 1.15), unit="1"),),
-              _preload_scale),
-    Candidate("preload_sharpness", "description",
-              "the S-structures' preload sharpness f re-tuned: the paper's own knob for a preload that "
-              "engages smoothly (backlash, elastic cables)",
-              (P("sharpness", 5.0, 3.0e4, (30.0, 300.0, 3000.0), log=True, unit="1/rad"),),
-              lambda r, v: Variant(overrides={"s_structure.sharpness": v["sharpness"]})),
-    Candidate("payload", "description",
-              "the chassis mass and its centre re-tuned (a payload, with its inertia): the legs fold "
-              "further and stand lower, and an off-centre mass tilts the rover",
-              (P("mass", -0.3, 0.8, (-0.15, 0.15, 0.4), unit="kg"),
-               P("dx", -0.08, 0.08, (0.0,), unit="m"), P("dy", -0.08, 0.08, (0.0,), unit="m")),
-              _payload),
-    Candidate("ground_contact", "description",
-              "the ground contact's stiffness k_g and damping c_g re-tuned (a softer or more lossy floor)",
-              (P("stiffness_scale", 0.01, 20.0, (0.05, 3.0), log=True, unit="1"),
-               P("damping_scale", 0.05, 20.0, (0.3, 3.0), log=True, unit="1")),
-              _ground),
-    Candidate("ground_friction", "description",
-              "the wheel-ground friction coefficients (mu_s, mu_k) scaled together: feet slide more or less "
-              "as the legs spread",
-              (P("scale", 0.1, 3.0, (0.4, 2.0), unit="1"),),
-              _friction),
-)}
+CANDIDATES: dict[str, Candidate] = {
+    c.name: c
+    for c in (
+        Candidate(
+            "drive_train_play",
+            "extension",
+            "play and wind-up in each drive train (paper Section 4: wheel-axle play): a wheel held by its "
+            "motor still turns a little on its axle, so a foot can roll instead of being braced",
+            (
+                P("gap", 0.0, 0.6, (0.05, 0.2, 0.5), unit="rad"),
+                P("stiffness", 0.05, 100.0, (0.5, 10.0), log=True, unit="N m/rad"),
+            ),
+            lambda r, v: _with(ext.drive_train_play(torque_limit=r.motors.stall_torque), v),
+        ),
+        Candidate(
+            "steer_hub_compliance",
+            "extension",
+            "a torsional spring-damper at each steering hub in place of the stiff steer loop (paper "
+            "Section 4: the wheels turned about their steer axes on impact)",
+            (P("stiffness", 0.1, 50.0, (0.3, 2.0, 10.0), log=True, unit="N m/rad"),),
+            lambda r, v: _with(ext.steer_hub_compliance(), v),
+        ),
+        Candidate(
+            "s_structure_backlash",
+            "extension",
+            "a free gap in each S-structure before its preloaded spring engages (paper Section 4): the "
+            "legs start folding under a lighter load",
+            (P("gap", 0.0, 0.05, (0.003, 0.01, 0.03), unit="rad"),),
+            lambda r, v: _with(ext.s_structure_backlash(), v),
+        ),
+        Candidate(
+            "preload_rate_softening",
+            "extension",
+            "the S-structure preload reaching the joint only as fast as its elastic cable stretches "
+            "(paper Section 3.5): a leg folding fast at impact meets little of its preload, at rest all",
+            (P("rate", 0.1, 30.0, (0.5, 1.5, 5.0), log=True, unit="rad/s"),),
+            lambda r, v: _with(ext.preload_rate_softening(), v),
+        ),
+        Candidate(
+            "module_joint_friction",
+            "extension",
+            "dry friction in the eight module hinges: a folding leg loses energy at a constant torque, "
+            "so it stops ringing in a few periods",
+            (P("torque", 0.0, 0.5, (0.05, 0.15, 0.3), unit="N m"),),
+            lambda r, v: _with(ext.module_joint_friction(), v),
+        ),
+        Candidate(
+            "tyre_compliance",
+            "extension",
+            "radially compliant wheels (tyre, spokes) in series with the ground contact: a softer "
+            "landing and a lower stance by the tyres' deflection",
+            (P("stiffness", 2.0e3, 1.0e6, (5.0e3, 3.0e4, 2.0e5), log=True, unit="N/m"),),
+            lambda r, v: _with(ext.tyre_compliance(), v),
+        ),
+        Candidate(
+            "leg_module_compliance",
+            "extension",
+            "the leg modules bending in series with their S-structure springs: the legs give before "
+            "the preload is met, and stand a little lower",
+            (P("stiffness", 3.0, 1000.0, (10.0, 50.0, 300.0), log=True, unit="N m/rad"),),
+            lambda r, v: _with(ext.leg_module_compliance(), v),
+        ),
+        Candidate(
+            "drive_torque_limit",
+            "extension",
+            "drive motors that hold their wheels with less torque than the description's stall torque "
+            "(a current limit, a slipping clutch): loaded wheels turn at impact",
+            (P("torque_limit", 0.02, 4.1, (0.1, 0.4, 1.5), log=True, unit="N m"),),
+            lambda r, v: _with(ext.drive_torque_limit(), v),
+        ),
+        Candidate(
+            "module_damping",
+            "description",
+            "the module joints' viscous damping c_q (s_structure.damping) re-tuned",
+            (P("damping", 1e-3, 1.0, (0.02, 0.07, 0.4), log=True, unit="N m s/rad"),),
+            lambda r, v: Variant(overrides={"s_structure.damping": v["damping"]}),
+        ),
+        Candidate(
+            "preload_scale",
+            "description",
+            "the eight S-structure preloads m0 scaled together (the paper measured them with some "
+            "uncertainty): a leg folds under a load its preload sets",
+            (P("scale", 0.4, 1.6, (0.7, 0.85, 1.15), unit="1"),),
+            _preload_scale,
+        ),
+        Candidate(
+            "preload_sharpness",
+            "description",
+            "the S-structures' preload sharpness f re-tuned: the paper's own knob for a preload that "
+            "engages smoothly (backlash, elastic cables)",
+            (P("sharpness", 5.0, 3.0e4, (30.0, 300.0, 3000.0), log=True, unit="1/rad"),),
+            lambda r, v: Variant(overrides={"s_structure.sharpness": v["sharpness"]}),
+        ),
+        Candidate(
+            "payload",
+            "description",
+            "the chassis mass and its centre re-tuned (a payload, with its inertia): the legs fold "
+            "further and stand lower, and an off-centre mass tilts the rover",
+            (
+                P("mass", -0.3, 0.8, (-0.15, 0.15, 0.4), unit="kg"),
+                P("dx", -0.08, 0.08, (0.0,), unit="m"),
+                P("dy", -0.08, 0.08, (0.0,), unit="m"),
+            ),
+            _payload,
+        ),
+        Candidate(
+            "ground_contact",
+            "description",
+            "the ground contact's stiffness k_g and damping c_g re-tuned (a softer or more lossy floor)",
+            (
+                P("stiffness_scale", 0.01, 20.0, (0.05, 3.0), log=True, unit="1"),
+                P("damping_scale", 0.05, 20.0, (0.3, 3.0), log=True, unit="1"),
+            ),
+            _ground,
+        ),
+        Candidate(
+            "ground_friction",
+            "description",
+            "the wheel-ground friction coefficients (mu_s, mu_k) scaled together: feet slide more or less "
+            "as the legs spread",
+            (P("scale", 0.1, 3.0, (0.4, 2.0), unit="1"),),
+            _friction,
+        ),
+    )
+}
 
 
 def select(names: list[str] | None) -> list[Candidate]:

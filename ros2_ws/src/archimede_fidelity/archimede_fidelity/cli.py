@@ -8,7 +8,8 @@ left out, fitted with intervals (docs/fidelity.md); and `make-case`, the blind p
                      (what `archimede sim drop --fitted` runs)
       fidelity.png   every channel against the model before and after the rounds
   archimede sim fidelity make-case --out DIR --answers DIR [--simulator own|mujoco] [--effect E] [--seed N]
-      DIR/<case>/recording.csv (+ .scenario.json), calibration.csv and calibration2.csv; the answer in --answers,
+      DIR/<case>/recording.csv (+ .scenario.json), calibration.csv and calibration2.csv; the answer
+      in --answers,
       apart: nothing the diagnosis reads.
 Every output is written whole, then moved into place. Bad input fails naming what is wrong,
 before any file is written.
@@ -44,7 +45,9 @@ def _duration(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--duration: must be a number of seconds, got {text[:40]!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"--duration: must be a number of seconds, got {text[:40]!r}"
+        ) from None
     if not 0.3 <= value <= 5.0:
         raise argparse.ArgumentTypeError(f"--duration: must be between 0.3 and 5 s, got {text[:40]}")
     return value
@@ -55,24 +58,43 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(prog="archimede sim fidelity", description=__doc__.split("\n")[0])
     p.add_argument("action", nargs="?", choices=("diagnose", "make-case"), default="diagnose")
-    p.add_argument("--reference", type=Path,
-                   help="the recording (CSV, docs/fidelity.md; default: the package's left-pin experiment)")
-    p.add_argument("--scenario", type=Path, help="its scenario JSON (default: <recording>.scenario.json if any)")
-    p.add_argument("--calibration", type=Path, action="append",
-                   help="a recording of the same rig with nothing changed: what the model misses there is "
-                        "added to every run (its scenario beside it); give two for the repeatability floor")
+    p.add_argument(
+        "--reference",
+        type=Path,
+        help="the recording (CSV, docs/fidelity.md; default: the package's left-pin experiment)",
+    )
+    p.add_argument(
+        "--scenario", type=Path, help="its scenario JSON (default: <recording>.scenario.json if any)"
+    )
+    p.add_argument(
+        "--calibration",
+        type=Path,
+        action="append",
+        help="a recording of the same rig with nothing changed: what the model misses there is "
+        "added to every run (its scenario beside it); give two for the repeatability floor",
+    )
     p.add_argument("--candidates", help=f"comma-separated candidates (default all: {', '.join(CANDIDATES)})")
     p.add_argument("--rounds", type=_positive_int("--rounds"), default=3, help="rounds (default 3)")
     p.add_argument("--budget", type=_positive_int("--budget"), default=30, help="runs per fit (default 30)")
-    p.add_argument("--holdout", choices=("rebound", "settling", "rest"),
-                   help="hold the recording out of every fit from this phase on")
+    p.add_argument(
+        "--holdout",
+        choices=("rebound", "settling", "rest"),
+        help="hold the recording out of every fit from this phase on",
+    )
     p.add_argument("--duration", type=_duration, default=1.0, help="simulated time after the release [s]")
-    p.add_argument("--set", dest="overrides", action="append", metavar="KEY=VALUE",
-                   help="override a rover-description number under every run (repeatable)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a rover-description number under every run (repeatable)",
+    )
     p.add_argument("--quiet", action="store_true", help="no line per run")
     p.add_argument("--out", type=Path, help="output folder")
     p.add_argument("--answers", type=Path, help="make-case: the folder for the sealed answer")
-    p.add_argument("--simulator", choices=("own", "mujoco"), default="mujoco", help="make-case: which simulator")
+    p.add_argument(
+        "--simulator", choices=("own", "mujoco"), default="mujoco", help="make-case: which simulator"
+    )
     p.add_argument("--effect", help="make-case: the concealed effect (default: drawn from the seed)")
     p.add_argument("--seed", type=int, default=0, help="make-case: seed (default 0)")
     p.add_argument("--name", default="case", help="make-case: the case's name (default 'case')")
@@ -97,7 +119,9 @@ def cmd_make_case(args) -> int:
 
     if args.out is None or args.answers is None:
         raise UsageError("make-case needs --out (the case) and --answers (its sealed answer, apart)")
-    if args.answers.resolve() == args.out.resolve() or args.answers.resolve().is_relative_to(args.out.resolve()):
+    if args.answers.resolve() == args.out.resolve() or args.answers.resolve().is_relative_to(
+        args.out.resolve()
+    ):
         raise UsageError("--answers: must lie outside --out (the diagnosis must never find the answer)")
     effects = generator.OWN_EFFECTS if args.simulator == "own" else generator.MUJOCO_EFFECTS
     effect = args.effect
@@ -106,13 +130,18 @@ def cmd_make_case(args) -> int:
 
         effect = str(np.random.default_rng(args.seed).choice(effects))
     if effect not in effects:
-        raise UsageError(f"--effect: {effect!r} is not one the {args.simulator} simulator has; "
-                         f"known: {', '.join(effects)}")
+        raise UsageError(
+            f"--effect: {effect!r} is not one the {args.simulator} simulator has; known: {', '.join(effects)}"
+        )
     if not args.name.replace("-", "").replace("_", "").isalnum():
         raise UsageError(f"--name: letters, digits, - and _ only, got {args.name[:40]!r}")
-    case = generator.write_case(args.out, args.answers, args.name, args.simulator, effect, args.seed, load_rover())
-    print(f"wrote {case / 'recording.csv'}, {case / 'calibration.csv'}, {case / 'calibration2.csv'} "
-          f"(answer sealed in {args.answers})")
+    case = generator.write_case(
+        args.out, args.answers, args.name, args.simulator, effect, args.seed, load_rover()
+    )
+    print(
+        f"wrote {case / 'recording.csv'}, {case / 'calibration.csv'}, {case / 'calibration2.csv'} "
+        f"(answer sealed in {args.answers})"
+    )
     return 0
 
 
@@ -143,18 +172,30 @@ def cmd_diagnose(args) -> int:
         raise UsageError(f"--reference/--calibration: {exc}") from None
     progress = None if args.quiet else (lambda line: print(f"  {line}", flush=True))
     try:
-        report = run_diagnosis(rec, candidates, rover=rover, duration=args.duration, rounds=args.rounds,
-                               budget=args.budget, holdout=args.holdout, calibrations=cals, overrides=overrides,
-                               progress=progress)
+        report = run_diagnosis(
+            rec,
+            candidates,
+            rover=rover,
+            duration=args.duration,
+            rounds=args.rounds,
+            budget=args.budget,
+            holdout=args.holdout,
+            calibrations=cals,
+            overrides=overrides,
+            progress=progress,
+        )
     except (RecordingError, EventError) as exc:
         raise UsageError(f"the recording: {exc}") from None
     baseline, fits, labels = report.pop("_comparisons")
     write_json(args.out / "fidelity.json", report)
     series = [("model as described", baseline)]
     for k, comp in enumerate(fits):
-        series.append(("+ " + " + ".join(labels[:k + 1]), comp))
-    plots.plot_diagnosis(args.out / "fidelity.png", series, title=f"{rec.scenario.attitude} drop: model against "
-                                                                  f"{Path(rec.source).name}")
+        series.append(("+ " + " + ".join(labels[: k + 1]), comp))
+    plots.plot_diagnosis(
+        args.out / "fidelity.png",
+        series,
+        title=f"{rec.scenario.attitude} drop: model against {Path(rec.source).name}",
+    )
     _print_report(report)
     print(f"wrote {args.out / 'fidelity.json'}, {args.out / 'fidelity.png'}")
     return 0
@@ -168,15 +209,22 @@ def _print_report(report: dict) -> None:
         print(f"  which: {r['verdict']}")
         if r["fit"]:
             f = r["fit"]
-            vals = ", ".join(f"{n} {v:.4g} [{f['intervals'][n][0]:.3g}, {f['intervals'][n][1]:.3g}]"
-                             for n, v in f["values"].items())
-            print(f"  fit:   {f['candidate']} ({vals}; 95 %): chi^2 {f['chi2_before']:.4g} -> {f['chi2_after']:.4g} "
-                  f"in {f['runs']} runs ({f['wall_s']:.1f} s)")
+            vals = ", ".join(
+                f"{n} {v:.4g} [{f['intervals'][n][0]:.3g}, {f['intervals'][n][1]:.3g}]"
+                for n, v in f["values"].items()
+            )
+            print(
+                f"  fit:   {f['candidate']} ({vals}; 95 %): chi^2 {f['chi2_before']:.4g} -> "
+                f"{f['chi2_after']:.4g} "
+                f"in {f['runs']} runs ({f['wall_s']:.1f} s)"
+            )
     b, f = report["baseline"], report["final"]
     rms = lambda s: ", ".join(f"{c} {v * 1e3:.2f}" for c, v in s["rms"].items())  # noqa: E731
     print(f"model as described: chi^2/N {b['reduced_chi2']:.3g}, RMS {rms(b)} (mm or mrad)")
-    print(f"with the fitted physics: chi^2/N {f['reduced_chi2']:.3g}, RMS {rms(f)} ({report['runs']} runs, "
-          f"{report['wall_s']:.0f} s)")
+    print(
+        f"with the fitted physics: chi^2/N {f['reduced_chi2']:.3g}, RMS {rms(f)} ({report['runs']} runs, "
+        f"{report['wall_s']:.0f} s)"
+    )
     print(f"verdict: {report['verdict']}")
 
 

@@ -27,8 +27,8 @@ import numpy as np
 from archimede_fidelity.events import PHASES, Phase
 from archimede_fidelity.recording import CHANNELS, Recording
 
-SHIFT_FRAMES = 1.5     # frames either side of the alignment the shift may move
-SHIFT_STEP = 5e-4      # s: grid of the shift search before its parabolic refinement
+SHIFT_FRAMES = 1.5  # frames either side of the alignment the shift may move
+SHIFT_STEP = 5e-4  # s: grid of the shift search before its parabolic refinement
 
 
 @dataclass(frozen=True)
@@ -36,17 +36,17 @@ class Setting:
     """What stays fixed over a diagnosis: the recording, its noise, events, phases and window."""
 
     recording: Recording
-    sigma: dict[str, float]          # channel -> noise sigma used as weight (recording and calibration)
-    release: float                   # recording clock
+    sigma: dict[str, float]  # channel -> noise sigma used as weight (recording and calibration)
+    release: float  # recording clock
     impact: float
-    align: str                       # "release" or "impact"
+    align: str  # "release" or "impact"
     phases: list[Phase]
-    window_end: float                # simulation clock
+    window_end: float  # simulation clock
     gravity: float
-    tolerance: dict[str, float]      # channel -> prior sigma of its offset
+    tolerance: dict[str, float]  # channel -> prior sigma of its offset
     holdout_from: float | None = None
     discrepancy: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # ch -> (t_sim, d)
-    floor: float | None = None       # chi^2/N the calibrations could not get below between themselves
+    floor: float | None = None  # chi^2/N the calibrations could not get below between themselves
 
     @property
     def channels(self) -> list[str]:
@@ -58,13 +58,13 @@ class Comparison:
     setting: Setting
     shift: float
     shift_sigma: float
-    offsets: dict[str, tuple[float, float]]   # channel -> (offset, sigma): added to the run
-    chi2: float                               # fitted samples plus offset priors
-    n: int                                    # fitted samples, all channels
-    residuals: dict[str, np.ndarray]          # channel -> run + offset - recording, every sample in the window
-    masks: dict[str, np.ndarray]              # channel -> samples in the window
+    offsets: dict[str, tuple[float, float]]  # channel -> (offset, sigma): added to the run
+    chi2: float  # fitted samples plus offset priors
+    n: int  # fitted samples, all channels
+    residuals: dict[str, np.ndarray]  # channel -> run + offset - recording, every sample in the window
+    masks: dict[str, np.ndarray]  # channel -> samples in the window
     t_sim: np.ndarray
-    sim: dict[str, np.ndarray]                # the run's channels (recording names), discrepancy added
+    sim: dict[str, np.ndarray]  # the run's channels (recording names), discrepancy added
     holdout_chi2: float | None = None
     holdout_n: int = 0
     raw: dict[str, np.ndarray] = field(default_factory=dict)  # every channel of the run (simulator names)
@@ -82,18 +82,24 @@ class Comparison:
 
     def rms(self, ch: str) -> float:
         r = self.residuals[ch][self.fitted_mask(ch)]
-        return float(np.sqrt(np.mean(r ** 2))) if r.size else 0.0
+        return float(np.sqrt(np.mean(r**2))) if r.size else 0.0
 
     def weighted_residual(self) -> np.ndarray:
         """Every fitted residual over its sigma, channels in order (for intervals)."""
-        return np.concatenate([self.residuals[c][self.fitted_mask(c)] / self.setting.sigma[c]
-                               for c in self.setting.channels])
+        return np.concatenate(
+            [self.residuals[c][self.fitted_mask(c)] / self.setting.sigma[c] for c in self.setting.channels]
+        )
 
     def phase_errors(self) -> list[dict]:
         """Per phase: its share of the fitted chi^2 (free fall against the same total, outside the
         fit), and per channel RMS and mean difference."""
-        total = sum(float(np.sum((self.residuals[c][self.fitted_mask(c)] / self.setting.sigma[c]) ** 2))
-                    for c in self.setting.channels) or 1.0
+        total = (
+            sum(
+                float(np.sum((self.residuals[c][self.fitted_mask(c)] / self.setting.sigma[c]) ** 2))
+                for c in self.setting.channels
+            )
+            or 1.0
+        )
         rows = []
         t_all = self.setting.recording.t
         for p in self.setting.phases:
@@ -106,18 +112,26 @@ class Comparison:
                     m &= t < self.setting.holdout_from
                 r = self.residuals[c][m]
                 row["share"] += float(np.sum((r / self.setting.sigma[c]) ** 2)) / total
-                row["channels"][c] = {"samples": int(m.sum()),
-                                      "rms": float(np.sqrt(np.mean(r ** 2))) if r.size else 0.0,
-                                      "mean_difference": float(np.mean(r)) if r.size else 0.0}
+                row["channels"][c] = {
+                    "samples": int(m.sum()),
+                    "rms": float(np.sqrt(np.mean(r**2))) if r.size else 0.0,
+                    "mean_difference": float(np.mean(r)) if r.size else 0.0,
+                }
             rows.append(row)
         return rows
 
     def summary(self) -> dict:
-        return {"chi2": self.chi2, "samples": self.n, "reduced_chi2": self.reduced,
-                "shift": self.shift, "shift_sigma": self.shift_sigma,
-                "offsets": {c: {"value": v, "sigma": s} for c, (v, s) in self.offsets.items()},
-                "rms": {c: self.rms(c) for c in self.setting.channels},
-                "holdout_chi2": self.holdout_chi2, "holdout_samples": self.holdout_n}
+        return {
+            "chi2": self.chi2,
+            "samples": self.n,
+            "reduced_chi2": self.reduced,
+            "shift": self.shift,
+            "shift_sigma": self.shift_sigma,
+            "offsets": {c: {"value": v, "sigma": s} for c, (v, s) in self.offsets.items()},
+            "rms": {c: self.rms(c) for c in self.setting.channels},
+            "holdout_chi2": self.holdout_chi2,
+            "holdout_samples": self.holdout_n,
+        }
 
 
 def sim_channels(t_sim, channels: dict[str, np.ndarray], names) -> dict[str, np.ndarray]:
@@ -139,8 +153,11 @@ def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
     """The run (recording channel names, simulation clock) against the recording, nuisances fitted."""
     rec = setting.recording
     t_sim = np.asarray(t_sim, float)
-    sim = {c: np.asarray(v, float) + (np.interp(t_sim, *setting.discrepancy[c])
-                                       if c in setting.discrepancy else 0.0) for c, v in sim.items()}
+    sim = {
+        c: np.asarray(v, float)
+        + (np.interp(t_sim, *setting.discrepancy[c]) if c in setting.discrepancy else 0.0)
+        for c, v in sim.items()
+    }
     if setting.align == "release":
         s0 = -setting.release
     else:
@@ -165,7 +182,7 @@ def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
                 fit &= ~held
             pre = (t > setting.release + frame) & (t < setting.impact)
             tau = setting.tolerance[c]
-            prior_w = 1.0 / tau ** 2 if pre.any() else 0.0
+            prior_w = 1.0 / tau**2 if pre.any() else 0.0
             c0 = float(np.mean(diff[pre])) if pre.any() else 0.0
             sw = w * int(fit.sum()) + prior_w
             off = (w * float(np.sum(diff[fit])) + prior_w * c0) / sw if sw > 0 else 0.0
@@ -185,21 +202,39 @@ def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
     shift, sigma_s = float(grid[k]), SHIFT_STEP
     if 0 < k < grid.size - 1:
         c0, c1, c2 = costs[k - 1], costs[k], costs[k + 1]
-        curv = (c0 - 2 * c1 + c2) / SHIFT_STEP ** 2
+        curv = (c0 - 2 * c1 + c2) / SHIFT_STEP**2
         if curv > 0:
             shift += 0.5 * SHIFT_STEP * (c0 - c2) / (c0 - 2 * c1 + c2)
             sigma_s = math.sqrt(2.0 / curv)
     else:
         sigma_s = math.inf  # at the edge of the search: the alignment is not where the data says
     chi2, n, offsets, resid, hchi2, hn = evaluate(shift, keep=True)
-    return Comparison(setting, shift, sigma_s, offsets, chi2, n, resid, masks, t_sim, sim,
-                      hchi2 if setting.holdout_from is not None else None, hn)
+    return Comparison(
+        setting,
+        shift,
+        sigma_s,
+        offsets,
+        chi2,
+        n,
+        resid,
+        masks,
+        t_sim,
+        sim,
+        hchi2 if setting.holdout_from is not None else None,
+        hn,
+    )
 
 
-def setting_for(recording: Recording, *, gravity: float, window_end: float, holdout: str | None = None,
-                extra_sigma: dict[str, float] | None = None,
-                discrepancy: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
-                floor: float | None = None) -> Setting:
+def setting_for(
+    recording: Recording,
+    *,
+    gravity: float,
+    window_end: float,
+    holdout: str | None = None,
+    extra_sigma: dict[str, float] | None = None,
+    discrepancy: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+    floor: float | None = None,
+) -> Setting:
     """The fixed part of a diagnosis: noise (the scenario's, else measured), events, phases, priors.
     `extra_sigma` adds (in quadrature) the noise of a calibration recording whose discrepancy is
     added to every run."""
@@ -208,8 +243,10 @@ def setting_for(recording: Recording, *, gravity: float, window_end: float, hold
 
     primary = recording.primary()
     if primary not in HEIGHTS:
-        raise RecordingError(f"{recording.source}: needs a height channel ({', '.join(HEIGHTS)}) to find "
-                             "the release and the impact")
+        raise RecordingError(
+            f"{recording.source}: needs a height channel ({', '.join(HEIGHTS)}) to find "
+            "the release and the impact"
+        )
     scen = recording.scenario
     z = recording.channels[primary]
     rough = noise_sigma(recording.t, z)
@@ -228,5 +265,17 @@ def setting_for(recording: Recording, *, gravity: float, window_end: float, hold
             raise ValueError(f"holdout: must be one of {names[2:]}, got {holdout!r}")
         holdout_from = phases[names.index(holdout)].start
     tolerance = {c: scen.tolerance(c) for c in recording.channels}
-    return Setting(recording, sigma, ff.release, ff.impact, "release" if ballistic else "impact", phases,
-                   window_end, gravity, tolerance, holdout_from, dict(discrepancy or {}), floor)
+    return Setting(
+        recording,
+        sigma,
+        ff.release,
+        ff.impact,
+        "release" if ballistic else "impact",
+        phases,
+        window_end,
+        gravity,
+        tolerance,
+        holdout_from,
+        dict(discrepancy or {}),
+        floor,
+    )

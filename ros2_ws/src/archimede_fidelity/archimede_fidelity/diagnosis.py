@@ -26,16 +26,28 @@ from archimede_fidelity.recording import Recording
 from archimede_sim.extensions import Variant
 
 
-def drop_runner(attitude: str, initial: dict[str, float], duration: float, solver: dict | None = None,
-                base: Variant | None = None) -> identify.RunFunction:
+def drop_runner(
+    attitude: str,
+    initial: dict[str, float],
+    duration: float,
+    solver: dict | None = None,
+    base: Variant | None = None,
+) -> identify.RunFunction:
     from archimede_sim.scenarios import run_drop
 
     under = base or Variant()
 
     def run(variant: Variant):
         v = under.plus(variant)
-        r = run_drop(attitude, duration=duration, overrides=v.overrides or None, extensions=v.extensions,
-                     extension_values=v.extension_values, initial=initial, **(solver or {}))
+        r = run_drop(
+            attitude,
+            duration=duration,
+            overrides=v.overrides or None,
+            extensions=v.extensions,
+            extension_values=v.extension_values,
+            initial=initial,
+            **(solver or {}),
+        )
         return r.t, r.channels
 
     return run
@@ -53,33 +65,54 @@ def initial_conditions(rec: Recording, setting: cmp.Setting) -> dict[str, dict[s
             m = (rec.t > setting.release + frame) & (rec.t < setting.impact - frame)
             if m.sum() >= 3:
                 z = rec.channels[name][m]
-                entry = {"value": float(np.mean(z)), "sigma": float(setting.sigma[name] / math.sqrt(m.sum())),
-                         "source": f"recorded ({int(m.sum())} free-fall samples)"}
+                entry = {
+                    "value": float(np.mean(z)),
+                    "sigma": float(setting.sigma[name] / math.sqrt(m.sum())),
+                    "source": f"recorded ({int(m.sum())} free-fall samples)",
+                }
         out[name] = entry
     return out
 
 
-def calibrate(rec: Recording, *, gravity: float, duration: float, overrides: Variant,
-              solver: dict | None = None) -> dict:
+def calibrate(
+    rec: Recording, *, gravity: float, duration: float, overrides: Variant, solver: dict | None = None
+) -> dict:
     """What the model misses on a calibration recording (a drop of the same rig with nothing
     changed): the discrepancy to add to every run on the recording diagnosed, and the noise it
     brings with it."""
     setting = cmp.setting_for(rec, gravity=gravity, window_end=duration)
     init = initial_conditions(rec, setting)
-    run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, overrides)
+    run = drop_runner(
+        rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, overrides
+    )
     t, raw = run(Variant())
     comp = cmp.compare(setting, t, {n: raw[cmp.CHANNELS[n]] for n in setting.channels})
-    return {"discrepancy": identify.discrepancy(comp), "sigma": dict(setting.sigma), "setting": setting,
-            "run": (t, raw), "summary": {"source": rec.source, **comp.summary(), "initial": init}}
+    return {
+        "discrepancy": identify.discrepancy(comp),
+        "sigma": dict(setting.sigma),
+        "setting": setting,
+        "run": (t, raw),
+        "summary": {"source": rec.source, **comp.summary(), "initial": init},
+    }
 
 
-def calibration(recordings: list[Recording], channels: list[str], *, gravity: float, duration: float,
-                overrides: Variant, solver: dict | None = None) -> dict:
+def calibration(
+    recordings: list[Recording],
+    channels: list[str],
+    *,
+    gravity: float,
+    duration: float,
+    overrides: Variant,
+    solver: dict | None = None,
+) -> dict:
     """The discrepancy of one or more calibration recordings (their mean, on a 1 ms grid of the
     simulation clock) and, with two or more, the repeatability floor: chi^2/N of each calibration
     predicted with another's discrepancy (the set-up spread and the model-form error that does not
     transfer from one drop to the next; the noise floor a diagnosis cannot go below)."""
-    cals = [calibrate(r, gravity=gravity, duration=duration, overrides=overrides, solver=solver) for r in recordings]
+    cals = [
+        calibrate(r, gravity=gravity, duration=duration, overrides=overrides, solver=solver)
+        for r in recordings
+    ]
     common = [c for c in channels if all(c in k["discrepancy"] for k in cals)]
     grid = np.arange(0.0, duration + 1e-9, 1e-3)
     disc = {c: (grid, np.mean([np.interp(grid, *k["discrepancy"][c]) for k in cals], axis=0)) for c in common}
@@ -91,12 +124,22 @@ def calibration(recordings: list[Recording], channels: list[str], *, gravity: fl
                 continue
             s = b["setting"]
             extra = {c: a["sigma"][c] for c in s.channels if c in a["discrepancy"]}
-            other = cmp.setting_for(s.recording, gravity=gravity, window_end=duration, extra_sigma=extra,
-                                    discrepancy={c: a["discrepancy"][c] for c in extra})
+            other = cmp.setting_for(
+                s.recording,
+                gravity=gravity,
+                window_end=duration,
+                extra_sigma=extra,
+                discrepancy={c: a["discrepancy"][c] for c in extra},
+            )
             t, raw = b["run"]
             transfers.append(cmp.compare(other, t, {n: raw[cmp.CHANNELS[n]] for n in other.channels}).reduced)
-    return {"discrepancy": disc, "sigma": sigma, "floor": max(transfers) if transfers else None,
-            "summaries": [k["summary"] for k in cals], "transfers": transfers}
+    return {
+        "discrepancy": disc,
+        "sigma": sigma,
+        "floor": max(transfers) if transfers else None,
+        "summaries": [k["summary"] for k in cals],
+        "transfers": transfers,
+    }
 
 
 def paper_indices(comp: cmp.Comparison) -> dict | None:
@@ -117,17 +160,30 @@ def paper_indices(comp: cmp.Comparison) -> dict | None:
         return None
 
 
-def evaluate(rec: Recording, model: Variant, *, rover, duration: float = 1.0,
-             calibrations: list[Recording] = (), overrides: dict | None = None) -> dict:
+def evaluate(
+    rec: Recording,
+    model: Variant,
+    *,
+    rover,
+    duration: float = 1.0,
+    calibrations: list[Recording] = (),
+    overrides: dict | None = None,
+) -> dict:
     """How a model (a report's final.model) predicts another recording it was not fitted on."""
     base = Variant(overrides=dict(overrides or {}))
     disc, extra = None, None
     if calibrations:
-        cal = calibration(list(calibrations), list(rec.channels), gravity=rover.ground.gravity, duration=duration,
-                          overrides=base)
+        cal = calibration(
+            list(calibrations),
+            list(rec.channels),
+            gravity=rover.ground.gravity,
+            duration=duration,
+            overrides=base,
+        )
         disc, extra = cal["discrepancy"], cal["sigma"]
-    setting = cmp.setting_for(rec, gravity=rover.ground.gravity, window_end=duration, extra_sigma=extra,
-                              discrepancy=disc)
+    setting = cmp.setting_for(
+        rec, gravity=rover.ground.gravity, window_end=duration, extra_sigma=extra, discrepancy=disc
+    )
     init = initial_conditions(rec, setting)
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, None, base)
     out = {}
@@ -137,10 +193,20 @@ def evaluate(rec: Recording, model: Variant, *, rover, duration: float = 1.0,
     return out
 
 
-def run_diagnosis(rec: Recording, candidates: list[Candidate], *, rover, duration: float = 1.0,
-                  rounds: int = 3, budget: int = 30, holdout: str | None = None,
-                  calibrations: list[Recording] = (), overrides: dict | None = None,
-                  solver: dict | None = None, progress: Callable[[str], None] | None = None) -> dict:
+def run_diagnosis(
+    rec: Recording,
+    candidates: list[Candidate],
+    *,
+    rover,
+    duration: float = 1.0,
+    rounds: int = 3,
+    budget: int = 30,
+    holdout: str | None = None,
+    calibrations: list[Recording] = (),
+    overrides: dict | None = None,
+    solver: dict | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
     """The whole diagnosis of `rec`; returns the report (plain data) with the comparisons kept
     under the private key "_comparisons" for plotting."""
     start = time.perf_counter()
@@ -150,36 +216,78 @@ def run_diagnosis(rec: Recording, candidates: list[Candidate], *, rover, duratio
     if calibrations:
         if progress:
             progress(f"calibrating on {', '.join(c.source for c in calibrations)}")
-        cal = calibration(list(calibrations), list(rec.channels), gravity=gravity, duration=duration,
-                          overrides=base, solver=solver)
+        cal = calibration(
+            list(calibrations),
+            list(rec.channels),
+            gravity=gravity,
+            duration=duration,
+            overrides=base,
+            solver=solver,
+        )
         disc, extra, floor = cal["discrepancy"], cal["sigma"], cal["floor"]
-        cal_summary = {"recordings": cal["summaries"], "transfer_reduced_chi2": cal["transfers"], "floor": floor}
-    setting = cmp.setting_for(rec, gravity=gravity, window_end=duration, holdout=holdout, extra_sigma=extra,
-                              discrepancy=disc, floor=floor)
+        cal_summary = {
+            "recordings": cal["summaries"],
+            "transfer_reduced_chi2": cal["transfers"],
+            "floor": floor,
+        }
+    setting = cmp.setting_for(
+        rec,
+        gravity=gravity,
+        window_end=duration,
+        holdout=holdout,
+        extra_sigma=extra,
+        discrepancy=disc,
+        floor=floor,
+    )
     init = initial_conditions(rec, setting)
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, base)
     evaluator = identify.Evaluator(run, rover, setting)
-    baseline, done, closing = identify.improve(evaluator, candidates, rounds=rounds, budget=budget,
-                                               progress=progress)
+    baseline, done, closing = identify.improve(
+        evaluator, candidates, rounds=rounds, budget=budget, progress=progress
+    )
     final, fitted = identify.outcome(baseline, done)
     model = evaluator.base.as_dict()
     first = next((r for r in done if r.adopted), None)
     return {
-        "settings": {"recording": rec.source, "scenario": rec.scenario.source, "channels": setting.channels,
-                     "attitude": rec.scenario.attitude, "window_end": duration,
-                     "candidates": [c.name for c in candidates], "rounds": rounds, "budget": budget,
-                     "holdout": holdout, "holdout_from": setting.holdout_from, "overrides": dict(overrides or {}),
-                     "calibrations": [c.source for c in calibrations]},
-        "noise": setting.sigma, "alignment": setting.align, "initial": init, "calibration": cal_summary,
+        "settings": {
+            "recording": rec.source,
+            "scenario": rec.scenario.source,
+            "channels": setting.channels,
+            "attitude": rec.scenario.attitude,
+            "window_end": duration,
+            "candidates": [c.name for c in candidates],
+            "rounds": rounds,
+            "budget": budget,
+            "holdout": holdout,
+            "holdout_from": setting.holdout_from,
+            "overrides": dict(overrides or {}),
+            "calibrations": [c.source for c in calibrations],
+        },
+        "noise": setting.sigma,
+        "alignment": setting.align,
+        "initial": init,
+        "calibration": cal_summary,
         "baseline": {**baseline.summary(), "indices": paper_indices(baseline)},
         "rounds": [r.as_dict(baseline.chi2) for r in done],
         "verdict": closing,
         "named": first.fit.candidate if first else None,
         "tied": first.decision.get("tied", []) if first else [],
-        "final": {**final.summary(), "fitted": fitted, "model": model, "indices": paper_indices(final),
-                  "intervals": {r.fit.candidate: {k: list(v) for k, v in r.fit.intervals.items()}
-                                for r in done if r.adopted},
-                  "phases": final.phase_errors()},
-        "runs": evaluator.runs, "wall_s": time.perf_counter() - start, "run_wall_s": evaluator.wall_s,
-        "_comparisons": (baseline, [r.fit.comparison for r in done if r.adopted], [r.fit.candidate for r in done if r.adopted]),
+        "final": {
+            **final.summary(),
+            "fitted": fitted,
+            "model": model,
+            "indices": paper_indices(final),
+            "intervals": {
+                r.fit.candidate: {k: list(v) for k, v in r.fit.intervals.items()} for r in done if r.adopted
+            },
+            "phases": final.phase_errors(),
+        },
+        "runs": evaluator.runs,
+        "wall_s": time.perf_counter() - start,
+        "run_wall_s": evaluator.wall_s,
+        "_comparisons": (
+            baseline,
+            [r.fit.comparison for r in done if r.adopted],
+            [r.fit.candidate for r in done if r.adopted],
+        ),
     }

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-IMPACT_SIGMAS = 5.0      # braking must show this many sigma above the arc, twice in a row
-MIN_NOISE = 1e-6         # m (or rad): a floor, for synthetic recordings without any noise
-REST_SHARE = 0.25        # the last quarter of the recording is at rest
+IMPACT_SIGMAS = 5.0  # braking must show this many sigma above the arc, twice in a row
+MIN_NOISE = 1e-6  # m (or rad): a floor, for synthetic recordings without any noise
+REST_SHARE = 0.25  # the last quarter of the recording is at rest
 Z95 = 1.96
 
 
@@ -52,14 +52,14 @@ def noise_sigma(t, z, hang_until: float | None = None) -> float:
 
 @dataclass(frozen=True)
 class FreeFall:
-    release: float           # s, recording clock
+    release: float  # s, recording clock
     release_sigma: float
-    hang_height: float       # m, the channel's height before the release
-    impact: float            # s: the first braking sample
+    hang_height: float  # m, the channel's height before the release
+    impact: float  # s: the first braking sample
     impact_index: int
-    gravity: float           # m/s^2 fitted freely over the free fall
+    gravity: float  # m/s^2 fitted freely over the free fall
     gravity_sigma: float
-    samples: int             # in the free fall (after the release, before the impact)
+    samples: int  # in the free fall (after the release, before the impact)
     hang_samples: int
 
     def gravity_interval(self) -> tuple[float, float]:
@@ -99,10 +99,10 @@ def _quadratic(t, z, sigma, centre: float):
     the residual variance (never below the noise's). Centred: a recording's clock may start
     anywhere, and t, t^2 far from zero are nearly the same column."""
     x = t - centre
-    design = np.column_stack([np.ones(t.size), x, x ** 2])
+    design = np.column_stack([np.ones(t.size), x, x**2])
     coef, *_ = np.linalg.lstsq(design, z, rcond=None)
     resid = z - design @ coef
-    s2 = max(float(resid @ resid) / max(t.size - 3, 1), sigma ** 2)
+    s2 = max(float(resid @ resid) / max(t.size - 3, 1), sigma**2)
     return coef, s2 * np.linalg.inv(design.T @ design), s2
 
 
@@ -113,13 +113,16 @@ def free_fall(t, z, g: float, sigma: float) -> FreeFall:
     (noise + the arc's extrapolation) above it, twice in a row."""
     t, z = np.asarray(t, float), np.asarray(z, float)
     low = int(np.argmin(z))
-    drop = float(np.max(z[:low + 1]) - z[low]) if low > 0 else 0.0
+    drop = float(np.max(z[: low + 1]) - z[low]) if low > 0 else 0.0
     if low < 4 or drop < max(20 * sigma, 5e-3):
-        raise EventError(f"no drop: the channel falls {drop * 1e3:.1f} mm to its lowest point, at sample {low}")
-    top = float(np.max(z[:low + 1]))
+        raise EventError(
+            f"no drop: the channel falls {drop * 1e3:.1f} mm to its lowest point, at sample {low}"
+        )
+    top = float(np.max(z[: low + 1]))
     frame = float(np.median(np.diff(t)))
     # surely in free fall: everything until a third of the way down
-    stop = max(int(np.nonzero(z[:low + 1] < top - drop / 3)[0][0]) + 1, 5)
+    stop = max(int(np.nonzero(z[: low + 1] < top - drop / 3)[0][0]) + 1, 5)
+
     def first_braking(stop: int) -> int:
         """The first sample from `stop` on that, with the next, lies above the arc fitted on the
         samples before `stop` (low when none does)."""
@@ -130,7 +133,7 @@ def free_fall(t, z, g: float, sigma: float) -> FreeFall:
         coef, cov, s2 = _quadratic(t[fall], z[fall], sigma, tr)
         ahead = np.arange(stop, low + 1)
         x = t[ahead] - tr
-        design = np.column_stack([np.ones(ahead.size), x, x ** 2])
+        design = np.column_stack([np.ones(ahead.size), x, x**2])
         spread = np.sqrt(s2 + np.einsum("ij,jk,ik->i", design, cov, design))
         above = z[ahead] - design @ coef > IMPACT_SIGMAS * spread
         hits = [i for i in range(ahead.size) if above[i] and (i + 1 >= ahead.size or above[i + 1])]
@@ -173,9 +176,10 @@ def free_fall(t, z, g: float, sigma: float) -> FreeFall:
         g_fit, g_sig = math.nan, math.inf
     # release-time uncertainty: the arc's slope at the fall's samples pins it (sigma / speed / sqrt n)
     speeds = g * np.maximum(t[fall] - tr, frame)
-    tr_sig = float(sigma / math.sqrt(max(float(np.sum(speeds ** 2)), 1e-12))) if fall.size else frame
-    return FreeFall(tr, max(tr_sig, 1e-5), h, float(t[impact]), int(impact), g_fit, g_sig, int(fall.size),
-                    int(hang.size))
+    tr_sig = float(sigma / math.sqrt(max(float(np.sum(speeds**2)), 1e-12))) if fall.size else frame
+    return FreeFall(
+        tr, max(tr_sig, 1e-5), h, float(t[impact]), int(impact), g_fit, g_sig, int(fall.size), int(hang.size)
+    )
 
 
 @dataclass(frozen=True)

@@ -28,17 +28,52 @@ from archimede_fidelity.recording import Recording, Scenario, write_recording
 
 # effect -> the catalog candidates that name it (the first is the natural one)
 RIGHT = {
-    "none": (), "payload": ("payload",), "axle_play": ("drive_train_play",),
-    "backlash": ("s_structure_backlash",), "cable": ("preload_rate_softening",),
-    "hinge_friction": ("module_joint_friction",), "damping": ("module_damping",),
-    "preloads": ("preload_scale",), "soft_floor": ("ground_contact",), "tyre": ("tyre_compliance",),
-    "steer_hub": ("steer_hub_compliance",), "leg_flex": ("leg_module_compliance",),
-    "weak_drive": ("drive_torque_limit",), "low_friction": ("ground_friction",),
+    "none": (),
+    "payload": ("payload",),
+    "axle_play": ("drive_train_play",),
+    "backlash": ("s_structure_backlash",),
+    "cable": ("preload_rate_softening",),
+    "hinge_friction": ("module_joint_friction",),
+    "damping": ("module_damping",),
+    "preloads": ("preload_scale",),
+    "soft_floor": ("ground_contact",),
+    "tyre": ("tyre_compliance",),
+    "steer_hub": ("steer_hub_compliance",),
+    "leg_flex": ("leg_module_compliance",),
+    "weak_drive": ("drive_torque_limit",),
+    "low_friction": ("ground_friction",),
 }
-OWN_EFFECTS = ("none", "payload", "axle_play", "backlash", "hinge_friction", "damping", "preloads", "soft_floor",
-               "tyre", "steer_hub", "leg_flex", "weak_drive", "low_friction")
-MUJOCO_EFFECTS = ("none", "payload", "axle_play", "backlash", "cable", "hinge_friction", "damping", "preloads",
-                  "soft_floor", "tyre", "steer_hub", "leg_flex", "weak_drive", "low_friction")
+OWN_EFFECTS = (
+    "none",
+    "payload",
+    "axle_play",
+    "backlash",
+    "hinge_friction",
+    "damping",
+    "preloads",
+    "soft_floor",
+    "tyre",
+    "steer_hub",
+    "leg_flex",
+    "weak_drive",
+    "low_friction",
+)
+MUJOCO_EFFECTS = (
+    "none",
+    "payload",
+    "axle_play",
+    "backlash",
+    "cable",
+    "hinge_friction",
+    "damping",
+    "preloads",
+    "soft_floor",
+    "tyre",
+    "steer_hub",
+    "leg_flex",
+    "weak_drive",
+    "low_friction",
+)
 DURATION = 1.0  # s after the release
 TOLERANCE = {"G_z": 1.5e-3, "pitch": 5e-3, "roll": 5e-3}
 
@@ -65,95 +100,124 @@ def _own_effect(effect: str, p: dict, rover):
         ch = rover.chassis
         # leg axes (x right, y forward): offset (fwd dx, left dy) is (-dy, dx); box about its centre
         rx, ry = -dy, dx
-        over = {"chassis.mass": ch.mass + m,
-                "chassis.inertia.xx": ch.inertia.xx + m * (b * b + c * c) / 12 + m * (ry * ry + dz * dz),
-                "chassis.inertia.yy": ch.inertia.yy + m * (a * a + c * c) / 12 + m * (rx * rx + dz * dz),
-                "chassis.inertia.zz": ch.inertia.zz + m * (a * a + b * b) / 12 + m * (rx * rx + ry * ry)}
-        body = (f"    const double cy = cos(q[3]), sy = sin(q[3]), cp = cos(q[4]), sp = sin(q[4]);\n"
-                f"    const double cr = cos(q[5]), sr = sin(q[5]);\n"
-                f"    /* R = Rz Ry Rx; world weight W = (0, 0, -mg); body-frame weight R^T W */\n"
-                f"    const double R20 = -sp, R21 = cp * sr, R22 = cp * cr;\n"
-                f"    const double W = {m * rover.ground.gravity!r};\n"
-                f"    const double f0 = -W * R20, f1 = -W * R21, f2 = -W * R22;\n"
-                f"    const double r0 = {dx!r}, r1 = {dy!r}, r2 = {dz!r};\n"
-                f"    (void)cy; (void)sy;\n"
-                f"    Q[3] += r1 * f2 - r2 * f1;\n    Q[4] += r2 * f0 - r0 * f2;\n    Q[5] += r0 * f1 - r1 * f0;")
+        over = {
+            "chassis.mass": ch.mass + m,
+            "chassis.inertia.xx": ch.inertia.xx + m * (b * b + c * c) / 12 + m * (ry * ry + dz * dz),
+            "chassis.inertia.yy": ch.inertia.yy + m * (a * a + c * c) / 12 + m * (rx * rx + dz * dz),
+            "chassis.inertia.zz": ch.inertia.zz + m * (a * a + b * b) / 12 + m * (rx * rx + ry * ry),
+        }
+        body = (
+            f"    const double cy = cos(q[3]), sy = sin(q[3]), cp = cos(q[4]), sp = sin(q[4]);\n"
+            f"    const double cr = cos(q[5]), sr = sin(q[5]);\n"
+            f"    /* R = Rz Ry Rx; world weight W = (0, 0, -mg); body-frame weight R^T W */\n"
+            f"    const double R20 = -sp, R21 = cp * sr, R22 = cp * cr;\n"
+            f"    const double W = {m * rover.ground.gravity!r};\n"
+            f"    const double f0 = -W * R20, f1 = -W * R21, f2 = -W * R22;\n"
+            f"    const double r0 = {dx!r}, r1 = {dy!r}, r2 = {dz!r};\n"
+            f"    (void)cy; (void)sy;\n"
+            f"    Q[3] += r1 * f2 - r2 * f1;\n    Q[4] += r2 * f0 - r0 * f2;\n    Q[5] += r0 * f1 - r1 * f0;"
+        )
         return (Extension("gen_payload", body),), over
     if effect == "axle_play":
-        body = (f"    for (int k = 0; k < 4; k++) {{\n"
-                f"        const double th = q[19 + k], om = u[19 + k], pen = fabs(th) - {p['gap']!r};\n"
-                f"        double tau = -0.002 * om;\n"
-                f"        if (pen > 0.0) {{\n"
-                f"            const double s = th > 0 ? 1.0 : -1.0;\n"
-                f"            tau += -s * {p['stiffness']!r} * pow(pen, 1.5) * (1.0 + {p['hc']!r} * s * om);\n"
-                f"        }}\n"
-                f"        Q[19 + k] += tau;\n    }}")
+        body = (
+            f"    for (int k = 0; k < 4; k++) {{\n"
+            f"        const double th = q[19 + k], om = u[19 + k], pen = fabs(th) - {p['gap']!r};\n"
+            f"        double tau = -0.002 * om;\n"
+            f"        if (pen > 0.0) {{\n"
+            f"            const double s = th > 0 ? 1.0 : -1.0;\n"
+            f"            tau += -s * {p['stiffness']!r} * pow(pen, 1.5) * (1.0 + {p['hc']!r} * s * om);\n"
+            f"        }}\n"
+            f"        Q[19 + k] += tau;\n    }}"
+        )
         return (Extension("gen_axle_play", body, replaces=("drive_motors",)),), {}
     if effect == "backlash":
         # the model's spring replaced by the same spring on a softly dead-zoned angle
-        body = (f"    for (int j = 0; j < 8; j++) {{\n"
-                f"        const double b = q[7 + j], g = {p['gap']!r};\n"
-                f"        const double e = b - g * tanh(b / g);\n"
-                f"        const double a = 2.0 * m0[j] / M_PI;\n"
-                f"        Q[7 + j] += (a * atan(sharpness[j] * b) + k_spring[j] * b)\n"
-                f"                    - (a * atan(sharpness[j] * e) + k_spring[j] * e);\n    }}")
+        body = (
+            f"    for (int j = 0; j < 8; j++) {{\n"
+            f"        const double b = q[7 + j], g = {p['gap']!r};\n"
+            f"        const double e = b - g * tanh(b / g);\n"
+            f"        const double a = 2.0 * m0[j] / M_PI;\n"
+            f"        Q[7 + j] += (a * atan(sharpness[j] * b) + k_spring[j] * b)\n"
+            f"                    - (a * atan(sharpness[j] * e) + k_spring[j] * e);\n    }}"
+        )
         return (Extension("gen_backlash", body),), {}
     if effect == "hinge_friction":
-        body = (f"    for (int j = 0; j < 8; j++) {{\n"
-                f"        const double w = u[7 + j];\n"
-                f"        const double mag = {p['torque']!r} * (1.0 + 0.5 * exp(-(w / 0.02) * (w / 0.02)));\n"
-                f"        Q[7 + j] -= mag * tanh(w / 0.01) + 0.002 * w;\n    }}")
+        body = (
+            f"    for (int j = 0; j < 8; j++) {{\n"
+            f"        const double w = u[7 + j];\n"
+            f"        const double mag = {p['torque']!r} * (1.0 + 0.5 * exp(-(w / 0.02) * (w / 0.02)));\n"
+            f"        Q[7 + j] -= mag * tanh(w / 0.01) + 0.002 * w;\n    }}"
+        )
         return (Extension("gen_hinge_friction", body),), {}
     if effect == "damping":
         return (), {"s_structure.damping": rover.s_structure.damping * p["factor"]}
     if effect == "preloads":
         pre = rover.s_structure.preload
         names = [(w, tau) for w in WHEELS for tau in ("tau_1", "tau_2")]
-        return (), {f"s_structure.preload.{w}.{tau}.m0": getattr(pre[w], tau).m0 * f
-                    for (w, tau), f in zip(names, p["factors"], strict=True)}
+        return (), {
+            f"s_structure.preload.{w}.{tau}.m0": getattr(pre[w], tau).m0 * f
+            for (w, tau), f in zip(names, p["factors"], strict=True)
+        }
     if effect == "soft_floor":
         g = rover.ground
-        return (), {"ground.stiffness": g.stiffness * p["stiffness_factor"], "ground.damping": g.damping * p["damping_factor"]}
+        return (), {
+            "ground.stiffness": g.stiffness * p["stiffness_factor"],
+            "ground.damping": g.damping * p["damping_factor"],
+        }
     if effect == "tyre":
         # a progressive tyre, f = k1 d + k3 d^3, in series with the ground: bisection on the split
-        contact = (f"    if (pen <= 0.0) return pen;\n"
-                   f"    double lo = 0.0, hi = pen;\n"
-                   f"    for (int it = 0; it < 60; it++) {{\n"
-                   f"        const double x = 0.5 * (lo + hi), d = pen - x;\n"
-                   f"        if (kg * pow(x, sigma) > {p['k1']!r} * d + {p['k3']!r} * d * d * d) hi = x; else lo = x;\n"
-                   f"    }}\n"
-                   f"    const double x = 0.5 * (lo + hi), d = pen - x;\n"
-                   f"    const double kt = {p['k1']!r} + 3.0 * {p['k3']!r} * d * d, kx = kg * sigma * pow(x, sigma - 1.0);\n"
-                   f"    *dpen *= kt / (kt + kx);\n"
-                   f"    pen = x;")
+        contact = (
+            f"    if (pen <= 0.0) return pen;\n"
+            f"    double lo = 0.0, hi = pen;\n"
+            f"    for (int it = 0; it < 60; it++) {{\n"
+            f"        const double x = 0.5 * (lo + hi), d = pen - x;\n"
+            f"        if (kg * pow(x, sigma) > {p['k1']!r} * d + {p['k3']!r} * d * d * d) hi = x; else "
+            f"lo = x;\n"
+            f"    }}\n"
+            f"    const double x = 0.5 * (lo + hi), d = pen - x;\n"
+            f"    const double kt = {p['k1']!r} + 3.0 * {p['k3']!r} * d * d, kx = kg * sigma * pow(x, "
+            f"sigma - 1.0);\n"
+            f"    *dpen *= kt / (kt + kx);\n"
+            f"    pen = x;"
+        )
         return (Extension("gen_tyre", "", contact=contact),), {}
     if effect == "steer_hub":
-        body = (f"    for (int k = 0; k < 4; k++) {{\n"
-                f"        const double a = q[15 + k], w = u[15 + k];\n"
-                f"        Q[15 + k] += -{p['stiffness']!r} * a - {p['hub_damping']!r} * w - 0.01 * tanh(w / 0.05);\n    }}")
+        body = (
+            f"    for (int k = 0; k < 4; k++) {{\n"
+            f"        const double a = q[15 + k], w = u[15 + k];\n"
+            f"        Q[15 + k] += -{p['stiffness']!r} * a - {p['hub_damping']!r} * w - 0.01 * tanh(w / "
+            f"0.05);\n    }}"
+        )
         return (Extension("gen_steer_hub", body, replaces=("steer_motors",)),), {}
     if effect == "leg_flex":
         # series link spring, linear plus a stiffening cubic, solved by bisection
-        body = (f"    for (int j = 0; j < 8; j++) {{\n"
-                f"        const double b = q[7 + j], a = 2.0 * m0[j] / M_PI;\n"
-                f"        double lo = b < 0 ? b : 0.0, hi = b < 0 ? 0.0 : b;\n"
-                f"        for (int it = 0; it < 60; it++) {{\n"
-                f"            const double s = 0.5 * (lo + hi), d = b - s;\n"
-                f"            const double spring = a * atan(sharpness[j] * s) + k_spring[j] * s;\n"
-                f"            const double link = {p['stiffness']!r} * d + {p['cubic']!r} * d * d * d;\n"
-                f"            if (link - spring > 0.0) lo = s; else hi = s;  /* link - spring falls with s */\n"
-                f"        }}\n"
-                f"        const double s = 0.5 * (lo + hi);\n"
-                f"        Q[7 + j] += (a * atan(sharpness[j] * b) + k_spring[j] * b) - (a * atan(sharpness[j] * s) + k_spring[j] * s);\n"
-                f"    }}")
+        body = (
+            f"    for (int j = 0; j < 8; j++) {{\n"
+            f"        const double b = q[7 + j], a = 2.0 * m0[j] / M_PI;\n"
+            f"        double lo = b < 0 ? b : 0.0, hi = b < 0 ? 0.0 : b;\n"
+            f"        for (int it = 0; it < 60; it++) {{\n"
+            f"            const double s = 0.5 * (lo + hi), d = b - s;\n"
+            f"            const double spring = a * atan(sharpness[j] * s) + k_spring[j] * s;\n"
+            f"            const double link = {p['stiffness']!r} * d + {p['cubic']!r} * d * d * d;\n"
+            f"            if (link - spring > 0.0) lo = s; else hi = s;  /* link - spring falls with s */\n"
+            f"        }}\n"
+            f"        const double s = 0.5 * (lo + hi);\n"
+            f"        Q[7 + j] += (a * atan(sharpness[j] * b) + k_spring[j] * b) - (a * "
+            f"atan(sharpness[j] * s) + k_spring[j] * s);\n"
+            f"    }}"
+        )
         return (Extension("gen_leg_flex", body),), {}
     if effect == "weak_drive":
-        body = (f"    for (int k = 0; k < 4; k++)\n"
-                f"        Q[19 + k] -= {p['torque']!r} * tanh(u[19 + k] / 0.03);")
+        body = (
+            f"    for (int k = 0; k < 4; k++)\n        Q[19 + k] -= {p['torque']!r} * tanh(u[19 + k] / 0.03);"
+        )
         return (Extension("gen_weak_drive", body, replaces=("drive_motors",)),), {}
     if effect == "low_friction":
         f = rover.friction
-        return (), {"friction.mu_static": f.mu_static * p["factor"], "friction.mu_kinetic": f.mu_kinetic * p["factor"]}
+        return (), {
+            "friction.mu_static": f.mu_static * p["factor"],
+            "friction.mu_kinetic": f.mu_kinetic * p["factor"],
+        }
     raise ValueError(f"effect: {effect!r} has no form in the own simulator")
 
 
@@ -163,19 +227,31 @@ def _magnitudes(effect: str, rng) -> dict:
     sign = rng.choice([-1.0, 1.0])
     table = {
         "none": lambda: {},
-        "payload": lambda: {"mass": u(0.15, 0.45), "dx": u(-0.04, 0.04), "dy": u(-0.03, 0.03), "dz": u(0.0, 0.04),
-                            "box": [u(0.05, 0.12), u(0.05, 0.12), u(0.02, 0.06)]},
+        "payload": lambda: {
+            "mass": u(0.15, 0.45),
+            "dx": u(-0.04, 0.04),
+            "dy": u(-0.03, 0.03),
+            "dz": u(0.0, 0.04),
+            "box": [u(0.05, 0.12), u(0.05, 0.12), u(0.02, 0.06)],
+        },
         "axle_play": lambda: {"gap": u(0.08, 0.4), "stiffness": u(2.0, 20.0), "hc": u(0.05, 0.3)},
         "backlash": lambda: {"gap": u(0.006, 0.03)},
         "cable": lambda: {"time_constant": u(0.01, 0.04)},
         "hinge_friction": lambda: {"torque": u(0.08, 0.3)},
         "damping": lambda: {"factor": float(np.exp(sign * u(math.log(2.5), math.log(5.0))))},
-        "preloads": lambda: {"factors": list(u(0.65, 0.8) * u(0.95, 1.05, 8)) if sign < 0
-                             else list(u(1.2, 1.4) * u(0.95, 1.05, 8))},
+        "preloads": lambda: {
+            "factors": list(u(0.65, 0.8) * u(0.95, 1.05, 8))
+            if sign < 0
+            else list(u(1.2, 1.4) * u(0.95, 1.05, 8))
+        },
         "soft_floor": lambda: {"stiffness_factor": u(0.03, 0.2), "damping_factor": u(0.5, 2.0)},
         "tyre": lambda: {"k1": u(1.0e4, 4.0e4), "k3": u(1e8, 1e9), "tyre_damping": u(20.0, 80.0)},
         "steer_hub": lambda: {"stiffness": u(0.3, 2.0), "hub_damping": u(0.005, 0.03)},
-        "leg_flex": lambda: {"stiffness": u(8.0, 30.0), "cubic": u(0.0, 3000.0), "flex_damping": u(0.005, 0.03)},
+        "leg_flex": lambda: {
+            "stiffness": u(8.0, 30.0),
+            "cubic": u(0.0, 3000.0),
+            "flex_damping": u(0.005, 0.03),
+        },
         "weak_drive": lambda: {"torque": u(0.15, 0.6)},
         "low_friction": lambda: {"factor": u(0.3, 0.5)},
     }
@@ -230,10 +306,20 @@ def film(t_sim, sim: dict[str, np.ndarray], rng, nominal: dict[str, float]) -> R
     t0 = rng.uniform(-1.0, 1.0)  # the recording's own clock origin
     frame = 1.0 / rate
     times = np.arange(-hang + rng.uniform(0, frame), t_sim[-1] - 1e-9, frame)
-    noise = {"left_pin_z": rng.uniform(1e-4, 4e-4), "right_pin_z": rng.uniform(1e-4, 4e-4),
-             "G_z": rng.uniform(1e-4, 4e-4), "pitch": rng.uniform(3e-4, 1.5e-3), "roll": rng.uniform(3e-4, 1.5e-3)}
-    offsets = {"left_pin_z": rng.uniform(-0.008, 0.008), "right_pin_z": rng.uniform(-0.008, 0.008),
-               "G_z": rng.uniform(-0.003, 0.003), "pitch": 0.0, "roll": 0.0}
+    noise = {
+        "left_pin_z": rng.uniform(1e-4, 4e-4),
+        "right_pin_z": rng.uniform(1e-4, 4e-4),
+        "G_z": rng.uniform(1e-4, 4e-4),
+        "pitch": rng.uniform(3e-4, 1.5e-3),
+        "roll": rng.uniform(3e-4, 1.5e-3),
+    }
+    offsets = {
+        "left_pin_z": rng.uniform(-0.008, 0.008),
+        "right_pin_z": rng.uniform(-0.008, 0.008),
+        "G_z": rng.uniform(-0.003, 0.003),
+        "pitch": 0.0,
+        "roll": 0.0,
+    }
     channels = {}
     for name, sim_name in CHANNELS.items():
         z = np.interp(np.maximum(times, 0.0), t_sim, sim[sim_name])  # hanging still before the release
@@ -265,8 +351,17 @@ def make_case(name: str, simulator: str, effect: str, seed: int, rover) -> tuple
     init_2 = spread()
     t2, ch2 = simulate(simulator, effect, p, init_2, rover)
     second = film(t2, ch2, rng, nominal)
-    answer = {"case": name, "simulator": simulator, "effect": effect, "magnitudes": p, "right": list(RIGHT[effect]),
-              "initial": init, "calibration_initial": init_cals, "second_initial": init_2, "seed": seed}
+    answer = {
+        "case": name,
+        "simulator": simulator,
+        "effect": effect,
+        "magnitudes": p,
+        "right": list(RIGHT[effect]),
+        "initial": init,
+        "calibration_initial": init_cals,
+        "second_initial": init_2,
+        "seed": seed,
+    }
     return rec, cals, second, answer
 
 

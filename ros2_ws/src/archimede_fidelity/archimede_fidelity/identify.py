@@ -33,12 +33,12 @@ from archimede_fidelity.recording import CHANNELS
 from archimede_sim.extensions import Variant
 
 REFINE_PER_KIND = 2
-REFINE_BUDGET = 10   # runs per refinement
-SUPPORT = 10.0       # information-criterion units a candidate must gain to be named
-TIE = 2.0            # within this of the best: cannot be told apart on this recording
+REFINE_BUDGET = 10  # runs per refinement
+SUPPORT = 10.0  # information-criterion units a candidate must gain to be named
+TIE = 2.0  # within this of the best: cannot be told apart on this recording
 RELATIVE_TIE = 0.05  # or within this share of the best's support: model-form detail, not evidence
-NOISE_MATCH = 1.5    # reduced chi^2 at or below: the model matches within the noise
-UNEXPLAINED = 4.0    # reduced chi^2 above this after the rounds: residual left unexplained (RMS > 2 sigma)
+NOISE_MATCH = 1.5  # reduced chi^2 at or below: the model matches within the noise
+UNEXPLAINED = 4.0  # reduced chi^2 above this after the rounds: residual left unexplained (RMS > 2 sigma)
 
 RunFunction = Callable[[Variant], tuple[np.ndarray, dict[str, np.ndarray]]]
 
@@ -69,7 +69,9 @@ class Evaluator:
     def variant(self, candidate: Candidate | None, values: dict[str, float] | None) -> Variant:
         return self.base if candidate is None else self.base.plus(candidate.variant(self.rover, values))
 
-    def compare(self, candidate: Candidate | None = None, values: dict[str, float] | None = None) -> Comparison:
+    def compare(
+        self, candidate: Candidate | None = None, values: dict[str, float] | None = None
+    ) -> Comparison:
         start = time.perf_counter()
         try:
             t, raw = self.run(self.variant(candidate, values))
@@ -95,7 +97,7 @@ class Evaluator:
 class Score:
     candidate: Candidate
     trials: list[Trial]
-    comparison: Comparison | None = None    # of the best trial
+    comparison: Comparison | None = None  # of the best trial
     support: float = -math.inf
     refined: bool = False
 
@@ -113,18 +115,28 @@ class Score:
 
     def as_dict(self, chi2_base: float) -> dict:
         b = self.best
-        return {"name": self.name, "kind": self.kind, "physics": self.candidate.physics,
-                "support": self.support, "refined": self.refined,
-                "explained": 1.0 - b.chi2 / chi2_base if chi2_base > 0 else 0.0,
-                "best": asdict(b), "trials": [asdict(t) for t in self.trials]}
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "physics": self.candidate.physics,
+            "support": self.support,
+            "refined": self.refined,
+            "explained": 1.0 - b.chi2 / chi2_base if chi2_base > 0 else 0.0,
+            "best": asdict(b),
+            "trials": [asdict(t) for t in self.trials],
+        }
 
 
 def _fmt(values: dict[str, float]) -> str:
     return " ".join(f"{k}={v:.4g}" for k, v in values.items())
 
 
-def diagnose(evaluator: Evaluator, candidates: list[Candidate], progress: Callable[[str], None] | None = None,
-             refine_budget: int = REFINE_BUDGET) -> list[Score]:
+def diagnose(
+    evaluator: Evaluator,
+    candidates: list[Candidate],
+    progress: Callable[[str], None] | None = None,
+    refine_budget: int = REFINE_BUDGET,
+) -> list[Score]:
     """Every candidate on its coarse grid, then the best REFINE_PER_KIND of each kind refined, so
     that a grid which misses a number the model has cannot make new physics look necessary (nor
     the reverse)."""
@@ -141,20 +153,28 @@ def diagnose(evaluator: Evaluator, candidates: list[Candidate], progress: Callab
         scores.append(score)
     base = evaluator.base_chi2
     for kind in ("extension", "description"):
-        ranked = sorted((s for s in scores if s.kind == kind and math.isfinite(s.best.chi2)),
-                        key=lambda s: s.best.chi2)
+        ranked = sorted(
+            (s for s in scores if s.kind == kind and math.isfinite(s.best.chi2)), key=lambda s: s.best.chi2
+        )
         for rank_k, score in enumerate(ranked[:REFINE_PER_KIND]):
             if refine_budget < 1:
                 break
             # the runner-up only when its grid gain is at least half the leader's: a refinement
             # can close such a gap, not a larger one
-            if rank_k and math.isfinite(base) and (base - score.best.chi2) < 0.5 * (base - ranked[0].best.chi2):
+            if (
+                rank_k
+                and math.isfinite(base)
+                and (base - score.best.chi2) < 0.5 * (base - ranked[0].best.chi2)
+            ):
                 break
-            result = fit(evaluator, score.candidate, score.best.values, budget=refine_budget, progress=progress)
+            result = fit(
+                evaluator, score.candidate, score.best.values, budget=refine_budget, progress=progress
+            )
             score.trials.extend(result.history)
             score.refined = True
-            if result.comparison is not None and (score.comparison is None
-                                                  or result.comparison.chi2 < score.comparison.chi2):
+            if result.comparison is not None and (
+                score.comparison is None or result.comparison.chi2 < score.comparison.chi2
+            ):
                 score.comparison = result.comparison
     return scores
 
@@ -197,8 +217,12 @@ def rank(scores: list[Score], current: Comparison) -> dict:
         k = len(s.candidate.parameters)
         s.support = (current.chi2 - s.best.chi2) / phi - k * math.log(max(n_eff, 2.0))
     ranked = sorted(finite, key=lambda s: -s.support)
-    info = {"dispersion": phi, "effective_samples": n_eff, "reduced_chi2": current.reduced,
-            "ranking": [(s.name, s.support) for s in ranked]}
+    info = {
+        "dispersion": phi,
+        "effective_samples": n_eff,
+        "reduced_chi2": current.reduced,
+        "ranking": [(s.name, s.support) for s in ranked],
+    }
     if not ranked or ranked[0].support < SUPPORT or matches(current):
         kind = "nothing" if matches(current) or current.reduced <= NOISE_MATCH else "unexplained"
         return {**info, "verdict": kind, "candidate": None, "tied": []}
@@ -229,8 +253,10 @@ def separating_measurement(a: Comparison, b: Comparison) -> str:
         return "no channel separates them"
     unit, scale = ("mm", 1e3) if best[1].endswith("_z") else ("mrad", 1e3)
     recorded = "recorded here, " if best[1] in s.channels else "not recorded here: "
-    return (f"{best[1]} ({recorded}they differ by {abs(best[3]) * scale:.2f} {unit}, {best[0]:.1f} sigma, "
-            f"at {best[2]:.3f} s after the release)")
+    return (
+        f"{best[1]} ({recorded}they differ by {abs(best[3]) * scale:.2f} {unit}, {best[0]:.1f} sigma, "
+        f"at {best[2]:.3f} s after the release)"
+    )
 
 
 @dataclass
@@ -247,16 +273,28 @@ class FitResult:
     identifiable: dict[str, bool] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"candidate": self.candidate, "values": self.values, "chi2_before": self.chi2_before,
-                "chi2_after": self.chi2_after, "runs": self.runs, "wall_s": self.wall_s,
-                "intervals": {k: list(v) for k, v in self.intervals.items()},
-                "identifiable": self.identifiable,
-                "rms_after": self.comparison.summary()["rms"] if self.comparison else None,
-                "holdout_chi2_after": self.comparison.holdout_chi2 if self.comparison else None}
+        return {
+            "candidate": self.candidate,
+            "values": self.values,
+            "chi2_before": self.chi2_before,
+            "chi2_after": self.chi2_after,
+            "runs": self.runs,
+            "wall_s": self.wall_s,
+            "intervals": {k: list(v) for k, v in self.intervals.items()},
+            "identifiable": self.identifiable,
+            "rms_after": self.comparison.summary()["rms"] if self.comparison else None,
+            "holdout_chi2_after": self.comparison.holdout_chi2 if self.comparison else None,
+        }
 
 
-def fit(evaluator: Evaluator, candidate: Candidate, start: dict[str, float], *, budget: int = 30,
-        progress: Callable[[str], None] | None = None) -> FitResult:
+def fit(
+    evaluator: Evaluator,
+    candidate: Candidate,
+    start: dict[str, float],
+    *,
+    budget: int = 30,
+    progress: Callable[[str], None] | None = None,
+) -> FitResult:
     """Bounded Nelder-Mead on chi^2 over the unit cube of the candidate's ranges, from `start`, at
     most `budget` runs. Why Nelder-Mead: each run is an adaptive-step simulation whose chi^2 has
     small steps in it as step sequences change, which finite-difference gradients would chase."""
@@ -275,21 +313,41 @@ def fit(evaluator: Evaluator, candidate: Candidate, start: dict[str, float], *, 
         if tr.chi2 < best[0]:
             best[:] = [tr.chi2, values, comp]
         if progress:
-            progress(f"fit {candidate.name} {_fmt(values)}: chi2/N {tr.chi2 / max(evaluator.setting_n(), 1):.4g}")
+            progress(
+                f"fit {candidate.name} {_fmt(values)}: chi2/N {tr.chi2 / max(evaluator.setting_n(), 1):.4g}"
+            )
         return tr.chi2 if math.isfinite(tr.chi2) else 1e30
 
     x0 = np.array([p.to_unit(start[p.name]) for p in candidate.parameters])
     n = x0.size
     simplex = [x0] + [x0 + np.eye(n)[i] * (0.12 if x0[i] < 0.88 else -0.12) for i in range(n)]
-    minimize(objective, x0, method="Nelder-Mead", bounds=[(0.0, 1.0)] * n,
-             options={"maxfev": budget, "xatol": 0.003, "fatol": 1e-3,
-                      "initial_simplex": np.clip(np.array(simplex), 0.0, 1.0)})
-    return FitResult(candidate.name, best[1] or dict(start), evaluator.base_chi2, best[0], evaluator.runs - runs0,
-                     evaluator.wall_s - wall0, history, best[2])
+    minimize(
+        objective,
+        x0,
+        method="Nelder-Mead",
+        bounds=[(0.0, 1.0)] * n,
+        options={
+            "maxfev": budget,
+            "xatol": 0.003,
+            "fatol": 1e-3,
+            "initial_simplex": np.clip(np.array(simplex), 0.0, 1.0),
+        },
+    )
+    return FitResult(
+        candidate.name,
+        best[1] or dict(start),
+        evaluator.base_chi2,
+        best[0],
+        evaluator.runs - runs0,
+        evaluator.wall_s - wall0,
+        history,
+        best[2],
+    )
 
 
-def intervals(evaluator: Evaluator, candidate: Candidate, result: FitResult, phi: float,
-              step: float = 0.03) -> None:
+def intervals(
+    evaluator: Evaluator, candidate: Candidate, result: FitResult, phi: float, step: float = 0.03
+) -> None:
     """95 % intervals of the fitted parameters from the chi^2 curvature along each (unit-cube step
     `step` either side; correlations between parameters are left out), scaled by the dispersion
     phi. A parameter whose chi^2 does not curve upwards is marked not identifiable here."""
@@ -305,7 +363,9 @@ def intervals(evaluator: Evaluator, candidate: Candidate, result: FitResult, phi
             chis.append(tr.chi2)
         h1, h2 = u0[i] - lo_u, hi_u - u0[i]
         if h1 <= 0 or h2 <= 0 or not all(math.isfinite(c) for c in chis):
-            curv = (chis[1] - c0) / h2 ** 2 * 2 if h1 <= 0 and h2 > 0 else (chis[0] - c0) / max(h1, 1e-9) ** 2 * 2
+            curv = (
+                (chis[1] - c0) / h2**2 * 2 if h1 <= 0 and h2 > 0 else (chis[0] - c0) / max(h1, 1e-9) ** 2 * 2
+            )
         else:
             curv = 2 * (h2 * (chis[0] - c0) + h1 * (chis[1] - c0)) / (h1 * h2 * (h1 + h2))
         if not math.isfinite(curv) or curv <= 0:
@@ -316,11 +376,15 @@ def intervals(evaluator: Evaluator, candidate: Candidate, result: FitResult, phi
         lo, hi = p.from_unit(u0[i] - half), p.from_unit(u0[i] + half)
         result.intervals[p.name] = (lo, hi)
         value = result.values[p.name]
-        result.identifiable[p.name] = (u0[i] - half > 0 or u0[i] + half < 1) and half < 0.25 and (
-            value == 0 or (hi - lo) < abs(value) * 1.0)
+        result.identifiable[p.name] = (
+            (u0[i] - half > 0 or u0[i] + half < 1)
+            and half < 0.25
+            and (value == 0 or (hi - lo) < abs(value) * 1.0)
+        )
 
 
 # ------------------------------------------------------------------ the whole loop
+
 
 @dataclass
 class Round:
@@ -332,40 +396,59 @@ class Round:
     adopted: bool = False
 
     def as_dict(self, chi2_base: float) -> dict:
-        return {"location": self.location.as_dict(), "decision": self.decision, "verdict": self.text,
-                "candidates": [s.as_dict(chi2_base) for s in sorted(self.scores, key=lambda s: -s.support)],
-                "fit": self.fit.as_dict() if self.fit else None, "adopted": self.adopted}
+        return {
+            "location": self.location.as_dict(),
+            "decision": self.decision,
+            "verdict": self.text,
+            "candidates": [s.as_dict(chi2_base) for s in sorted(self.scores, key=lambda s: -s.support)],
+            "fit": self.fit.as_dict() if self.fit else None,
+            "adopted": self.adopted,
+        }
 
 
 def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
     by = {s.name: s for s in scores}
     if decision["verdict"] == "nothing":
-        return (f"nothing missing: the model matches within the noise (chi^2/N {current.reduced:.2f}, at most "
-                f"{match_level(current):.2f}); no candidate is supported")
+        return (
+            f"nothing missing: the model matches within the noise (chi^2/N {current.reduced:.2f}, at most "
+            f"{match_level(current):.2f}); no candidate is supported"
+        )
     if decision["verdict"] == "unexplained":
         best = decision["ranking"][0] if decision["ranking"] else ("none", 0.0)
-        return (f"not explained by the catalog: chi^2/N {current.reduced:.1f} is left and the best candidate "
-                f"({best[0]}) gains only {best[1]:.1f} (needs {SUPPORT:.0f})")
+        return (
+            f"not explained by the catalog: chi^2/N {current.reduced:.1f} is left and the best candidate "
+            f"({best[0]}) gains only {best[1]:.1f} (needs {SUPPORT:.0f})"
+        )
     top = by[decision["candidate"]]
     word = "left out" if top.kind == "extension" else "re-tune"
     text = f"{word}: {top.name} ({top.candidate.physics}); support {top.support:.0f}"
     others = [s for s in scores if s.kind != top.kind and math.isfinite(s.support)]
     if others:
         rival = max(others, key=lambda s: s.support)
-        text += f", the best {'re-tuning' if top.kind == 'extension' else 'new physics'} ({rival.name}) {rival.support:.0f}"
+        other = "re-tuning" if top.kind == "extension" else "new physics"
+        text += f", the best {other} ({rival.name}) {rival.support:.0f}"
     if decision["tied"]:
         names = ", ".join(decision["tied"])
-        text += (f"; it cannot be told apart from {names} on this recording (within {TIE:.0f} of its support)")
-        seps = [separating_measurement(top.comparison, by[n].comparison) for n in decision["tied"]
-                if by[n].comparison is not None and top.comparison is not None]
+        text += f"; it cannot be told apart from {names} on this recording (within {TIE:.0f} of its support)"
+        seps = [
+            separating_measurement(top.comparison, by[n].comparison)
+            for n in decision["tied"]
+            if by[n].comparison is not None and top.comparison is not None
+        ]
         if seps:
             text += "; the measurement that would separate them: " + "; ".join(seps)
     return text
 
 
-def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 3, budget: int = 30,
-            progress: Callable[[str], None] | None = None,
-            refine_budget: int = REFINE_BUDGET) -> tuple[Comparison, list[Round], str]:
+def improve(
+    evaluator: Evaluator,
+    candidates: list[Candidate],
+    *,
+    rounds: int = 3,
+    budget: int = 30,
+    progress: Callable[[str], None] | None = None,
+    refine_budget: int = REFINE_BUDGET,
+) -> tuple[Comparison, list[Round], str]:
     """Rounds of locate, diagnose, decide and fit, each adopting its verdict into the model the
     next round starts from (a greedy forward selection). Stops when the model matches within the
     noise, when nothing is supported, or (with a held-out part) when a fit predicts the held-out
@@ -379,10 +462,15 @@ def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 
     for k in range(rounds):
         location = locate(current)
         if matches(current):
-            done.append(Round(location, [], {"verdict": "nothing", "candidate": None, "tied": [],
-                                             "reduced_chi2": current.reduced},
-                              f"nothing {'more ' if k else ''}missing: the model matches within the noise "
-                              f"(chi^2/N {current.reduced:.2f}, at most {match_level(current):.2f})"))
+            done.append(
+                Round(
+                    location,
+                    [],
+                    {"verdict": "nothing", "candidate": None, "tied": [], "reduced_chi2": current.reduced},
+                    f"nothing {'more ' if k else ''}missing: the model matches within the noise "
+                    f"(chi^2/N {current.reduced:.2f}, at most {match_level(current):.2f})",
+                )
+            )
             break
         if not remaining:
             break
@@ -399,15 +487,20 @@ def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 
             break
         chosen = next(s for s in scores if s.name == decision["candidate"])
         result = fit(evaluator, chosen.candidate, chosen.best.values, budget=budget, progress=progress)
-        if result.comparison is None or (chosen.comparison is not None and chosen.comparison.chi2 < result.chi2_after):
+        if result.comparison is None or (
+            chosen.comparison is not None and chosen.comparison.chi2 < result.chi2_after
+        ):
             result.values, result.chi2_after = dict(chosen.best.values), chosen.best.chi2
             result.comparison = chosen.comparison
         result.chi2_before = current.chi2
         intervals(evaluator, chosen.candidate, result, decision["dispersion"])
         held, held_now = result.comparison.holdout_chi2, current.holdout_chi2
         if held is not None and held_now is not None and held > held_now:
-            text = (f"rejected: {chosen.name} fits the seen part better (chi^2 {current.chi2:.0f} -> "
-                    f"{result.chi2_after:.0f}) but predicts the held-out part worse ({held_now:.0f} -> {held:.0f})")
+            text = (
+                f"rejected: {chosen.name} fits the seen part better (chi^2 {current.chi2:.0f} -> "
+                f"{result.chi2_after:.0f}) but predicts the held-out part worse "
+                f"({held_now:.0f} -> {held:.0f})"
+            )
             done.append(Round(location, scores, decision, text, result))
             break
         done.append(Round(location, scores, decision, text, result, adopted=True))
@@ -417,14 +510,21 @@ def improve(evaluator: Evaluator, candidates: list[Candidate], *, rounds: int = 
     if current.reduced > UNEXPLAINED * max(1.0, current.setting.floor or 0.0):
         rows = current.phase_errors()
         worst = max(rows[1:], key=lambda r: r["share"])
-        closing = (f"not explained by the catalog: after {sum(r.adopted for r in done)} adopted candidate(s) "
-                   f"chi^2/N {current.reduced:.1f} is left (RMS "
-                   + ", ".join(f"{c} {current.rms(c) * (1e3):.2f} m{'m' if c.endswith('_z') else 'rad'}"
-                               for c in current.setting.channels)
-                   + f"); {worst['share'] * 100:.0f} % of it in the {worst['phase']} phase")
+        closing = (
+            f"not explained by the catalog: after {sum(r.adopted for r in done)} adopted candidate(s) "
+            f"chi^2/N {current.reduced:.1f} is left (RMS "
+            + ", ".join(
+                f"{c} {current.rms(c) * (1e3):.2f} m{'m' if c.endswith('_z') else 'rad'}"
+                for c in current.setting.channels
+            )
+            + f"); {worst['share'] * 100:.0f} % of it in the {worst['phase']} phase"
+        )
     elif any(r.adopted for r in done):
-        closing = "explained: " + " + ".join(r.fit.candidate for r in done if r.adopted) + \
-                  f" (chi^2/N {baseline.reduced:.2f} -> {current.reduced:.2f})"
+        closing = (
+            "explained: "
+            + " + ".join(r.fit.candidate for r in done if r.adopted)
+            + f" (chi^2/N {baseline.reduced:.2f} -> {current.reduced:.2f})"
+        )
     else:
         closing = done[-1].text if done else "no rounds run"
     return baseline, done, closing

@@ -18,8 +18,14 @@ def plot_diagnosis(path: Path, comparisons: list[tuple[str, object]], *, title: 
     setting = first.setting
     rec = setting.recording
     names = setting.channels
-    fig, axes = plt.subplots(2 * len(names), 1, figsize=(7.5, 2.6 * len(names) + 0.8), squeeze=False,
-                             constrained_layout=True, gridspec_kw={"height_ratios": [2, 1] * len(names)})
+    fig, axes = plt.subplots(
+        2 * len(names),
+        1,
+        figsize=(7.5, 2.6 * len(names) + 0.8),
+        squeeze=False,
+        constrained_layout=True,
+        gridspec_kw={"height_ratios": [2, 1] * len(names)},
+    )
     axes = axes[:, 0]
     for k, ch in enumerate(names):
         top, bottom = axes[2 * k], axes[2 * k + 1]

@@ -28,11 +28,15 @@ CHANNELS = {"left_pin_z": "Bl_z", "right_pin_z": "Br_z", "G_z": "G_z", "pitch": 
 HEIGHTS = ("left_pin_z", "right_pin_z", "G_z")
 LEGACY_HEADER = ("Time", "Amplitude", "Smoothed")
 SCENARIO_FORMAT = "archimede-drop-scenario/1"
-CONVENTIONS = {"time": "s", "heights": "m, up, above the ground", "angles": "rad, REP 103 (pitch nose down +)"}
+CONVENTIONS = {
+    "time": "s",
+    "heights": "m, up, above the ground",
+    "angles": "rad, REP 103 (pitch nose down +)",
+}
 # Set-up tolerance of the release when a scenario does not give one: a hand-set release height is
 # good to about 1.5 mm, an attitude set by eye on a level to about 0.3 degrees.
 DEFAULT_TOLERANCE = {"G_z": 1.5e-3, "pitch": 5e-3, "roll": 5e-3}
-MAX_BYTES = 50_000_000   # a drop at 10 kHz for a minute is a few MB: anything larger is not a drop
+MAX_BYTES = 50_000_000  # a drop at 10 kHz for a minute is a few MB: anything larger is not a drop
 MIN_SAMPLES = 20
 
 
@@ -44,7 +48,7 @@ class RecordingError(ValueError):
 class Scenario:
     attitude: str = "horizontal"
     initial: dict[str, tuple[float, float]] = field(default_factory=dict)  # name -> (value, tolerance)
-    noise: dict[str, float] = field(default_factory=dict)                 # channel -> sigma (SI)
+    noise: dict[str, float] = field(default_factory=dict)  # channel -> sigma (SI)
     sample_rate: float | None = None
     source: str = ""
 
@@ -62,9 +66,14 @@ class Scenario:
         return DEFAULT_TOLERANCE["G_z" if name in HEIGHTS else name]
 
     def as_dict(self) -> dict:
-        return {"format": SCENARIO_FORMAT, "attitude": self.attitude,
-                "initial": {k: [v, tol] for k, (v, tol) in self.initial.items()},
-                "noise": dict(self.noise), "sample_rate": self.sample_rate, "conventions": dict(CONVENTIONS)}
+        return {
+            "format": SCENARIO_FORMAT,
+            "attitude": self.attitude,
+            "initial": {k: [v, tol] for k, (v, tol) in self.initial.items()},
+            "noise": dict(self.noise),
+            "sample_rate": self.sample_rate,
+            "conventions": dict(CONVENTIONS),
+        }
 
 
 @dataclass(frozen=True)
@@ -153,8 +162,10 @@ def parse_scenario(data, source: str = "") -> Scenario:
         raise RecordingError(f"{where}: conventions must be an object")
     for key, value in conventions.items():
         if CONVENTIONS.get(key) != value:
-            raise RecordingError(f"{where}: conventions.{key} = {value!r}; this tool reads only "
-                                 f"{CONVENTIONS.get(key, 'nothing under that name')!r} (convert the data)")
+            raise RecordingError(
+                f"{where}: conventions.{key} = {value!r}; this tool reads only "
+                f"{CONVENTIONS.get(key, 'nothing under that name')!r} (convert the data)"
+            )
     return Scenario(attitude, initial, noise, rate, source)
 
 
@@ -182,12 +193,16 @@ def parse_table(text: str, source: str = "recording") -> tuple[np.ndarray, dict[
         names, columns = ["left_pin_z"], [1]
     else:
         if not header or header[0] != "time":
-            raise RecordingError(f"{source}: the header must start with 'time' (or be "
-                                 f"{','.join(LEGACY_HEADER)}), got {','.join(header)[:80]!r}")
+            raise RecordingError(
+                f"{source}: the header must start with 'time' (or be "
+                f"{','.join(LEGACY_HEADER)}), got {','.join(header)[:80]!r}"
+            )
         names = header[1:]
         unknown = [n for n in names if n not in CHANNELS]
         if unknown:
-            raise RecordingError(f"{source}: unknown channel {unknown[0][:40]!r}; known: {', '.join(CHANNELS)}")
+            raise RecordingError(
+                f"{source}: unknown channel {unknown[0][:40]!r}; known: {', '.join(CHANNELS)}"
+            )
         if len(set(names)) != len(names) or not names:
             raise RecordingError(f"{source}: needs at least one channel, each once")
         columns = list(range(1, len(header)))
@@ -218,7 +233,11 @@ def load_recording(path: Path, scenario: Path | None = None) -> Recording:
     path = Path(path)
     t, channels, _ = parse_table(_read_text(path, "recording"), str(path))
     side = scenario if scenario is not None else scenario_path(path)
-    scen = load_scenario(Path(side)) if scenario is not None or Path(side).is_file() else Scenario(source="default")
+    scen = (
+        load_scenario(Path(side))
+        if scenario is not None or Path(side).is_file()
+        else Scenario(source="default")
+    )
     return Recording(t, channels, scen, str(path))
 
 

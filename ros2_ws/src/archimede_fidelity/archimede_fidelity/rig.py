@@ -28,8 +28,22 @@ TIMESTEP = 2e-4
 OUTPUT = 1e-3
 CONTACT_TIMECONST = 0.004  # s: MuJoCo's contact stiffness, as stiff as the time step allows (2 steps)
 
-EFFECTS = ("none", "payload", "axle_play", "backlash", "cable", "hinge_friction", "damping", "preloads",
-           "soft_floor", "tyre", "steer_hub", "leg_flex", "weak_drive", "low_friction")
+EFFECTS = (
+    "none",
+    "payload",
+    "axle_play",
+    "backlash",
+    "cable",
+    "hinge_friction",
+    "damping",
+    "preloads",
+    "soft_floor",
+    "tyre",
+    "steer_hub",
+    "leg_flex",
+    "weak_drive",
+    "low_friction",
+)
 
 
 def _quat_x(angle):
@@ -44,8 +58,12 @@ def quat_zyx(yaw, pitch, roll):
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    return [cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
-            cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr]
+    return [
+        cy * cp * cr + sy * sp * sr,
+        cy * cp * sr - sy * sp * cr,
+        cy * sp * cr + sy * cp * sr,
+        sy * cp * cr - cy * sp * sr,
+    ]
 
 
 def mjcf(rover, effect: str = "none", p: dict | None = None) -> str:
@@ -57,6 +75,7 @@ def mjcf(rover, effect: str = "none", p: dict | None = None) -> str:
     chassis = f"{c.yy} {c.xx} {c.zz} {-c.xy} {c.yz} {-c.xz}"  # leg axes (x right, y forward) -> body axes
     damping = p.get("damping", rover.s_structure.damping)
     friction = p.get("frictionloss", 0.0)
+    mu = p.get("mu", rover.friction.mu_static)  # MuJoCo takes the larger of the two geoms' frictions
     legs = {"l": "", "r": ""}
     for wheel in WHEELS:
         sx, sy = SIGNS[wheel]
@@ -64,8 +83,10 @@ def mjcf(rover, effect: str = "none", p: dict | None = None) -> str:
         slides = ""
         if effect == "tyre":
             kt, ct = p["stiffness"], p["tyre_damping"]
-            slides = (f'<joint name="tyre_y_{wheel}" type="slide" axis="0 1 0" stiffness="{kt}" damping="{ct}"/>'
-                      f'<joint name="tyre_z_{wheel}" type="slide" axis="0 0 1" stiffness="{kt}" damping="{ct}"/>')
+            slides = (
+                f'<joint name="tyre_y_{wheel}" type="slide" axis="0 1 0" stiffness="{kt}" damping="{ct}"/>'
+                f'<joint name="tyre_z_{wheel}" type="slide" axis="0 0 1" stiffness="{kt}" damping="{ct}"/>'
+            )
         wheel_body = f"""
                 <body name="wheel_{wheel}" pos="{{wpos}}" quat="{_quat_x(sy * b.inclination)}">
                   {slides}
@@ -73,7 +94,7 @@ def mjcf(rover, effect: str = "none", p: dict | None = None) -> str:
                   <joint name="spin_{wheel}" type="hinge" axis="-1 0 0"/>
                   <inertial pos="0 0 0" mass="{w.mass}" fullinertia="{_inertia(w.inertia)}"/>
                   <geom name="tyre_{wheel}" type="cylinder" size="{R} {half}" quat="0.70710678 0 0.70710678 0"
-                        contype="1" conaffinity="0" condim="3" friction="{p.get('mu', rover.friction.mu_static)} 0.005 0.0001"/>
+                        contype="1" conaffinity="0" condim="3" friction="{mu} 0.005 0.0001"/>
                 </body>"""
         wpos = (sx * w.offset[0], sy * w.offset[1], w.offset[2])
         if effect == "leg_flex":  # a sprung hinge half way to the wheel, about the module's own axis
@@ -81,26 +102,33 @@ def mjcf(rover, effect: str = "none", p: dict | None = None) -> str:
             inner = wheel_body.replace("{wpos}", " ".join(str(v / 2) for v in wpos))
             wheel_part = f"""
               <body name="flex_{wheel}" pos="{mid[0]} {mid[1]} {mid[2]}">
-                <joint name="flex_{wheel}" type="hinge" axis="1 0 0" stiffness="{p['stiffness']}" damping="{p['flex_damping']}"/>
+                <joint name="flex_{wheel}" type="hinge" axis="1 0 0" stiffness="{p["stiffness"]}"
+                    damping="{p["flex_damping"]}"/>
                 <inertial pos="0 0 0" mass="0.002" diaginertia="1e-6 1e-6 1e-6"/>
                 {inner}
               </body>"""
         else:
             wheel_part = wheel_body.replace("{wpos}", " ".join(str(v) for v in wpos))
         legs[side] += f"""
-          <body name="m1_{wheel}" pos="0 {sy * b.hinge_length} {-b.hinge_height}" quat="{_quat_x(-sy * b.inclination)}">
-            <joint name="beta1_{wheel}" type="hinge" axis="1 0 0" damping="{damping}" frictionloss="{friction}"/>
-            <inertial pos="{sx * m1.com[0]} {sy * m1.com[1]} {m1.com[2]}" mass="{m1.mass}" fullinertia="{_inertia(m1.inertia, sx, sy)}"/>
+          <body name="m1_{wheel}" pos="0 {sy * b.hinge_length} {-b.hinge_height}"
+              quat="{_quat_x(-sy * b.inclination)}">
+            <joint name="beta1_{wheel}" type="hinge" axis="1 0 0" damping="{damping}"
+                frictionloss="{friction}"/>
+            <inertial pos="{sx * m1.com[0]} {sy * m1.com[1]} {m1.com[2]}" mass="{m1.mass}"
+                fullinertia="{_inertia(m1.inertia, sx, sy)}"/>
             <body name="m2_{wheel}" pos="0 {sy * m1.length} 0">
-              <joint name="beta2_{wheel}" type="hinge" axis="1 0 0" damping="{damping}" frictionloss="{friction}"/>
-              <inertial pos="{sx * m2.com[0]} {sy * m2.com[1]} {m2.com[2]}" mass="{m2.mass}" fullinertia="{_inertia(m2.inertia, sx, sy)}"/>
+              <joint name="beta2_{wheel}" type="hinge" axis="1 0 0" damping="{damping}"
+                  frictionloss="{friction}"/>
+              <inertial pos="{sx * m2.com[0]} {sy * m2.com[1]} {m2.com[2]}" mass="{m2.mass}"
+                  fullinertia="{_inertia(m2.inertia, sx, sy)}"/>
               {wheel_part}
             </body>
           </body>"""
     bogies = ""
     for side, sx in (("l", -1), ("r", 1)):
         bogies += f"""
-        <body name="bogie_{side}" pos="0 {-sx * b.offset_x} 0" quat="{math.cos(-math.pi / 4)} 0 0 {math.sin(-math.pi / 4)}">
+        <body name="bogie_{side}" pos="0 {-sx * b.offset_x} 0"
+            quat="{math.cos(-math.pi / 4)} 0 0 {math.sin(-math.pi / 4)}">
           <joint name="phi_{side}" type="hinge" axis="1 0 0"/>
           <inertial pos="0 0 {b.cm_distance}" mass="{b.mass}" fullinertia="{_inertia(b.inertia, sx)}"/>
           {legs[side]}
@@ -109,22 +137,28 @@ def mjcf(rover, effect: str = "none", p: dict | None = None) -> str:
     if effect == "payload":
         m, (a, bb, cc) = p["mass"], p["box"]
         ixx, iyy, izz = m * (bb * bb + cc * cc) / 12, m * (a * a + cc * cc) / 12, m * (a * a + bb * bb) / 12
-        payload = (f'<body name="payload" pos="{p["dx"]} {p["dy"]} {p["dz"]}">'
-                   f'<inertial pos="0 0 0" mass="{m}" diaginertia="{ixx} {iyy} {izz}"/></body>')
+        payload = (
+            f'<body name="payload" pos="{p["dx"]} {p["dy"]} {p["dz"]}">'
+            f'<inertial pos="0 0 0" mass="{m}" diaginertia="{ixx} {iyy} {izz}"/></body>'
+        )
     stall = rover.motors.stall_torque
     drive_limit = p.get("drive_limit", stall)
     steer_kp = p.get("steer_kp", 20.0)
     actuators = ""
     for wheel in WHEELS:
-        actuators += (f'<position name="steer_{wheel}" joint="steer_{wheel}" kp="{steer_kp}" kv="0.05" '
-                      f'forcelimited="true" forcerange="{-stall} {stall}"/>')
+        actuators += (
+            f'<position name="steer_{wheel}" joint="steer_{wheel}" kp="{steer_kp}" kv="0.05" '
+            f'forcelimited="true" forcerange="{-stall} {stall}"/>'
+        )
         if effect != "axle_play":
-            actuators += (f'<velocity name="drive_{wheel}" joint="spin_{wheel}" kv="3" forcelimited="true" '
-                          f'forcerange="{-drive_limit} {drive_limit}"/>')
+            actuators += (
+                f'<velocity name="drive_{wheel}" joint="spin_{wheel}" kv="3" forcelimited="true" '
+                f'forcerange="{-drive_limit} {drive_limit}"/>'
+            )
     timeconst = p.get("timeconst", CONTACT_TIMECONST)
-    mu = p.get("mu", rover.friction.mu_static)  # MuJoCo takes the larger of the two geoms' frictions
     return f"""<mujoco>
-  <option timestep="{TIMESTEP}" gravity="0 0 {-rover.ground.gravity}" integrator="implicitfast" cone="elliptic"/>
+  <option timestep="{TIMESTEP}" gravity="0 0 {-rover.ground.gravity}" integrator="implicitfast"
+      cone="elliptic"/>
   <compiler angle="radian"/>
   <default><geom contype="0" conaffinity="0"/></default>
   <worldbody>
@@ -164,7 +198,9 @@ def drop(rover, initial: dict[str, float], duration: float, effect: str = "none"
     ss = rover.s_structure
     m0 = np.array([getattr(ss.preload[wh], tau).m0 for wh in WHEELS for tau in ("tau_1", "tau_2")])
     m0 = m0 * np.asarray(p.get("preload_factors", np.ones(8)))
-    lock = 2.0 * m0 * ss.sharpness / math.pi  # the lock spring's slope: eq. 1's at zero, then a hard saturation
+    lock = (
+        2.0 * m0 * ss.sharpness / math.pi
+    )  # the lock spring's slope: eq. 1's at zero, then a hard saturation
     k = ss.stiffness
     beta_q = np.array([model.joint(f"beta{i}_{wh}").qposadr[0] for wh in WHEELS for i in (1, 2)])
     beta_v = np.array([model.joint(f"beta{i}_{wh}").dofadr[0] for wh in WHEELS for i in (1, 2)])
@@ -199,8 +235,9 @@ def drop(rover, initial: dict[str, float], duration: float, effect: str = "none"
             if effect == "axle_play":  # the held motor shaft meets the wheel across a Hertzian gap
                 th, om = data.qpos[spin_q], data.qvel[spin_v]
                 pen = np.maximum(np.abs(th) - p["gap"], 0.0)
-                data.qfrc_applied[spin_v] = (-np.sign(th) * p["stiffness"] * pen ** 1.5 * (1 + p["hc"] * np.sign(th) * om)
-                                             - 0.002 * om)
+                data.qfrc_applied[spin_v] = (
+                    -np.sign(th) * p["stiffness"] * pen**1.5 * (1 + p["hc"] * np.sign(th) * om) - 0.002 * om
+                )
             mujoco.mj_step(model, data)
         if not np.all(np.isfinite(data.qpos)):
             raise FloatingPointError(f"the MuJoCo rig went non-finite at t = {i * OUTPUT:.3f} s ({effect})")

@@ -8,23 +8,28 @@ import pytest
 from archimede_fidelity.cli import main
 
 
-@pytest.mark.parametrize(("argv", "named"), [
-    (["--out", "x", "--candidates", "drive_train_play,bogus"], "--candidates: unknown candidate 'bogus'"),
-    (["--out", "x", "--rounds", "0"], "--rounds"),
-    (["--out", "x", "--rounds", "9" * 400], "--rounds"),
-    (["--out", "x", "--holdout", "landing"], "--holdout"),
-    (["--out", "x", "--budget", "many"], "--budget"),
-    (["--out", "x", "--duration", "1e308"], "--duration"),
-    (["--out", "x", "--reference", "no/such/file.csv"], "cannot read recording"),
-    (["--out", "x", "--calibration", "no/such/cal.csv"], "cannot read recording"),
-    (["--out", "x", "--set", "s_structure.dampin=0.1"], "unknown key"),
-    (["--candidates", "module_damping"], "--out: needed"),
-    (["make-case", "--out", "x"], "--answers"),
-    (["make-case", "--out", "x", "--answers", "x/inside"], "--answers: must lie outside --out"),
-    (["make-case", "--out", "x", "--answers", "a", "--simulator", "own", "--effect", "cable"],
-     "--effect: 'cable' is not one the own simulator has"),
-    (["make-case", "--out", "x", "--answers", "a", "--name", "../up"], "--name"),
-])
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["--out", "x", "--candidates", "drive_train_play,bogus"], "--candidates: unknown candidate 'bogus'"),
+        (["--out", "x", "--rounds", "0"], "--rounds"),
+        (["--out", "x", "--rounds", "9" * 400], "--rounds"),
+        (["--out", "x", "--holdout", "landing"], "--holdout"),
+        (["--out", "x", "--budget", "many"], "--budget"),
+        (["--out", "x", "--duration", "1e308"], "--duration"),
+        (["--out", "x", "--reference", "no/such/file.csv"], "cannot read recording"),
+        (["--out", "x", "--calibration", "no/such/cal.csv"], "cannot read recording"),
+        (["--out", "x", "--set", "s_structure.dampin=0.1"], "unknown key"),
+        (["--candidates", "module_damping"], "--out: needed"),
+        (["make-case", "--out", "x"], "--answers"),
+        (["make-case", "--out", "x", "--answers", "x/inside"], "--answers: must lie outside --out"),
+        (
+            ["make-case", "--out", "x", "--answers", "a", "--simulator", "own", "--effect", "cable"],
+            "--effect: 'cable' is not one the own simulator has",
+        ),
+        (["make-case", "--out", "x", "--answers", "a", "--name", "../up"], "--name"),
+    ],
+)
 def test_bad_arguments_fail_naming_them(argv, named, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2
@@ -44,12 +49,35 @@ def test_a_recording_that_does_not_fall_is_refused_naming_it(tmp_path, capsys, m
 
 def test_make_case_writes_the_recordings_and_seals_the_answer_apart(tmp_path):
     out, answers = tmp_path / "cases", tmp_path / "answers"
-    assert main(["make-case", "--out", str(out), "--answers", str(answers), "--simulator", "own",
-                 "--effect", "damping", "--seed", "3", "--name", "c1"]) == 0
+    assert (
+        main(
+            [
+                "make-case",
+                "--out",
+                str(out),
+                "--answers",
+                str(answers),
+                "--simulator",
+                "own",
+                "--effect",
+                "damping",
+                "--seed",
+                "3",
+                "--name",
+                "c1",
+            ]
+        )
+        == 0
+    )
     case = out / "c1"
     assert sorted(p.name for p in case.iterdir()) == [
-        "calibration.csv", "calibration.scenario.json", "calibration2.csv", "calibration2.scenario.json",
-        "recording.csv", "recording.scenario.json"]
+        "calibration.csv",
+        "calibration.scenario.json",
+        "calibration2.csv",
+        "calibration2.scenario.json",
+        "recording.csv",
+        "recording.scenario.json",
+    ]
     answer = json.loads((answers / "c1.json").read_text())
     assert answer["effect"] == "damping" and answer["right"] == ["module_damping"]
     # nothing the diagnosis reads names the effect or its magnitude

@@ -23,8 +23,9 @@ def _case(simulator, effect, p, seed, initial=None):
 
 def test_a_drop_with_nothing_changed_is_nothing_missing():
     rec = _case("own", "none", {}, 11)
-    report = run_diagnosis(rec, select(["payload", "module_damping", "s_structure_backlash"]), rover=ROVER,
-                           rounds=1, budget=6)
+    report = run_diagnosis(
+        rec, select(["payload", "module_damping", "s_structure_backlash"]), rover=ROVER, rounds=1, budget=6
+    )
     assert report["named"] is None
     assert report["verdict"].startswith("nothing missing"), report["verdict"]
     assert report["baseline"]["reduced_chi2"] < 1.5
@@ -33,8 +34,9 @@ def test_a_drop_with_nothing_changed_is_nothing_missing():
 def test_a_concealed_payload_is_named_with_its_mass_within_20_percent():
     p = {"mass": 0.4, "dx": 0.02, "dy": -0.01, "dz": 0.02, "box": [0.1, 0.08, 0.04]}
     rec = _case("own", "payload", p, 12)
-    report = run_diagnosis(rec, select(["payload", "preload_scale", "s_structure_backlash"]), rover=ROVER,
-                           rounds=1, budget=12)
+    report = run_diagnosis(
+        rec, select(["payload", "preload_scale", "s_structure_backlash"]), rover=ROVER, rounds=1, budget=12
+    )
     assert report["named"] == "payload", report["verdict"]
     fit = report["rounds"][0]["fit"]
     assert fit["values"]["mass"] == pytest.approx(0.4, rel=0.2)

@@ -13,9 +13,9 @@ G = 9.81
 def _drop(t, release=0.1, impact_after=0.15, rest=0.2, g=G):
     """Hanging, released at `release`, falling at g until the impact, then braking to rest like a
     damped spring (continuous in height and rate)."""
-    z0 = rest + 0.5 * g * impact_after ** 2 + 0.0
+    z0 = rest + 0.5 * g * impact_after**2 + 0.0
     s = np.maximum(t - release, 0.0)
-    fall = z0 - 0.5 * g * s ** 2
+    fall = z0 - 0.5 * g * s**2
     ti = release + impact_after
     v = g * impact_after
     w, d = 2 * np.pi / 0.2, 8.0
@@ -46,7 +46,7 @@ def test_the_impact_is_found_within_about_a_frame_of_the_truth(sigma, rate):
 def test_a_ballistic_fall_is_not_called_otherwise_and_a_slow_one_is():
     rng = np.random.default_rng(4)
     flagged = 0
-    for k in range(20):
+    for _ in range(20):
         t = np.arange(0.0, 1.0, 1 / 120)
         z, _ = _drop(t)
         z = z + rng.normal(0.0, 3e-4, t.size)

@@ -38,18 +38,25 @@ def test_the_experiments_left_pin_csv_is_read_as_the_left_pin_channel():
     assert rec.scenario.attitude == "horizontal" and rec.scenario.source == "default"
 
 
-@pytest.mark.parametrize(("text", "named"), [
-    ("time,left_pin_z\n" + "".join(f"{k * 0.01},0.2\n" for k in range(5)), "at least 20 samples"),
-    ("time,left_pin\n" + "".join(f"{k * 0.01},0.2\n" for k in range(30)), "unknown channel 'left_pin'"),
-    ("t,left_pin_z\n" + "".join(f"{k * 0.01},0.2\n" for k in range(30)), "must start with 'time'"),
-    ("time,left_pin_z\n" + "".join(f"{k * 0.01},{'nan' if k == 7 else 0.2}\n" for k in range(30)),
-     "line 9: non-finite"),
-    ("time,left_pin_z\n" + "".join(f"{k * 0.01},{'9' * 400 if k == 3 else 0.2}\n" for k in range(30)),
-     "line 5: non-finite"),
-    ("time,left_pin_z\n" + "".join(f"{(k % 10) * 0.01},0.2\n" for k in range(30)), "time must increase"),
-    ("time,left_pin_z\n0.0,0.2,0.3\n", "expected 2 values"),
-    ("time,left_pin_z,left_pin_z\n" + "".join(f"{k * 0.01},0.2,0.2\n" for k in range(30)), "each once"),
-])
+@pytest.mark.parametrize(
+    ("text", "named"),
+    [
+        ("time,left_pin_z\n" + "".join(f"{k * 0.01},0.2\n" for k in range(5)), "at least 20 samples"),
+        ("time,left_pin\n" + "".join(f"{k * 0.01},0.2\n" for k in range(30)), "unknown channel 'left_pin'"),
+        ("t,left_pin_z\n" + "".join(f"{k * 0.01},0.2\n" for k in range(30)), "must start with 'time'"),
+        (
+            "time,left_pin_z\n" + "".join(f"{k * 0.01},{'nan' if k == 7 else 0.2}\n" for k in range(30)),
+            "line 9: non-finite",
+        ),
+        (
+            "time,left_pin_z\n" + "".join(f"{k * 0.01},{'9' * 400 if k == 3 else 0.2}\n" for k in range(30)),
+            "line 5: non-finite",
+        ),
+        ("time,left_pin_z\n" + "".join(f"{(k % 10) * 0.01},0.2\n" for k in range(30)), "time must increase"),
+        ("time,left_pin_z\n0.0,0.2,0.3\n", "expected 2 values"),
+        ("time,left_pin_z,left_pin_z\n" + "".join(f"{k * 0.01},0.2,0.2\n" for k in range(30)), "each once"),
+    ],
+)
 def test_bad_recordings_fail_naming_what_is_wrong(tmp_path, text, named):
     path = tmp_path / "bad.csv"
     path.write_text(text)
@@ -68,18 +75,21 @@ def test_binary_a_directory_and_a_missing_file_are_refused(tmp_path):
         load_recording(tmp_path / "none.csv")
 
 
-@pytest.mark.parametrize(("data", "named"), [
-    ([1, 2], "must be a JSON object"),
-    ({"attitude": "upside-down"}, "attitude must be one of"),
-    ({"initial": {"G_z": [0.28]}}, "initial.G_z must be \\[value, tolerance\\]"),
-    ({"initial": {"G_z": [0.28, -1.0]}}, "tolerance must be positive"),
-    ({"initial": {"yaw": [0.0, 0.1]}}, "initial.yaw: unknown"),
-    ({"noise": {"left_pin_z": 1e400}}, "noise.left_pin_z: must be a finite number"),
-    ({"noise": {"left_pin_z": {"a": {"b": 1}}}}, "noise.left_pin_z: must be a finite number"),
-    ({"conventions": {"angles": "deg"}}, "conventions.angles"),
-    ({"colour": "red"}, "unknown field 'colour'"),
-    ({"format": "other/2"}, "format must be"),
-])
+@pytest.mark.parametrize(
+    ("data", "named"),
+    [
+        ([1, 2], "must be a JSON object"),
+        ({"attitude": "upside-down"}, "attitude must be one of"),
+        ({"initial": {"G_z": [0.28]}}, "initial.G_z must be \\[value, tolerance\\]"),
+        ({"initial": {"G_z": [0.28, -1.0]}}, "tolerance must be positive"),
+        ({"initial": {"yaw": [0.0, 0.1]}}, "initial.yaw: unknown"),
+        ({"noise": {"left_pin_z": 1e400}}, "noise.left_pin_z: must be a finite number"),
+        ({"noise": {"left_pin_z": {"a": {"b": 1}}}}, "noise.left_pin_z: must be a finite number"),
+        ({"conventions": {"angles": "deg"}}, "conventions.angles"),
+        ({"colour": "red"}, "unknown field 'colour'"),
+        ({"format": "other/2"}, "format must be"),
+    ],
+)
 def test_bad_scenarios_fail_naming_the_field(data, named):
     with pytest.raises(RecordingError, match=named):
         parse_scenario(data, "s.json")

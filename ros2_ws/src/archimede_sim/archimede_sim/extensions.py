@@ -91,9 +91,11 @@ def c_source(extensions: tuple[Extension, ...]) -> str:
     for ext in extensions:
         decls = "".join(f"    const double {p} = ep[{i}];\n" for i, p in enumerate(ext.parameters))
         parts.append(f"static void ext_{ext.name}({_SCOPE})\n{{\n{decls}{_UNUSED}{ext.body}\n}}\n")
-        calls.append(f"    ext_{ext.name}(t, q, u, ep + {offset}, m0, k_spring, sharpness, kg, cg, sigma, Q, D, Kb);")
+        calls.append(f"    ext_{ext.name}(t, q, u, ep + {offset}, m0, k_spring, sharpness, kg, cg, "
+                     f"sigma, Q, D, Kb);")
         if ext.contact:
-            parts.append(f"static double contact_{ext.name}(const double *ep, double pen, double kg, double sigma,"
+            parts.append(f"static double contact_{ext.name}(const double *ep, double pen, double kg, "
+                         f"double sigma,"
                          f" double *dpen)\n{{\n{decls}    (void)ep; (void)kg; (void)sigma; (void)dpen;\n"
                          f"{ext.contact}\n    return pen;\n}}\n")
             hooks.append(f"    pen = contact_{ext.name}(ep + {offset}, pen, kg, sigma, dpen);")
@@ -222,7 +224,8 @@ def preload_rate_softening(rate: float = 1.0) -> Extension:
               "        double sp;\n"
               "        const double b = q[i], w = u[i] / rate;\n"
               "        /* the preload part of eq. 1: the whole law less its linear part */\n"
-              "        const double pre = am_s_spring(m0[j], k_spring[j], sharpness[j], b, &sp) + k_spring[j] * b;\n"
+              "        const double pre = am_s_spring(m0[j], k_spring[j], sharpness[j], b, &sp) + "
+              "k_spring[j] * b;\n"
               "        const double missing = w * w / (1.0 + w * w);\n"
               "        Q[i] -= pre * missing;\n"
               "        ADD_DQDBETA(j, -(sp + k_spring[j]) * missing);\n"
@@ -246,7 +249,8 @@ def leg_module_compliance(stiffness: float = 50.0) -> Extension:
               "        double sb, ss;\n"
               "        const double tb = am_s_spring(m0[j], k_spring[j], sharpness[j], b, &sb);\n"
               "        /* g(s) = s - tau(s)/kc - b rises monotonically, g(0) = -b, g(b) has b's sign: the\n"
-              "         * root lies between 0 and b; Newton kept inside that bracket (atan makes a bare Newton\n"
+              "         * root lies between 0 and b; Newton kept inside that bracket (atan makes a bare "
+              "Newton\n"
               "         * cycle) */\n"
               "        double lo = b < 0.0 ? b : 0.0, hi = b < 0.0 ? 0.0 : b;\n"
               "        double s = b / (1.0 - sb / stiffness);\n"
@@ -283,12 +287,15 @@ def tyre_compliance(stiffness: float = 2.0e4) -> Extension:
         parameters={"stiffness": stiffness},
         body="",
         contact=("    if (pen <= 0.0) return pen;\n"
-                 "    /* h(x) = x + kg x^sigma / kt - pen = 0 on (0, pen]; h increasing, concave start: Newton\n"
+                 "    /* h(x) = x + kg x^sigma / kt - pen = 0 on (0, pen]; h increasing, concave start: "
+                 "Newton\n"
                  "     * from the linear estimate, kept inside the bracket */\n"
-                 "    double x = pen * stiffness / (stiffness + kg * pow(pen, sigma - 1.0)), lo = 0.0, hi = pen;\n"
+                 "    double x = pen * stiffness / (stiffness + kg * pow(pen, sigma - 1.0)), lo = 0.0, "
+                 "hi = pen;\n"
                  "    for (int it = 0; it < 40; it++) {\n"
                  "        const double xs = pow(x, sigma - 1.0);\n"
-                 "        const double h = x + kg * xs * x / stiffness - pen, dh = 1.0 + kg * sigma * xs / stiffness;\n"
+                 "        const double h = x + kg * xs * x / stiffness - pen, dh = 1.0 + kg * sigma * "
+                 "xs / stiffness;\n"
                  "        if (h > 0.0) hi = x; else lo = x;\n"
                  "        double nx = x - h / dh;\n"
                  "        if (!(nx > lo && nx < hi)) nx = 0.5 * (lo + hi);\n"
@@ -321,7 +328,8 @@ def drive_torque_limit(torque_limit: float = 1.0, gain: float = 5.0) -> Extensio
     )
 
 
-def centre_of_mass_offset(dx: float = 0.0, dy: float = 0.0, mass: float = 0.0, gravity: float = 9.81) -> Extension:
+def centre_of_mass_offset(dx: float = 0.0, dy: float = 0.0, mass: float = 0.0,
+                          gravity: float = 9.81) -> Extension:
     """Gravity's moment about G of `mass` [kg] sitting at (dx, dy) [m] in the chassis frame
     (forward, left): a payload off the centre. Its weight at G and its inertia are the chassis
     mass and inertia overrides (see archimede_fidelity's payload candidate); the moment is what a
@@ -347,7 +355,8 @@ def centre_of_mass_offset(dx: float = 0.0, dy: float = 0.0, mass: float = 0.0, g
 # factory with its defaults; a report gives the values.
 LIBRARY = {f.__name__: f for f in (
     steer_hub_compliance, wheel_rate_servo, drive_train_play, module_joint_friction, s_structure_backlash,
-    preload_rate_softening, leg_module_compliance, tyre_compliance, drive_torque_limit, centre_of_mass_offset)}
+    preload_rate_softening, leg_module_compliance, tyre_compliance, drive_torque_limit,
+    centre_of_mass_offset)}
 
 
 @dataclass(frozen=True)
@@ -369,7 +378,8 @@ class Variant:
     def as_dict(self) -> dict:
         unknown = [e.name for e in self.extensions if e.name not in LIBRARY]
         if unknown:
-            raise ValueError(f"extension {unknown[0]!r} is not in extensions.LIBRARY: it cannot be saved by name")
+            raise ValueError(f"extension {unknown[0]!r} is not in extensions.LIBRARY: it cannot be "
+                             f"saved by name")
         return {"extensions": {e.name: {p: float(self.extension_values.get(f"{e.name}.{p}", d))
                                         for p, d in e.parameters.items()} for e in self.extensions},
                 "overrides": {k: float(v) for k, v in self.overrides.items()}}
@@ -378,7 +388,8 @@ class Variant:
     def from_dict(cls, data) -> Variant:
         """The variant `as_dict` wrote; anything else fails naming what is wrong."""
         if not isinstance(data, dict) or set(data) - {"extensions", "overrides"}:
-            raise ValueError("a model variant is {'extensions': {name: {parameter: value}}, 'overrides': {...}}")
+            raise ValueError("a model variant is {'extensions': {name: {parameter: value}}, "
+                             "'overrides': {...}}")
         exts, values = [], {}
         for name, params in (data.get("extensions") or {}).items():
             if name not in LIBRARY:

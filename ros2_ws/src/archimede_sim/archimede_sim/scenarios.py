@@ -135,7 +135,8 @@ def simulate(model: Model, x0: np.ndarray, duration: float, *, integrator: str =
                      rtol, atol, info)
 
 
-def drop_state(attitude: str, bogie_angle: float = 0.0, initial: dict[str, float] | None = None) -> np.ndarray:
+def drop_state(attitude: str, bogie_angle: float = 0.0,
+               initial: dict[str, float] | None = None) -> np.ndarray:
     """The state at the release: Table 2's attitude, or `initial` on top of it ({"G_z": m, "pitch":
     rad, "roll": rad}, REP 103: a recorded set-up that differs from the table within its tolerance)."""
     if attitude not in DROP_ATTITUDES:

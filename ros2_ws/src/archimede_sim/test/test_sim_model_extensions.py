@@ -103,7 +103,8 @@ def _retuned_rover():
     over = {f"s_structure.preload.{w}.{tau}.m0": getattr(pre[w], tau).m0 * 0.7
             for w in WHEELS for tau in ("tau_1", "tau_2")}
     rover = with_overrides(rover, {**over, "s_structure.sharpness": 300.0})
-    m0 = np.array([getattr(rover.s_structure.preload[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")])
+    pre = rover.s_structure.preload
+    m0 = np.array([getattr(pre[w], tau).m0 for w in WHEELS for tau in ("tau_1", "tau_2")])
     return rover, m0
 
 
@@ -115,7 +116,8 @@ def test_s_structure_backlash_frees_the_joint_inside_the_gap_and_shifts_the_mode
     gap = 0.01
     x = np.zeros(NX)
     x[7:15] = [0.005, -0.004, 0.03, -0.05, 0.0, 0.009, -0.02, 0.1]
-    dq, _, dk, numeric = _force_difference(s_structure_backlash(), {"s_structure_backlash.gap": gap}, x, rover)
+    values = {"s_structure_backlash.gap": gap}
+    dq, _, dk, numeric = _force_difference(s_structure_backlash(), values, x, rover)
     beta = x[7:15]
     e = np.sign(beta) * np.maximum(np.abs(beta) - gap, 0.0)
     law = lambda b: -(2 * m0 / np.pi) * np.arctan(ss.sharpness * b) - ss.stiffness * b  # noqa: E731
@@ -156,8 +158,8 @@ def test_leg_module_compliance_is_the_model_spring_in_series_with_the_link():
     kc = 20.0
     x = np.zeros(NX)
     x[7:15] = [0.005, -0.004, 0.03, -0.05, 0.0, 0.09, -0.2, 0.1]
-    dq, _, dk, numeric = _force_difference(leg_module_compliance(), {"leg_module_compliance.stiffness": kc}, x,
-                                           rover)
+    values = {"leg_module_compliance.stiffness": kc}
+    dq, _, dk, numeric = _force_difference(leg_module_compliance(), values, x, rover)
     for j, b in enumerate(x[7:15]):
         law = lambda s, j=j: -(2 * m0[j] / np.pi) * np.arctan(ss.sharpness * s) - ss.stiffness * s  # noqa: E731
         s = brentq(lambda s, b=b, law=law: s - law(s) / kc - b, min(b, 0.0) - 1e-12, max(b, 0.0) + 1e-12,
