@@ -7,7 +7,8 @@ difference from missing physics. The format is in docs/fidelity.md:
 
   recording  CSV, header `time` then any of CHANNELS (SI: s, m above the ground, rad REP 103),
              one row per sample, time increasing; the experiment's `Time,Amplitude,Smoothed`
-             left-pin CSV is read as the channel left_pin_z (Amplitude).
+             left-pin CSV is read as the channel left_pin_z (its Smoothed column, as every other
+             command reads it).
   scenario   JSON (`<recording>.scenario.json` beside it, or given): format, attitude, initial
              conditions with tolerances, noise per channel, sample rate, conventions.
 """
@@ -190,7 +191,7 @@ def parse_table(text: str, source: str = "recording") -> tuple[np.ndarray, dict[
     header = [h.strip() for h in rows[0]]
     legacy = tuple(header) == LEGACY_HEADER
     if legacy:
-        names, columns = ["left_pin_z"], [1]
+        names, columns = ["left_pin_z"], [2]  # Smoothed, as `sim drop --reference` reads it
     else:
         if not header or header[0] != "time":
             raise RecordingError(

@@ -34,7 +34,7 @@ def test_a_recording_and_its_scenario_round_trip(tmp_path):
 def test_the_experiments_left_pin_csv_is_read_as_the_left_pin_channel():
     rec = load_recording(default_reference())
     assert list(rec.channels) == ["left_pin_z"]
-    assert rec.channels["left_pin_z"][0] == pytest.approx(0.2759058)  # the Amplitude column
+    assert rec.channels["left_pin_z"][0] == pytest.approx(0.2758726)  # the Smoothed column, as sim drop
     assert rec.scenario.attitude == "horizontal" and rec.scenario.source == "default"
 
 
