@@ -100,6 +100,8 @@ def _diagnose(case: str) -> dict:
             for r in adopted
         },
         "model": report["final"]["model"],
+        "calibrated": report["calibration"]["model"],
+        "calibration_fit": report["calibration"]["fit"],
         "baseline_reduced_chi2": report["baseline"]["reduced_chi2"],
         "final_reduced_chi2": report["final"]["reduced_chi2"],
         "runs": report["runs"],
@@ -109,7 +111,7 @@ def _diagnose(case: str) -> dict:
 
 def _held_out(args) -> dict:
     """The fitted model against the model as described on the second recording."""
-    second, folder, model = args
+    second, folder, model, calibrated = args
     from archimede_description import load_rover
     from archimede_fidelity.diagnosis import evaluate
     from archimede_fidelity.recording import load_recording
@@ -119,6 +121,7 @@ def _held_out(args) -> dict:
         load_recording(Path(second)),
         Variant.from_dict(model),
         rover=load_rover(),
+        calibrated=Variant.from_dict(calibrated) if calibrated else None,
         calibrations=[load_recording(Path(folder) / n) for n in ("calibration.csv", "calibration2.csv")],
     )
     return {k: {"reduced_chi2": v["reduced_chi2"], "rms": v["rms"]} for k, v in out.items()}
@@ -161,7 +164,7 @@ def main() -> int:
             r["case"]: json.loads((Path(answers_dir) / f"{r['case']}.json").read_text()) for r in results
         }
         jobs = [
-            (str(Path(answers_dir) / f"{r['case']}.second.csv"), f, r["model"])
+            (str(Path(answers_dir) / f"{r['case']}.second.csv"), f, r["model"], r["calibrated"])
             for r, f in zip(results, folders, strict=True)
             if "error" not in r
         ]
@@ -178,7 +181,7 @@ def main() -> int:
             "effect": a["effect"],
             "right": a["right"],
             "magnitudes": a["magnitudes"],
-            **{k: v for k, v in r.items() if k not in ("model",)},
+            **{k: v for k, v in r.items() if k not in ("model", "calibrated")},
         }
         if "error" in r:
             row["correct"] = False

@@ -41,6 +41,12 @@ def _positive_int(name: str):
     return parse
 
 
+def _rounds(text: str) -> int:
+    if text.strip() == "0":
+        return 0
+    return _positive_int("--calibration-rounds")(text)
+
+
 def _duration(text: str) -> float:
     try:
         value = float(text)
@@ -73,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="a recording of the same rig with nothing changed: what the model misses there is "
         "added to every run (its scenario beside it); give two for the repeatability floor",
     )
+    p.add_argument("--calibration-rounds", type=_rounds, default=2,
+                   help="rounds of re-tuning the model's numbers on the first calibration (default 2; 0: "
+                        "only its discrepancy)")
     p.add_argument("--candidates", help=f"comma-separated candidates (default all: {', '.join(CANDIDATES)})")
     p.add_argument("--rounds", type=_positive_int("--rounds"), default=3, help="rounds (default 3)")
     p.add_argument("--budget", type=_positive_int("--budget"), default=30, help="runs per fit (default 30)")
@@ -181,6 +190,7 @@ def cmd_diagnose(args) -> int:
             budget=args.budget,
             holdout=args.holdout,
             calibrations=cals,
+            calibration_rounds=args.calibration_rounds,
             overrides=overrides,
             progress=progress,
         )

@@ -104,14 +104,43 @@ def calibration(
     duration: float,
     overrides: Variant,
     solver: dict | None = None,
+    rover=None,
+    fit_rounds: int = 0,
+    calibrated: Variant | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> dict:
-    """The discrepancy of one or more calibration recordings (their mean, on a 1 ms grid of the
-    simulation clock) and, with two or more, the repeatability floor: chi^2/N of each calibration
-    predicted with another's discrepancy (the set-up spread and the model-form error that does not
-    transfer from one drop to the next; the noise floor a diagnosis cannot go below)."""
+    """The model calibrated on the first calibration recording (`fit_rounds` rounds of the
+    catalog's description candidates: the numbers the model has, re-tuned to the rig; or the given
+    `calibrated` variant), then the discrepancy that calibrated model leaves on every calibration
+    recording (their mean, on a 1 ms grid of the simulation clock) and, with two or more, the
+    repeatability floor: chi^2/N of each calibration predicted with another's discrepancy (the
+    set-up spread and the model-form error that does not transfer from one drop to the next)."""
+    fit_summary = None
+    if calibrated is None:
+        calibrated = Variant()
+        if fit_rounds and rover is not None:
+            from archimede_fidelity.candidates import CANDIDATES
+
+            first = recordings[0]
+            setting = cmp.setting_for(first, gravity=gravity, window_end=duration)
+            init = initial_conditions(first, setting)
+            run = drop_runner(
+                first.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, overrides
+            )
+            evaluator = identify.Evaluator(run, rover, setting)
+            numbers = [c for c in CANDIDATES.values() if c.kind == "description"]
+            _, done, closing = identify.improve(
+                evaluator, numbers, rounds=fit_rounds, budget=15, progress=progress
+            )
+            calibrated = evaluator.base
+            fit_summary = {
+                "verdict": closing,
+                "adopted": {r.fit.candidate: r.fit.values for r in done if r.adopted},
+                "runs": evaluator.runs,
+            }
+    under = overrides.plus(calibrated)
     cals = [
-        calibrate(r, gravity=gravity, duration=duration, overrides=overrides, solver=solver)
-        for r in recordings
+        calibrate(r, gravity=gravity, duration=duration, overrides=under, solver=solver) for r in recordings
     ]
     common = [c for c in channels if all(c in k["discrepancy"] for k in cals)]
     grid = np.arange(0.0, duration + 1e-9, 1e-3)
@@ -139,6 +168,8 @@ def calibration(
         "floor": max(transfers) if transfers else None,
         "summaries": [k["summary"] for k in cals],
         "transfers": transfers,
+        "model": calibrated,
+        "fit": fit_summary,
     }
 
 
@@ -167,11 +198,14 @@ def evaluate(
     rover,
     duration: float = 1.0,
     calibrations: list[Recording] = (),
+    calibrated: Variant | None = None,
     overrides: dict | None = None,
 ) -> dict:
-    """How a model (a report's final.model) predicts another recording it was not fitted on."""
+    """How a fitted model (a report's final.model) predicts another recording it was not fitted on,
+    against the model the diagnosis started from (`calibrated`, or the description)."""
     base = Variant(overrides=dict(overrides or {}))
-    disc, extra = None, None
+    start = calibrated or Variant()
+    disc, extra, floor = None, None, None
     if calibrations:
         cal = calibration(
             list(calibrations),
@@ -179,15 +213,21 @@ def evaluate(
             gravity=rover.ground.gravity,
             duration=duration,
             overrides=base,
+            calibrated=start,
         )
-        disc, extra = cal["discrepancy"], cal["sigma"]
+        disc, extra, floor = cal["discrepancy"], cal["sigma"], cal["floor"]
     setting = cmp.setting_for(
-        rec, gravity=rover.ground.gravity, window_end=duration, extra_sigma=extra, discrepancy=disc
+        rec,
+        gravity=rover.ground.gravity,
+        window_end=duration,
+        extra_sigma=extra,
+        discrepancy=disc,
+        floor=floor,
     )
     init = initial_conditions(rec, setting)
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, None, base)
     out = {}
-    for label, variant in (("as_described", Variant()), ("fitted", model)):
+    for label, variant in (("as_described", start), ("fitted", model)):
         t, raw = run(variant)
         out[label] = cmp.compare(setting, t, {n: raw[cmp.CHANNELS[n]] for n in setting.channels}).summary()
     return out
@@ -203,16 +243,18 @@ def run_diagnosis(
     budget: int = 30,
     holdout: str | None = None,
     calibrations: list[Recording] = (),
+    calibration_rounds: int = 2,
     overrides: dict | None = None,
     solver: dict | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict:
     """The whole diagnosis of `rec`; returns the report (plain data) with the comparisons kept
-    under the private key "_comparisons" for plotting."""
+    under the private key "_comparisons" for plotting. With calibrations, the model is first
+    calibrated on them (`calibration_rounds` rounds of re-tuning, then their discrepancy)."""
     start = time.perf_counter()
     gravity = rover.ground.gravity
     base = Variant(overrides=dict(overrides or {}))
-    extra, disc, cal_summary, floor = None, None, None, None
+    extra, disc, cal_summary, floor, calibrated = None, None, None, None, Variant()
     if calibrations:
         if progress:
             progress(f"calibrating on {', '.join(c.source for c in calibrations)}")
@@ -223,12 +265,18 @@ def run_diagnosis(
             duration=duration,
             overrides=base,
             solver=solver,
+            rover=rover,
+            fit_rounds=calibration_rounds,
+            progress=progress,
         )
         disc, extra, floor = cal["discrepancy"], cal["sigma"], cal["floor"]
+        calibrated = cal["model"]
         cal_summary = {
             "recordings": cal["summaries"],
             "transfer_reduced_chi2": cal["transfers"],
             "floor": floor,
+            "fit": cal["fit"],
+            "model": calibrated.as_dict(),
         }
     setting = cmp.setting_for(
         rec,
@@ -242,6 +290,7 @@ def run_diagnosis(
     init = initial_conditions(rec, setting)
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, base)
     evaluator = identify.Evaluator(run, rover, setting)
+    evaluator.base = calibrated  # the calibrated numbers are part of the model every run starts from
     baseline, done, closing = identify.improve(
         evaluator, candidates, rounds=rounds, budget=budget, progress=progress
     )

@@ -43,3 +43,27 @@ def test_a_concealed_payload_is_named_with_its_mass_within_20_percent():
     low, high = fit["intervals"]["mass"]
     assert low < fit["values"]["mass"] < high
     assert report["final"]["reduced_chi2"] < report["baseline"]["reduced_chi2"] / 3
+
+
+def test_a_difference_no_candidate_explains_is_said_to_be_unexplained():
+    """A heavy payload diagnosed with a catalog that lacks anything like it: no candidate is named
+    as the cause, and what is left is shown rather than absorbed."""
+    p = {"mass": 0.5, "dx": 0.0, "dy": 0.0, "dz": 0.02, "box": [0.1, 0.08, 0.04]}
+    rec = _case("own", "payload", p, 13)
+    report = run_diagnosis(rec, select(["steer_hub_compliance"]), rover=ROVER, rounds=1, budget=6)
+    assert report["verdict"].startswith("not explained by the catalog"), report["verdict"]
+    assert "left" in report["verdict"] and "phase" in report["verdict"]
+
+
+def test_a_calibrated_baseline_absorbs_the_independent_rigs_form():
+    """A drop of the independent MuJoCo rig with nothing changed: against the model as described
+    its other contact and spring forms look like missing physics; calibrated on two other nominal
+    drops of the same rig, nothing is missing."""
+    rec, cal1, cal2 = (_case("mujoco", "none", {}, seed) for seed in (21, 22, 23))
+    plain = run_diagnosis(rec, select(["module_damping"]), rover=ROVER, rounds=1, budget=4)
+    assert plain["baseline"]["reduced_chi2"] > 5.0  # the form difference, many sigma
+    calibrated = run_diagnosis(rec, select(["module_damping"]), rover=ROVER, rounds=1, budget=4,
+                               calibrations=[cal1, cal2], calibration_rounds=1)
+    assert calibrated["named"] is None
+    assert calibrated["verdict"].startswith("nothing missing"), calibrated["verdict"]
+    assert calibrated["calibration"]["floor"] is not None
