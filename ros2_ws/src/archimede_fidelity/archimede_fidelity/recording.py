@@ -239,6 +239,11 @@ def load_recording(path: Path, scenario: Path | None = None) -> Recording:
         if scenario is not None or Path(side).is_file()
         else Scenario(source="default")
     )
+    if scen.sample_rate is not None:
+        measured = 1.0 / float(np.median(np.diff(t)))
+        if abs(measured / scen.sample_rate - 1.0) > 0.05:
+            raise RecordingError(f"{path}: its samples come at {measured:.1f} per second, its scenario says "
+                                 f"{scen.sample_rate:g} (sample_rate)")
     return Recording(t, channels, scen, str(path))
 
 

@@ -103,3 +103,10 @@ def test_a_scenario_beside_the_recording_is_read_and_a_broken_one_refused(tmp_pa
         load_recording(tmp_path / "r.csv")
     scenario_path(tmp_path / "r.csv").write_text(json.dumps({"attitude": "skewed"}))
     assert load_recording(tmp_path / "r.csv").scenario.attitude == "skewed"
+
+
+def test_a_scenario_whose_sample_rate_the_samples_contradict_is_refused(tmp_path):
+    t = np.arange(0.0, 0.5, 0.01)  # 100 per second
+    write_recording(tmp_path / "r.csv", Recording(t, {"G_z": 0.2 + 0 * t}, Scenario(sample_rate=240.0)))
+    with pytest.raises(RecordingError, match="100.0 per second, its scenario says 240"):
+        load_recording(tmp_path / "r.csv")
