@@ -6,10 +6,11 @@ What a comparison fits besides the physics, for every run (a candidate at its va
                the shift is then searched SHIFT_FRAMES frames either side and reported with the
                interval its chi^2 curvature gives.
   offsets      each channel's vertical (or angle) offset between what was filmed and the model's
-               point: solved in closed form per shift, pulled towards the free fall's own offset
-               (the mean difference between release and impact) by the set-up tolerance of the
-               release (a release 1.5 mm off moves the free fall, not the rest): never held fixed
-               from one sample.
+               point: in closed form per shift, the free fall's own offset (the mean difference
+               between release and impact, good to the release's set-up tolerance: a release
+               1.5 mm off moves the free fall, not the rest) weighed against the mean difference
+               after the impact (good to its spread there: a model error does not average down);
+               never held fixed from one sample.
   discrepancy  with a calibration (identify.calibrate), what the calibrated model still misses on
                another recording of the same rig is added to every run (model and rig never agree
                exactly in form; a lab diagnoses the change against that).
@@ -184,8 +185,15 @@ def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
             tau = setting.tolerance[c]
             prior_w = 1.0 / tau**2 if pre.any() else 0.0
             c0 = float(np.mean(diff[pre])) if pre.any() else 0.0
-            sw = w * int(fit.sum()) + prior_w
-            off = (w * float(np.sum(diff[fit])) + prior_w * c0) / sw if sw > 0 else 0.0
+            # After the impact a constant explains the run's difference only as well as its spread
+            # there: a model error does not average down with more samples, so the data's weight
+            # on the offset is one over that spread, not the noise over the sample count.
+            post = diff[fit]
+            spread = max(float(np.var(post)) if post.size > 1 else 0.0, setting.sigma[c] ** 2)
+            data_w = 1.0 / spread if post.size else 0.0
+            sw = data_w + prior_w
+            mean_post = float(np.mean(post)) if post.size else 0.0
+            off = (data_w * mean_post + prior_w * c0) / sw if sw > 0 else 0.0
             r = zs + off - z_rec[m]
             chi2 += w * float(np.sum(r[fit] ** 2)) + prior_w * (off - c0) ** 2
             n += int(fit.sum())
