@@ -205,7 +205,7 @@ CANDIDATES: dict[str, Candidate] = {
             "extension",
             "drive motors that hold their wheels with less torque than the description's stall torque "
             "(a current limit, a slipping clutch): loaded wheels turn at impact",
-            (P("torque_limit", 0.02, 4.1, (0.1, 0.4, 1.5), log=True, unit="N m"),),
+            (P("torque_limit", 0.02, 5.0, (0.1, 0.4, 1.5), log=True, unit="N m"),),  # past the stall torque
             lambda r, v: _with(ext.drive_torque_limit(), v),
         ),
         Candidate(

@@ -329,13 +329,14 @@ def drive_torque_limit(torque_limit: float = 1.0, gain: float = 5.0) -> Extensio
 
 
 def centre_of_mass_offset(dx: float = 0.0, dy: float = 0.0, mass: float = 0.0,
-                          gravity: float = 9.81) -> Extension:
+                          gravity: float = 0.0) -> Extension:
     """Gravity's moment about G of `mass` [kg] sitting at (dx, dy) [m] in the chassis frame
     (forward, left): a payload off the centre. Its weight at G and its inertia are the chassis
     mass and inertia overrides (see archimede_fidelity's payload candidate); the moment is what a
     centred mass change cannot give. The coupling of its offset with the chassis accelerations
     (m r x a) is left out: an explicit force term cannot see accelerations, and for 0.2 kg at 3 cm
-    it is under 1 % of the chassis inertia."""
+    it is under 1 % of the chassis inertia. `gravity` is the description's g (ground.gravity),
+    passed by whoever builds it."""
     return Extension(
         name="centre_of_mass_offset",
         parameters={"dx": dx, "dy": dy, "mass": mass, "gravity": gravity},
