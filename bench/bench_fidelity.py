@@ -110,6 +110,8 @@ def bench_real(holdout: str | None = None) -> dict:
             "at_rest_error_before": b["indices"]["at_rest_error"],
             "at_rest_error_after": f["indices"]["at_rest_error"], "holdout": holdout,
             "holdout_chi2_before": b["holdout_chi2"], "holdout_chi2_after": f["holdout_chi2"],
+            "holdout_rms_before_m": b["holdout_rms"]["left_pin_z"],
+            "holdout_rms_after_m": f["holdout_rms"]["left_pin_z"],
             "holdout_samples": f["holdout_samples"]}
 
 

@@ -85,11 +85,13 @@ class Comparison:
         r = self.residuals[ch][self.fitted_mask(ch)]
         return float(np.sqrt(np.mean(r**2))) if r.size else 0.0
 
-    def weighted_residual(self) -> np.ndarray:
-        """Every fitted residual over its sigma, channels in order (for intervals)."""
-        return np.concatenate(
-            [self.residuals[c][self.fitted_mask(c)] / self.setting.sigma[c] for c in self.setting.channels]
-        )
+    def holdout_rms(self, ch: str) -> float | None:
+        """RMS over the held-out samples of a channel, which no fit has seen (None without them)."""
+        if self.setting.holdout_from is None:
+            return None
+        t = self.setting.recording.t[self.masks[ch]]
+        r = self.residuals[ch][t >= self.setting.holdout_from]
+        return float(np.sqrt(np.mean(r**2))) if r.size else None
 
     def phase_errors(self) -> list[dict]:
         """Per phase: its share of the fitted chi^2 (free fall against the same total, outside the
@@ -131,6 +133,7 @@ class Comparison:
             "offsets": {c: {"value": v, "sigma": s} for c, (v, s) in self.offsets.items()},
             "rms": {c: self.rms(c) for c in self.setting.channels},
             "holdout_chi2": self.holdout_chi2,
+            "holdout_rms": {c: self.holdout_rms(c) for c in self.setting.channels},
             "holdout_samples": self.holdout_n,
         }
 

@@ -38,6 +38,7 @@ SUPPORT = 10.0  # information-criterion units a candidate must gain to be named
 TIE = 2.0  # within this of the best: cannot be told apart on this recording
 RELATIVE_TIE = 0.05  # or within this share of the best's support: model-form detail, not evidence
 NOISE_MATCH = 1.5  # reduced chi^2 at or below: the model matches within the noise
+HOLDOUT_TRIES = 3    # supported candidates tried in turn when a held-out part rejects a fit
 UNEXPLAINED = 4.0  # reduced chi^2 above this after the rounds: residual left unexplained (RMS > 2 sigma)
 
 RunFunction = Callable[[Variant], tuple[np.ndarray, dict[str, np.ndarray]]]
@@ -485,24 +486,41 @@ def improve(
                 text = "nothing more missing: " + text.split(": ", 1)[1]
             done.append(Round(location, scores, decision, text))
             break
-        chosen = next(s for s in scores if s.name == decision["candidate"])
-        result = fit(evaluator, chosen.candidate, chosen.best.values, budget=budget, progress=progress)
-        if result.comparison is None or (
-            chosen.comparison is not None and chosen.comparison.chi2 < result.chi2_after
-        ):
-            result.values, result.chi2_after = dict(chosen.best.values), chosen.best.chi2
-            result.comparison = chosen.comparison
-        result.chi2_before = current.chi2
-        intervals(evaluator, chosen.candidate, result, decision["dispersion"])
-        held, held_now = result.comparison.holdout_chi2, current.holdout_chi2
-        if held is not None and held_now is not None and held > held_now:
-            text = (
-                f"rejected: {chosen.name} fits the seen part better (chi^2 {current.chi2:.0f} -> "
-                f"{result.chi2_after:.0f}) but predicts the held-out part worse "
-                f"({held_now:.0f} -> {held:.0f})"
-            )
-            done.append(Round(location, scores, decision, text, result))
+        # With a held-out part, a fit that predicts it worse is not adopted, and the next supported
+        # candidate is tried (at most HOLDOUT_TRIES): ranked by what the fit did not see.
+        supported = [sc for sc in sorted(scores, key=lambda sc: -sc.support)
+                     if sc.support >= SUPPORT and sc.comparison is not None]
+        accepted, rejected, rejected_fits = None, [], []
+        for chosen in supported[:HOLDOUT_TRIES]:
+            result = fit(evaluator, chosen.candidate, chosen.best.values, budget=budget, progress=progress)
+            if result.comparison is None or (
+                chosen.comparison is not None and chosen.comparison.chi2 < result.chi2_after
+            ):
+                result.values, result.chi2_after = dict(chosen.best.values), chosen.best.chi2
+                result.comparison = chosen.comparison
+            result.chi2_before = current.chi2
+            intervals(evaluator, chosen.candidate, result, decision["dispersion"])
+            held, held_now = result.comparison.holdout_chi2, current.holdout_chi2
+            if held is not None and held_now is not None and held > held_now:
+                rejected.append(
+                    f"rejected: {chosen.name} fits the seen part better (chi^2 {current.chi2:.4g} -> "
+                    f"{result.chi2_after:.4g}) but predicts the held-out part worse "
+                    f"({held_now:.4g} -> {held:.4g})"
+                )
+                rejected_fits.append(result)
+                continue
+            accepted = (chosen, result)
             break
+        if accepted is None:
+            done.append(Round(location, scores, decision, "; ".join(rejected), rejected_fits[0]))
+            break
+        chosen, result = accepted
+        if rejected:
+            text = (
+                "; ".join(rejected)
+                + f"; then the next supported, {chosen.name} (support {chosen.support:.0f}), predicts it "
+                "better: adopted"
+            )
         done.append(Round(location, scores, decision, text, result, adopted=True))
         evaluator.base = evaluator.variant(chosen.candidate, result.values)
         current = result.comparison
