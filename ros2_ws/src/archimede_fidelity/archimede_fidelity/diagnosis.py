@@ -1,0 +1,342 @@
+"""One diagnosis of a drop recording, end to end: set-up, (calibration,) rounds, report.
+
+Calibration (a lab's way when model and rig never agree exactly in form): one or more drops of
+the same rig with nothing changed; what the model misses on them (their mean) is added to every
+run on the recording diagnosed, and with two or more, how well one drop's discrepancy predicts
+the other's sets the floor below which nothing can be called missing.
+
+The run function is the simulator's drop (archimede_sim.scenarios.run_drop) from the recording's
+own initial conditions: the scenario's, with the attitude the recording itself shows between its
+release and its impact where it has pitch and roll channels (a measured set-up beats a nominal
+one; a free body keeps its attitude in free fall). Both, with their intervals, are in the report.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from archimede_fidelity import compare as cmp
+from archimede_fidelity import identify
+from archimede_fidelity.candidates import Candidate
+from archimede_fidelity.recording import Recording
+from archimede_sim.extensions import Variant
+
+
+def drop_runner(
+    attitude: str,
+    initial: dict[str, float],
+    duration: float,
+    solver: dict | None = None,
+    base: Variant | None = None,
+) -> identify.RunFunction:
+    from archimede_sim.scenarios import run_drop
+
+    under = base or Variant()
+
+    def run(variant: Variant):
+        v = under.plus(variant)
+        r = run_drop(
+            attitude,
+            duration=duration,
+            overrides=v.overrides or None,
+            extensions=v.extensions,
+            extension_values=v.extension_values,
+            initial=initial,
+            **(solver or {}),
+        )
+        return r.t, r.channels
+
+    return run
+
+
+def initial_conditions(rec: Recording, setting: cmp.Setting) -> dict[str, dict[str, float]]:
+    """The release state the runs start from: the scenario's, with pitch and roll as recorded between
+    release and impact where they are recorded (value, its sigma, and where it came from)."""
+    values = rec.scenario.initial_values()
+    out = {}
+    for name, value in values.items():
+        entry = {"value": value, "sigma": rec.scenario.tolerance(name) / 2, "source": "scenario"}
+        if name in ("pitch", "roll") and name in rec.channels:
+            frame = rec.frame
+            m = (rec.t > setting.release + frame) & (rec.t < setting.impact - frame)
+            if m.sum() >= 3:
+                z = rec.channels[name][m]
+                entry = {
+                    "value": float(np.mean(z)),
+                    "sigma": float(setting.sigma[name] / math.sqrt(m.sum())),
+                    "source": f"recorded ({int(m.sum())} free-fall samples)",
+                }
+        out[name] = entry
+    return out
+
+
+def calibrate(
+    rec: Recording, *, gravity: float, duration: float, overrides: Variant, solver: dict | None = None
+) -> dict:
+    """What the model misses on a calibration recording (a drop of the same rig with nothing
+    changed): the discrepancy to add to every run on the recording diagnosed, and the noise it
+    brings with it."""
+    setting = cmp.setting_for(rec, gravity=gravity, window_end=duration)
+    init = initial_conditions(rec, setting)
+    run = drop_runner(
+        rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, overrides
+    )
+    t, raw = run(Variant())
+    comp = cmp.compare(setting, t, {n: raw[cmp.CHANNELS[n]] for n in setting.channels})
+    return {
+        "discrepancy": identify.discrepancy(comp),
+        "sigma": dict(setting.sigma),
+        "setting": setting,
+        "run": (t, raw),
+        "summary": {"source": rec.source, **comp.summary(), "initial": init},
+    }
+
+
+def calibration(
+    recordings: list[Recording],
+    channels: list[str],
+    *,
+    gravity: float,
+    duration: float,
+    overrides: Variant,
+    solver: dict | None = None,
+    rover=None,
+    fit_rounds: int = 0,
+    calibrated: Variant | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """The model calibrated on the first calibration recording (`fit_rounds` rounds of the
+    catalog's description candidates: the numbers the model has, re-tuned to the rig; or the given
+    `calibrated` variant), then the discrepancy that calibrated model leaves on every calibration
+    recording (their mean, on a 1 ms grid of the simulation clock) and, with two or more, the
+    repeatability floor: chi^2/N of each calibration predicted with another's discrepancy (the
+    set-up spread and the model-form error that does not transfer from one drop to the next)."""
+    fit_summary = None
+    if calibrated is None:
+        calibrated = Variant()
+        if fit_rounds and rover is not None:
+            from archimede_fidelity.candidates import CANDIDATES
+
+            first = recordings[0]
+            setting = cmp.setting_for(first, gravity=gravity, window_end=duration)
+            init = initial_conditions(first, setting)
+            run = drop_runner(
+                first.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, overrides
+            )
+            evaluator = identify.Evaluator(run, rover, setting)
+            numbers = [c for c in CANDIDATES.values() if c.kind == "description"]
+            _, done, closing = identify.improve(
+                evaluator, numbers, rounds=fit_rounds, budget=15, progress=progress
+            )
+            calibrated = evaluator.base
+            fit_summary = {
+                "verdict": closing,
+                "adopted": {r.fit.candidate: r.fit.values for r in done if r.adopted},
+                "runs": evaluator.runs,
+            }
+    under = overrides.plus(calibrated)
+    cals = [
+        calibrate(r, gravity=gravity, duration=duration, overrides=under, solver=solver) for r in recordings
+    ]
+    common = [c for c in channels if all(c in k["discrepancy"] for k in cals)]
+    grid = np.arange(0.0, duration + 1e-9, 1e-3)
+    disc = {c: (grid, np.mean([np.interp(grid, *k["discrepancy"][c]) for k in cals], axis=0)) for c in common}
+    sigma = {c: math.sqrt(sum(k["sigma"][c] ** 2 for k in cals)) / len(cals) for c in common}
+    transfers = []
+    for i, a in enumerate(cals):
+        for j, b in enumerate(cals):
+            if i == j:
+                continue
+            s = b["setting"]
+            extra = {c: a["sigma"][c] for c in s.channels if c in a["discrepancy"]}
+            other = cmp.setting_for(
+                s.recording,
+                gravity=gravity,
+                window_end=duration,
+                extra_sigma=extra,
+                discrepancy={c: a["discrepancy"][c] for c in extra},
+            )
+            t, raw = b["run"]
+            transfers.append(cmp.compare(other, t, {n: raw[cmp.CHANNELS[n]] for n in other.channels}).reduced)
+    return {
+        "discrepancy": disc,
+        "sigma": sigma,
+        "floor": max(transfers) if transfers else None,
+        "summaries": [k["summary"] for k in cals],
+        "transfers": transfers,
+        "model": calibrated,
+        "fit": fit_summary,
+    }
+
+
+def paper_indices(comp: cmp.Comparison) -> dict | None:
+    """The paper's drop indices (eq. 10, 11, RMS; impact-aligned, the marker placed by the release
+    heights) of a compared run's left pin, exactly as `archimede sim drop --reference` reports
+    them, when the recording has the left pin (the paper's channel)."""
+    from archimede_sim import metrics
+
+    rec = comp.setting.recording
+    if "left_pin_z" not in rec.channels:
+        return None
+    z, g = comp.raw["Bl_z"], comp.setting.gravity
+    t_ref, z_ref = rec.t, rec.channels["left_pin_z"]
+    try:
+        offset = metrics.marker_offset(comp.t_sim, z, t_ref, z_ref, g)
+        return metrics.drop_indices(comp.t_sim, z, t_ref, z_ref, gravity=g, marker_offset=offset).as_dict()
+    except ValueError:  # a recording too short for the paper's 1 s rest time, or without its release
+        return None
+
+
+def evaluate(
+    rec: Recording,
+    model: Variant,
+    *,
+    rover,
+    duration: float = 1.0,
+    calibrations: list[Recording] = (),
+    calibrated: Variant | None = None,
+    overrides: dict | None = None,
+) -> dict:
+    """How a fitted model (a report's final.model) predicts another recording it was not fitted on,
+    against the model the diagnosis started from (`calibrated`, or the description)."""
+    base = Variant(overrides=dict(overrides or {}))
+    start = calibrated or Variant()
+    disc, extra, floor = None, None, None
+    if calibrations:
+        cal = calibration(
+            list(calibrations),
+            list(rec.channels),
+            gravity=rover.ground.gravity,
+            duration=duration,
+            overrides=base,
+            calibrated=start,
+        )
+        disc, extra, floor = cal["discrepancy"], cal["sigma"], cal["floor"]
+    setting = cmp.setting_for(
+        rec,
+        gravity=rover.ground.gravity,
+        window_end=duration,
+        extra_sigma=extra,
+        discrepancy=disc,
+        floor=floor,
+    )
+    init = initial_conditions(rec, setting)
+    run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, None, base)
+    out = {}
+    for label, variant in (("as_described", start), ("fitted", model)):
+        t, raw = run(variant)
+        out[label] = cmp.compare(setting, t, {n: raw[cmp.CHANNELS[n]] for n in setting.channels}).summary()
+    return out
+
+
+def run_diagnosis(
+    rec: Recording,
+    candidates: list[Candidate],
+    *,
+    rover,
+    duration: float = 1.0,
+    rounds: int = 3,
+    budget: int = 30,
+    holdout: str | None = None,
+    calibrations: list[Recording] = (),
+    calibration_rounds: int = 2,
+    overrides: dict | None = None,
+    solver: dict | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """The whole diagnosis of `rec`; returns the report (plain data) with the comparisons kept
+    under the private key "_comparisons" for plotting. With calibrations, the model is first
+    calibrated on them (`calibration_rounds` rounds of re-tuning, then their discrepancy)."""
+    start = time.perf_counter()
+    gravity = rover.ground.gravity
+    base = Variant(overrides=dict(overrides or {}))
+    extra, disc, cal_summary, floor, calibrated = None, None, None, None, Variant()
+    if calibrations:
+        if progress:
+            progress(f"calibrating on {', '.join(c.source for c in calibrations)}")
+        cal = calibration(
+            list(calibrations),
+            list(rec.channels),
+            gravity=gravity,
+            duration=duration,
+            overrides=base,
+            solver=solver,
+            rover=rover,
+            fit_rounds=calibration_rounds,
+            progress=progress,
+        )
+        disc, extra, floor = cal["discrepancy"], cal["sigma"], cal["floor"]
+        calibrated = cal["model"]
+        cal_summary = {
+            "recordings": cal["summaries"],
+            "transfer_reduced_chi2": cal["transfers"],
+            "floor": floor,
+            "fit": cal["fit"],
+            "model": calibrated.as_dict(),
+        }
+    setting = cmp.setting_for(
+        rec,
+        gravity=gravity,
+        window_end=duration,
+        holdout=holdout,
+        extra_sigma=extra,
+        discrepancy=disc,
+        floor=floor,
+    )
+    init = initial_conditions(rec, setting)
+    run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, base)
+    evaluator = identify.Evaluator(run, rover, setting)
+    evaluator.base = calibrated  # the calibrated numbers are part of the model every run starts from
+    baseline, done, closing = identify.improve(
+        evaluator, candidates, rounds=rounds, budget=budget, progress=progress
+    )
+    final, fitted = identify.outcome(baseline, done)
+    model = evaluator.base.as_dict()
+    first = next((r for r in done if r.adopted), None)
+    return {
+        "settings": {
+            "recording": rec.source,
+            "scenario": rec.scenario.source,
+            "channels": setting.channels,
+            "attitude": rec.scenario.attitude,
+            "window_end": duration,
+            "candidates": [c.name for c in candidates],
+            "rounds": rounds,
+            "budget": budget,
+            "holdout": holdout,
+            "holdout_from": setting.holdout_from,
+            "overrides": dict(overrides or {}),
+            "calibrations": [c.source for c in calibrations],
+        },
+        "noise": setting.sigma,
+        "alignment": setting.align,
+        "initial": init,
+        "calibration": cal_summary,
+        "baseline": {**baseline.summary(), "indices": paper_indices(baseline)},
+        "rounds": [r.as_dict(baseline.chi2) for r in done],
+        "verdict": closing,
+        "named": first.fit.candidate if first else None,
+        "tied": first.decision.get("tied", []) if first else [],
+        "final": {
+            **final.summary(),
+            "fitted": fitted,
+            "model": model,
+            "indices": paper_indices(final),
+            "intervals": {
+                r.fit.candidate: {k: list(v) for k, v in r.fit.intervals.items()} for r in done if r.adopted
+            },
+            "phases": final.phase_errors(),
+        },
+        "runs": evaluator.runs,
+        "wall_s": time.perf_counter() - start,
+        "run_wall_s": evaluator.wall_s,
+        "_comparisons": (
+            baseline,
+            [r.fit.comparison for r in done if r.adopted],
+            [r.fit.candidate for r in done if r.adopted],
+        ),
+    }
