@@ -396,8 +396,6 @@ def _load_fitted(path: Path | None):
 
     if path is None:
         return Variant(), {}
-    if path.is_dir():
-        raise UsageError(f"--fitted: {path} is a directory, not a `sim fidelity` report")
     try:
         report = load_json(path, "fidelity report")
     except InputFileError as exc:

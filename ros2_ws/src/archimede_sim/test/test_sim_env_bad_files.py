@@ -70,7 +70,7 @@ def test_any_bytes_as_a_terrain_or_a_reference_or_a_fidelity_report_fail_in_one_
     with tempfile.TemporaryDirectory() as folder:
         path = _file(folder, "x", data)
         for load, error in ((load_terrain, TerrainError), (load_reference, ReferenceError),
-                            (lambda p: _load_fitted(p, ROVER), UsageError)):
+                            (lambda p: _load_fitted(p), UsageError)):
             try:
                 load(path)
             except error as exc:
@@ -96,7 +96,7 @@ def test_a_damaged_reference_recording_loads_or_names_the_line(cut, flips):
 
 def test_a_directory_is_named_by_every_loader(tmp_path):
     for load, error in ((load_terrain, TerrainError), (load_reference, ReferenceError),
-                        (lambda p: _load_fitted(p, ROVER), UsageError)):
+                        (lambda p: _load_fitted(p), UsageError)):
         try:
             load(tmp_path)
         except error as exc:
