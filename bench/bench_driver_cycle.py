@@ -61,11 +61,12 @@ def round_trip_floor(samples: int = 500) -> float:
     return sorted(times)[len(times) // 2]
 
 
-def measure(rover, baud: int, fast: bool) -> dict:
+def measure(rover, baud: int, fast: bool, realtime: bool = False) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         link = Path(tmp) / "opencr"
         bus = subprocess.Popen(
-            [sys.executable, "-m", "archimede_driver.fakebus_cli", "--link", str(link), "--baud", str(baud)],
+            [sys.executable, "-m", "archimede_driver.fakebus_cli", "--link", str(link), "--baud", str(baud)]
+            + (["--realtime"] if realtime else []),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
@@ -101,6 +102,7 @@ def measure(rover, baud: int, fast: bool) -> dict:
     return {
         "baud": baud,
         "read": "fast sync read" if fast else "sync read",
+        "bus": "fake bus, real-time scheduling asked" if realtime else "fake bus as shipped",
         "wire_bytes_per_cycle": round(per_cycle, 1),
         "rate_hz": round(rate, 1),
         "wire_limit_hz": round(limit, 1),
@@ -115,7 +117,10 @@ def measure(rover, baud: int, fast: bool) -> dict:
 def main() -> int:
     rover = load_rover()
     floor = round_trip_floor()
-    cases = [(baud, fast) for baud in (1_000_000, 4_000_000) for fast in (True, False)]
+    # The fake bus as shipped, and (the same run) its responder at real-time priority where the machine
+    # grants it: real motors are not scheduled by the host, so the second isolates the driver's own cost.
+    cases = [(baud, fast, rt) for baud in (1_000_000, 4_000_000) for fast in (True, False)
+             for rt in (False, True)]
     # Interleaved repeats, best kept: other work on a shared machine only ever slows a run down.
     runs = {case: [measure(rover, *case) for _ in range(1)] for case in cases}
     for _ in range(REPEATS - 1):
@@ -144,7 +149,7 @@ def main() -> int:
     }
     RESULTS.write_text(json.dumps(summary, indent=2) + "\n")
     for r in rows:
-        head = f"{r['baud'] / 1e6:.0f} Mbit/s {r['read']:>15}"
+        head = f"{r['baud'] / 1e6:.0f} Mbit/s {r['read']:>15}, {r['bus']}"
         limit = f"{r['wire_limit_hz']:7.1f} Hz wire limit ({r['ratio_to_wire_limit']:.2f})"
         rate = f"{r['rate_hz']:7.1f} Hz of a {limit}"
         cpu = f"{r['cpu_ms_per_cycle']:.3f} ms CPU/cycle"
