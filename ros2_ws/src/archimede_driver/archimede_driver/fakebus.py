@@ -666,7 +666,10 @@ class FakeBus:
         return []
 
     def _fast_read(self, requests, by_id) -> list[tuple[FakeDevice, bytes]]:
-        """One packet for all devices; it is as late as the last device's slot in the chain."""
+        """One packet for all devices; it is as late as the last device's slot in the chain. A reply
+        longer than a packet may be is never started (the devices cannot send it)."""
+        if 1 + sum(4 + length for _, _, length in requests) > p.MAX_LENGTH:  # its LEN field
+            return []
         blocks, last = [], None
         for i, address, length in requests:
             dev = by_id.get(i)

@@ -28,7 +28,7 @@ from archimede_driver.motor_engine import INPUT_DTYPE, OUTPUT_DTYPE
 
 SLOTS = 3
 EVENTS = ("reboot", "clear_turns")
-_HEADER = 8  # int64 words: inputs published, outputs published, motors, the engine's pid, spare
+_HEADER = 8  # int64 words: inputs published, outputs published, motors; the rest spare
 MAX_LAG_S = 0.1  # s the motors' clock may trail real time before it is let fall behind for good
 ENGINE_NICE = 5  # the engine thread's niceness: on a busy machine the physics yields first
 
@@ -95,11 +95,11 @@ class MotorLink:
 
     def receive(self) -> tuple[float, np.ndarray] | None:
         """(the motors' clock [s], outputs) as last published, or None before the engine's first."""
-        got = self._read(1, self._outputs)
+        got = self._read(1, self._outputs, self._times)
         if got is None:
             return None
-        slot, record = got
-        return float(self._times[slot]), record
+        record, clock = got
+        return clock, record
 
     @property
     def outputs_published(self) -> int:
@@ -113,7 +113,7 @@ class MotorLink:
         if count == since:
             return count, None
         got = self._read(0, self._inputs)
-        return (count, None) if got is None else (count, got[1])
+        return (count, None) if got is None else (count, got[0])
 
     def take_events(self) -> list[tuple[str, int]]:
         now = self._events.copy()
@@ -135,16 +135,18 @@ class MotorLink:
         slots[slot] = record
         self._header[which] = count + 1  # one aligned 8-byte store: the record is now visible
 
-    def _read(self, which: int, slots: np.ndarray) -> tuple[int, np.ndarray] | None:
+    def _read(self, which: int, slots: np.ndarray, times: np.ndarray | None = None):
+        """(the latest record, its time if `times`), or None before the first."""
         while True:
             count = int(self._header[which])
             if count == 0:
                 return None
             slot = count % SLOTS
             record = slots[slot].copy()
+            stamp = float(times[slot]) if times is not None else None
             # The writer reuses this slot only after publishing twice more.
             if int(self._header[which]) - count < SLOTS - 1:
-                return slot, record
+                return record, stamp
 
     def close(self) -> None:
         if isinstance(self._buffer, mmap.mmap):

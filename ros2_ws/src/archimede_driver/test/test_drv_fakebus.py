@@ -265,3 +265,11 @@ def test_indirect_data_reads_and_writes_the_bytes_its_addresses_name(bus):
     too_fast = read(bus, 7, "velocity_limit") + 1
     assert status(bus, p.write(7, first, goal.encode(too_fast))).error == p.DataLimitError.code
     assert read(bus, 7, "goal_velocity") == 100
+
+
+def test_a_fast_read_whose_reply_would_not_fit_a_packet_gets_none(bus):
+    """Found by the fuzz test: 1024 bytes asked of one motor make a reply longer than a packet may
+    be; the devices never start it (and the bus does not fail)."""
+    frame = p.encode_instruction(p.BROADCAST_ID, p.Instruction.FAST_SYNC_READ, b"\x00\x00\x00\x04\x01")
+    assert ask(bus, frame) == []
+    assert ask(bus, p.sync_read(*(ct.reg("present_position").address, 4), [1], fast=True))  # still answers
