@@ -45,6 +45,10 @@ STATE_FORMAT = struct.Struct("<" + "".join(
     {1: "b", 2: "h", 4: "i"}[ct.reg(n).size] if ct.reg(n).signed else {1: "B", 2: "H", 4: "I"}[ct.reg(n).size]
     for n in STATE))
 STATE_BLOCK = (ct.reg("indirect_data_1").address, STATE_FORMAT.size)  # what the indirect addresses fill
+# SI per register unit of the state (read every cycle: the lookups once, here)
+_RAD_S = ct.reg("present_velocity").scale
+_VOLT = ct.reg("present_input_voltage").scale
+_DEGREE = ct.reg("present_temperature").scale
 STATE_ADDRESSES = b"".join(  # Indirect Address 1.. : every byte of STATE, in order
     (ct.reg(name).address + k).to_bytes(2, "little") for name in STATE for k in range(ct.reg(name).size))
 
@@ -154,6 +158,7 @@ class WheelDriver:
         self.config = config
         self.joints = joints_from_rover(rover)
         self.limits = MotorLimits.from_rover(rover)
+        self._newton_metre_per_unit = ct.reg("present_current").scale * self.limits.torque_per_amp
         self._open_client = open_client
         self.client: DynamixelClient | None = None
         self.health = {j.name: MotorHealth() for j in self.joints}
@@ -369,31 +374,28 @@ class WheelDriver:
             got = self.client.sync_read(*STATE_BLOCK, ids, fast=self.config.fast_read)
         except NoReply:
             return fresh
-        regs = {name: ct.reg(name) for name in STATE}
         tripped = []
         for k, joint in enumerate(self.joints):
             if joint.motor_id not in got:
                 continue
             error, data = got[joint.motor_id]
-            value = dict(zip(STATE, STATE_FORMAT.unpack(data), strict=True)).__getitem__
+            tick, current, velocity, position, hardware, watchdog, voltage, temperature = (
+                STATE_FORMAT.unpack(data))
             h = self.health[joint.name]
-            h.hardware_error = value("hardware_error_status")
-            if error & 0x80 or h.hardware_error:  # the alert bit, or Hardware Error Status itself
+            h.hardware_error = hardware
+            if error & 0x80 or hardware:  # the alert bit, or Hardware Error Status itself
                 self._alerts.add(joint.name)
-            h.voltage = regs["present_input_voltage"].to_si(value("present_input_voltage"))
-            h.temperature = regs["present_temperature"].to_si(value("present_temperature"))
-            if value("bus_watchdog") == -1:  # a stalled host tripped it: stopped, refusing goals
+            h.voltage, h.temperature = voltage * _VOLT, temperature * _DEGREE
+            if watchdog == -1:  # a stalled host tripped it: stopped, refusing goals
                 tripped.append(joint.motor_id)
-            stamp = value("realtime_tick")
-            if stamp == self._ticks_read.get(joint.name):
+            if tick == self._ticks_read.get(joint.name):
                 continue  # the motor's clock has not moved: an old reply, not a new reading
-            self._ticks_read[joint.name] = stamp
-            self._stamps.append(self._clocks[joint.name].stamp(stamp, now))
+            self._ticks_read[joint.name] = tick
+            self._stamps.append(self._clocks[joint.name].stamp(tick, now))
             d = joint.direction
-            self.position[k] = d * (value("present_position") - units.CENTRE_TICK) * units.RAD_PER_TICK
-            self.velocity[k] = d * regs["present_velocity"].to_si(value("present_velocity"))
-            self.effort[k] = (d * regs["present_current"].to_si(value("present_current"))
-                              * self.limits.torque_per_amp)
+            self.position[k] = d * (position - units.CENTRE_TICK) * units.RAD_PER_TICK
+            self.velocity[k] = d * velocity * _RAD_S
+            self.effort[k] = d * current * self._newton_metre_per_unit
             fresh[k] = True
         if tripped:
             self.watchdog_trips += len(tripped)
