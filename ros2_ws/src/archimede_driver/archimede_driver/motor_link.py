@@ -206,6 +206,7 @@ class EngineRunner:
             raise ValueError(f"lockstep must be 0 (off) or at least the chunk {chunk} s, got {lockstep!r}")
         self.engine, self.link, self.chunk, self._clock = engine, link, float(chunk), clock
         self.lockstep = float(lockstep)
+        self.on_step = None  # called with the motors' clock after every chunk (from this thread)
         self.pacing = Pacing()
         self._inputs_seen = 0
         self._lock = threading.Lock()  # held only while stepping: readers of the engine use it
@@ -241,6 +242,8 @@ class EngineRunner:
             with self._lock:
                 self._inputs_seen = couple(self.engine, self.link, self.engine.time + self.chunk,
                                            self._inputs_seen)
+            if self.on_step is not None:
+                self.on_step(self.engine.time)
             self.pacing.wall_s = self._clock() - wall0
             self.pacing.motor_s = self.engine.time - start
 

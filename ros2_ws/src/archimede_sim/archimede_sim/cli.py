@@ -280,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--rate", type=positive_number("--rate", high=1000.0, unit="Hz"), default=50.0,
                        help="ground-truth and IMU publishing rate [Hz of real time] (default 50)")
     serve.add_argument("--clock-rate", type=positive_number("--clock-rate", high=1000.0, unit="Hz"),
-                       default=200.0, help="/clock publishing rate [Hz of real time] (default 200)")
+                       default=200.0, help="/clock messages per second of simulated time (default 200)")
     serve.add_argument("--realtime", action="store_true",
                        help="ask for real-time scheduling of the bus's responder (needs privileges)")
     serve.add_argument("--lockstep", type=non_negative_number("--lockstep", high=1.0, unit="s"),

@@ -63,14 +63,22 @@ class GroundTruthNode(Node):
         self.joints_pub = self.create_publisher(JointState, topics.GROUND_TRUTH_JOINT_STATES, 10)
         self.imu_pub = self.create_publisher(Imu, topics.IMU, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
-        self.create_timer(1.0 / clock_hz, self._publish_clock)
+        # /clock in steps of simulated time, published by the engine thread as it passes each: the
+        # nodes' timers (on /clock) then fire on time; a real-time timer's ticks, late on a busy
+        # machine, come in jumps and an rcl timer skips the periods a jump covers.
+        self._clock_step, self._next_clock = 1.0 / clock_hz, 0.0
+        runner.on_step = self.clock_step
         self.create_timer(1.0 / rate_hz, self._publish)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._last_diag = (0.0, 0.0, 0.0, time.monotonic())  # sim time, stepping wall s, fell behind, clock
 
-    def _publish_clock(self) -> None:
+    def clock_step(self, now: float) -> None:
+        """The engine's clock has moved to `now`: publish /clock if it passed the next step."""
+        if now < self._next_clock:
+            return
+        self._next_clock = now - now % self._clock_step + self._clock_step
         msg = Clock()
-        msg.clock = _stamp(self.engine.time)
+        msg.clock = _stamp(now)
         self.clock_pub.publish(msg)
 
     def _publish(self) -> None:
