@@ -22,12 +22,22 @@ def _sim(*args, timeout=300):
                           timeout=timeout, env=env)
 
 
+def _pixels(path: Path, colour: str) -> int:
+    """How many pixels of the PNG at path are drawn in `colour` (a matplotlib colour)."""
+    from matplotlib.colors import to_rgb
+    from matplotlib.image import imread
+
+    image = imread(path)[..., :3]
+    return int(np.count_nonzero(np.all(np.abs(image - to_rgb(colour)) < 0.02, axis=-1)))
+
+
 def _read_outputs(out: Path):
     with (out / "timeseries.csv").open() as f:
         rows = list(csv.reader(f))
     header, table = rows[0], np.array(rows[1:], dtype=float)
     summary = json.loads((out / "summary.json").read_text())
-    assert (out / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for colour in ("C0", "C1", "C2"):  # B_l, B_r, G (then pitch, roll) are drawn
+        assert _pixels(out / "plot.png", colour) > 100, colour
     assert sorted(p.name for p in out.iterdir()) == ["plot.png", "summary.json", "timeseries.csv"]
     return header, table, summary
 
@@ -98,7 +108,7 @@ def test_fidelity_names_the_missing_physics_and_writes_its_report(tmp_path):
                   "--rounds", "1", "--budget", "6", "--quiet")
     assert result.returncode == 0, result.stderr
     assert sorted(p.name for p in out.iterdir()) == ["fidelity.json", "fidelity.png"]
-    assert (out / "fidelity.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert _pixels(out / "fidelity.png", "C0") > 100  # a model's curve is drawn
     report = json.loads((out / "fidelity.json").read_text())
     (first,) = report["rounds"]
     assert report["named"] in ("preload_rate_softening", "module_damping")

@@ -6,6 +6,7 @@ import io
 import json
 import math
 
+import numpy as np
 import pytest
 
 from archimede_kinematics import cli
@@ -65,7 +66,20 @@ def test_batch_answers_each_line_and_flags_bad_ones(capsys, monkeypatch):
     assert all(math.isfinite(o["wheels"]["fl"]["rate"]) for o in good)
 
 
-def test_plot_writes_a_png(tmp_path, capsys):
-    out = tmp_path / "k.png"
-    assert cli.main(["plot", "--mode", "CAR_LIKE", "--vx", "0.2", "--wz", "0.4", "--out", str(out)]) == 0
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+def _pixels_of(path, colour: str) -> int:
+    """How many pixels of the PNG at path are drawn in `colour` (a matplotlib colour name)."""
+    from matplotlib.colors import to_rgb
+    from matplotlib.image import imread
+
+    image = imread(path)[..., :3]
+    return int(np.count_nonzero(np.all(np.abs(image - to_rgb(colour)) < 0.02, axis=-1)))
+
+
+def test_plot_draws_the_icr_and_the_wheel_velocities(tmp_path, capsys):
+    """A turn draws its ICR (purple) and the wheels' velocity arrows (blue); a pure translation has
+    no ICR to draw."""
+    turn, straight = tmp_path / "turn.png", tmp_path / "straight.png"
+    assert cli.main(["plot", "--mode", "CAR_LIKE", "--vx", "0.2", "--wz", "0.4", "--out", str(turn)]) == 0
+    assert cli.main(["plot", "--mode", "PARALLEL", "--vx", "0.2", "--vy", "0.1", "--out", str(straight)]) == 0
+    assert _pixels_of(turn, "tab:purple") > 20 and _pixels_of(turn, "tab:blue") > 20
+    assert _pixels_of(straight, "tab:purple") == 0 and _pixels_of(straight, "tab:blue") > 20

@@ -32,7 +32,9 @@ def test_grid_finds_the_parameters_that_made_the_reference(client):
     assert grid.rms.shape == (2, 2) and np.all(np.isfinite(grid.rms)), grid.rows
     assert grid.best == (SHARPNESS[1], DAMPING[0])
     assert grid.rms[1, 0] < 1e-6 < np.min(np.delete(grid.rms.ravel(), 2))
-    assert np.all(grid.wall_s > 0)
+    for row in grid.rows:  # each cell of the wall-time map is its own run's
+        i, j = SHARPNESS.index(row["sharpness"]), DAMPING.index(row["damping"])
+        assert grid.wall_s[i, j] == row["wall_s"] and grid.rms[i, j] == row["rms"]
     assert grid.as_dict()["best"]["rms_m"] == pytest.approx(grid.rms[1, 0])
 
 

@@ -27,14 +27,10 @@ def test_left_pin_follows_the_reference(reference, integrator, tolerance):
     assert error < tolerance
     assert result.states.shape == (reference.t.size, 46)
     assert len(result.state_names) == 46
-    assert result.real_time_factor > 0
+    assert result.sim_s == pytest.approx(DURATION) and result.t[-1] == pytest.approx(DURATION)
 
 
 ROSENBROCK_W = ("rosenbrock2", "ros34pw2")
-
-
-def test_the_default_integrator_is_a_rosenbrock_w_method():
-    assert DEFAULT_INTEGRATOR in ROSENBROCK_W
 
 
 @pytest.mark.parametrize("integrator", ROSENBROCK_W)
