@@ -3,15 +3,14 @@
 Run: scripts/run.sh python bench/bench_sim.py [--sections a,b] [--baseline REV]
 (writes bench/results/sim.json and prints it; --sections reruns some sections into the existing file).
 Every speed figure comes with an in-run baseline (the same M and F through sympy's lambdify with
-CSE and numpy, as a pure-Python implementation would do; the previous runtime built from git) so
-figures can be read as ratios; the accuracy of each integrator is the bogie pins' largest deviation
-from a tight-tolerance run.
+CSE and numpy, as a pure-Python implementation would do; a previous revision of the simulator built
+from git and run beside the current one) so figures can be read as ratios; the accuracy of each
+integrator is the bogie pins' largest deviation from a tight-tolerance run.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import subprocess
@@ -19,18 +18,19 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 from _results import publish
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
 REPO = Path(__file__).resolve().parent.parent
-RUNTIME = "ros2_ws/src/archimede_sim/archimede_sim/native/rhs.c"
 SLOW = ("rk45", "radau", "rk4")  # run once
-# The runtime (rhs.c) before issue 9's speed work: dense Cholesky and LU, two-pass contact scan, one
-# default tolerance pair for every configuration. `against_previous` builds it beside the current one.
+# The simulator before issue 9's speed work: dense Cholesky and LU, two-pass contact scan, one default
+# tolerance pair for every configuration. `against_previous` runs it (its packages exported from git,
+# in a process of their own, with their own defaults) beside the current one.
 BASELINE_REVISION = "6ffef6f"
-PREVIOUS_TOLERANCES = (1e-3, 3e-4)  # ros34pw2's default for every configuration then
+BASELINE_PACKAGES = ("archimede_description", "archimede_driver", "archimede_sim")
 REPEATS = 5  # interleaved runs of each configuration with each runtime (medians; the machine is shared)
 
 
@@ -81,13 +81,16 @@ def per_call(out: dict):
     x_ground[2] = 0.2
     n = 2000
 
-    def c_rhs(x):
+    h, stats = np.array([1e-4, 1.0]), np.zeros(3, dtype=np.int64)
+    solver = m.solver(1e-3, 1e-6, h, stats, sub=n, step=1e-9)  # n fixed steps of 1 ns
+
+    def c_rhs(x, model=m):
         y = x.copy()
-        return _best(lambda: m.rk4(y, 0.0, n, 1e-9), repeat=5) / (4 * n)
+        return _best(lambda: model.advance("rk4", y, 0.0, n * 1e-9, solver), repeat=5) / (4 * n)
 
     def c_implicit(x):
         y = x.copy()
-        return _best(lambda: m.implicit_euler(y, 0.0, n, 1e-9), repeat=5) / n
+        return _best(lambda: m.advance("implicit_euler", y, 0.0, n * 1e-9, solver), repeat=5) / n
 
     calls = {
         "rhs_no_contact_us": c_rhs(x_air) * 1e6,
@@ -101,8 +104,7 @@ def per_call(out: dict):
     from archimede_sim.extensions import steer_hub_compliance
 
     m_ext, _ = drop_model(extensions=(steer_hub_compliance(),))
-    y = x_ground.copy()
-    calls["rhs_with_extension_us"] = _best(lambda: m_ext.rk4(y, 0.0, n, 1e-9), repeat=5) / (4 * n) * 1e6
+    calls["rhs_with_extension_us"] = c_rhs(x_ground, m_ext) * 1e6
     calls["extension_overhead_ratio"] = calls["rhs_with_extension_us"] / calls["rhs_4_wheels_in_contact_us"]
     M, f = m.mass_and_force(x_ground)
     calls["numpy_solve_23_us"] = _best(lambda: np.linalg.solve(M, f), number=2000) * 1e6
@@ -202,19 +204,49 @@ def obstacle(out: dict):
     out["obstacle_2mps"] = rows
 
 
-@contextlib.contextmanager
-def _runtime_source(text: str):
-    """Models built inside use this runtime source (rhs.c) instead of the package's."""
-    from archimede_sim import model
+# Run in the previous revision's process: its configurations at their defaults, one per request line.
+_WORKER = """
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+import bench_sim
+runs = {name: run for name, run, _ in bench_sim._configurations()}
+for line in sys.stdin:
+    r = runs[line.strip()]()
+    print(json.dumps({"wall_s": r.wall_s, "sim_s": r.sim_s, "rtol": r.rtol, "atol": r.atol,
+                      "info": {k: v for k, v in r.info.items() if isinstance(v, (int, float))},
+                      "channels": {pin: r.channels[pin].tolist() for pin in ("Bl_z", "Br_z")}}), flush=True)
+"""
 
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "rhs.c"
-        path.write_text(text)
-        saved, model.RUNTIME_C = model.RUNTIME_C, path
-        try:
-            yield
-        finally:
-            model.RUNTIME_C = saved
+
+class _Previous:
+    """The simulator of `revision` (its packages exported from git) answering runs in its own process."""
+
+    def __init__(self, revision: str, tmp: Path):
+        paths = [f"ros2_ws/src/{p}" for p in BASELINE_PACKAGES]
+        archive = subprocess.run(["git", "archive", revision, *paths], cwd=REPO, capture_output=True)
+        if archive.returncode != 0:
+            raise RuntimeError(archive.stderr.decode(errors="replace").strip())
+        subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive.stdout, check=True)
+        src = tmp / "ros2_ws" / "src"
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([*(str(src / p) for p in BASELINE_PACKAGES),
+                                                            os.environ.get("PYTHONPATH", "")]),
+               "ARCHIMEDE_DESCRIPTION": str(src / "archimede_description" / "config" / "archimede.yaml")}
+        self.proc = subprocess.Popen([sys.executable, "-c", _WORKER, str(Path(__file__).resolve().parent)],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env)
+
+    def run(self, name: str):
+        self.proc.stdin.write(name + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"the previous revision's process ended on {name}")
+        data = json.loads(line)
+        channels = {pin: np.array(v) for pin, v in data.pop("channels").items()}
+        return SimpleNamespace(**data, channels=channels, real_time_factor=data["sim_s"] / data["wall_s"])
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait(timeout=60)
 
 
 def _configurations():
@@ -258,36 +290,40 @@ def _figures(results, reference) -> dict:
 
 
 def against_previous(out: dict, revision: str = BASELINE_REVISION):
-    """Every shipped configuration at its defaults, the current runtime against the previous one
-    (built from git, run with the defaults of then), interleaved run by run: median real-time factors,
-    the same-run ratio and both pins' largest deviation from a tight reference."""
-    shown = subprocess.run(["git", "show", f"{revision}:{RUNTIME}"], cwd=REPO, capture_output=True, text=True)
+    """Every shipped configuration at its defaults, the current simulator against the one of `revision`
+    (built from git, in its own process, run with the defaults of then), interleaved run by run: median
+    real-time factors, the same-run ratio and both pins' largest deviation from a tight reference."""
     rows: dict = {"baseline_revision": revision, "load_average_before": list(os.getloadavg())}
-    if shown.returncode != 0:
-        rows["baseline_unavailable"] = shown.stderr.strip()
-        out["against_previous"] = rows
-        return
-    previous = {"rtol": PREVIOUS_TOLERANCES[0], "atol": PREVIOUS_TOLERANCES[1]}
-    for name, run, tight in _configurations():
-        reference = run(**tight)
-        now, then = [], []
+    with tempfile.TemporaryDirectory() as tmp:
         try:
-            for _ in range(REPEATS):
-                now.append(run())
-                with _runtime_source(shown.stdout):
-                    then.append(run(**previous))
-        except RuntimeError as exc:  # the previous runtime no longer fits today's bindings
-            rows[name] = {"baseline_unavailable": str(exc)}
-            continue
-
-        rows[name] = {"current": _figures(now, reference), "previous": _figures(then, reference),
-                      "sim_s": now[0].sim_s, "reference": tight,
-                      "wall_ratio_current_over_previous_median":
-                          float(np.median([a.wall_s / b.wall_s for a, b in zip(now, then, strict=True)])),
-                      "cpu_ratio_current_over_previous_median":
-                          float(np.median([a.info["cpu_s"] / b.info["cpu_s"]
-                                           for a, b in zip(now, then, strict=True)]))}
-        print(name, rows[name], flush=True)
+            previous = _Previous(revision, Path(tmp))
+        except RuntimeError as exc:
+            rows["baseline_unavailable"] = str(exc)
+            out["against_previous"] = rows
+            return
+        try:
+            for name, run, tight in _configurations():
+                reference = run(**tight)
+                now, then = [], []
+                try:
+                    for _ in range(REPEATS):
+                        now.append(run())
+                        then.append(previous.run(name))
+                except RuntimeError as exc:  # the previous revision has no such configuration
+                    rows[name] = {"baseline_unavailable": str(exc)}
+                    previous.close()
+                    previous = _Previous(revision, Path(tmp) / name)
+                    continue
+                pairs = list(zip(now, then, strict=True))
+                rows[name] = {"current": _figures(now, reference), "previous": _figures(then, reference),
+                              "sim_s": now[0].sim_s, "reference": tight,
+                              "wall_ratio_current_over_previous_median":
+                                  float(np.median([a.wall_s / b.wall_s for a, b in pairs])),
+                              "cpu_ratio_current_over_previous_median":
+                                  float(np.median([a.info["cpu_s"] / b.info["cpu_s"] for a, b in pairs]))}
+                print(name, rows[name], flush=True)
+        finally:
+            previous.close()
     rows["load_average_after"] = list(os.getloadavg())
     out["against_previous"] = rows
 

@@ -10,7 +10,7 @@ setup(
     packages=find_packages(exclude=["test"]),
     # The model's C sources (generated and runtime) are compiled lazily at first use; the drop data
     # is the packaged real measurement.
-    package_data={PACKAGE: ["_generated/*.c", "_generated/*.md", "native/*.c", "native/*.h",
+    package_data={PACKAGE: ["_generated/*.c", "_generated/*.h", "_generated/*.md", "native/*.c", "native/*.h",
                             "data/drop-test-experiment/*"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),

@@ -5,7 +5,7 @@ every rover number left as a symbol `p[i]`; the numbers are passed at call time.
 changes damping, preloads or even geometry never re-derives or recompiles. The derivation stops at
 M(q) u' = F(q, u) (never a symbolic 23x23 solve) and at the wheel kinematics (centre, steer frame,
 partial velocities); springs, contact, friction, motors and the solve are hand-written C
-(`native/rhs.c`) that calls the generated functions.
+(`native/`, compiled as one unit from `native/runtime.c`) that calls the generated functions.
 
 Frames (see docs/sim-model.md): world N is REP 103 (x forward, y left, z up). The chassis frame B
 follows yaw (z), pitch (y), roll (x). The measured rover data (the authors' simulator) are given in

@@ -26,28 +26,57 @@ are a zero-order hold, so every integrator stops exactly at each period boundary
   tolerance). The default of the runners, the command line and the sweeps.
 - "rk4": fixed-step classic RK4 in C (explicit: the friction's stiffness needs 1e-5 s steps).
 
-Tolerances left as None take the integrator's default: rtol 1e-3, atol 1e-6 (the paper's) except
-where DEFAULT_TOLERANCES says otherwise.
+Each is a row of TABLE: its C entry (or scipy's method), its default tolerances (rtol 1e-3, atol
+1e-6, the paper's, unless the row says otherwise; tolerances left as None take them) and, for the
+fixed-step ones, its default step.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-INTEGRATORS = ("rk45", "dopri5", "radau", "implicit_euler", "rosenbrock2", "ros34pw2", "rk4")
+PAPER_TOLERANCES = (1e-3, 1e-6)  # (rtol, atol)
+
+
+@dataclass(frozen=True)
+class Integrator:
+    """One row of the integrator table: where it runs and what it does when not told otherwise."""
+
+    name: str
+    entry: str | None  # its period entry in the compiled runtime (native/integrators.c); None: scipy
+    tolerances: tuple[float, float] = PAPER_TOLERANCES  # default (rtol, atol)
+    step: float | None = None  # fixed-step methods: the default step [s]; None: error-controlled
+    scipy: str | None = None  # solve_ivp's method, for the ones that run in Python
+
+    @property
+    def compiled(self) -> bool:
+        """The whole motor loop runs in C (am_run) with it."""
+        return self.entry is not None
+
+
+# The one table: the command line's choices, the runners' defaults and am_run's entries come from it.
+TABLE = {i.name: i for i in (
+    Integrator("rk45", None, scipy="RK45"),
+    Integrator("dopri5", "am_period_dopri5"),
+    Integrator("radau", None, scipy="Radau"),
+    Integrator("implicit_euler", "am_period_implicit_euler", step=5e-5),
+    Integrator("rosenbrock2", "am_period_rosenbrock2", (1e-3, 1e-4)),
+    Integrator("ros34pw2", "am_period_ros34pw2", (1e-3, 3e-4)),
+    Integrator("rk4", "am_period_rk4", step=1e-5),
+)}
+INTEGRATORS = tuple(TABLE)
 DEFAULT_INTEGRATOR = "ros34pw2"
-DEFAULT_STEP = {"implicit_euler": 5e-5, "rk4": 1e-5}
-DEFAULT_TOLERANCES = {"rosenbrock2": (1e-3, 1e-4), "ros34pw2": (1e-3, 3e-4)}  # (rtol, atol)
-PAPER_TOLERANCES = (1e-3, 1e-6)
-COMPILED_LOOP = ("dopri5", "implicit_euler", "rosenbrock2", "ros34pw2", "rk4")  # whole motor loop in C
+DEFAULT_TOLERANCES = {name: i.tolerances for name, i in TABLE.items()}
+COMPILED_LOOP = tuple(name for name, i in TABLE.items() if i.compiled)  # whole motor loop in C
 
 
 def tolerances(name: str, rtol: float | None, atol: float | None) -> tuple[float, float]:
     """The (rtol, atol) a run uses: the given ones, else the integrator's defaults."""
-    default_rtol, default_atol = DEFAULT_TOLERANCES.get(name, PAPER_TOLERANCES)
+    default_rtol, default_atol = TABLE[name].tolerances
     return (default_rtol if rtol is None else float(rtol), default_atol if atol is None else float(atol))
 
 
@@ -56,15 +85,17 @@ class Stepper:
 
     def __init__(self, model, name: str, rtol: float | None = None, atol: float | None = None,
                  step: float | None = None):
-        if name not in INTEGRATORS:
+        if name not in TABLE:
             raise ValueError(f"integrator: must be one of {list(INTEGRATORS)}, got {name!r}")
         rtol, atol = tolerances(name, rtol, atol)
         if not (rtol > 0 and atol > 0):
             raise ValueError(f"rtol and atol must be positive, got rtol={rtol}, atol={atol}")
+        self.spec = TABLE[name]
         self.model, self.name, self.rtol, self.atol = model, name, rtol, atol
-        self.step = step if step is not None else DEFAULT_STEP.get(name)
+        self.step = step if step is not None else self.spec.step
         self._h = np.array([1e-4, 1.0])  # step; previous error (PI control)
         self.stats = np.zeros(3, dtype=np.int64)  # accepted, rejected, ros34pw2 periods taken by ROS2
+        self._solver = model.solver(rtol, atol, self._h, self.stats) if self.spec.compiled else None
         self._first_step = None
 
     def substeps(self, period: float) -> int:
@@ -76,22 +107,20 @@ class Stepper:
 
     def advance(self, x: np.ndarray, t0: float, t1: float) -> None:
         m = self.model
-        if self.name == "dopri5":
-            m.dopri(x, t0, t1, self._h, self.rtol, self.atol, self.stats)
-        elif self.name in ("rosenbrock2", "ros34pw2"):
-            m.rosenbrock(self.name, x, t0, t1, self._h, self.rtol, self.atol, self.stats)
-        elif self.name in DEFAULT_STEP:
-            n = self.substeps(t1 - t0)
-            getattr(m, self.name)(x, t0, n, (t1 - t0) / n)
-        else:
-            method = "RK45" if self.name == "rk45" else "Radau"
-            kwargs = {"jac": m.jacobian} if method == "Radau" else {}
-            first = None if self._first_step is None else min(self._first_step, 0.999 * (t1 - t0))
-            sol = solve_ivp(m.rhs, (t0, t1), x, method=method, rtol=self.rtol, atol=self.atol,
-                            first_step=first, **kwargs)
-            if not sol.success:
-                raise FloatingPointError(f"{method} failed between t={t0} and {t1}: {sol.message}")
-            x[:] = sol.y[:, -1]
-            # Restart the next period from about the last step size (solve_ivp forgets it).
-            if sol.t.size >= 2:
-                self._first_step = float(sol.t[-1] - sol.t[-2])
+        if self.spec.compiled:
+            if self.step:
+                n = self.substeps(t1 - t0)
+                self._solver.sub, self._solver.step = n, (t1 - t0) / n
+            m.advance(self.name, x, t0, t1, self._solver)
+            return
+        method = self.spec.scipy
+        kwargs = {"jac": m.jacobian} if method == "Radau" else {}
+        first = None if self._first_step is None else min(self._first_step, 0.999 * (t1 - t0))
+        sol = solve_ivp(m.rhs, (t0, t1), x, method=method, rtol=self.rtol, atol=self.atol,
+                        first_step=first, **kwargs)
+        if not sol.success:
+            raise FloatingPointError(f"{method} failed between t={t0} and {t1}: {sol.message}")
+        x[:] = sol.y[:, -1]
+        # Restart the next period from about the last step size (solve_ivp forgets it).
+        if sol.t.size >= 2:
+            self._first_step = float(sol.t[-1] - sol.t[-2])

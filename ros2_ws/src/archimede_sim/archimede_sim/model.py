@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import math
 import os
 import subprocess
 import tempfile
@@ -19,14 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from archimede_sim import derive
+from archimede_sim import derive, layout
 from archimede_sim.extensions import Extension, c_source, parameter_vector
+from archimede_sim.integrators import TABLE as INTEGRATOR_TABLE
 
 NDOF = derive.N_DOF
 NX = 2 * NDOF
 PACKAGE_DIR = Path(__file__).resolve().parent
-RUNTIME_C = PACKAGE_DIR / "native" / "rhs.c"
-SPRING_H = PACKAGE_DIR / "native" / "s_spring.h"  # eq. (1), pasted into rhs.c and the extensions
+NATIVE_DIR = PACKAGE_DIR / "native"  # the runtime: runtime.c, the one unit its parts are compiled as
+RUNTIME_C = NATIVE_DIR / "runtime.c"
 CFLAGS = ("-O3", "-shared", "-fPIC", "-std=c99", "-D_DEFAULT_SOURCE", "-fno-math-errno")
 # Penetration p of eq. (7) per contact arc: "centroid" (the paper's Fig. 7 and the authors' code:
 # at the arc's contact centroid, p = R - |centroid - centre|) or "depth" (the arc's deepest point).
@@ -40,45 +40,11 @@ _d = ctypes.c_double
 _dp = ctypes.POINTER(ctypes.c_double)
 
 
-class _Sim(ctypes.Structure):
-    _fields_ = [
-        ("p", _dp), ("ep", _dp),
-        ("m0", _d * 8), ("k_spring", _d * 8), ("sharpness", _d * 8), ("c_joint", _d * 8),
-        ("kg", _d), ("cg", _d), ("sigma", _d), ("damping_depth", _d), ("gam", _d * 6), ("radius", _d),
-        ("n_rim", ctypes.c_int), ("centroid_penetration", ctypes.c_int), ("n_contacts", ctypes.c_int),
-        ("heights", _dp), ("nx", ctypes.c_int), ("ny", ctypes.c_int),
-        ("x0", _d), ("y0", _d), ("dx", _d), ("dy", _d),
-        ("block_max", _dp), ("block_min", _dp),
-        ("block", ctypes.c_int), ("nbx", ctypes.c_int), ("nby", ctypes.c_int),
-        ("duty", _d * 8), ("tau_cap", _d * 8), ("stall_torque", _d), ("no_load_speed", _d),
-        ("n_rhs", ctypes.c_long),
-        ("mf", _d * (276 + NDOF)), ("L", _d * (NDOF * NDOF)), ("wk", _d * 600), ("Q", _d * NDOF),
-        ("D", _d * (NDOF * NDOF)), ("Kb", _d * 8), ("want_jac", ctypes.c_int),
-    ]
-
-
-_i8 = ctypes.c_int * 8
-_d8 = _d * 8
-
-
-class _Motors(ctypes.Structure):
-    """am_motors in native/rhs.c: the firmware's goal registers (SI at the shaft), its state and the
-    last tick's outputs, for eight motors in the model's order (steer fl..rr, drive fl..rr)."""
-
-    _fields_ = [
-        ("mode", _i8), ("enabled", _i8),
-        ("goal_position", _d8), ("goal_velocity", _d8), ("profile_velocity", _d8),
-        ("profile_acceleration", _d8), ("velocity_limit", _d8), ("current_limit", _d8),
-        ("goal_current", _d8), ("goal_duty", _d8),
-        ("pos_p", _d8), ("pos_i", _d8), ("pos_d", _d8), ("vel_p", _d8), ("vel_i", _d8),
-        ("ff1", _d8), ("ff2", _d8),
-        ("direction", _d8), ("offset", _d8),
-        ("stall_torque", _d), ("stall_current", _d), ("no_load_speed", _d),
-        ("rad_per_tick", _d), ("rad_s_per_unit", _d), ("duty_per_pwm", _d), ("control_period", _d),
-        ("position_trajectory", _d8), ("velocity_trajectory", _d8), ("accel_trajectory", _d8),
-        ("integral", _d8), ("was_active", _i8), ("last_mode", _i8),
-        ("duty", _d8), ("torque_cap", _d8), ("current", _d8),
-    ]
+# The structs crossing the seam, bound by name from their one description (archimede_sim.layout;
+# load_library checks every field against the compiled library's offsets).
+_Sim = layout.ctypes_struct(layout.AM_SIM)
+_Motors = layout.ctypes_struct(layout.AM_MOTORS)
+_Solver = layout.ctypes_struct(layout.AM_SOLVER)
 
 
 # MotorBank attribute -> am_motors field, for the registers and the firmware state.
@@ -109,13 +75,14 @@ def compiled_motors(bank, direction=None, offset=None) -> _Motors:
     m.direction[:] = [1.0] * 8 if direction is None else [float(v) for v in direction]
     m.offset[:] = [0.0] * 8 if offset is None else [float(v) for v in offset]
     lim = bank.limits
-    m.stall_torque, m.stall_current, m.no_load_speed = lim.stall_torque, lim.stall_current, lim.no_load_speed
-    m.rad_per_tick, m.rad_s_per_unit = units.RAD_PER_TICK, units.RAD_S_PER_VELOCITY_UNIT
-    m.duty_per_pwm, m.control_period = units.DUTY_PER_PWM_UNIT, mm.CONTROL_PERIOD
+    m.stall_torque[:] = [lim.stall_torque] * 8
+    m.stall_current[:] = [lim.stall_current] * 8
+    m.no_load_speed[:] = [lim.no_load_speed] * 8
+    m.rad_per_tick[:] = [units.RAD_PER_TICK] * 8
+    m.rad_s_per_unit[:] = [units.RAD_S_PER_VELOCITY_UNIT] * 8
+    m.duty_per_pwm[:] = [units.DUTY_PER_PWM_UNIT] * 8
+    m.control_period = mm.CONTROL_PERIOD
     return m
-
-
-C_METHODS = {"dopri5": 0, "implicit_euler": 1, "rk4": 2, "rosenbrock2": 3, "ros34pw2": 4}
 
 
 def cache_dir() -> Path:
@@ -124,11 +91,16 @@ def cache_dir() -> Path:
 
 
 def _sources(extensions: tuple[Extension, ...]) -> dict[str, str]:
-    if not derive.GENERATED_C.is_file():
-        raise FileNotFoundError(f"generated model source missing: {derive.GENERATED_C} "
-                                "(run python -m archimede_sim.derive)")
-    runtime = RUNTIME_C.read_text().replace('#include "s_spring.h"', SPRING_H.read_text())
-    return {"model.c": derive.GENERATED_C.read_text(), "rhs.c": runtime, "extensions.c": c_source(extensions)}
+    """Each translation unit's name and text; the runtime's text is its parts and headers joined
+    (what its object is keyed on), compiled from NATIVE_DIR with the generated header beside it."""
+    for generated in (derive.GENERATED_C, layout.HEADER):
+        if not generated.is_file():
+            raise FileNotFoundError(f"generated model source missing: {generated} "
+                                    "(run python -m archimede_sim.derive and python -m archimede_sim.layout)")
+    runtime = "\0".join(f"{path.name}\0{path.read_text()}" for path in
+                        sorted([*NATIVE_DIR.glob("*.[ch]"), layout.HEADER]) if path != RUNTIME_C)
+    return {"model.c": derive.GENERATED_C.read_text(), "runtime.c": RUNTIME_C.read_text() + "\0" + runtime,
+            "extensions.c": c_source(extensions)}
 
 
 def _digest(*parts: str) -> str:
@@ -148,16 +120,19 @@ def _run_gcc(args: list[str]) -> None:
 def _object(name: str, text: str) -> Path:
     """One source compiled to a cached object file. The generated model (seconds of gcc) is compiled
     once, so a new extension costs only its own small file and a link: trying candidate physics by
-    the dozen stays cheap."""
+    the dozen stays cheap. The runtime is compiled from its own files (it includes its parts)."""
     target = cache_dir() / "sim" / "obj" / f"{Path(name).stem}_{_digest(name, text)}.o"
     if target.is_file():
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        src = Path(tmp) / name
-        src.write_text(text)
+        if name == RUNTIME_C.name:
+            src, includes = RUNTIME_C, ["-I", str(NATIVE_DIR), "-I", str(layout.HEADER.parent)]
+        else:
+            src, includes = Path(tmp) / name, []
+            src.write_text(text)
         out = Path(tmp) / target.name
-        _run_gcc([*CFLAGS, "-c", "-o", str(out), str(src)])
+        _run_gcc([*CFLAGS, *includes, "-c", "-o", str(out), str(src)])
         os.replace(out, target)  # atomic: concurrent builders (sweep workers) never see half a file
     return target
 
@@ -185,6 +160,9 @@ def load_library(extensions: tuple[Extension, ...] = ()) -> ctypes.CDLL:
     lib = _LIBS.get(path)
     if lib is None:
         lib = ctypes.CDLL(str(path))
+        for struct, binding in ((layout.AM_SIM, _Sim), (layout.AM_MOTORS, _Motors),
+                                (layout.AM_SOLVER, _Solver)):
+            layout.check(lib, struct, binding)
         ptr = ctypes.POINTER(_Sim)
         lib.am_rhs.argtypes = [ptr, _d, _dp, _dp]
         lib.am_rhs.restype = ctypes.c_int
@@ -192,16 +170,12 @@ def load_library(extensions: tuple[Extension, ...] = ()) -> ctypes.CDLL:
         lib.am_jacobian.restype = ctypes.c_int
         lib.am_mass_and_force.argtypes = [ptr, _d, _dp, _dp, _dp]
         lib.am_mass_and_force.restype = None
-        lib.am_rk4.argtypes = [ptr, _dp, _d, ctypes.c_int, _d]
-        lib.am_rk4.restype = ctypes.c_int
-        lib.am_implicit_euler.argtypes = [ptr, _dp, _d, ctypes.c_int, _d]
-        lib.am_implicit_euler.restype = ctypes.c_int
-        for name in ("am_rosenbrock2", "am_ros34pw2"):
-            fn = getattr(lib, name)
-            fn.argtypes = [ptr, _dp, _d, _d, _dp, _d, _d, ctypes.POINTER(ctypes.c_long)]
-            fn.restype = ctypes.c_int
-        lib.am_dopri.argtypes = [ptr, _dp, _d, _d, _dp, _d, _d, _d, ctypes.POINTER(ctypes.c_long)]
-        lib.am_dopri.restype = ctypes.c_int
+        sptr = ctypes.POINTER(_Solver)
+        for spec in INTEGRATOR_TABLE.values():
+            if spec.compiled:
+                entry = getattr(lib, spec.entry)
+                entry.argtypes = [ptr, _dp, _d, _d, sptr]
+                entry.restype = ctypes.c_int
         lib.am_points_many.argtypes = [_dp, _dp, ctypes.c_int, _dp]
         lib.am_points_many.restype = None
         for name in ("am_wheel_kinematics", "am_points", "am_mass_centres"):
@@ -211,15 +185,8 @@ def load_library(extensions: tuple[Extension, ...] = ()) -> ctypes.CDLL:
         mptr = ctypes.POINTER(_Motors)
         lib.am_motor_duty.argtypes = [mptr, _dp, _dp, _d]
         lib.am_motor_duty.restype = None
-        lib.am_run.argtypes = [ptr, mptr, _dp, _d, ctypes.c_int, _d, ctypes.c_int, ctypes.c_int, _d, _d, _dp,
-                               ctypes.POINTER(ctypes.c_long), _dp, _dp]
+        lib.am_run.argtypes = [ptr, mptr, _dp, _d, ctypes.c_int, _d, ctypes.c_void_p, sptr, _dp, _dp]
         lib.am_run.restype = ctypes.c_int
-        lib.am_sizeof_motors.restype = ctypes.c_int
-        if lib.am_sizeof_motors() != ctypes.sizeof(_Motors):
-            raise RuntimeError("compiled motor law and its Python binding disagree on the layout")
-        lib.am_sizeof_sim.restype = ctypes.c_int
-        if lib.am_sizeof_sim() != ctypes.sizeof(_Sim):
-            raise RuntimeError("compiled model and its Python binding disagree on the state layout")
         _LIBS[path] = lib
     return lib
 
@@ -268,7 +235,6 @@ class Model:
         self.rover = rover
         self.extensions = tuple(extensions)
         self.lib = load_library(self.extensions)
-        self._rosenbrock = {"rosenbrock2": self.lib.am_rosenbrock2, "ros34pw2": self.lib.am_ros34pw2}
         self.p = model_parameters(rover)
         self.ep = np.array(parameter_vector(self.extensions, extension_values) or [0.0])
         self.extension_names = [f"{e.name}.{p}" for e in self.extensions for p in e.parameters]
@@ -294,7 +260,8 @@ class Model:
         for i, v in enumerate(gammas):
             s.gam[i] = float(v)
         s.radius = rover.geometry.wheel_radius
-        s.stall_torque, s.no_load_speed = rover.motors.stall_torque, rover.motors.no_load_speed
+        s.stall_torque[:] = [rover.motors.stall_torque] * 8
+        s.no_load_speed[:] = [rover.motors.no_load_speed] * 8
         s.n_rim = int(rim_samples)
         if penetration not in PENETRATION_MEASURES:
             raise ValueError(f"penetration: must be one of {PENETRATION_MEASURES}, got {penetration!r}")
@@ -398,42 +365,40 @@ class Model:
         return int(self.sim.n_rhs)
 
     # -- integrators over one control period ------------------------------------------------
-    def rk4(self, x: np.ndarray, t: float, n: int, h: float) -> None:
-        """Advance x in place by n fixed RK4 steps of h."""
-        done = self.lib.am_rk4(self._ptr, x.ctypes.data_as(_dp), t, n, h)
-        if done != n:
-            raise FloatingPointError(f"RK4 failed at step {done}")
+    def solver(self, rtol: float, atol: float, h: np.ndarray, stats: np.ndarray, sub: int = 1,
+               step: float = 0.0) -> _Solver:
+        """An integrator's settings for advance and run: tolerances, the carried step h ([step,
+        previous error]) and stats (3 int64: accepted, rejected, ROS2 periods), which must outlive
+        it; sub fixed steps of `step` for the fixed-step methods."""
+        if h.dtype != np.float64 or h.shape != (2,) or stats.dtype != np.int64 or stats.shape != (3,):
+            raise ValueError("h must be 2 float64 and stats 3 int64")
+        return _Solver(sub=int(sub), step=float(step), rtol=float(rtol), atol=float(atol),
+                       h=h.ctypes.data_as(_dp), stats=stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
 
-    def implicit_euler(self, x: np.ndarray, t: float, n: int, h: float) -> None:
-        done = self.lib.am_implicit_euler(self._ptr, x.ctypes.data_as(_dp), t, n, h)
-        if done != n:
-            raise FloatingPointError(f"implicit Euler failed at step {done}")
+    def entry(self, method: str) -> ctypes.c_void_p:
+        """The compiled period entry of integrator `method` (integrators.TABLE), for am_run."""
+        spec = INTEGRATOR_TABLE.get(method)
+        if spec is None or not spec.compiled:
+            compiled = [name for name, i in INTEGRATOR_TABLE.items() if i.compiled]
+            raise ValueError(f"integrator: the compiled loop needs one of {compiled}, got {method!r}")
+        return ctypes.cast(getattr(self.lib, spec.entry), ctypes.c_void_p)
 
-    def rosenbrock(self, method: str, x: np.ndarray, t0: float, t1: float, h: np.ndarray, rtol: float,
-                   atol: float, stats: np.ndarray) -> None:
-        """Advance x in place from t0 to t1 with the adaptive Rosenbrock-W `method` (rosenbrock2 or
-        ros34pw2); h carries [step, previous error] between calls."""
-        ok = self._rosenbrock[method](self._ptr, x.ctypes.data_as(_dp), t0, t1, h.ctypes.data_as(_dp),
-                                      rtol, atol, stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
-        if not ok:
-            raise FloatingPointError(f"Rosenbrock-W {method} failed between t={t0} and {t1}")
+    def advance(self, method: str, x: np.ndarray, t0: float, t1: float, solver: _Solver) -> None:
+        """Advance x in place from t0 to t1 with the compiled integrator `method`, torques held."""
+        self.entry(method)  # names a wrong method
+        fn = getattr(self.lib, INTEGRATOR_TABLE[method].entry)
+        if not fn(self._ptr, x.ctypes.data_as(_dp), t0, t1, ctypes.byref(solver)):
+            raise FloatingPointError(f"{method} failed between t={t0} and {t1}")
 
     def run(self, motors: _Motors, x: np.ndarray, t0: float, n: int, period: float, method: str,
             substeps: int, rtol: float, atol: float, h: np.ndarray, stats: np.ndarray):
         """n control periods entirely in C; returns (states (n, NX), contacts (n,)). x is advanced."""
         out = np.zeros((n, NX))
         contacts = np.zeros(n)
+        solver = self.solver(rtol, atol, h, stats, substeps, period / substeps)
         done = self.lib.am_run(self._ptr, ctypes.byref(motors), x.ctypes.data_as(_dp), t0, n, period,
-                               C_METHODS[method], substeps, rtol, atol, h.ctypes.data_as(_dp),
-                               stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)), out.ctypes.data_as(_dp),
+                               self.entry(method), ctypes.byref(solver), out.ctypes.data_as(_dp),
                                contacts.ctypes.data_as(_dp))
         if done != n:
             raise FloatingPointError(f"{method} failed at t={t0 + (done + 1) * period:.4f} s")
         return out, contacts
-
-    def dopri(self, x: np.ndarray, t0: float, t1: float, h: np.ndarray, rtol: float, atol: float,
-              stats: np.ndarray, hmax: float = math.inf) -> None:
-        ok = self.lib.am_dopri(self._ptr, x.ctypes.data_as(_dp), t0, t1, h.ctypes.data_as(_dp), rtol, atol,
-                               hmax, stats.ctypes.data_as(ctypes.POINTER(ctypes.c_long)))
-        if not ok:
-            raise FloatingPointError(f"Dormand-Prince failed between t={t0} and {t1}")

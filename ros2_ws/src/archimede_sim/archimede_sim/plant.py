@@ -34,7 +34,7 @@ from archimede_driver.motor_model import MotorBank, MotorLimits
 from archimede_sim.derive import COORDINATES
 from archimede_sim.friction import makkar_gammas
 from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper
-from archimede_sim.model import BANK_FIELDS, C_METHODS, NDOF, Model, compiled_motors
+from archimede_sim.model import BANK_FIELDS, NDOF, Model, compiled_motors
 from archimede_sim.scenarios import CONTROL_PERIOD, rest_state, simulate
 from archimede_sim.terrain import Terrain
 
@@ -45,7 +45,6 @@ JOINT_NAMES = tuple(COORDINATES[6:])  # every joint of the model: bogie, S-struc
 SETTLE_S = 0.3  # s on the ground, motors holding, before the bus takes over
 HEAT_EVERY_S = 0.05  # s of simulated time between updates of the motors' temperatures
 _dp = ctypes.POINTER(ctypes.c_double)
-_lp = ctypes.POINTER(ctypes.c_long)
 
 
 @dataclass(frozen=True)
@@ -145,11 +144,11 @@ class SimEngine:
         self.physics_step = CONTROL_PERIOD
         self.integrator = integrator
         stepper = Stepper(self.model, integrator)
-        self._rtol, self._atol = stepper.rtol, stepper.atol
-        self._substeps = stepper.substeps(CONTROL_PERIOD) if stepper.step else 1
+        substeps = stepper.substeps(CONTROL_PERIOD) if stepper.step else 1
         self._h, self._stats = stepper.h, stepper.stats
-        self._pointers = (self.x.ctypes.data_as(_dp), self._h.ctypes.data_as(_dp),
-                          self._stats.ctypes.data_as(_lp))
+        self._solver = self.model.solver(stepper.rtol, stepper.atol, self._h, self._stats, substeps,
+                                         CONTROL_PERIOD / substeps)
+        self._call = (self.x.ctypes.data_as(_dp), self.model.entry(integrator), ctypes.byref(self._solver))
         limits = MotorLimits.from_rover(rover)
         direction, offset = np.ones(8), np.zeros(8)
         direction[self.sim_index], offset[self.sim_index] = self.direction, self.offset
@@ -198,10 +197,9 @@ class SimEngine:
             return
         u0 = self.x[NDOF:NDOF + 3].copy()
         start = time.perf_counter()
-        x_p, h_p, stats_p = self._pointers
-        done = self.model.lib.am_run(
-            self.model._ptr, self._firmware_p, x_p, self.time, n, CONTROL_PERIOD,
-            C_METHODS[self.integrator], self._substeps, self._rtol, self._atol, h_p, stats_p, None, None)
+        x_p, entry, solver = self._call
+        done = self.model.lib.am_run(self.model._ptr, self._firmware_p, x_p, self.time, n, CONTROL_PERIOD,
+                                     entry, solver, None, None)
         self.wall_stepping_s += time.perf_counter() - start
         if done != n:
             failed = self.time + (done + 1) * CONTROL_PERIOD

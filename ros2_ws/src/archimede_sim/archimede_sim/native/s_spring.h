@@ -1,4 +1,4 @@
-/* The S-structure spring law, eq. (1) of the paper, written once: the compiled model (rhs.c) and
+/* The S-structure spring law, eq. (1) of the paper, written once: the compiled runtime (forces.c) and
  * every extension (pasted into their prelude by archimede_sim.extensions) call this one function.
  *
  *   tau(beta) = -(2 m0 / pi) atan(f beta) - k beta     (restoring torque on the module joint)
