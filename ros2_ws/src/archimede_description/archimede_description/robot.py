@@ -214,12 +214,14 @@ def _leg(rover, w: str, sx: int, sy: int, bogie: str, bar: float, links: list, j
     motors = rover.motors
     links.append(Link(steer))
     joints.append(Joint(steer_joint(w), "revolute", mod2, steer, Origin(centre, hub), (0.0, 0.0, 1.0),
-                        (limit.lower, limit.upper, motors.stall_torque, rover.steering.max_rate)))
+                        (limit.lower, limit.upper, motors.model("steer").stall_torque,
+                         rover.steering.max_rate)))
     tyre = Visual("cylinder", (g.wheel_radius, g.wheel_width), Origin(rpy=(math.pi / 2, 0.0, 0.0)), "tyre")
     spoke = Visual("box", (2.0 * g.wheel_radius, g.wheel_width * 1.1, bar), Origin(), "marker")
     links.append(Link(wheel, Inertial(wh.mass, Origin(rpy=LEG_AXES), _inertia(wh.inertia)), (tyre, spoke)))
     joints.append(Joint(drive_joint(w), "continuous", steer, wheel, Origin(), (0.0, 1.0, 0.0),
-                        (-math.inf, math.inf, motors.stall_torque, rover.steering.max_wheel_rate)))
+                        (-math.inf, math.inf, motors.model("drive").stall_torque,
+                         rover.steering.max_wheel_rate)))
 
 
 def _f(v: float) -> str:

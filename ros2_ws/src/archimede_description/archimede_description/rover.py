@@ -171,12 +171,27 @@ class VelocityGains:
 
 
 @dataclass(frozen=True, kw_only=True)
+class MotorModel:
+    """One motor model's envelope at the supply voltage, SI at the output shaft."""
+
+    no_load_speed: float = bounded(gt=0.0)  # rad/s
+    stall_torque: float = bounded(gt=0.0)  # N m
+    stall_current: float = bounded(gt=0.0)  # A at stall torque
+
+
+@dataclass(frozen=True, kw_only=True)
+class MotorRole:
+    model: str  # a key of Motors.models
+
+
+ROLES = ("steer", "drive")
+
+
+@dataclass(frozen=True, kw_only=True)
 class Motors:
-    model: str
-    model_number: int = bounded(ge=0, le=0xFFFF)  # two bytes in the control table
-    no_load_speed: float = bounded(gt=0.0)
-    stall_torque: float = bounded(gt=0.0)
-    stall_current: float = bounded(gt=0.0)
+    steer: MotorRole
+    drive: MotorRole
+    models: dict[str, MotorModel]
     supply_voltage: float = bounded(gt=0.0)
     baudrate: int = bounded(gt=0, le=10_500_000)  # bit/s; the fastest Dynamixel bus of any model
     drive_velocity_gains: VelocityGains
@@ -184,6 +199,11 @@ class Motors:
 
     def validate(self, key: str) -> None:
         _require_wheels(f"{key}.wheels", self.wheels)
+        for role in ROLES:
+            name = getattr(self, role).model
+            if name not in self.models:
+                raise DescriptionError(f"{key}.{role}.model",
+                                       f"{key_text(name)} is not one of {key}.models ({sorted(self.models)})")
         seen: dict[int, str] = {}
         for w in WHEELS:
             for role in ("steer_id", "drive_id"):
@@ -197,6 +217,18 @@ class Motors:
         """Every motor ID, steer motors first, each group in WHEELS order."""
         return tuple(self.wheels[w].steer_id for w in WHEELS) + tuple(
             self.wheels[w].drive_id for w in WHEELS)
+
+    def model_name(self, role: str) -> str:
+        """The model of the `role` ("steer" or "drive") motors."""
+        return getattr(self, role).model
+
+    def model(self, role: str) -> MotorModel:
+        """The envelope of the `role` ("steer" or "drive") motors."""
+        return self.models[self.model_name(role)]
+
+    def model_names(self) -> tuple[str, ...]:
+        """Each motor's model, in ids() order (steer motors, then drive motors)."""
+        return tuple(self.model_name(role) for role in ROLES for _ in WHEELS)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -9,6 +9,7 @@
 #         leaves out.
 #   [KL]  the authors' kinematics library (rover4ws-kinematics): steering end-stops.
 #   [XM]  ROBOTIS XM430-W350 e-manual.
+#   [X5]  ROBOTIS XM540-W270 e-manual.
 # Wheel names: fl (front left), fr (front right), rl (rear left), rr (rear right).
 # Axes of the body data (inertias, centre-of-mass offsets, wheel offset): as measured for the
 # authors' simulator, x to the rover's right, y forward, z up (docs/sim-model.md draws them);
@@ -94,12 +95,20 @@ friction:
   v_kinetic: 2.0e-3        # m/s, v_k: friction transition velocity
 
 motors:
-  # DYNAMIXEL XM430-W350 behind the OpenCR [XM]
-  model: XM430-W350
-  model_number: 1020
-  no_load_speed: 4.817     # rad/s (46 rpm at 12 V)
-  stall_torque: 4.1        # N m at 12 V
-  stall_current: 2.3       # A at stall torque, 12 V [XM]
+  # DYNAMIXEL X-series motors behind the OpenCR: the model of each role (steer and drive may differ;
+  # the driver refuses a motor whose pinged model number is not its role's), and each model's
+  # envelope at the supply voltage. The driver holds each model's control table.
+  steer: {model: XM430-W350}
+  drive: {model: XM430-W350}
+  models:
+    XM430-W350:              # [XM]
+      no_load_speed: 4.817   # rad/s (46 rpm at 12 V)
+      stall_torque: 4.1      # N m at 12 V
+      stall_current: 2.3     # A at stall torque, 12 V
+    XM540-W270:              # [X5]
+      no_load_speed: 3.1416  # rad/s (30 rpm at 12 V)
+      stall_torque: 10.6     # N m at 12 V
+      stall_current: 4.4     # A at stall torque, 12 V
   supply_voltage: 12.0     # V
   baudrate: 1000000        # bit/s on the Dynamixel bus
   # The drive motors' velocity loop, tuned for the loaded rover: at cruise the loop's integral

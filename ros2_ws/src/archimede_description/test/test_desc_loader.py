@@ -40,10 +40,14 @@ def test_steering_limits_are_the_asymmetric_published_defaults():
         assert (lim[w].lower, lim[w].upper) == (-0.5875, 1.6057)
 
 
-def test_motor_limits_match_the_xm430_datasheet():
+def test_each_role_names_a_model_whose_figures_match_its_datasheet():
     motors = load_rover().motors
-    assert motors.no_load_speed == pytest.approx(46 * 2 * math.pi / 60, rel=1e-3)
-    assert motors.stall_torque == 4.1
+    assert motors.model_name("steer") == motors.model_name("drive") == "XM430-W350"
+    xm430, xm540 = motors.models["XM430-W350"], motors.models["XM540-W270"]
+    assert xm430.no_load_speed == pytest.approx(46 * 2 * math.pi / 60, rel=1e-3)
+    assert xm540.no_load_speed == pytest.approx(30 * 2 * math.pi / 60, rel=1e-4)
+    assert (xm430.stall_torque, xm540.stall_torque) == (4.1, 10.6)
+    assert motors.model_names() == ("XM430-W350",) * 8
 
 
 @pytest.mark.parametrize(("edit", "key", "reason"), [
@@ -56,6 +60,7 @@ def test_motor_limits_match_the_xm430_datasheet():
     (lambda d: d["steering"]["limits"].pop("rr"), "steering.limits.rr", "missing"),
     (lambda d: d["motors"]["wheels"]["fr"].__setitem__("drive_id", 4), "motors.wheels.fr.drive_id",
      "already used"),
+    (lambda d: d["motors"]["drive"].__setitem__("model", "MX-64"), "motors.drive.model", "is not one of"),
     (lambda d: d["motors"]["wheels"]["fr"].__setitem__("drive_direction", 0),
      "motors.wheels.fr.drive_direction", "one of"),
     (lambda d: d["friction"].__setitem__("mu_kinetic", 0.5), "friction.mu_kinetic", "must not exceed"),

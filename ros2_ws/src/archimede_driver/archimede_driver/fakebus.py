@@ -1,4 +1,4 @@
-"""Eight XM430-W350s on one Protocol 2.0 bus, as bytes in and timed bytes out (no I/O here).
+"""X-series motors (each with its model's table) on one Protocol 2.0 bus: bytes in, timed bytes out (no I/O).
 
 `FakeBus.handle` takes one decoded instruction packet and returns the status packets the
 devices would put on the wire, each with the time after the instruction's last byte at which
@@ -32,7 +32,7 @@ from archimede_driver.motor_engine import (
     FreeShaftEngine,
 )
 from archimede_driver.motor_link import MotorLink, couple
-from archimede_driver.motor_model import MotorLimits, OperatingMode
+from archimede_driver.motor_model import MotorLimits, OperatingMode, motor_limits, per_motor
 from archimede_driver.protocol import HardwareError, Instruction
 
 BITS_PER_BYTE = 10  # start + 8 data + stop
@@ -80,7 +80,10 @@ _REGISTERS = np.dtype({
     "offsets": [r.address for r in ct.REGISTERS.values()],
     "itemsize": ct.TABLE_SIZE,
 })
-_DEFAULT_TABLE = np.frombuffer(bytes(ct.default_table()), np.uint8)
+
+def _factory(table: ct.ControlTable) -> np.ndarray:
+    """A model's control table as it leaves the factory."""
+    return np.frombuffer(bytes(table.default_table()), np.uint8)
 _INDIRECT_DATA = np.array(sorted(ct.INDIRECT_DATA))  # indirect data bytes, and their address registers
 _INDIRECT_ADDRESS_LOW = np.array([ct.INDIRECT_DATA[a] for a in _INDIRECT_DATA])
 _INDIRECT_ADDRESS_HIGH = _INDIRECT_ADDRESS_LOW + 1
@@ -164,11 +167,14 @@ class Faults:
 
 
 class FakeDevice:
-    """One XM430-W350's control table and the rules its firmware applies to it."""
+    """One motor's control table (its model's: model number, defaults, ranges) and the rules its
+    firmware applies to it."""
 
-    def __init__(self, motor_id: int, baud_code: int, mem: np.ndarray | None = None):
-        self.mem = mem if mem is not None else _DEFAULT_TABLE.copy()  # a row of the bus's tables
-        self.mem[:] = _DEFAULT_TABLE
+    def __init__(self, motor_id: int, baud_code: int, table: ct.ControlTable, mem: np.ndarray | None = None):
+        self.table = table
+        self._factory = _factory(self.table)
+        self.mem = mem if mem is not None else self._factory.copy()  # a row of the bus's tables
+        self.mem[:] = self._factory
         self._index_key, self._index_cache = b"", None
         self._set("id", motor_id)
         self._set("baud_rate", baud_code)
@@ -202,13 +208,13 @@ class FakeDevice:
 
     def reboot(self) -> None:
         eeprom = self.mem[:64].copy()
-        self.mem[:] = _DEFAULT_TABLE
+        self.mem[:] = self._factory
         self.mem[:64] = eeprom
         self.registered = None
 
     def factory_reset(self, option: int) -> None:
         keep_id, keep_baud = self.get("id"), self.get("baud_rate")
-        self.mem[:] = _DEFAULT_TABLE
+        self.mem[:] = self._factory
         if option in (0x01, 0x02):
             self._set("id", keep_id)
         if option == 0x02:
@@ -259,7 +265,7 @@ class FakeDevice:
         if address < 0 or end > ct.TABLE_SIZE:
             return p.AccessError.code
         torque_on = tripped = None  # read once, and only if a register asks
-        for r in ct.registers_in(address, len(data)):
+        for r in self.table.registers_in(address, len(data)):
             if r.address < address or r.address + r.size > end:
                 return p.DataLengthError.code
             if not r.writable:
@@ -308,7 +314,7 @@ class FakeDevice:
         self.mem[address : address + len(data)] = np.frombuffer(data, np.uint8)
         if self.get("operating_mode") != old_mode:
             for name in _MODE_RESET_REGISTERS:
-                self._set(name, ct.reg(name).default)
+                self._set(name, self.table.reg(name).default)
             self._set("goal_pwm", self.get("pwm_limit"))
             self._set("goal_current", self.get("current_limit"))
 
@@ -320,7 +326,7 @@ class FakeBus:
         self,
         ids: Iterable[int] = range(1, 9),
         baudrate: int = 1_000_000,
-        limits: MotorLimits | None = None,
+        limits: MotorLimits | tuple[MotorLimits, ...] | None = None,
         *,
         engine=None,
         link: MotorLink | None = None,
@@ -334,12 +340,14 @@ class FakeBus:
         self.baudrate = baudrate
         self.tables = np.zeros((len(ids), ct.TABLE_SIZE), np.uint8)
         self.registers = self.tables.view(_REGISTERS)[:, 0]  # (n,) records, one field per register
-        self.devices = [FakeDevice(i, code, self.tables[k]) for k, i in enumerate(ids)]
         if limits is None:
             from archimede_description import load_rover
 
-            limits = MotorLimits.from_rover(load_rover())
-        self.limits = limits
+            limits = motor_limits(load_rover(), ids)
+        self.limits = per_motor(limits, len(ids))  # each motor answers as its model
+        self.devices = [FakeDevice(i, code, ct.table(self.limits[k].model), self.tables[k])
+                        for k, i in enumerate(ids)]
+        self._supply = np.array([v.supply_voltage for v in self.limits])
         if engine is None and link is None:
             engine = FreeShaftEngine(limits, len(ids), physics_step=physics_step, start_time=start_time)
         if link is not None and link.n != len(ids):
@@ -455,7 +463,7 @@ class FakeBus:
             np.rint(out["velocity_trajectory"] / units.RAD_S_PER_VELOCITY_UNIT), *_INT32)
         r["present_current"] = np.clip(np.rint(out["current"] / units.AMP_PER_CURRENT_UNIT), -32768, 32767)
         r["present_pwm"] = np.clip(np.rint(out["duty"] / units.DUTY_PER_PWM_UNIT), -32768, 32767)
-        r["present_input_voltage"] = round(self.limits.supply_voltage / units.VOLT_PER_VOLTAGE_UNIT)
+        r["present_input_voltage"] = np.rint(self._supply / units.VOLT_PER_VOLTAGE_UNIT)
         r["present_temperature"] = np.clip(np.rint(out["temperature"]), 0, 255)
         r["moving"] = np.abs(r["present_velocity"].astype(np.int64)) > r["moving_threshold"]
         r["realtime_tick"] = int(self.now * 1000) % 32768

@@ -1,4 +1,4 @@
-"""`archimede fakebus`: serve eight fake XM430-W350s on a pseudo-terminal until interrupted.
+"""`archimede fakebus`: serve eight fake motors (each its role's model) on a pty until interrupted.
 
 The motors' free shafts step in this process; the bus's protocol side answers from a process of
 its own (`bus_host`), so replies keep the motors' timing however busy the machine is. With
@@ -19,7 +19,7 @@ from archimede_driver.bus_host import BusHost, default_link
 from archimede_driver.fakebus_server import engine_chunk
 from archimede_driver.fault_control import parse_ids
 from archimede_driver.motor_engine import FreeShaftEngine
-from archimede_driver.motor_model import MotorLimits
+from archimede_driver.motor_model import motor_limits
 
 
 def _baud(text: str) -> int:
@@ -44,7 +44,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--realtime", action="store_true",
                         help="ask for real-time scheduling of the responder (needs privileges)")
     args = parser.parse_args(argv)
-    engine = FreeShaftEngine(MotorLimits.from_rover(rover), len(args.ids))
+    try:  # each motor as its role's model
+        limits = motor_limits(rover, args.ids)
+    except ValueError as err:
+        print(f"archimede fakebus: --ids: {err}", file=sys.stderr)
+        return 2
+    engine = FreeShaftEngine(limits, len(args.ids))
     host = BusHost(engine, args.ids, args.baud, args.link or default_link("fakebus"),
                    chunk=engine_chunk(engine.physics_step), control=args.control, realtime=args.realtime)
     stop = threading.Event()

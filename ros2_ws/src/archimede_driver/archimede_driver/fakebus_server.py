@@ -305,7 +305,8 @@ def main(argv: list[str] | None = None) -> int:
         control = threading.Thread(target=serve_control, args=(server, args.control, server._stop),
                                    daemon=True)
         control.start()
-    print(f"{args.name}: {len(args.ids)} XM430-W350 (ids {args.ids}) at {args.baud} bit/s on {args.link}"
+    print(f"{args.name}: {len(args.ids)} motors ({', '.join(sorted({d.table.model for d in bus.devices}))}, "
+          f"ids {args.ids}) at {args.baud} bit/s on {args.link}"
           f" -> {server.device}{scheduling}", flush=True)
     while not server._stop.wait(0.5):
         if os.getppid() != parent:

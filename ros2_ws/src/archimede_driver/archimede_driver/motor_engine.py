@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from archimede_driver.motor_model import MotorBank, MotorLimits, MotorPlant
+from archimede_driver.motor_model import MotorBank, MotorLimits, MotorPlant, per_motor
 
 INPUTS = (
     "mode", "torque_enabled", "goal_position", "goal_velocity", "profile_velocity", "profile_acceleration",
@@ -54,8 +54,9 @@ def load_bank(bank: MotorBank, inputs: np.ndarray) -> None:
 class Thermal:
     """Winding temperatures from the motors' currents (I^2 R heating, first-order loss)."""
 
-    def __init__(self, limits: MotorLimits, n: int):
-        self.resistance = limits.supply_voltage / limits.stall_current  # winding, at stall
+    def __init__(self, limits: MotorLimits | tuple[MotorLimits, ...], n: int):
+        limits = per_motor(limits, n)
+        self.resistance = np.array([v.supply_voltage / v.stall_current for v in limits])  # winding, at stall
         self.temperature = np.full(n, AMBIENT_TEMPERATURE)
 
     def heat(self, current: np.ndarray, dt: float) -> None:
@@ -64,15 +65,16 @@ class Thermal:
 
 
 class FreeShaftEngine:
-    """N unloaded XM430 shafts: the firmware loops (`MotorBank`) on a `MotorPlant`."""
+    """N unloaded X-series shafts: the firmware loops (`MotorBank`) on a `MotorPlant`."""
 
-    def __init__(self, limits: MotorLimits, n: int, plant=None, physics_step: float = PHYSICS_STEP,
+    def __init__(self, limits: MotorLimits | tuple[MotorLimits, ...], n: int, plant=None,
+                 physics_step: float = PHYSICS_STEP,
                  start_time: float = 0.0):
         if not (math.isfinite(physics_step) and physics_step > 0.0):
             raise ValueError(f"physics_step must be a positive number of seconds, got {physics_step!r}")
         if not math.isfinite(start_time):
             raise ValueError(f"start_time must be finite, got {start_time!r}")
-        self.limits = limits
+        self.limits = per_motor(limits, n)
         self.n = n
         self.physics_step = float(physics_step)
         self.bank = MotorBank(limits, n)

@@ -1,4 +1,5 @@
-"""The XM430-W350 as a torque source: its firmware's loops, its DC motor, and a small plant.
+"""An X-series motor (XM430-W350, XM540-W270) as a torque source: its firmware's loops, its DC motor,
+and a small plant.
 
 Shared by the fake bus (which integrates `MotorPlant`) and the simulator (which integrates the
 rover's joints itself and only asks `MotorBank.torque` what the motors push with). Everything is
@@ -7,7 +8,8 @@ converted (ROBOTIS e-manual: K_P P = P(TBL)/128, K_P I = I(TBL)/65536, K_P D = D
 K_V P = P(TBL)/128, K_V I = I(TBL)/65536; errors in ticks or 0.229 rpm units, output in PWM units
 where 885 is full duty).
 
-The motor is a DC motor behind a 353.5:1 gearbox driven by PWM from the supply: at duty d the
+Each motor has its own model's envelope (`MotorLimits`; steer and drive motors may differ). The
+motor is a DC motor behind a gearbox (353.5:1 in the XM430-W350) driven by PWM from the supply: at duty d the
 output torque is stall_torque * (d - w / no_load_speed), which is the torque-speed line scaled by
 the voltage, so |tau| <= stall_torque * (1 - |w| / no_load_speed) whenever it motors. Current is
 proportional to torque (stall current at stall torque) and is clipped at the current limit.
@@ -66,6 +68,7 @@ class MotorLimits:
     stall_torque: float  # N m
     stall_current: float  # A at stall torque
     supply_voltage: float  # V
+    model: str  # the model's name: its control table is control_table.table(model)
 
     def __post_init__(self) -> None:
         for name in ("no_load_speed", "stall_torque", "stall_current", "supply_voltage"):
@@ -74,28 +77,51 @@ class MotorLimits:
                 raise ValueError(f"MotorLimits.{name} must be a positive finite number, got {value!r}")
 
     @classmethod
-    def from_rover(cls, rover) -> MotorLimits:
-        m = rover.motors
+    def from_rover(cls, rover, role: str) -> MotorLimits:
+        """The envelope of the `role` ("steer" or "drive") motors of the description."""
+        m = rover.motors.model(role)
         return cls(
             no_load_speed=float(m.no_load_speed),
             stall_torque=float(m.stall_torque),
             stall_current=float(m.stall_current),
-            supply_voltage=float(m.supply_voltage),
+            supply_voltage=float(rover.motors.supply_voltage),
+            model=rover.motors.model_name(role),
         )
 
     @property
     def torque_per_amp(self) -> float:
         return self.stall_torque / self.stall_current
 
-    def shaft_torque(self, duty, velocity, cap):
-        """The DC motor's torque-speed line at PWM `duty` and shaft `velocity` [rad/s], limited to
-        +-`cap` [N m]: what the firmware's duty gives at any instant (the simulator evaluates it
-        continuously, MotorBank once per step)."""
-        return _clip(self.stall_torque * (duty - velocity / self.no_load_speed), cap)
+
+
+def motor_limits(rover, ids=None) -> tuple[MotorLimits, ...]:
+    """Each motor's envelope, for `ids` (default: the description's, steer motors then drive motors):
+    its role's model. An ID the description does not give a role raises ValueError."""
+    motors = rover.motors
+    roles = {w.steer_id: "steer" for w in motors.wheels.values()}
+    roles.update({w.drive_id: "drive" for w in motors.wheels.values()})
+    ids = motors.ids() if ids is None else tuple(ids)
+    unknown = [i for i in ids if i not in roles]
+    if unknown:
+        raise ValueError(f"motor ids {unknown} have no role in the rover description "
+                         f"(it has {sorted(roles)})")
+    by_role = {role: MotorLimits.from_rover(rover, role) for role in ("steer", "drive")}
+    return tuple(by_role[roles[i]] for i in ids)
+
+
+def per_motor(limits: MotorLimits | tuple[MotorLimits, ...], n: int) -> tuple[MotorLimits, ...]:
+    """`limits` for each of n motors: one envelope for all, or one each."""
+    if isinstance(limits, MotorLimits):
+        return (limits,) * n
+    limits = tuple(limits)
+    if len(limits) != n or not all(isinstance(v, MotorLimits) for v in limits):
+        raise ValueError(f"need one MotorLimits or {n} of them, got {len(limits)}")
+    return limits
 
 
 class MotorBank:
-    """N XM430 controllers, vectorised: goal registers in, output-shaft torque out.
+    """N X-series controllers, vectorised: goal registers in, output-shaft torque out; each motor
+    with its own model's envelope (one MotorLimits for all, or one each).
 
     Attributes are numpy arrays of shape (N,) that callers write directly (the fake bus writes
     them from the control table). Gains are in control-table units, as the firmware holds them;
@@ -106,19 +132,27 @@ class MotorBank:
     clip(stall_torque * (duty - w / no_load_speed), torque_cap) at each instant's speed w.
     """
 
-    def __init__(self, limits: MotorLimits, n: int):
+    def __init__(self, limits: MotorLimits | tuple[MotorLimits, ...], n: int):
         if n < 1:
             raise ValueError(f"MotorBank needs at least one motor, got n={n}")
-        self.limits = limits
+        self.limits = per_motor(limits, n)
         self.n = n
+        # Each motor's model: its DC motor's line (arrays, so mixed models cost nothing in the loop).
+        self.stall_torque = np.array([v.stall_torque for v in self.limits])
+        self.stall_current = np.array([v.stall_current for v in self.limits])
+        self.no_load_speed = np.array([v.no_load_speed for v in self.limits])
+        self.torque_per_amp = self.stall_torque / self.stall_current
+        from archimede_driver.control_table import table
+
+        factory_current_limit = np.array([table(v.model).reg("current_limit").default for v in self.limits])
         self.mode = np.full(n, int(OperatingMode.POSITION), dtype=np.int64)
         self.torque_enabled = np.zeros(n, dtype=bool)
         self.goal_position = np.zeros(n)
         self.goal_velocity = np.zeros(n)
-        self.goal_current = np.full(n, limits.stall_current)  # A; caps torque in current modes
+        self.goal_current = self.stall_current.copy()  # A; caps torque in current modes
         self.goal_duty = np.ones(n)  # Goal PWM as a fraction of full duty; caps every mode
-        self.current_limit = np.full(n, 1193 * AMP_PER_CURRENT_UNIT)  # A (control-table default 1193)
-        self.velocity_limit = np.full(n, limits.no_load_speed)  # rad/s
+        self.current_limit = factory_current_limit * AMP_PER_CURRENT_UNIT  # A (each table's default)
+        self.velocity_limit = self.no_load_speed.copy()  # rad/s
         self.profile_velocity = np.zeros(n)
         self.profile_acceleration = np.zeros(n)
         self.position_p_gain = np.full(n, float(DEFAULT_POSITION_P_GAIN))
@@ -155,7 +189,6 @@ class MotorBank:
         velocity = np.asarray(velocity, dtype=float)
         if position.shape != (self.n,) or velocity.shape != (self.n,):
             raise ValueError(f"position and velocity must have shape ({self.n},)")
-        lim = self.limits
         active = self.torque_enabled.astype(bool)
         changed = self.mode != self._last_mode
         self._last_mode = self.mode.copy()
@@ -204,7 +237,7 @@ class MotorBank:
         duty = np.where(is_pos, pos_pwm * DUTY_PER_PWM_UNIT, duty)
         duty = np.where(is_vel, vel_pwm * DUTY_PER_PWM_UNIT, duty)
         # Current mode: the duty that would make the goal current at the present speed.
-        current_duty = self.goal_current / lim.stall_current + velocity / lim.no_load_speed
+        current_duty = self.goal_current / self.stall_current + velocity / self.no_load_speed
         duty = np.where(mode == _MODE_CURRENT, current_duty, duty)
         duty = np.where(mode == _MODE_PWM, self.goal_duty, duty)
 
@@ -221,13 +254,19 @@ class MotorBank:
         amp_cap = np.where(
             current_modes, np.minimum(self.current_limit, np.abs(self.goal_current)), self.current_limit
         )
-        tau_cap = amp_cap * lim.torque_per_amp
-        tau = lim.shaft_torque(duty, velocity, tau_cap)
+        tau_cap = amp_cap * self.torque_per_amp
+        tau = self.shaft_torque(duty, velocity, tau_cap)
         tau = np.where(active, tau, 0.0)
         self.duty = np.where(active, duty, 0.0)
         self.torque_cap = np.where(active, tau_cap, 0.0)
-        self.current = tau / lim.torque_per_amp
+        self.current = tau / self.torque_per_amp
         return tau
+
+    def shaft_torque(self, duty, velocity, cap):
+        """Each motor's DC torque-speed line at PWM `duty` and shaft `velocity` [rad/s], limited to
+        +-`cap` [N m]: what the firmware's duty gives at any instant (the simulator evaluates it
+        continuously, MotorBank once per step)."""
+        return _clip(self.stall_torque * (duty - velocity / self.no_load_speed), cap)
 
     def _advance_profile(self, is_pos: np.ndarray, is_vel: np.ndarray, dt: float) -> None:
         """The firmware's velocity-based profile: trapezoid to the goal, or a ramp to the goal speed."""

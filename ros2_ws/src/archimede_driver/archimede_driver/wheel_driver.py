@@ -153,7 +153,9 @@ class WheelDriver:
         self.rover = rover
         self.config = config
         self.joints = joints_from_rover(rover)
-        self.limits = MotorLimits.from_rover(rover)
+        # Each joint's motor model, as the description says (its role's): its envelope and its table.
+        self.limits = [MotorLimits.from_rover(rover, "steer" if j.steer else "drive") for j in self.joints]
+        self.tables = [ct.table(lim.model) for lim in self.limits]
         self._open_client = open_client
         self.client: DynamixelClient | None = None
         self.health = {j.name: MotorHealth() for j in self.joints}
@@ -254,6 +256,8 @@ class WheelDriver:
             h = self.health[joint.name]
             h.responding = joint.motor_id in found
             h.problem = "" if h.responding else f"no answer to {SCAN_ROUNDS} pings"
+            if h.responding and (wrong := self._wrong_model(joint, found[joint.motor_id][0])):
+                h.responding, h.problem = False, wrong
             self._rescan_at.pop(joint.name, None)
             if h.responding:
                 try:
@@ -264,12 +268,23 @@ class WheelDriver:
         # Armed only now, all at once: configuring the others takes longer than the watchdog.
         self._arm_watchdog([j.motor_id for j in self._active()])
 
+    def _wrong_model(self, joint: Joint, model_number: int) -> str:
+        """Why the motor answering as `model_number` is not configured as `joint`'s ("" if it is the
+        model the description gives its role): another model's limits and table would be wrong."""
+        expected = self.tables[self.joints.index(joint)]
+        if model_number == expected.model_number:
+            return ""
+        return (f"motor {joint.motor_id} is {ct.model_name(model_number)} (model number {model_number}), the "
+                f"description says {expected.model} ({expected.model_number}): not configured")
+
     def _configure_motor(self, joint: Joint) -> None:
         c, i = self.client, joint.motor_id
         assert c is not None
 
+        table = self.tables[self.joints.index(joint)]  # its model's ranges
+
         def put(name: str, raw: int) -> None:
-            r = ct.reg(name)
+            r = table.reg(name)
             c.write(i, r.address, r.encode(raw))
 
         put("torque_enable", 0)
@@ -280,7 +295,7 @@ class WheelDriver:
         put("operating_mode", int(mode))
         put("homing_offset", self._homing_offset(joint))
         speed = self.rover.steering.max_rate if joint.steer else self.rover.steering.max_wheel_rate
-        put("velocity_limit", ct.reg("velocity_limit").from_si(speed))
+        put("velocity_limit", table.reg("velocity_limit").from_si(speed))
         if joint.steer:
             lo, hi = sorted((self._ticks(joint, joint.lower), self._ticks(joint, joint.upper)))
             put("min_position_limit", lo)
@@ -393,7 +408,7 @@ class WheelDriver:
             self.position[k] = d * (value("present_position") - units.CENTRE_TICK) * units.RAD_PER_TICK
             self.velocity[k] = d * regs["present_velocity"].to_si(value("present_velocity"))
             self.effort[k] = (d * regs["present_current"].to_si(value("present_current"))
-                              * self.limits.torque_per_amp)
+                              * self.limits[k].torque_per_amp)
             fresh[k] = True
         if tripped:
             self.watchdog_trips += len(tripped)
@@ -447,7 +462,10 @@ class WheelDriver:
                 continue
             self._rescan_at[joint.name] = (self.cycles + min(2 * gap, RESCAN_MAX), min(2 * gap, RESCAN_MAX))
             try:
-                self.client.ping(joint.motor_id)
+                model_number, _ = self.client.ping(joint.motor_id)
+                if wrong := self._wrong_model(joint, model_number):
+                    h.problem = wrong
+                    continue
                 self._configure_motor(joint)
                 self._arm_watchdog([joint.motor_id])
             except (StatusError, NoReply) as err:

@@ -44,7 +44,7 @@ def bus():
 
 def test_ping_answers_model_1020_and_broadcast_ping_answers_all_in_id_order(bus):
     packet = status(bus, p.ping(3))
-    assert int.from_bytes(packet.params[:2], "little") == ct.MODEL_NUMBER == 1020
+    assert int.from_bytes(packet.params[:2], "little") == ct.table("XM430-W350").model_number == 1020
     replies = ask(bus, p.ping(p.BROADCAST_ID))
     assert [p.decode_packet(r.data).id for r in replies] == list(range(1, 9))
     assert ask(bus, p.ping(42)) == []
@@ -194,7 +194,7 @@ def test_a_loaded_shaft_draws_current_in_proportion_to_the_load(bus):
     bus.engine.plant.load_torque[i] = -2.0  # N m against the motor
     run_for(bus, 1.5)
     amps = ct.reg("present_current").to_si(read(bus, 5, "present_current"))
-    assert amps == pytest.approx(2.0 / bus.limits.torque_per_amp, rel=0.1)
+    assert amps == pytest.approx(2.0 / bus.limits[i].torque_per_amp, rel=0.1)
     assert abs(read(bus, 5, "present_velocity")) <= 2  # the velocity loop holds zero speed
 
 
@@ -233,7 +233,8 @@ def test_a_simulator_can_stand_in_for_the_free_shafts():
             return self.position.copy(), self.velocity.copy()
 
     sim = HeldJoints(2)
-    limits = MotorLimits(no_load_speed=4.8, stall_torque=4.1, stall_current=2.3, supply_voltage=12.0)
+    limits = MotorLimits(no_load_speed=4.8, stall_torque=4.1, stall_current=2.3, supply_voltage=12.0,
+                         model="XM430-W350")
     bus = FakeBus([1, 2], 1_000_000, limits, engine=FreeShaftEngine(limits, 2, plant=sim))
     write(bus, 1, "torque_enable", 1)  # position mode, goal 0 ticks far from the held 0.5 rad
     run_for(bus, 0.1)
@@ -265,3 +266,22 @@ def test_indirect_data_reads_and_writes_the_bytes_its_addresses_name(bus):
     too_fast = read(bus, 7, "velocity_limit") + 1
     assert status(bus, p.write(7, first, goal.encode(too_fast))).error == p.DataLimitError.code
     assert read(bus, 7, "goal_velocity") == 100
+
+
+def test_each_motor_answers_as_its_roles_model():
+    """XM540-W270 drive motors: their pings give 1120 and their tables the XM540's factory values and
+    ranges (a Current Limit above the XM430's top is accepted), the XM430 steer motors' do not."""
+    from archimede_description import load_rover, with_overrides
+    from archimede_driver.motor_model import motor_limits
+
+    rover = with_overrides(load_rover(), {"motors.drive.model": "XM540-W270"})
+    bus = FakeBus(rover.motors.ids(), 1_000_000, motor_limits(rover))
+    steer, drive = rover.motors.wheels["fl"].steer_id, rover.motors.wheels["fl"].drive_id
+    models = {}
+    for motor_id in (steer, drive):
+        models[motor_id] = int.from_bytes(status(bus, p.ping(motor_id)).params[:2], "little")
+    assert models == {steer: 1020, drive: 1120}
+    assert read(bus, drive, "current_limit") == 2047 and read(bus, steer, "current_limit") == 1193
+    assert read(bus, drive, "velocity_limit") == 128 and read(bus, steer, "velocity_limit") == 200
+    assert write(bus, drive, "current_limit", 1500).error == 0
+    assert write(bus, steer, "current_limit", 1500).error == p.DataRangeError.code

@@ -8,7 +8,7 @@ from archimede_driver import protocol as p
 from archimede_driver.fakebus import FakeBus
 from archimede_driver.motor_model import MotorLimits
 
-LIMITS = MotorLimits.from_rover(load_rover())
+LIMITS = MotorLimits.from_rover(load_rover(), "steer")
 ids = st.integers(0, p.MAX_ID)
 params = st.binary(max_size=64)
 

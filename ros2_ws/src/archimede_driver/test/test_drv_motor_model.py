@@ -6,9 +6,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from archimede_description import load_rover
-from archimede_driver.motor_model import MotorBank, MotorLimits, MotorPlant, OperatingMode
+from archimede_driver.motor_model import MotorBank, MotorLimits, MotorPlant, OperatingMode, motor_limits
 
-LIMITS = MotorLimits.from_rover(load_rover())
+LIMITS = MotorLimits.from_rover(load_rover(), "steer")
 
 
 def run(bank, plant, seconds, dt=1e-3):
@@ -22,12 +22,47 @@ def run(bank, plant, seconds, dt=1e-3):
 
 def test_limits_come_from_the_rover_description():
     rover = load_rover()
-    assert LIMITS.no_load_speed == rover.motors.no_load_speed
-    assert LIMITS.stall_torque == rover.motors.stall_torque
-    assert LIMITS.stall_current == rover.motors.stall_current
+    steer = rover.motors.model("steer")
+    assert LIMITS.no_load_speed == steer.no_load_speed
+    assert LIMITS.stall_torque == steer.stall_torque
+    assert LIMITS.stall_current == steer.stall_current
     assert LIMITS.supply_voltage == rover.motors.supply_voltage
+    assert LIMITS.model == rover.motors.model_name("steer")
     with pytest.raises(ValueError, match="stall_torque"):
-        MotorLimits(no_load_speed=1.0, stall_torque=-1.0, stall_current=1.0, supply_voltage=1.0)
+        MotorLimits(no_load_speed=1.0, stall_torque=-1.0, stall_current=1.0, supply_voltage=1.0,
+                    model="XM430-W350")
+    with pytest.raises(ValueError, match=r"motor ids \[42\] have no role"):
+        motor_limits(rover, [1, 42])
+
+
+def _xm540_drives():
+    """The rover with XM540-W270 drive motors (its steer motors stay XM430-W350)."""
+    from archimede_description import with_overrides
+
+    return with_overrides(load_rover(), {"motors.drive.model": "XM540-W270"})
+
+
+def test_each_motor_pushes_within_its_own_models_envelope():
+    """Steer (XM430) and drive (XM540) motors in one bank: at full duty and stall, each gives its own
+    model's stall torque, capped by its own table's factory current limit; at speed, each its own
+    torque-speed line."""
+    rover = _xm540_drives()
+    limits = motor_limits(rover)
+    assert [v.model for v in limits] == ["XM430-W350"] * 4 + ["XM540-W270"] * 4
+    bank = MotorBank(limits, 8)
+    bank.torque_enabled[:] = True
+    bank.mode[:] = int(OperatingMode.PWM)
+    bank.goal_duty[:] = 1.0
+    tau = bank.torque(np.zeros(8), np.zeros(8), 1e-3)
+    xm430, xm540 = rover.motors.models["XM430-W350"], rover.motors.models["XM540-W270"]
+    cap430 = 1193 * 2.69e-3 * xm430.stall_torque / xm430.stall_current  # factory current limits
+    cap540 = 2047 * 2.69e-3 * xm540.stall_torque / xm540.stall_current
+    expected = [min(xm430.stall_torque, cap430)] * 4 + [min(xm540.stall_torque, cap540)] * 4
+    np.testing.assert_allclose(tau, expected)
+    w = np.full(8, 2.0)
+    tau = bank.torque(np.zeros(8), w, 1e-3)
+    np.testing.assert_allclose(tau[:4], xm430.stall_torque * (1 - 2.0 / xm430.no_load_speed))
+    np.testing.assert_allclose(tau[4:], xm540.stall_torque * (1 - 2.0 / xm540.no_load_speed))
 
 
 def test_no_torque_while_disabled():

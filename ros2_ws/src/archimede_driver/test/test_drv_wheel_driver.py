@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-from archimede_description import load_rover
+from archimede_description import load_rover, with_overrides
 from archimede_driver import control_table as ct
 from archimede_driver.client import DEFAULT_MARGIN
 from archimede_driver.fakebus import FakeBus
@@ -310,3 +310,29 @@ def test_the_first_scan_asks_silent_motors_again_at_once():
         assert sample is not None and bus.faults.pending == 0
         assert all(h.responding for h in driver.status().health.values()), driver.message
         driver.shutdown()
+
+
+def test_a_motor_of_another_model_than_the_description_says_is_not_configured(tmp_path):
+    """The bus has an XM540-W270 where the description has the fl drive an XM430-W350: that motor is
+    left alone (torque off, factory mode) and its health says which model answered; the others run."""
+    from archimede_driver.motor_model import motor_limits
+
+    limits = list(motor_limits(ROVER, range(1, 9)))
+    odd = ROVER.motors.wheels["fl"].drive_id
+    xm540 = motor_limits(with_overrides(ROVER, {"motors.drive.model": "XM540-W270"}), [odd])[0]
+    limits[odd - 1] = xm540
+    bus = FakeBus(range(1, 9), ROVER.motors.baudrate, tuple(limits))
+    with FakeBusServer(bus, link=tmp_path / "opencr") as server:
+        config = DriverConfig(port=server.path, baudrate=ROVER.motors.baudrate, margin=MARGIN)
+        driver = WheelDriver(ROVER, config)
+        try:
+            cycle(driver, 0.3)
+            health = driver.health["wheel_fl"]
+            assert not health.responding
+            assert "XM540-W270 (model number 1120)" in health.problem and "XM430-W350" in health.problem
+            assert reg(bus, odd, "torque_enable") == 0 and reg(bus, odd, "operating_mode") == 3
+            for w in ROVER.motors.wheels.values():
+                for i in {w.steer_id, w.drive_id} - {odd}:
+                    assert reg(bus, i, "torque_enable") == 1
+        finally:
+            driver.shutdown()

@@ -150,7 +150,7 @@ CANDIDATES: dict[str, Candidate] = {
                 P("gap", 0.0, 0.6, (0.05, 0.2, 0.5), unit="rad"),
                 P("stiffness", 0.05, 100.0, (0.5, 10.0), log=True, unit="N m/rad"),
             ),
-            lambda r, v: _with(ext.drive_train_play(torque_limit=r.motors.stall_torque), v),
+            lambda r, v: _with(ext.drive_train_play(torque_limit=r.motors.model("drive").stall_torque), v),
         ),
         Candidate(
             "steer_hub_compliance",

@@ -141,8 +141,8 @@ def mjcf(rover, effect: str = "none", p: dict | None = None) -> str:
             f'<body name="payload" pos="{p["dx"]} {p["dy"]} {p["dz"]}">'
             f'<inertial pos="0 0 0" mass="{m}" diaginertia="{ixx} {iyy} {izz}"/></body>'
         )
-    stall = rover.motors.stall_torque
-    drive_limit = p.get("drive_limit", stall)
+    stall = rover.motors.model("steer").stall_torque
+    drive_limit = p.get("drive_limit", rover.motors.model("drive").stall_torque)
     steer_kp = p.get("steer_kp", 20.0)
     actuators = ""
     for wheel in WHEELS:

@@ -74,10 +74,9 @@ def compiled_motors(bank, direction=None, offset=None) -> _Motors:
         getattr(m, name)[:] = [v.item() for v in np.asarray(getattr(bank, attribute))]
     m.direction[:] = [1.0] * 8 if direction is None else [float(v) for v in direction]
     m.offset[:] = [0.0] * 8 if offset is None else [float(v) for v in offset]
-    lim = bank.limits
-    m.stall_torque[:] = [lim.stall_torque] * 8
-    m.stall_current[:] = [lim.stall_current] * 8
-    m.no_load_speed[:] = [lim.no_load_speed] * 8
+    m.stall_torque[:] = bank.stall_torque.tolist()  # each motor's model
+    m.stall_current[:] = bank.stall_current.tolist()
+    m.no_load_speed[:] = bank.no_load_speed.tolist()
     m.rad_per_tick[:] = [units.RAD_PER_TICK] * 8
     m.rad_s_per_unit[:] = [units.RAD_S_PER_VELOCITY_UNIT] * 8
     m.duty_per_pwm[:] = [units.DUTY_PER_PWM_UNIT] * 8
@@ -260,8 +259,11 @@ class Model:
         for i, v in enumerate(gammas):
             s.gam[i] = float(v)
         s.radius = rover.geometry.wheel_radius
-        s.stall_torque[:] = [rover.motors.stall_torque] * 8
-        s.no_load_speed[:] = [rover.motors.no_load_speed] * 8
+        from archimede_driver.motor_model import motor_limits
+
+        motors = motor_limits(rover)  # each motor's model, steer fl..rr then drive fl..rr
+        s.stall_torque[:] = [v.stall_torque for v in motors]
+        s.no_load_speed[:] = [v.no_load_speed for v in motors]
         s.n_rim = int(rim_samples)
         if penetration not in PENETRATION_MEASURES:
             raise ValueError(f"penetration: must be one of {PENETRATION_MEASURES}, got {penetration!r}")

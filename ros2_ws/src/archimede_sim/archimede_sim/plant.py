@@ -30,7 +30,7 @@ import numpy as np
 from archimede_description import WHEELS
 from archimede_description.names import steer_joint
 from archimede_driver.motor_engine import INPUTS, OUTPUT_DTYPE, Thermal
-from archimede_driver.motor_model import MotorBank, MotorLimits
+from archimede_driver.motor_model import MotorBank, motor_limits
 from archimede_sim.derive import COORDINATES
 from archimede_sim.friction import makkar_gammas
 from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper
@@ -149,7 +149,7 @@ class SimEngine:
         self._solver = self.model.solver(stepper.rtol, stepper.atol, self._h, self._stats, substeps,
                                          CONTROL_PERIOD / substeps)
         self._call = (self.x.ctypes.data_as(_dp), self.model.entry(integrator), ctypes.byref(self._solver))
-        limits = MotorLimits.from_rover(rover)
+        limits = motor_limits(rover)  # the model's eight motors, steer fl..rr then drive fl..rr
         direction, offset = np.ones(8), np.zeros(8)
         direction[self.sim_index], offset[self.sim_index] = self.direction, self.offset
         self.firmware = compiled_motors(MotorBank(limits, 8), direction, offset)
@@ -158,7 +158,7 @@ class SimEngine:
                     for name, kind in type(self.firmware)._fields_ if getattr(kind, "_length_", 0) == 8}
         self._fw["enabled"][:] = 0  # a motor the bus does not have, or not yet switched on
         self._firmware_p = ctypes.byref(self.firmware)
-        self.thermal = Thermal(limits, self.n)
+        self.thermal = Thermal(motor_limits(rover, self.ids), self.n)
         self._unheated = 0.0
         self.time = 0.0
         self.wall_stepping_s = 0.0  # wall time spent in run(), for the real-time capacity
@@ -308,4 +308,4 @@ def sim_bus(ids: Iterable[int] = range(1, 9), baudrate: int | None = None, **eng
 
     engine = SimEngine(ids, **engine_options)
     return FakeBus(engine.ids, baudrate or engine.rover.motors.baudrate,
-                   limits=MotorLimits.from_rover(engine.rover), engine=engine)
+                   limits=motor_limits(engine.rover, engine.ids), engine=engine)

@@ -84,9 +84,9 @@ def _gammas(rover, friction: bool):
 
 
 def _motor_bank(rover, drive_rate: float, steer_on: bool = True, drive_on: bool = True):
-    from archimede_driver.motor_model import MotorBank, MotorLimits, OperatingMode
+    from archimede_driver.motor_model import MotorBank, OperatingMode, motor_limits
 
-    bank = MotorBank(MotorLimits.from_rover(rover), 8)
+    bank = MotorBank(motor_limits(rover), 8)
     bank.mode[:4] = int(OperatingMode.POSITION)
     bank.mode[4:] = int(OperatingMode.VELOCITY)
     bank.torque_enabled[:4] = steer_on
@@ -240,7 +240,7 @@ def run_obstacle(speed: float = 1.0, *, overrides=None, integrator=DEFAULT_INTEG
         duration = OBSTACLE_RUN_LENGTH / speed
     rate = speed / rover.geometry.wheel_radius
     extensions = tuple(extensions)
-    servo = rate > rover.motors.no_load_speed
+    servo = rate > rover.motors.model("drive").no_load_speed
     if servo:
         extensions += (wheel_rate_servo(rate),)
     model = Model(rover, terrain, gammas=_gammas(rover, True), extensions=extensions,

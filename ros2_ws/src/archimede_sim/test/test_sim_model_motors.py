@@ -69,7 +69,7 @@ def test_compiled_firmware_equals_motor_bank_in_every_mode_and_register_setting(
             assert np.allclose(current, bank.current, rtol=1e-12, atol=1e-12)
             assert np.allclose(p_traj, bank.position_trajectory, rtol=1e-12, atol=1e-12)
             assert np.allclose(v_traj, bank.velocity_trajectory, rtol=1e-12, atol=1e-12)
-            assert np.allclose(rover.motors.stall_torque / rover.motors.stall_current * current, tau)
+            assert np.allclose(bank.torque_per_amp * current, tau)
             seen |= {(int(m), bool(on), bool(abs(d) >= 1.0)) for m, on, d in
                      zip(bank.mode, bank.torque_enabled, bank.duty, strict=True)}
     assert {m for m, on, _ in seen if on} == set(MODES)
@@ -113,3 +113,22 @@ def test_held_duty_gives_motor_bank_torque_at_every_shaft_speed():
         _, f_on = model.mass_and_force(y)
         assert np.allclose(f_on[joints] - f_off[joints], tau, rtol=1e-10, atol=1e-12)
         assert np.allclose(np.delete(f_on - f_off, joints), 0.0)
+
+
+def test_compiled_firmware_keeps_each_motors_own_model():
+    """XM540-W270 drive motors beside XM430-W350 steer motors: the compiled firmware gives what the
+    per-motor MotorBank gives, stall torques and current caps each its own."""
+    from archimede_description import with_overrides
+    from archimede_driver.motor_model import MotorBank, OperatingMode, motor_limits
+
+    rover = with_overrides(load_rover(), {"motors.drive.model": "XM540-W270"})
+    bank = MotorBank(motor_limits(rover), 8)
+    bank.torque_enabled[:] = True
+    bank.mode[:] = int(OperatingMode.PWM)
+    motors = compiled_motors(bank)
+    pos, vel = np.zeros(8), np.full(8, 1.0)
+    tau = bank.torque(pos, vel, 1e-3)
+    duty, cap, current, _, _ = _tick(load_library(), motors, pos, vel)
+    np.testing.assert_allclose(cap, bank.torque_cap, rtol=1e-12)
+    np.testing.assert_allclose(current, bank.current, rtol=1e-12)
+    assert tau[4] > 2 * tau[0] and cap[4] > 2 * cap[0]  # the XM540's, not the XM430's
