@@ -71,7 +71,7 @@ def save_figure(path, model: KinematicModel, solutions: list[Solution], wheel_wi
                 dpi: int = 80) -> None:
     cols = min(4, len(solutions))
     rows = math.ceil(len(solutions) / cols)
-    fig = Figure(figsize=(4.2 * cols, 4.4 * rows), dpi=dpi)
+    fig = Figure(figsize=(4.2 * cols, 4.4 * rows), dpi=dpi)  # not-rover-data: inches
     for k, sol in enumerate(solutions):
         draw(fig.add_subplot(rows, cols, k + 1), model, sol, wheel_width)
     fig.tight_layout()
