@@ -20,9 +20,9 @@ from pathlib import Path
 from _results import publish
 from mcap.reader import make_reader
 
-from archimede_bringup.recording.qos import Qos, to_yaml
-from archimede_bringup.recording.schema import ros2msg_text
-from archimede_bringup.recording.writer import RecordingWriter, Topic
+from archimede_description.bag.qos import Qos, to_yaml
+from archimede_description.bag.schema import ros2msg_text
+from archimede_description.bag.writer import RecordingWriter, Topic
 
 RESULTS = Path(__file__).resolve().parent / "results" / "recording.json"
 TYPE = "sensor_msgs/msg/JointState"

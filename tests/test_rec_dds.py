@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from archimede_bringup.recording.check import check, errors
-from archimede_bringup.recording.qos import from_yaml
+from archimede_description.bag.qos import from_yaml
 
 pytestmark = pytest.mark.dds
 

@@ -59,9 +59,17 @@ def _program(spec: ProcessSpec) -> str:
         elif value is not False:
             args += [_lit(flag), _lit(value if value == LINK else str(value))]
     exe = f'FindPackagePrefix("{spec.package}"), "lib", "{spec.package}", "{spec.executable}"'
+    lines, line = [], ""  # the arguments wrapped within the line length
+    for arg in args:
+        if line and len(line) + len(arg) + 14 > 100:
+            lines.append(line)
+            line = ""
+        line += f"{arg}, "
+    lines.append(line)
+    body = "".join(f"            {text.rstrip()}\n" for text in lines)
     return (f'    {spec.name} = ExecuteProcess(\n        name="{spec.name}",\n        cmd=[\n'
             f'            PathJoinSubstitution([\n                {exe},\n            ]),\n'
-            f'            {", ".join(args)},\n        ],\n'
+            f'{body}        ],\n'
             f'        output="screen",\n    )\n')
 
 

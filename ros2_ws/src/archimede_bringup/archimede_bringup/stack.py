@@ -63,7 +63,7 @@ PROFILES: dict[str, tuple[ProcessSpec, ...]] = {
     "sim": (
         ProcessSpec("sim", "archimede_sim", "sim_serve",
                     options={"link": LINK, "terrain": "flat", "x": 0.0, "y": 0.0, "lockstep": LOCKSTEP_S,
-                             "realtime": False},
+                             "model": "", "realtime": False},
                     ros=False, settle_s=90.0, ready=BUS_READY),
         _driver(LINK, use_sim_time=True),
         _kinematics(use_sim_time=True),

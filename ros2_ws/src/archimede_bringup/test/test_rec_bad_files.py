@@ -18,9 +18,9 @@ from rclpy.serialization import serialize_message
 
 from archimede_bringup.recording import bag_cli
 from archimede_bringup.recording.bagfile import BagError, require_complete
-from archimede_bringup.recording.qos import Qos, to_yaml
-from archimede_bringup.recording.schema import ros2msg_text
-from archimede_bringup.recording.writer import RecordingWriter, SplitPolicy, Topic
+from archimede_description.bag.qos import Qos, to_yaml
+from archimede_description.bag.schema import ros2msg_text
+from archimede_description.bag.writer import RecordingWriter, SplitPolicy, Topic
 
 
 def _valid_recording() -> bytes:

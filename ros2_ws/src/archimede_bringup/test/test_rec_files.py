@@ -17,7 +17,6 @@ from archimede_bringup.recording import bag_cli, replay_cli
 from archimede_bringup.recording.bagfile import BagError
 from archimede_bringup.recording.check import check, errors
 from archimede_bringup.recording.info import bag_info
-from archimede_bringup.recording.qos import Qos, to_yaml
 from archimede_bringup.recording.reader import (
     PlaybackClock,
     iter_messages,
@@ -26,8 +25,9 @@ from archimede_bringup.recording.reader import (
     read_topics,
 )
 from archimede_bringup.recording.recover import recover
-from archimede_bringup.recording.schema import ros2msg_text
-from archimede_bringup.recording.writer import RecordingWriter, SplitPolicy, Topic
+from archimede_description.bag.qos import Qos, to_yaml
+from archimede_description.bag.schema import ros2msg_text
+from archimede_description.bag.writer import RecordingWriter, SplitPolicy, Topic
 
 LATCHED = Qos(history="unknown", depth=0, durability="transient_local")
 

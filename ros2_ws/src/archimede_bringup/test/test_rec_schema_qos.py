@@ -7,7 +7,7 @@ import re
 import pytest
 import yaml
 
-from archimede_bringup.recording.qos import (
+from archimede_description.bag.qos import (
     DEFAULT,
     INFINITE_NS,
     Qos,
@@ -17,7 +17,7 @@ from archimede_bringup.recording.qos import (
     from_yaml,
     to_yaml,
 )
-from archimede_bringup.recording.schema import (
+from archimede_description.bag.schema import (
     DELIMITER,
     SchemaNotFound,
     ament_prefixes,
@@ -148,7 +148,7 @@ def test_every_installed_type_round_trips_through_a_file_and_mcap_ros2(tmp_path)
     from rclpy.serialization import serialize_message
 
     from archimede_bringup.recording.message_types import import_message_type
-    from archimede_bringup.recording.writer import RecordingWriter, Topic
+    from archimede_description.bag.writer import RecordingWriter, Topic
 
     types = _installed_types()
     assert {"sensor_msgs/msg/JointState", "archimede_msgs/msg/DriveCommand",

@@ -337,3 +337,25 @@ def as_plain(obj: object) -> object:
     if isinstance(obj, tuple):
         return [as_plain(v) for v in obj]
     return obj
+
+
+def rover_from_plain(data: object, source: str = "") -> Rover:
+    """A description from its plain form (`as_plain`), validated like the file: the one a
+    recording carries, say. A bad one is a DescriptionError naming the key."""
+    import dataclasses
+
+    if not isinstance(data, dict):
+        raise DescriptionError("", f"{source or 'a rover description'} must be a mapping")
+    plain = {k: v for k, v in data.items() if k != "source"}
+    return dataclasses.replace(build(Rover, plain), source=source)
+
+
+def digest(rover: Rover) -> str:
+    """A short fingerprint of every number and name of the description (not where it came from):
+    two runs with the same digest ran the same rover."""
+    import hashlib
+    import json
+
+    plain = {k: v for k, v in as_plain(rover).items() if k != "source"}
+    text = json.dumps(plain, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]

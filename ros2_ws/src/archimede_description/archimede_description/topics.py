@@ -23,3 +23,8 @@ CLOCK = "/clock"
 GROUND_TRUTH_ODOM = "/ground_truth/odom"
 GROUND_TRUTH_JOINT_STATES = "/ground_truth/joint_states"
 IMU = "/imu"
+# What the simulator runs on (terrain, start, rover description, fitted model), latched: the
+# recorder writes it into a recording's metadata, the re-simulation reads it back.
+SIM_SCENARIO = "/sim/scenario"
+# The re-simulation writes what it simulated under this prefix, same types: /resim/joint_states, ...
+RESIM_PREFIX = "/resim"

@@ -82,10 +82,19 @@ class DynamixelClient:
         self._queued = b""  # packets without a reply, sent together with the next request
         self._late_until: float | None = None  # a timed-out request's reply may still come until then
         self.retries = retries
+        self.serial = self._open_port(port, baudrate)
+
+    def _open_port(self, port: str, baudrate: int):
         try:
-            self.serial = serial.Serial(port, baudrate, timeout=0, write_timeout=1.0)
+            return serial.Serial(port, baudrate, timeout=0, write_timeout=1.0)
         except (serial.SerialException, OSError, ValueError) as err:
             raise PortError(f"cannot open {port} at {baudrate} bit/s: {err}") from err
+
+    def _read_within(self, left: float) -> bytes:
+        """What the line brings within `left` seconds, as soon as it brings anything (b"" if nothing
+        came). Waits on the descriptor: setting pyserial's timeout would reconfigure the tty."""
+        ready, _, _ = select.select([self.serial.fileno()], [], [], left)
+        return self.serial.read(max(1, self.serial.in_waiting)) if ready else b""  # timeout 0: what is there
 
     @property
     def corrupt_packets(self) -> int:
@@ -105,8 +114,7 @@ class DynamixelClient:
         decoder = p.PacketDecoder()
         while (left := until - time.monotonic()) > 0.0:
             try:
-                ready, _, _ = select.select([self.serial.fileno()], [], [], left)
-                if ready and decoder.feed(self.serial.read(max(1, self.serial.in_waiting))):
+                if decoder.feed(self._read_within(left)):
                     self.late_replies += 1
                     return
             except (serial.SerialException, OSError, termios.error, ValueError) as err:
@@ -153,13 +161,11 @@ class DynamixelClient:
             if left <= 0.0:
                 break
             try:
-                # Wait on the descriptor: setting pyserial's timeout would reconfigure the tty.
-                ready, _, _ = select.select([self.serial.fileno()], [], [], left)
-                if not ready:
-                    continue
-                chunk = self.serial.read(max(1, self.serial.in_waiting))  # timeout 0: what is there
+                chunk = self._read_within(left)
             except (serial.SerialException, OSError, termios.error, ValueError) as err:
                 raise PortError(f"{self.port_name}: read failed: {err}") from err
+            if not chunk:
+                continue
             for packet in self.decoder.feed(chunk):
                 # A late status to an earlier request can look like this one's: its size gives it away.
                 if params is not None and len(packet.params) != params and not (packet.error or 0) & 0x7F:

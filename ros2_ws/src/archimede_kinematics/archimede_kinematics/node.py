@@ -26,7 +26,7 @@ from archimede_description.ros_shell import run_node
 from archimede_kinematics.controller import CommandError, ControllerConfig, ControlOutput, DriveController
 from archimede_kinematics.model import Twist, model_from_rover
 from archimede_kinematics.modes import parse_mode
-from archimede_kinematics.odometry import PoseIntegrator, TwistEstimator, mean_twist, planar_to_6x6
+from archimede_kinematics.odometry import WheelOdometry, planar_to_6x6
 from archimede_kinematics.parameters import KINEMATICS_PARAMETERS
 from archimede_msgs.msg import DriveCommand, KinematicsStatus, WheelCommands
 from archimede_msgs.srv import SetMode
@@ -48,10 +48,8 @@ class KinematicsNode(Node):
         self._timing = self.get_clock() if sim_time else Clock(clock_type=ClockType.STEADY_TIME)
         self.model = model_from_rover(load_rover(params["description"] or None))
         self.ctl = DriveController(self.model, parse_mode(params["mode"]), config)
-        self.odom = PoseIntegrator()
-        self.estimator = TwistEstimator(self.model, params["odom_velocity_std"])
-        self._joint_stamp: float | None = None
-        self._last_twist = Twist(0.0, 0.0, 0.0)
+        self.wheel_odom = WheelOdometry(self.model, params["odom_velocity_std"])
+        self.odom = self.wheel_odom.pose
 
         self.pub_wheels = self.create_publisher(WheelCommands, topics.WHEEL_COMMANDS, 10)
         self.pub_status = self.create_publisher(KinematicsStatus, topics.KINEMATICS_STATUS, 10)
@@ -146,17 +144,10 @@ class KinematicsNode(Node):
         if stamp == 0.0:
             stamp = self._now()
         try:
-            fit = self.estimator.fit(steer, rate)
+            fit = self.wheel_odom.update(steer, rate, stamp)
         except ValueError as exc:
             self.get_logger().warning(f"{topics.JOINT_STATES}: {exc}: ignored", throttle_duration_sec=5.0)
             return
-        if self._joint_stamp is not None and stamp > self._joint_stamp:
-            # The interval's mean twist (trapezoid): readings come at 100 Hz or sparser, and the wheels
-            # spin up and down within a few of them.
-            twist = mean_twist(self._last_twist, fit.twist)
-            self.odom.update(twist, fit.covariance, stamp - self._joint_stamp)
-        if self._joint_stamp is None or stamp > self._joint_stamp:
-            self._joint_stamp, self._last_twist = stamp, fit.twist
         self._publish_odom(msg.header.stamp if msg.header.stamp.sec or msg.header.stamp.nanosec
                            else self.get_clock().now().to_msg(), fit)
 

@@ -105,3 +105,25 @@ def planar_to_6x6(cov3: np.ndarray) -> list[float]:
     for k in (2, 3, 4):
         out[k, k] = UNOBSERVED_VARIANCE
     return [float(v) for v in out.ravel()]
+
+
+class WheelOdometry:
+    """The pose from a stream of wheel readings: each complete reading's twist fit, and between
+    two readings the interval's mean twist (trapezoid: readings come at 100 Hz or sparser, and the
+    wheels spin up and down within a few of them). The node and the re-simulation both use it."""
+
+    def __init__(self, model: KinematicModel, velocity_std: float = 0.005):
+        self.estimator = TwistEstimator(model, velocity_std)
+        self.pose = PoseIntegrator()
+        self._stamp: float | None = None
+        self._last = Twist(0.0, 0.0, 0.0)
+
+    def update(self, steer, rate, stamp: float) -> TwistFit:
+        """Integrate a reading taken at `stamp` [s]; a reading no newer than the last moves nothing.
+        ValueError for readings that are not finite (nothing integrated)."""
+        fit = self.estimator.fit(steer, rate)
+        if self._stamp is not None and stamp > self._stamp:
+            self.pose.update(mean_twist(self._last, fit.twist), fit.covariance, stamp - self._stamp)
+        if self._stamp is None or stamp > self._stamp:
+            self._stamp, self._last = stamp, fit.twist
+        return fit

@@ -33,7 +33,7 @@ from archimede_description.arguments import (
     parse_integer,
     positive_number,
 )
-from archimede_description.inputs import InputFileError, load_json, shown
+from archimede_description.inputs import shown
 from archimede_description.outputs import output_folder, replace_atomically
 
 CHANNELS = ("Bl_z", "Br_z", "G_z", "pitch", "roll")
@@ -291,6 +291,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     serve.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=COMPILED_LOOP,
                        help=f"integrator (default {DEFAULT_INTEGRATOR})")
+    serve.add_argument("--model", default="",
+                       help="a fitted model (what `sim fidelity` on a drive wrote, drive-model.json) to run "
+                            "the rover with (default: the model as described)")
     return parser
 
 
@@ -320,17 +323,26 @@ def cmd_serve(args) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from archimede_description import load_rover
     from archimede_driver.bus_host import BusHost, default_link
     from archimede_driver.fakebus_server import engine_chunk
+    from archimede_sim import scenario_record
+    from archimede_sim.fitted import FittedModelError, build_engine, load_fitted
     from archimede_sim.node import GroundTruthNode
-    from archimede_sim.plant import SimEngine
 
     terrain = _serve_terrain(args.terrain)
+    rover = load_rover()
     try:
-        engine = SimEngine(range(1, 9), terrain=terrain, start_xy=(args.x, args.y),
-                           integrator=args.integrator)
+        model = load_fitted(args.model) if args.model else None
+        engine = build_engine(range(1, 9), model, rover=rover, terrain=terrain, start_xy=(args.x, args.y),
+                              integrator=args.integrator)
+    except FittedModelError as exc:
+        raise UsageError(f"--model: {exc}") from None
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    scenario = scenario_record.document(terrain=terrain, spec=args.terrain, start_xy=(args.x, args.y),
+                                        integrator=args.integrator, lockstep_s=args.lockstep,
+                                        rover=engine.rover, model=model)
     link = args.link or default_link("simbus")
     chunk = engine_chunk(engine.physics_step)
     if 0.0 < args.lockstep < chunk:
@@ -346,14 +358,15 @@ def cmd_serve(args) -> int:
     except RuntimeError as exc:
         raise UsageError(f"cannot serve on --link {link}: {exc}") from None
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = GroundTruthNode(engine, host.runner, rate_hz=args.rate, clock_hz=args.clock_rate)
+    node = GroundTruthNode(engine, host.runner, rate_hz=args.rate, clock_hz=args.clock_rate,
+                           scenario=scenario)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     code = 0
     try:
         print(f"sim serve: rover on {terrain.name or args.terrain} at ({args.x}, {args.y}) m, "
-              f"{args.integrator}; /clock at {args.clock_rate:g} Hz (the stack runs on simulated time)",
-              flush=True)
+              f"{args.integrator}; /clock at {args.clock_rate:g} Hz (the stack runs on simulated time)"
+              + (f"; fitted model: {model.describe()}" if model else ""), flush=True)
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
             if not host.alive:
@@ -391,25 +404,18 @@ def _solver_kwargs(args) -> dict:
 
 
 def _load_fitted(path: Path | None):
-    """The model variant a fidelity report fitted (its final.model, extensions.Variant), or none."""
+    """The model variant a fidelity report (or a fitted-model file) fitted, extensions.Variant, and
+    its plain form; none without a path."""
     from archimede_sim.extensions import Variant
+    from archimede_sim.fitted import FittedModelError, load_fitted
 
     if path is None:
         return Variant(), {}
     try:
-        report = load_json(path, "fidelity report")
-    except InputFileError as exc:
+        model = load_fitted(path)
+    except FittedModelError as exc:
         raise UsageError(f"--fitted: {exc}") from None
-    model = report.get("final") if isinstance(report, dict) else None
-    model = model.get("model") if isinstance(model, dict) else None
-    if not isinstance(model, dict):
-        raise UsageError(f"--fitted: {path} is not a `sim fidelity` report (no final.model)")
-    try:
-        return Variant.from_dict(model), model
-    except (TypeError, AttributeError, KeyError):
-        raise UsageError(f"--fitted: {path}: its final.model is malformed") from None
-    except ValueError as exc:
-        raise UsageError(f"--fitted: {path}: {exc}") from None
+    return model.variant, model.variant.as_dict()
 
 
 def cmd_drop(args) -> int:

@@ -15,10 +15,11 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
 
 from archimede_description import topics
 from archimede_description.names import FRAME_BASE, FRAME_ODOM
@@ -48,9 +49,11 @@ def _stamp(seconds: float):
 
 
 class GroundTruthNode(Node):
-    """Publishes /clock, /ground_truth/odom, /ground_truth/joint_states, /imu and the plant's health."""
+    """Publishes /clock, /ground_truth/odom, /ground_truth/joint_states, /imu and the plant's health,
+    and (once, latched) what the run is made on: `scenario`, archimede_sim.scenario_record's JSON."""
 
-    def __init__(self, engine: SimEngine, runner, *, rate_hz: float = 50.0, clock_hz: float = 200.0):
+    def __init__(self, engine: SimEngine, runner, *, rate_hz: float = 50.0, clock_hz: float = 200.0,
+                 scenario: str = ""):
         super().__init__("sim")
         if not (rate_hz > 0.0 and clock_hz > 0.0):
             raise ValueError(f"rates must be positive, got rate_hz={rate_hz!r}, clock_hz={clock_hz!r}")
@@ -63,6 +66,11 @@ class GroundTruthNode(Node):
         self.joints_pub = self.create_publisher(JointState, topics.GROUND_TRUTH_JOINT_STATES, 10)
         self.imu_pub = self.create_publisher(Imu, topics.IMU, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        if scenario:  # latched: a recorder that starts later still gets it
+            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.scenario_pub = self.create_publisher(String, topics.SIM_SCENARIO, latched)
+            self.scenario_pub.publish(String(data=scenario))
         self.create_timer(1.0 / clock_hz, self._publish_clock)
         self.create_timer(1.0 / rate_hz, self._publish)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)

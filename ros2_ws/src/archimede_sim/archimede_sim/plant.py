@@ -115,11 +115,14 @@ class SimEngine:
 
     `time` is simulated time; `x` the model's state; `ground_truth` a snapshot safe to read from
     another thread (replaced whole after every run). Motors the bus does not have stay off.
+    `extensions` (with `extension_values`) add physics to the model, as a fitted model names it
+    (archimede_sim.extensions.Variant); `start_yaw` turns the rover about z before it settles.
     """
 
     def __init__(self, ids: Iterable[int], *, rover=None, terrain: Terrain | None = None,
                  start_xy: tuple[float, float] = (0.0, 0.0), integrator: str = DEFAULT_INTEGRATOR,
-                 settle: float = SETTLE_S):
+                 settle: float = SETTLE_S, extensions=(), extension_values: dict[str, float] | None = None,
+                 start_yaw: float = 0.0):
         if rover is None:
             from archimede_description import load_rover
 
@@ -133,11 +136,12 @@ class SimEngine:
         self.sim_index, self.direction, self.offset = motor_map(rover, self.ids)
         terrain = terrain if terrain is not None else Terrain.flat()
         x0, y0 = (float(v) for v in start_xy)
-        if not (math.isfinite(x0) and math.isfinite(y0)):
-            raise ValueError(f"start position must be finite, got {start_xy!r}")
-        self.model = Model(rover, terrain, gammas=tuple(float(g) for g in makkar_gammas(rover.friction)))
+        if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(start_yaw)):
+            raise ValueError(f"start position and yaw must be finite, got {start_xy!r}, {start_yaw!r}")
+        self.model = Model(rover, terrain, gammas=tuple(float(g) for g in makkar_gammas(rover.friction)),
+                           extensions=tuple(extensions), extension_values=extension_values)
         x = rest_state(self.model, x0)
-        x[1] = y0
+        x[1], x[3] = y0, float(start_yaw)
         x[2] += self._clearance(x)
         if settle > 0.0:
             x = simulate(self.model, x, settle, integrator=integrator).states[-1].copy()

@@ -18,8 +18,9 @@ from mcap.records import Channel, Chunk, Footer, Header, Message, MessageIndex, 
 from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 
+from archimede_description.bag.qos import QosYamlError, from_yaml
+
 from .bagfile import DAMAGED_CHUNK, MCAP0_MAGIC, UNREADABLE, WholeReads, require_mcap
-from .qos import QosYamlError, from_yaml
 
 ERROR, WARNING = "error", "warning"
 _RESOURCE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*/(msg|srv|action)/[A-Za-z][A-Za-z0-9_]*$")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-from .schema import SchemaNotFound, split_type_name
+from archimede_description.bag.schema import SchemaNotFound, split_type_name
 
 
 class TypeNotFound(LookupError):

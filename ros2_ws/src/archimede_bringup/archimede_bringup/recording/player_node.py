@@ -19,10 +19,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from archimede_description import topics
+from archimede_description.bag.qos import for_playback
 
 from .bagfile import BagError
 from .message_types import TypeNotFound, import_message_type
-from .qos import for_playback
 from .reader import PlaybackClock, RecordedTopic, iter_recording, read_recording_topics, recording_time_range
 from .ros_qos import to_rclpy
 

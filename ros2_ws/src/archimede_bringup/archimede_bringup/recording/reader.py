@@ -13,8 +13,9 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
+from archimede_description.bag.qos import Qos, QosYamlError, from_yaml
+
 from .bagfile import UNREADABLE, BagError, require_complete
-from .qos import Qos, QosYamlError, from_yaml
 
 
 @dataclass(frozen=True)

@@ -11,9 +11,14 @@ import time
 from pathlib import Path
 
 from archimede_description.arguments import integer, positive_number
+from archimede_description.bag.writer import (
+    DEFAULT_CHUNK_BYTES,
+    MIN_SPLIT_BYTES,
+    RecordingWriter,
+    SplitPolicy,
+)
 
 from .topics import selection
-from .writer import DEFAULT_CHUNK_BYTES, MIN_SPLIT_BYTES, RecordingWriter, SplitPolicy
 
 MAX_SECONDS = 1e9  # s: recording times are int64 nanoseconds (292 years); more is a mistake
 MAX_FILE_BYTES = 2**62

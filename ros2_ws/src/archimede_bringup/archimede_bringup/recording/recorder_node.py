@@ -3,6 +3,11 @@
 Subscriptions are `raw=True`, so messages are never deserialized in Python: the CDR bytes from
 DDS go to the file as they are. The node only wires the graph to the core (selection, QoS
 adaptation, schema text, writer).
+
+Whatever topics are chosen, it also listens to the simulator's latched set-up (topics.SIM_SCENARIO:
+terrain, start, rover description, fitted model) and writes it into the file's metadata
+(archimede_sim.scenario_record), so a recording of the simulated stack says what it was made on
+and `archimede resim` can run it again there.
 """
 
 from __future__ import annotations
@@ -12,13 +17,17 @@ from functools import partial
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+
+from archimede_description import topics
+from archimede_description.bag.qos import adapt_to_offers, to_yaml
+from archimede_description.bag.schema import SchemaNotFound, ros2msg_text
+from archimede_description.bag.writer import RecordingWriter, Topic
 
 from .message_types import TypeNotFound, import_message_type
-from .qos import adapt_to_offers, to_yaml
 from .ros_qos import from_rclpy, to_rclpy
-from .schema import SchemaNotFound, ros2msg_text
 from .topics import TopicSelection
-from .writer import RecordingWriter, Topic
 
 DISCOVERY_PERIOD_S = 0.25
 SYNC_PERIOD_S = 1.0  # bounds what a crash can lose for slow topics, whose chunks fill slowly
@@ -40,6 +49,10 @@ class Recorder:
         self._sim_time = bool(node.get_parameter("use_sim_time").value)
         self._clock = node.get_clock()
         self.dropped_before_clock = 0
+        self.scenario_recorded = False
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._scenario = node.create_subscription(String, topics.SIM_SCENARIO, self._on_scenario, latched)
         self.discover()
         # Steady clock: with use_sim_time the node's clock stands still until /clock arrives, and
         # discovery must not wait for that.
@@ -79,6 +92,21 @@ class Recorder:
         self._subscriptions[name] = self._node.create_subscription(
             msg_type, name, partial(self._on_message, name), to_rclpy(qos), raw=True)
         self._say(f"recording {name} [{type_name}] {qos.reliability}/{qos.durability}")
+
+    def _on_scenario(self, msg: String) -> None:
+        from archimede_sim import scenario_record
+
+        if self.scenario_recorded:
+            return
+        try:
+            record = scenario_record.metadata(msg.data)
+        except (ValueError, KeyError, TypeError, RecursionError) as exc:
+            self._node.get_logger().warning(f"{topics.SIM_SCENARIO}: not a simulator set-up ({exc}); "
+                                            "not written into the metadata")
+            return
+        self._writer.add_metadata(scenario_record.METADATA_NAME, record)
+        self.scenario_recorded = True
+        self._say(f"the simulator's set-up (terrain {record['terrain']}) is in the recording's metadata")
 
     def _skip(self, name: str, why: str) -> None:
         self._skipped.add(name)

@@ -15,8 +15,9 @@ from mcap.exceptions import EndOfFile
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
+from archimede_description.bag.writer import McapFile, Topic
+
 from .bagfile import DAMAGED_CHUNK, UNREADABLE, BagError, WholeReads, require_mcap
-from .writer import McapFile, Topic
 
 
 @dataclass

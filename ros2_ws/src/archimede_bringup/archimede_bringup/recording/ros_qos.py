@@ -5,7 +5,7 @@ from __future__ import annotations
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
-from .qos import INFINITE_NS, Qos
+from archimede_description.bag.qos import INFINITE_NS, Qos
 
 
 def _ns(duration: Duration) -> int:

@@ -15,10 +15,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from archimede_bringup.recording.message_types import TypeNotFound, import_message_type
-from archimede_bringup.recording.qos import adapt_to_offers
 from archimede_bringup.recording.ros_qos import from_rclpy, to_rclpy
 from archimede_bringup.view.channels import ChannelTable, start_server
 from archimede_bringup.view.parameters import VIEW_PARAMETERS
+from archimede_description.bag.qos import adapt_to_offers
 from archimede_description.ros_parameters import declare
 from archimede_description.ros_shell import run_node
 

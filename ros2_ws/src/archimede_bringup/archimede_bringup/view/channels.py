@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 import foxglove
 from foxglove.websocket import ServerListener
 
-from archimede_bringup.recording.schema import SchemaNotFound, ros2msg_text
 from archimede_bringup.recording.topics import is_hidden
+from archimede_description.bag.schema import SchemaNotFound, ros2msg_text
 
 SERVER_NAME = "archimede"
 DEFAULT_PORT = 8765

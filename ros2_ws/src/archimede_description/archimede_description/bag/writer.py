@@ -1,5 +1,9 @@
 """Writing recordings: MCAP files with rosbag2's conventions, crash-bounded, split by size or time.
 
+Used by the recorder (archimede_bringup.recording) and by whatever else writes the stack's
+recordings (the re-simulation, the blind drive cases: archimede_fidelity); `library` names the
+writer in each file's header.
+
 The raw `mcap` writer is used, not mcap-ros2-support's, because the messages arrive already
 serialized (no Python encoding cost) and because only the raw writer lets each channel carry the
 `offered_qos_profiles` the ros2 profile requires. Chunks are closed here, not by the library, so
@@ -19,7 +23,12 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
 DEFAULT_CHUNK_BYTES = 256 * 1024
 MIN_SPLIT_BYTES = 1024  # rosbag2's MCAP plugin refuses smaller splits too
 MESSAGE_RECORD_OVERHEAD = 31  # opcode, length, channel id, sequence, log and publish time
-LIBRARY = f"archimede_bringup.recording; {LIBRARY_IDENTIFIER}"
+LIBRARY = f"archimede_bringup.recording; {LIBRARY_IDENTIFIER}"  # the recorder's header
+
+
+def library(writer: str) -> str:
+    """The header's library field for a writer of this format other than the recorder."""
+    return f"{writer}; {LIBRARY_IDENTIFIER}"
 ROSBAG2_METADATA_VERSION = 9  # Jazzy
 
 
@@ -71,6 +80,7 @@ class McapFile:
     path: Path
     chunk_bytes: int = DEFAULT_CHUNK_BYTES
     compression: CompressionType = CompressionType.ZSTD
+    library: str = LIBRARY
     message_count: int = 0
     start_ns: int | None = None
     end_ns: int | None = None
@@ -83,7 +93,7 @@ class McapFile:
         self._stream = self.path.open("xb")  # never overwrite a recording
         # The library never closes a chunk itself (huge limit): `_close_chunk` does, and syncs.
         self._writer = Writer(self._stream, chunk_size=2**62, compression=self.compression)
-        self._writer.start(profile=Profile.ROS2, library=LIBRARY)
+        self._writer.start(profile=Profile.ROS2, library=self.library)
         self._stream.flush()
 
     def add_topic(self, topic: Topic) -> None:
@@ -181,18 +191,24 @@ class McapFile:
 class RecordingWriter:
     """A recording: one file, or numbered files (`<stem>_<i>.mcap`) when a split policy is set.
 
-    Every split file carries every topic seen so far, so each one is readable alone.
+    Every split file carries every topic seen so far, and every metadata record and attachment
+    added so far (`add_metadata`, `add_attachment`: what the recording was made in), so each one
+    is readable alone.
     """
 
     def __init__(self, path: Path | str, split: SplitPolicy = SplitPolicy(),
-                 chunk_bytes: int = DEFAULT_CHUNK_BYTES, compression: CompressionType = CompressionType.ZSTD):
+                 chunk_bytes: int = DEFAULT_CHUNK_BYTES, compression: CompressionType = CompressionType.ZSTD,
+                 library: str = LIBRARY):
         self._base = Path(path)
         if self._base.suffix != ".mcap":
             raise ValueError(f"{self._base}: a recording's name must end in .mcap")
         self._split = split
         self._chunk_bytes = chunk_bytes
         self._compression = compression
+        self._library = library
         self._topics: dict[str, Topic] = {}
+        self._metadata: dict[str, dict[str, str]] = {}
+        self._attachments: dict[str, tuple[int, str, bytes]] = {}
         self.files: list[Path] = []
         self.message_count = 0
         self._closed = False
@@ -204,9 +220,13 @@ class RecordingWriter:
         else:
             path = self._base
         self.files.append(path)
-        file = McapFile(path, self._chunk_bytes, self._compression)
+        file = McapFile(path, self._chunk_bytes, self._compression, self._library)
         for topic in self._topics.values():
             file.add_topic(topic)
+        for name, data in self._metadata.items():
+            file.add_metadata(name, data)
+        for name, (stamp, media_type, data) in self._attachments.items():
+            file.add_attachment(stamp, stamp, name, media_type, data)
         return file
 
     def add_topic(self, topic: Topic) -> None:
@@ -222,6 +242,19 @@ class RecordingWriter:
             self._file = file = self._open_next()
         file.write(topic_name, data, log_time, log_time if publish_time is None else publish_time)
         self.message_count += 1
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record (string keys and values) in this file and every split after it; a
+        name given again is not written twice."""
+        if name not in self._metadata:
+            self._metadata[name] = dict(data)
+            self._file.add_metadata(name, data)
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, stamp: int = 0) -> None:
+        """An attachment (a file the recording was made with) in this file and every split after it."""
+        if name not in self._attachments:
+            self._attachments[name] = (stamp, media_type, bytes(data))
+            self._file.add_attachment(stamp, stamp, name, media_type, data)
 
     def sync(self) -> None:
         self._file.sync()
