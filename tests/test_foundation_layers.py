@@ -18,8 +18,10 @@ ALLOWED = {
     "archimede_kinematics": {"archimede_description", "archimede_msgs"},
     "archimede_driver": {"archimede_description", "archimede_msgs"},
     "archimede_sim": {"archimede_description", "archimede_driver", "archimede_msgs"},
-    # the fidelity tool sits above the simulator and uses only its public interfaces
-    "archimede_fidelity": {"archimede_description", "archimede_sim", "archimede_msgs"},
+    # the fidelity tool sits above the simulator and uses only its public interfaces; a re-simulated
+    # drive runs the kinematics' and the driver's cores in its loop, as the stack does
+    "archimede_fidelity": {"archimede_description", "archimede_sim", "archimede_kinematics",
+                           "archimede_driver", "archimede_msgs"},
     "archimede_bringup": OURS - {"archimede_bringup"},
 }
 

@@ -28,7 +28,9 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "fakebus": ("archimede_driver.fakebus_cli", "serve a fake OpenCR Dynamixel bus on a pseudo-terminal"),
     "driver": ("archimede_driver.cli", "talk to motors on a serial port: scan, ping, read, write"),
     "sim": ("archimede_sim.cli", "run the Kane-model simulator: drop, obstacle and sweep studies; "
-                                 "`sim fidelity`: the model against a drop recording"),
+                                 "`sim fidelity`: the model against a drop or drive recording"),
+    "resim": ("archimede_fidelity.resim_cli",
+              "re-simulate a recorded drive and compare it, channel by channel"),
 }
 # `archimede sim fidelity ...` lives in archimede_fidelity (it sits above the simulator, which must
 # not import it), so it is routed here rather than by the simulator's own command line.

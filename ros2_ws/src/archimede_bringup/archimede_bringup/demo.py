@@ -67,6 +67,11 @@ STEPS: tuple[Step, ...] = (
          ("bag", "info", "{demo}/closed-loop/closed-loop.mcap")),
     Step("recording-check", "validate the recording against the MCAP ros2 profile and rosbag2's needs",
          ("bag", "check", "{demo}/closed-loop/closed-loop.mcap")),
+    # fails when nothing could be compared or the re-simulated rover ends 5 cm or more from where the
+    # recorded one did (it ends within about a centimetre: the same simulator, the loop's timing apart)
+    Step("resim", "the closed loop's recorded drive re-simulated on its recorded terrain, its commands "
+         "through the kinematics and driver cores and the bus again, and compared per channel and segment",
+         ("resim", "{demo}/closed-loop/closed-loop.mcap", "--out", "{out}", "--tolerance", "0.05")),
 )
 
 

@@ -53,6 +53,22 @@ class Setting:
     def channels(self) -> list[str]:
         return list(self.recording.channels)
 
+    def compare_run(self, t_sim, raw: dict[str, np.ndarray]) -> Comparison:
+        """A drop run (the simulator's channels) against the recording (identify.Evaluator's call)."""
+        comp = compare(self, t_sim, {n: raw[CHANNELS[n]] for n in self.channels})
+        comp.raw = raw
+        return comp
+
+    def locate(self, comp: Comparison):
+        from archimede_fidelity.locate import locate
+
+        return locate(comp)
+
+    def separating(self, a: Comparison, b: Comparison) -> str:
+        from archimede_fidelity.identify import separating_measurement
+
+        return separating_measurement(a, b)
+
 
 @dataclass
 class Comparison:
@@ -85,6 +101,9 @@ class Comparison:
         r = self.residuals[ch][self.fitted_mask(ch)]
         return float(np.sqrt(np.mean(r**2))) if r.size else 0.0
 
+    def rms_text(self, ch: str) -> str:
+        return f"{ch} {self.rms(ch) * 1e3:.2f} m{'m' if ch.endswith('_z') else 'rad'}"
+
     def holdout_rms(self, ch: str) -> float | None:
         """RMS over the held-out samples of a channel, which no fit has seen (None without them)."""
         if self.setting.holdout_from is None:
@@ -107,7 +126,9 @@ class Comparison:
         t_all = self.setting.recording.t
         for p in self.setting.phases:
             last = p.name == PHASES[-1]
-            row = {"phase": p.name, "start": p.start, "end": p.end, "share": 0.0, "channels": {}}
+            # the free fall is outside the fit (gravity alone acts there)
+            row = {"phase": p.name, "start": p.start, "end": p.end, "share": 0.0, "channels": {},
+                   "fitted": p.name != PHASES[0]}
             for c in self.setting.channels:
                 t = t_all[self.masks[c]]
                 m = (t >= p.start) & (t <= p.end if last else t < p.end)

@@ -14,7 +14,12 @@
   improve   rounds of the above, each adopting its verdict into the model the next starts from;
   calibrate what a model calibrated on another recording of the same rig still misses there,
             added to every run on the recording diagnosed (compare.Setting.discrepancy).
-Each run goes through an Evaluator: a run function (a drop) and a compare.Setting.
+Each run goes through an Evaluator: a run function (a drop, or a re-simulated drive) and a setting
+that compares a run with its recording (`setting.compare_run(t, raw)`), says where they differ
+(`setting.locate(comparison)`) and what would separate two candidates (`setting.separating(a, b)`):
+compare.Setting for drops, drive_compare.DriveSetting for drives. The comparisons they make have
+chi2, n, reduced, residuals and fitted_mask per channel, rms and rms_text, phase_errors (the
+phases, or a drive's segments), summary, holdout_chi2 and raw (the run's own outputs).
 """
 
 from __future__ import annotations
@@ -27,8 +32,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from archimede_fidelity.candidates import Candidate
-from archimede_fidelity.compare import Comparison, Setting, compare
-from archimede_fidelity.locate import Location, locate
+from archimede_fidelity.compare import Comparison, Setting
+from archimede_fidelity.locate import Location
 from archimede_fidelity.recording import CHANNELS
 from archimede_sim.extensions import Variant
 
@@ -79,9 +84,7 @@ class Evaluator:
         finally:
             self.runs += 1
             self.wall_s += time.perf_counter() - start
-        names = self.setting.channels
-        comp = compare(self.setting, t, {n: raw[CHANNELS[n]] for n in names})
-        comp.raw = raw
+        comp = self.setting.compare_run(t, raw)
         self.samples = comp.n
         return comp
 
@@ -432,7 +435,7 @@ def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
         names = ", ".join(decision["tied"])
         text += f"; it cannot be told apart from {names} on this recording (within {TIE:.0f} of its support)"
         seps = [
-            separating_measurement(top.comparison, by[n].comparison)
+            top.comparison.setting.separating(top.comparison, by[n].comparison)
             for n in decision["tied"]
             if by[n].comparison is not None and top.comparison is not None
         ]
@@ -461,7 +464,7 @@ def improve(
     remaining = list(candidates)
     closing = ""
     for k in range(rounds):
-        location = locate(current)
+        location = current.setting.locate(current)
         if matches(current):
             done.append(
                 Round(
@@ -526,15 +529,13 @@ def improve(
         current = result.comparison
         remaining = [c for c in remaining if c.name != chosen.name]
     if current.reduced > UNEXPLAINED * max(1.0, current.setting.floor or 0.0):
-        rows = current.phase_errors()
-        worst = max(rows[1:], key=lambda r: r["share"])
+        rows = [r for r in current.phase_errors() if r.get("fitted", True)]
+        worst = max(rows, key=lambda r: r["share"])
         closing = (
             f"not explained by the catalog: after {sum(r.adopted for r in done)} adopted candidate(s) "
             f"chi^2/N {current.reduced:.1f} is left (RMS "
-            + ", ".join(
-                f"{c} {current.rms(c) * (1e3):.2f} m{'m' if c.endswith('_z') else 'rad'}"
-                for c in current.setting.channels
-            )
+            + ", ".join(current.rms_text(c) for c in current.setting.channels[:12])
+            + (", ..." if len(current.setting.channels) > 12 else "")
             + f"); {worst['share'] * 100:.0f} % of it in the {worst['phase']} phase"
         )
     elif any(r.adopted for r in done):
