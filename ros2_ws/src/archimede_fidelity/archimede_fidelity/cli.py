@@ -7,6 +7,12 @@ left out, fitted with intervals (docs/fidelity.md); and `make-case`, the blind p
                      decision, verdict, fit with intervals), the closing verdict, and final.model
                      (what `archimede sim drop --fitted` runs)
       fidelity.png   every channel against the model before and after the rounds
+  archimede sim fidelity --drive RUN.mcap [--resim DIR] [--mode bus|motors] [--model FILE] ... --out DIR
+      the same for a drive recording and its re-simulation (`archimede resim`): the drive catalog
+      (drive_candidates), fidelity.json, fidelity.png, and drive-model.json, the fitted model
+      `up sim --set sim.model=FILE` and `resim --model FILE` load
+  archimede sim fidelity make-drive-case --out DIR --answers DIR [--effect E] [--seed N]
+      DIR/<case>/recording.mcap, a concealed-effect drive (drive_generator); its answer apart
   archimede sim fidelity make-case --out DIR --answers DIR [--simulator own|mujoco] [--effect E] [--seed N]
       DIR/<case>/recording.csv (+ .scenario.json), calibration.csv and calibration2.csv; the answer
       in --answers,
@@ -59,11 +65,18 @@ def _duration(text: str) -> float:
     return value
 
 
+def _share(text: str) -> float:
+    from archimede_description.arguments import positive_number
+
+    return positive_number("--holdout-share", high=0.8)(text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from archimede_fidelity.candidates import CANDIDATES
 
     p = argparse.ArgumentParser(prog="archimede sim fidelity", description=__doc__.split("\n")[0])
-    p.add_argument("action", nargs="?", choices=("diagnose", "make-case"), default="diagnose")
+    p.add_argument("action", nargs="?", choices=("diagnose", "make-case", "make-drive-case"),
+                   default="diagnose")
     p.add_argument(
         "--reference",
         type=Path,
@@ -91,6 +104,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="hold the recording out of every fit from this phase on",
     )
     p.add_argument("--duration", type=_duration, default=1.0, help="simulated time after the release [s]")
+    p.add_argument("--drive", type=Path, help="a drive recording (.mcap) to diagnose instead of a drop")
+    p.add_argument("--resim", type=Path,
+                   help="with --drive: its re-simulation's folder (`archimede resim --out DIR`): the "
+                        "diagnosis runs in the mode it ran in, and checks it re-simulated the same recording")
+    p.add_argument("--mode", choices=("bus", "motors"),
+                   help="with --drive: how the re-simulations take the commands (default bus, or --resim's)")
+    p.add_argument("--model", type=Path,
+                   help="with --drive: the fitted model to start from (default: the recording's own)")
+    p.add_argument("--holdout-share", type=_share,
+                   help="with --drive: hold the last share of the drive out of every fit (0-0.8)")
     p.add_argument(
         "--set",
         dest="overrides",
@@ -154,6 +177,30 @@ def cmd_make_case(args) -> int:
     return 0
 
 
+def cmd_make_drive_case(args) -> int:
+    from archimede_description import load_rover
+    from archimede_fidelity import drive_generator
+
+    if args.out is None or args.answers is None:
+        raise UsageError("make-drive-case needs --out (the case) and --answers (its sealed answer, apart)")
+    answers, out = args.answers.resolve(), args.out.resolve()
+    if answers == out or answers.is_relative_to(out):
+        raise UsageError("--answers: must lie outside --out (the diagnosis must never find the answer)")
+    effect = args.effect
+    if effect is None:
+        import numpy as np
+
+        effect = str(np.random.default_rng(args.seed).choice(drive_generator.EFFECTS))
+    if effect not in drive_generator.EFFECTS:
+        known = ", ".join(drive_generator.EFFECTS)
+        raise UsageError(f"--effect: {effect!r} is not a drive effect; known: {known}")
+    if not args.name.replace("-", "").replace("_", "").isalnum():
+        raise UsageError(f"--name: letters, digits, - and _ only, got {args.name[:40]!r}")
+    case = drive_generator.write_case(args.out, args.answers, args.name, effect, args.seed, load_rover())
+    print(f"wrote {case / 'recording.mcap'} (answer sealed in {args.answers})")
+    return 0
+
+
 def cmd_diagnose(args) -> int:
     from archimede_fidelity import plots
     from archimede_fidelity.candidates import select
@@ -165,6 +212,12 @@ def cmd_diagnose(args) -> int:
         raise UsageError("--out: needed (the folder for fidelity.json and fidelity.png)")
     if args.out.exists() and not args.out.is_dir():
         raise UsageError(f"--out: {args.out} exists and is not a folder")
+    if args.drive is not None:
+        return cmd_diagnose_drive(args)
+    drive_only = [o for o, v in (("--resim", args.resim), ("--mode", args.mode), ("--model", args.model),
+                                 ("--holdout-share", args.holdout_share)) if v is not None]
+    if drive_only:
+        raise UsageError(f"{drive_only[0]}: only with --drive")
     names = [n.strip() for n in args.candidates.split(",") if n.strip()] if args.candidates else None
     try:
         candidates = select(names)
@@ -211,6 +264,72 @@ def cmd_diagnose(args) -> int:
     return 0
 
 
+def _resim_mode(folder: Path, drive: Path) -> str:
+    """The mode a re-simulation of `drive` ran in, from its folder's resim.json."""
+    from archimede_description.inputs import InputFileError, load_json
+
+    try:
+        report = load_json(folder / "resim.json" if folder.is_dir() else folder, "re-simulation report")
+    except InputFileError as exc:
+        raise UsageError(f"--resim: {exc}") from None
+    if not isinstance(report, dict) or report.get("mode") not in ("bus", "motors"):
+        raise UsageError(f"--resim: {folder} is not an `archimede resim` folder (no resim.json with a mode)")
+    ran_on = Path(str(report.get("recording", "")))
+    if ran_on.resolve() != drive.resolve():
+        raise UsageError(f"--resim: {folder} re-simulated {ran_on}, not --drive {drive}")
+    return report["mode"]
+
+
+def cmd_diagnose_drive(args) -> int:
+    from archimede_fidelity import plots
+    from archimede_fidelity.drive_candidates import select_drive
+    from archimede_fidelity.drive_diagnosis import fitted_file_about, run_drive_diagnosis
+    from archimede_fidelity.drive_log import DriveLogError, read_drive
+    from archimede_fidelity.resim import ResimError
+    from archimede_sim.fitted import FittedModelError, load_fitted, write_fitted
+
+    drop_only = [o for o, v in (("--reference", args.reference), ("--scenario", args.scenario),
+                                ("--calibration", args.calibration), ("--holdout", args.holdout),
+                                ("--set", args.overrides)) if v]
+    if drop_only:
+        raise UsageError(f"{drop_only[0]}: only for a drop (not with --drive)")
+    names = [n.strip() for n in args.candidates.split(",") if n.strip()] if args.candidates else None
+    try:
+        candidates = select_drive(names)
+    except KeyError as exc:
+        raise UsageError(f"--candidates: {exc.args[0]}") from None
+    mode = args.mode
+    if args.resim is not None:
+        mode = mode or _resim_mode(args.resim, args.drive)
+    try:
+        model = load_fitted(args.model) if args.model is not None else None
+    except FittedModelError as exc:
+        raise UsageError(f"--model: {exc}") from None
+    try:
+        drive = read_drive(args.drive)
+    except DriveLogError as exc:
+        raise UsageError(f"--drive: {exc}") from None
+    progress = None if args.quiet else (lambda line: print(f"  {line}", flush=True))
+    try:
+        report = run_drive_diagnosis(drive, candidates, mode=mode or "bus", model=model, rounds=args.rounds,
+                                     budget=args.budget, holdout_share=args.holdout_share, progress=progress)
+    except (ResimError, FittedModelError, ValueError) as exc:
+        raise UsageError(f"--drive: {exc}") from None
+    baseline, fits, labels = report.pop("_comparisons")
+    fitted = report.pop("_fitted")
+    write_json(args.out / "fidelity.json", report)
+    write_fitted(args.out / "drive-model.json", fitted, **fitted_file_about(report))
+    series = [("model as it started", baseline)]
+    for k, comp in enumerate(fits):
+        series.append(("+ " + " + ".join(labels[: k + 1]), comp))
+    plots.plot_drive(args.out / "fidelity.png", series,
+                     title=f"drive: model against {Path(drive.source).name}")
+    _print_report(report)
+    print(f"fitted model: {fitted.describe()}")
+    print(f"wrote {args.out / 'fidelity.json'}, {args.out / 'fidelity.png'}, {args.out / 'drive-model.json'}")
+    return 0
+
+
 def _print_report(report: dict) -> None:
     for k, r in enumerate(report["rounds"], start=1):
         print(f"round {k}:")
@@ -229,6 +348,12 @@ def _print_report(report: dict) -> None:
                 f"in {f['runs']} runs ({f['wall_s']:.1f} s)"
             )
     b, f = report["baseline"], report["final"]
+    if "segments" in report:  # a drive: many channels, their RMS are in the report
+        print(f"model as it started: chi^2/N {b['reduced_chi2']:.3g}")
+        print(f"with the fitted physics: chi^2/N {f['reduced_chi2']:.3g} ({report['runs']} runs, "
+              f"{report['wall_s']:.0f} s)")
+        print(f"verdict: {report['verdict']}")
+        return
     rms = lambda s: ", ".join(f"{c} {v * 1e3:.2f}" for c, v in s["rms"].items())  # noqa: E731
     print(f"model as described: chi^2/N {b['reduced_chi2']:.3g}, RMS {rms(b)} (mm or mrad)")
     print(
@@ -246,7 +371,8 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:
         return int(exc.code or 0)
     try:
-        return cmd_make_case(args) if args.action == "make-case" else cmd_diagnose(args)
+        commands = {"make-case": cmd_make_case, "make-drive-case": cmd_make_drive_case}
+        return commands.get(args.action, cmd_diagnose)(args)
     except UsageError as exc:
         print(f"archimede sim fidelity: {exc}", file=sys.stderr)
         return 2

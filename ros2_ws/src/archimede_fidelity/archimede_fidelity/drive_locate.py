@@ -19,6 +19,7 @@ from archimede_fidelity.drive_compare import CHANNELS, DriveComparison
 
 LAG_SEARCH_S = 0.25  # s either side
 LAG_STEP_S = 0.002
+PATH_STEP_S = 0.5  # s between the points a path's length is measured on
 
 
 @dataclass
@@ -42,9 +43,16 @@ class DriveLocation:
 
 
 def _path_length(s) -> float:
-    if s is None or len(s) < 2:
+    """Distance along the path, its positions averaged over PATH_STEP_S and taken that far apart
+    (a tracker's noise summed over every sample would add a length of its own)."""
+    from scipy.ndimage import uniform_filter1d
+
+    if s is None or len(s) < 2 or s.t[-1] - s.t[0] <= PATH_STEP_S:
         return math.nan
-    return float(np.sum(np.hypot(np.diff(s.values["x"]), np.diff(s.values["y"]))))
+    t = np.arange(s.t[0], s.t[-1], 0.01)
+    width = int(round(PATH_STEP_S / 0.01))
+    x, y = (uniform_filter1d(np.interp(t, s.t, s.values[k]), width, mode="nearest")[::width] for k in "xy")
+    return float(np.sum(np.hypot(np.diff(x), np.diff(y))))
 
 
 def _window(series, start: float, end: float):

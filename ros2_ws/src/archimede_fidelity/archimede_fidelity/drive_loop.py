@@ -151,6 +151,7 @@ class DriveLoop:
         self._due = {k: engine.time for k in self.periods}
         self._delayed: list[tuple[float, tuple, tuple]] = []
         self._template = None
+        self._bus_spoke = False  # the driver talked to the bus since the engine last ran through it
         self.refused = 0  # commands the kinematics or driver refused (as their nodes log and drop them)
         self.out = {
             k: _Collector() for k in ("joint_states", "wheel_commands", "odom", "ground_truth", "imu")
@@ -185,8 +186,12 @@ class DriveLoop:
             # whole firmware periods only (the engine runs no less): an event between two periods
             # happens at the next one, as on the motors
             step_to = max(min(until, self.engine.time + CHUNK_S), self.engine.time + CONTROL_PERIOD)
-            if self.mode == "bus":
+            if self._bus_spoke:
+                # what the driver wrote reaches the motors now (the bus's coupling); until it speaks
+                # again nothing new can, and the engine runs on by itself (the bus refreshes its
+                # present values when the next packet comes)
                 self.bus.advance(step_to)
+                self._bus_spoke = False
             else:
                 self.engine.run(step_to)
             if self.engine.time + 1e-9 >= self._due["sample"]:
@@ -203,6 +208,7 @@ class DriveLoop:
             self._read_motors()
             return
         sample = self.driver.step(self.engine.time)
+        self._bus_spoke = True
         if sample is None or not any(sample.fresh):
             return
         stamp = (sample.stamp if math.isfinite(sample.stamp) else self.engine.time) + self.offset

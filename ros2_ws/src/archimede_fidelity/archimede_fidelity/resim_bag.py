@@ -49,7 +49,7 @@ def _vec(x=0.0, y=0.0, z=0.0) -> dict:
     return {"x": float(x), "y": float(y), "z": float(z)}
 
 
-def _messages(name: str, series) -> list[tuple[float, dict]]:
+def messages(name: str, series) -> list[tuple[float, dict]]:
     """(stamp, message as plain data) for every sample of one output."""
     from archimede_description import WHEELS
 
@@ -140,7 +140,7 @@ def write_resim_bag(path: Path, drive: Drive, resim, about: dict) -> dict[str, i
                 )
             )
             encode = serialize_dynamic(info.type_name, info.schema_data.decode())[info.type_name]
-            msgs = _messages(name, series)
+            msgs = messages(name, series)
             log = drive.log_time(np.array([t for t, _ in msgs]))
             streams += [
                 (int(round(lg * 1e9)), topic, encode(m)) for lg, (_, m) in zip(log, msgs, strict=True)

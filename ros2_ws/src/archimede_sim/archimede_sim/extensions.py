@@ -352,12 +352,33 @@ def centre_of_mass_offset(dx: float = 0.0, dy: float = 0.0, mass: float = 0.0,
     )
 
 
+def rolling_resistance(coefficient: float = 0.0, load: float = 0.0, radius: float = 0.0,
+                       smoothing: float = 0.05) -> Extension:
+    """Rolling resistance at each wheel: the ground's push back on a rolling wheel (coefficient
+    c_rr times the wheel's load [N]) moved onto its axle as a torque opposing its rotation
+    (times the radius [m]), smoothed through zero over `smoothing` [rad/s]. The load is the
+    wheel's static share of the rover's weight, passed by whoever builds it (the description's
+    masses and g): an explicit force term cannot see the contact forces. A wheel whose motor holds
+    its speed meets it as more current; a coasting one slows."""
+    return Extension(
+        name="rolling_resistance",
+        parameters={"coefficient": coefficient, "load": load, "radius": radius, "smoothing": smoothing},
+        body=("    for (int k = 0; k < 4; k++) {\n"
+              "        const int i = IDX_WHEEL + k;\n"
+              "        const double th = tanh(u[i] / smoothing), tau = coefficient * load * radius;\n"
+              "        Q[i] -= tau * th;\n"
+              "        ADD_DQDU(i, -tau * (1.0 - th * th) / smoothing);\n"
+              "    }"),
+        doc="rolling resistance [1, N, m, rad/s]",
+    )
+
+
 # Every named physics a saved model may name (a fidelity report's fitted model), by name: the
 # factory with its defaults; a report gives the values.
 LIBRARY = {f.__name__: f for f in (
     steer_hub_compliance, wheel_rate_servo, drive_train_play, module_joint_friction, s_structure_backlash,
     preload_rate_softening, leg_module_compliance, tyre_compliance, drive_torque_limit,
-    centre_of_mass_offset)}
+    centre_of_mass_offset, rolling_resistance)}
 
 
 @dataclass(frozen=True)
