@@ -28,10 +28,10 @@ from archimede_description import load_rover
 from archimede_fidelity.candidates import select
 from archimede_fidelity.diagnosis import run_diagnosis
 from archimede_fidelity.recording import load_recording
-from archimede_sim import model
-from archimede_sim.cli import default_reference
-from archimede_sim.extensions import Extension, module_joint_friction
-from archimede_sim.scenarios import run_drop
+from archimede_sim.model import runtime as model
+from archimede_sim.model.extensions import Extension, module_joint_friction
+from archimede_sim.studies.reference import default_reference
+from archimede_sim.studies.scenarios import run_drop
 
 RESULTS = Path(__file__).resolve().parent / "results" / "fidelity.json"
 REPEATS = 5

@@ -115,7 +115,7 @@ def _held_out(args) -> dict:
     from archimede_description import load_rover
     from archimede_fidelity.diagnosis import evaluate
     from archimede_fidelity.recording import load_recording
-    from archimede_sim.extensions import Variant
+    from archimede_sim.model.extensions import Variant
 
     out = evaluate(
         load_recording(Path(second)),

@@ -46,7 +46,8 @@ def _best(fn, repeat=5, number=1):
 
 def cold_start(out: dict):
     """Fresh derivation + code generation, then a compile into an empty cache."""
-    from archimede_sim import derive, model
+    from archimede_sim.model import derive
+    from archimede_sim.model import runtime as model
 
     with tempfile.TemporaryDirectory() as tmp:
         figures = derive.generate(Path(tmp) / "archimede_model.c")
@@ -61,7 +62,7 @@ def cold_start(out: dict):
 
 def warm_start(out: dict):
     """A new process that imports the package, finds the cached library and is ready to run."""
-    code = ("import time; t = time.perf_counter(); from archimede_sim.scenarios import drop_model; "
+    code = ("import time; t = time.perf_counter(); from archimede_sim.studies.scenarios import drop_model; "
             "drop_model(); print(time.perf_counter() - t)")
     t = time.perf_counter()
     inner = float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -72,8 +73,8 @@ def warm_start(out: dict):
 def per_call(out: dict):
     import sympy as sm
 
-    from archimede_sim import derive
-    from archimede_sim.scenarios import drop_model
+    from archimede_sim.model import derive
+    from archimede_sim.studies.scenarios import drop_model
 
     m, x0 = drop_model()
     x_air = x0.copy()
@@ -101,7 +102,7 @@ def per_call(out: dict):
     }
     # What an extension costs: the same RHS with a compiled extension (the hub compliance, a spring
     # and damper on four joints) in the same run.
-    from archimede_sim.extensions import steer_hub_compliance
+    from archimede_sim.model.extensions import steer_hub_compliance
 
     m_ext, _ = drop_model(extensions=(steer_hub_compliance(),))
     calls["rhs_with_extension_us"] = c_rhs(x_ground, m_ext) * 1e6
@@ -129,8 +130,8 @@ def per_call(out: dict):
 
 
 def drop_integrators(out: dict):
-    from archimede_sim.integrators import DEFAULT_INTEGRATOR, tolerances
-    from archimede_sim.scenarios import run_drop
+    from archimede_sim.model.integrators import DEFAULT_INTEGRATOR, tolerances
+    from archimede_sim.studies.scenarios import run_drop
 
     reference = run_drop(integrator="dopri5", rtol=1e-8, atol=1e-10)
     rows = {"reference": {"integrator": "dopri5", "rtol": 1e-8, "atol": 1e-10, "wall_s": reference.wall_s}}
@@ -169,7 +170,7 @@ def drop_integrators(out: dict):
     rows["default_tolerance_neighbourhood"] = {"left_pin_max_error_m": max(errors), "errors_m": errors}
     # The authors' configuration has its own defaults (scenarios.AUTHORS_TOLERANCES): the same check
     # against its own reference, on both pins.
-    from archimede_sim.scenarios import authors_tolerances
+    from archimede_sim.studies.scenarios import authors_tolerances
 
     rtol, atol = authors_tolerances(DEFAULT_INTEGRATOR)
     for attitude in ("horizontal", "skewed"):
@@ -187,7 +188,7 @@ def _max_deviation(result, reference, channel: str) -> float:
 
 
 def obstacle(out: dict):
-    from archimede_sim.scenarios import run_obstacle
+    from archimede_sim.studies.scenarios import run_obstacle
 
     reference = run_obstacle(2.0, integrator="dopri5", rtol=1e-7, atol=1e-9)
     rows = {"reference": {"integrator": "dopri5", "rtol": 1e-7, "atol": 1e-9, "wall_s": reference.wall_s}}
@@ -251,14 +252,14 @@ class _Previous:
 
 def _configurations():
     """Each shipped configuration as (name, run(**solver), tight reference run, pins compared)."""
-    from archimede_sim.scenarios import rest_state, run_drop, run_obstacle, simulate
-    from archimede_sim.terrain import Terrain
+    from archimede_sim.studies.scenarios import rest_state, run_drop, run_obstacle, simulate
+    from archimede_sim.studies.terrain import Terrain
 
     def drive(**kw):
         """Driving straight at 0.2 m/s on level ground, motors in the loop: the closed loop's plant."""
         from archimede_description import load_rover
-        from archimede_sim.model import Model
-        from archimede_sim.scenarios import _gammas
+        from archimede_sim.model.runtime import Model
+        from archimede_sim.studies.scenarios import _gammas
 
         rover = load_rover()
         model = Model(rover, Terrain.flat(0.0, half_size=3.0), gammas=_gammas(rover, True))
@@ -329,12 +330,12 @@ def against_previous(out: dict, revision: str = BASELINE_REVISION):
 
 
 def real_data(out: dict):
-    from archimede_sim.integrators import DEFAULT_INTEGRATOR
-    from archimede_sim.metrics import drop_indices, load_reference, marker_offset
-    from archimede_sim.scenarios import run_drop
+    from archimede_sim.model.integrators import DEFAULT_INTEGRATOR
+    from archimede_sim.studies.metrics import drop_indices, marker_offset
+    from archimede_sim.studies.reference import LEFT_PIN_DROP, load_reference
+    from archimede_sim.studies.scenarios import run_drop
 
-    ref = load_reference(Path(__file__).resolve().parent.parent / "ros2_ws" / "src" / "archimede_sim"
-                         / "archimede_sim" / "data" / "drop-test-experiment" / "pin1_y_proc_valid.csv")
+    ref = load_reference(LEFT_PIN_DROP)
     rows = {}
     for label, authors in (("a_nominal", False), ("b_authors_config", True)):
         for name, kw in ((DEFAULT_INTEGRATOR, {}), ("dopri5", {"rtol": 1e-5, "atol": 1e-8})):

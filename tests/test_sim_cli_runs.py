@@ -43,7 +43,7 @@ def _read_outputs(out: Path):
 
 
 def _reference_copy() -> Path:
-    from archimede_sim.cli import default_reference
+    from archimede_sim.studies.reference import default_reference
 
     path = default_reference()
     if path is None:
@@ -52,7 +52,8 @@ def _reference_copy() -> Path:
 
 
 def test_drop_with_reference_writes_its_files_and_the_papers_indices(tmp_path):
-    from archimede_sim.metrics import drop_indices, load_reference
+    from archimede_sim.studies.metrics import drop_indices
+    from archimede_sim.studies.reference import load_reference
 
     reference = _reference_copy()
     out = tmp_path / "drop"

@@ -16,10 +16,10 @@ from archimede_description import WHEELS, load_rover
 from archimede_description.frames import Pose, axis_angle, matmul, rpy_matrix
 from archimede_description.names import PASSIVE_JOINTS
 from archimede_description.robot import urdf_text
-from archimede_sim import derive
-from archimede_sim.model import Model
-from archimede_sim.plant import rotation_zyx
-from archimede_sim.terrain import Terrain
+from archimede_sim.model import derive
+from archimede_sim.model.runtime import Model
+from archimede_sim.plant.engine import rotation_zyx
+from archimede_sim.studies.terrain import Terrain
 
 # Body order of the model's mass_centres(): chassis, then per side (left, right) its bogie and
 # each of its legs' module 1, module 2, wheel.

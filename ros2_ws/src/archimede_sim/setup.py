@@ -10,8 +10,8 @@ setup(
     packages=find_packages(exclude=["test"]),
     # The model's C sources (generated and runtime) are compiled lazily at first use; the drop data
     # is the packaged real measurement.
-    package_data={PACKAGE: ["_generated/*.c", "_generated/*.h", "_generated/*.md", "native/*.c", "native/*.h",
-                            "data/drop-test-experiment/*"]},
+    package_data={PACKAGE: ["model/_generated/*.c", "model/_generated/*.h", "model/_generated/*.md",
+                            "model/native/*.c", "model/native/*.h", "studies/data/drop-test-experiment/*"]},
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),

@@ -77,7 +77,7 @@ STEPS: tuple[Step, ...] = (
 
 def _placeholders(folder: Path) -> dict[str, str]:
     from archimede_description import default_description_path
-    from archimede_sim.cli import default_reference
+    from archimede_sim.studies.reference import default_reference
 
     return {"out": str(folder), "demo": str(folder.parent), "description": str(default_description_path()),
             "sim_reference": str(default_reference())}

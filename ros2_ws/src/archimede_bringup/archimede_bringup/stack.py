@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from archimede_sim.cli import LOCKSTEP_S
+from archimede_sim.plant.engine import LOCKSTEP_S
 
 LINK = "{link}"  # the bus's pseudo-terminal link: a path of the launch's own (launcher.bus_link)
 HARDWARE_PORT = "/dev/ttyACM0"

@@ -94,3 +94,34 @@ def parse_integer(name: str, text: str, low: int | None = None, high: int | None
 def integer(name: str, *, low: int | None = None, high: int | None = None) -> Callable[[str], int]:
     """A parser for option `name` that accepts a whole number within [low, high]."""
     return lambda text: parse_integer(name, text, low, high)
+
+
+class UsageError(Exception):
+    """A bad command-line argument; the message names it. Every command line exits 2 on it."""
+
+
+def overridden_rover(items: list[str] | None, option: str = "--set"):
+    """`option` key=value pairs (values read as YAML scalars) -> (overrides, the rover description
+    with them applied and validated like the file itself); UsageError naming the bad pair."""
+    import yaml
+
+    from archimede_description.inputs import shown
+    from archimede_description.rover import load_rover, with_overrides
+    from archimede_description.schema import DescriptionError
+
+    overrides: dict[str, object] = {}
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"{option}: expected key=value, got {shown(item)}")
+        try:
+            overrides[key.strip()] = yaml.safe_load(text)
+        except (yaml.YAMLError, RecursionError, ValueError):  # ValueError: an integer past the digit limit
+            raise UsageError(f"{option} {key}: cannot read value {shown(text)}") from None
+    rover = load_rover()
+    if overrides:
+        try:
+            rover = with_overrides(rover, overrides)
+        except DescriptionError as exc:
+            raise UsageError(f"{option} {exc}") from None
+    return overrides, rover

@@ -10,6 +10,8 @@ into place).
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -71,3 +73,30 @@ def replace_atomically(path: Path, write: Callable[[Path], object]) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def write_text(path: Path, text: str) -> Path:
+    """`text` into `path`, whole or not at all."""
+    return replace_atomically(path, lambda tmp: tmp.write_text(text))
+
+
+def write_json(path: Path, data: dict) -> Path:
+    """Strict JSON, whole or not at all (a non-finite number, say a failed trial's RMS, is written as
+    null: the JSON standard has no NaN or Infinity, and strict readers refuse them)."""
+    text = json.dumps(_plain(data), indent=2, allow_nan=False)
+    return write_text(path, text + "\n")
+
+
+def _plain(value):
+    """JSON's types only; numpy's arrays and scalars by their own conversion (this package has no numpy)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if hasattr(value, "tolist"):  # a numpy array or scalar
+        return _plain(value.tolist())
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if value is None or isinstance(value, (str, int)):
+        return value
+    raise TypeError(f"cannot write {type(value).__name__} to JSON")

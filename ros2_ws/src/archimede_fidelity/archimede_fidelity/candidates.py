@@ -10,7 +10,7 @@ and its centre, the ground's contact and friction).
 Ranges cover what is physically plausible on a rover of this size, not what is convenient: a
 drive-train gap beyond 0.6 rad (34 degrees) or a backlash beyond 0.05 rad would be seen by hand,
 a payload beyond 0.8 kg is more than half the chassis. Each candidate builds an
-archimede_sim.extensions.Variant (extensions, values, description overrides): the simulator's
+archimede_sim.model.extensions.Variant (extensions, values, description overrides): the simulator's
 public interface, nothing else.
 """
 
@@ -20,8 +20,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from archimede_sim import extensions as ext
-from archimede_sim.extensions import Variant
+from archimede_sim.model import extensions as ext
+from archimede_sim.model.extensions import Variant
 
 
 @dataclass(frozen=True)

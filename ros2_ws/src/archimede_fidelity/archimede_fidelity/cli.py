@@ -27,11 +27,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from archimede_sim.cli import default_reference, parse_overrides, write_json
-
-
-class UsageError(Exception):
-    """A bad argument; the message names it."""
+from archimede_description.arguments import UsageError, overridden_rover
+from archimede_description.outputs import write_json
+from archimede_sim.studies.reference import default_reference
 
 
 def _positive_int(name: str):
@@ -134,15 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _rover(overrides):
-    """The description with --set applied (checked by the simulator's own parser), and the overrides."""
-    from archimede_description import load_rover, with_overrides
-    from archimede_sim.cli import UsageError as SimUsageError
-
-    try:
-        values = parse_overrides(overrides)
-    except SimUsageError as exc:
-        raise UsageError(str(exc)) from None
-    return (with_overrides(load_rover(), values) if values else load_rover()), values
+    """The description with --set applied, and the overrides."""
+    values, rover = overridden_rover(overrides)
+    return rover, values
 
 
 def cmd_make_case(args) -> int:
@@ -286,7 +278,7 @@ def cmd_diagnose_drive(args) -> int:
     from archimede_fidelity.drive_diagnosis import fitted_file_about, run_drive_diagnosis
     from archimede_fidelity.drive_log import DriveLogError, read_drive
     from archimede_fidelity.resim import ResimError
-    from archimede_sim.fitted import FittedModelError, load_fitted, write_fitted
+    from archimede_sim.plant.fitted import FittedModelError, load_fitted, write_fitted
 
     drop_only = [o for o, v in (("--reference", args.reference), ("--scenario", args.scenario),
                                 ("--calibration", args.calibration), ("--holdout", args.holdout),

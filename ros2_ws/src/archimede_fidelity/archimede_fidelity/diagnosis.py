@@ -5,7 +5,7 @@ the same rig with nothing changed; what the model misses on them (their mean) is
 run on the recording diagnosed, and with two or more, how well one drop's discrepancy predicts
 the other's sets the floor below which nothing can be called missing.
 
-The run function is the simulator's drop (archimede_sim.scenarios.run_drop) from the recording's
+The run function is the simulator's drop (archimede_sim.studies.scenarios.run_drop) from the recording's
 own initial conditions: the scenario's, with the attitude the recording itself shows between its
 release and its impact where it has pitch and roll channels (a measured set-up beats a nominal
 one; a free body keeps its attitude in free fall). Both, with their intervals, are in the report.
@@ -23,7 +23,7 @@ from archimede_fidelity import compare as cmp
 from archimede_fidelity import identify
 from archimede_fidelity.candidates import Candidate
 from archimede_fidelity.recording import Recording
-from archimede_sim.extensions import Variant
+from archimede_sim.model.extensions import Variant
 
 
 def drop_runner(
@@ -33,7 +33,7 @@ def drop_runner(
     solver: dict | None = None,
     base: Variant | None = None,
 ) -> identify.RunFunction:
-    from archimede_sim.scenarios import run_drop
+    from archimede_sim.studies.scenarios import run_drop
 
     under = base or Variant()
 
@@ -177,7 +177,7 @@ def paper_indices(comp: cmp.Comparison) -> dict | None:
     """The paper's drop indices (eq. 10, 11, RMS; impact-aligned, the marker placed by the release
     heights) of a compared run's left pin, exactly as `archimede sim drop --reference` reports
     them, when the recording has the left pin (the paper's channel)."""
-    from archimede_sim import metrics
+    from archimede_sim.studies import metrics
 
     rec = comp.setting.recording
     if "left_pin_z" not in rec.channels:

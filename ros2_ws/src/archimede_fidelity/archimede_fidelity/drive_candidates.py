@@ -23,18 +23,18 @@ resistance, actuation latency), a DESCRIPTION candidate re-tunes numbers the mod
                       description has one motor model for steering and drive);
   motor_speed         their no-load speed scaled (a lower supply voltage): the top speed they reach;
   latency             actuation latency: the goal registers act later than the bus delivered them
-                      (archimede_sim.fitted.LATENCY: a pseudo-override the engine seam carries).
+                      (archimede_sim.plant.fitted.LATENCY: a pseudo-override the engine seam carries).
 Ranges cover what is physically plausible on a rover of this size. Each builds an
-archimede_sim.extensions.Variant from the rover description it is given (the recording's).
+archimede_sim.model.extensions.Variant from the rover description it is given (the recording's).
 """
 
 from __future__ import annotations
 
 from archimede_fidelity.candidates import CANDIDATES as DROP_CATALOG
 from archimede_fidelity.candidates import Candidate, Parameter
-from archimede_sim import extensions as ext
-from archimede_sim.extensions import Variant
-from archimede_sim.fitted import LATENCY
+from archimede_sim.model import extensions as ext
+from archimede_sim.model.extensions import Variant
+from archimede_sim.plant.fitted import LATENCY
 
 P = Parameter
 

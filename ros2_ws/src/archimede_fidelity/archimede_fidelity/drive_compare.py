@@ -31,7 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archimede_description import DRIVE_JOINTS, STEER_JOINTS, WHEELS
+from archimede_description import DRIVE_JOINTS, STEER_JOINTS, WHEELS, load_rover
+from archimede_driver import units
 from archimede_fidelity.drive_log import Drive, Series
 
 TURN_RADIUS = 5.0  # m: a tighter commanded turn is "turning", a wider one "straight"
@@ -40,9 +41,13 @@ TILT = 0.03  # rad of pitch or roll from the start: over an obstacle
 MIN_SEGMENT_S = 0.3  # s: shorter runs of a kind join the segment before them
 SEGMENT_KINDS = ("straight", "turning", "in place", "stopped", "obstacle")
 JITTER_S = 0.005  # s: how well a sample's time is known (stamps, the loop's cycles): half a driver cycle
-# Quantisation of the readings: one position tick (4096 per turn), one velocity unit (0.229 rpm),
-# one current unit (2.69 mA) times the torque constant (about 1.8 N m/A) of the XM430-W350.
-_TICK, _VEL, _EFFORT = 2 * math.pi / 4096, 0.229 * 2 * math.pi / 60, 0.00269 * 1.8
+
+
+def _effort_quantum() -> float:
+    """One current unit of the drive motors times their torque constant: the resolution of an effort."""
+    drive = load_rover().motors.model("drive")
+    return units.AMP_PER_CURRENT_UNIT * drive.stall_torque / drive.stall_current
+
 
 
 @dataclass(frozen=True)
@@ -88,11 +93,13 @@ def _channels() -> dict[str, Channel]:
     ):
         out[f"imu.{f}"] = Channel("imu", f, unit, floor)
     for j in STEER_JOINTS:
-        out[f"joint.{j}.position"] = Channel("joint_states", f"{j}.position", "rad", _TICK)
+        out[f"joint.{j}.position"] = Channel("joint_states", f"{j}.position", "rad", units.RAD_PER_TICK)
     for j in DRIVE_JOINTS:
-        out[f"joint.{j}.velocity"] = Channel("joint_states", f"{j}.velocity", "rad/s", _VEL)
+        out[f"joint.{j}.velocity"] = Channel("joint_states", f"{j}.velocity", "rad/s",
+                                             units.RAD_S_PER_VELOCITY_UNIT)
+    effort = _effort_quantum()
     for j in STEER_JOINTS + DRIVE_JOINTS:
-        out[f"joint.{j}.effort"] = Channel("joint_states", f"{j}.effort", "N m", _EFFORT)
+        out[f"joint.{j}.effort"] = Channel("joint_states", f"{j}.effort", "N m", effort)
     for w in WHEELS:
         out[f"command.steer_{w}"] = Channel("wheel_commands", f"steer_{w}", "rad", 1e-4)
         out[f"command.rate_{w}"] = Channel("wheel_commands", f"rate_{w}", "rad/s", 1e-3)

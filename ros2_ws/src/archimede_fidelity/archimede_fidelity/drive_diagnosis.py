@@ -5,7 +5,7 @@ the model it started from (the recording's own, or a given one); the comparison 
 drive_compare's over every channel both have except the re-computed commands (they say what the
 loop did, not how the rover moved). The rounds, the verdicts with their ties and "not explained",
 the fits and their intervals are archimede_fidelity.identify's, the same as for drops. What is
-adopted leaves as a fitted-model file (archimede_sim.fitted) that `up sim` and `resim` load.
+adopted leaves as a fitted-model file (archimede_sim.plant.fitted) that `up sim` and `resim` load.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from archimede_fidelity.candidates import Candidate
 from archimede_fidelity.drive_compare import setting_for_drive
 from archimede_fidelity.drive_log import Drive
 from archimede_fidelity.resim import resimulate
-from archimede_sim.extensions import Variant
-from archimede_sim.fitted import LATENCY
+from archimede_sim.model.extensions import Variant
+from archimede_sim.plant.fitted import LATENCY
 
 EXCLUDED = ("command",)
 MAX_HOLDOUT_SHARE = 0.8
@@ -48,7 +48,7 @@ def run_drive_diagnosis(
     private key "_comparisons" for plotting and the fitted model under "_fitted" (FittedModel)."""
     from archimede_description import load_rover
     from archimede_kinematics.model import model_from_rover
-    from archimede_sim.fitted import FittedModel
+    from archimede_sim.plant.fitted import FittedModel
 
     start = time.perf_counter()
     rover = drive.scenario.rover if drive.scenario is not None else load_rover()

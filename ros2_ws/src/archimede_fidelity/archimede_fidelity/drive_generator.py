@@ -5,7 +5,7 @@ random 10-20 Hz with jitter (straight runs, turns, an in-place rotation, stops; 
 obstacle terrain half the time, the right wheels climbing it) into the kinematics core, its wheel
 commands into the driver core over the in-process bus, the simulated motors and rover
 (drive_loop, the path resim runs), with an effect written here, independently of the drive
-catalog and of archimede_sim.extensions' physics, in a form of its own:
+catalog and of archimede_sim.model.extensions' physics, in a form of its own:
 
   soft_soil     the ground's normal law replaced by a Bekker law F = k z^n of its own (a contact
                 hook written here, n and k drawn) and traction building up over a wider slip
@@ -80,7 +80,7 @@ def magnitudes(effect: str, rng) -> dict:
 
 def _effect(effect: str, p: dict, rover):
     """(extensions, overrides, command delay) of the effect: C written here, not the catalog's."""
-    from archimede_sim.extensions import Extension
+    from archimede_sim.model.extensions import Extension
 
     if effect in ("none", "latency"):
         return (), {}, (p["delay"] if effect == "latency" else 0.0)
@@ -154,7 +154,7 @@ def course(rng, obstacle: bool) -> list[tuple[float, float, float, float]]:
         (u(1.5, 2.5), u(0.15, 0.3), 0.0, 0.0),
         (u(1.5, 2.5), u(0.12, 0.25), 0.0, side * u(0.15, 0.35)),
         (0.4, 0.0, 0.0, 0.0),
-        (u(1.0, 1.8), 0.0, 0.0, -side * u(0.3, 0.6)),
+        (u(1.0, 1.8), 0.0, 0.0, -side * u(0.3, 0.6)),  # not-rover-data: s, m/s, rad/s
         (0.4, 0.0, 0.0, 0.0),
         (u(3.0, 4.0) if obstacle else u(1.5, 2.5), u(0.2, 0.3), 0.0, 0.0),
     ]
@@ -178,8 +178,8 @@ def _commands(pieces, rng, start: float) -> tuple[list[Command], float]:
 def drive(effect: str, p: dict, seed: int, rover, *, obstacle: bool):
     """The course driven with the effect: (commands, the loop's outputs, set-up)."""
     from archimede_description import with_overrides
-    from archimede_sim.plant import SimEngine
-    from archimede_sim.terrain import Terrain, load_terrain, terrain_path
+    from archimede_sim.plant.engine import SimEngine
+    from archimede_sim.studies.terrain import Terrain, load_terrain, terrain_path
 
     rng = np.random.default_rng(seed)
     exts, over, delay = _effect(effect, p, rover)
@@ -254,7 +254,7 @@ def write_recording(path: Path, cmds, outputs, setup, rover, rng, t0: float) -> 
     from archimede_description.bag.schema import ros2msg_text
     from archimede_description.bag.writer import RecordingWriter, Topic, library
     from archimede_fidelity.resim_bag import messages
-    from archimede_sim import scenario_record
+    from archimede_sim.plant import scenario_record
 
     drift = 1.0 + rng.uniform(-0.2, 0.2)  # wall seconds per stack second (a lockstepped sim runs slower)
     wall0 = WALL_EPOCH + rng.uniform(0.0, 1e6)
@@ -334,7 +334,7 @@ def make_case(effect: str, seed: int, rover) -> tuple[tuple, tuple, dict]:
 
 def write_case(folder: Path, answers: Path, name: str, effect: str, seed: int, rover) -> Path:
     """folder/name/recording.mcap; under answers/ (apart) name.json and name.second.mcap."""
-    from archimede_sim.cli import atomic_write_text
+    from archimede_description.outputs import write_text
 
     if effect not in EFFECTS:
         raise ValueError(f"effect: {effect!r} is not a drive effect; known: {', '.join(EFFECTS)}")
@@ -350,7 +350,7 @@ def write_case(folder: Path, answers: Path, name: str, effect: str, seed: int, r
         if path.exists():
             path.unlink()
         write_recording(path, cmds, _noisy(outputs, rng), setup, rover, rng, t0)
-    atomic_write_text(Path(answers) / f"{name}.json", json.dumps(answer, indent=2) + "\n")
+    write_text(Path(answers) / f"{name}.json", json.dumps(answer, indent=2) + "\n")
     return case
 
 

@@ -5,7 +5,7 @@ What is read, each where present (names from archimede_description.topics):
   wheel commands  /wheel_commands (the kinematics' set-points)
   state           /joint_states, /odom, /imu, /ground_truth/odom, /kinematics/status (its mode)
   clock           /clock (the simulated clock, in a recording of the simulated stack)
-  set-up          the simulator's (terrain, start, rover, model: archimede_sim.scenario_record),
+  set-up          the simulator's (terrain, start, rover, model: archimede_sim.plant.scenario_record),
                   from the file's metadata record, else from a recorded /sim/scenario message
 
 Time base: the stack's clock, which is what the messages' header stamps are on (simulated time in
@@ -84,7 +84,7 @@ class Drive:
     imu: Series | None  # roll, pitch, wx, wy, wz, ax, ay, az
     ground_truth: Series | None  # x, y, z, yaw, pitch, roll, vx, vy, wz
     kinematics_mode: int | None
-    scenario: object | None  # archimede_sim.scenario_record.SimScenario
+    scenario: object | None  # archimede_sim.plant.scenario_record.SimScenario
     scenario_source: str  # "metadata", "topic" or "none"
     time_base: str
     log_to_stack: tuple[np.ndarray, np.ndarray]  # (log times, stack times) the mapping interpolates
@@ -375,7 +375,7 @@ def _stamp_shifts(drive: Drive, rows) -> dict[str, float]:
 
 
 def _assemble(path: Path, rows, info, scenario_texts, span) -> Drive:
-    from archimede_sim.scenario_record import ScenarioRecordError, parse
+    from archimede_sim.plant.scenario_record import ScenarioRecordError, parse
 
     how, lx, sx = _time_mapping(rows)
     drive = Drive(

@@ -29,7 +29,7 @@ import numpy as np
 
 from archimede_description import JOINT_NAMES, WHEELS
 from archimede_fidelity.drive_log import Series
-from archimede_sim.scenarios import CONTROL_PERIOD
+from archimede_sim.studies.scenarios import CONTROL_PERIOD
 
 MODES = ("bus", "motors")
 CHUNK_S = 2e-3  # s of simulated time between engine runs (as sim serve's runner steps it)
@@ -102,7 +102,7 @@ class DriveLoop:
         from archimede_kinematics.modes import Mode
         from archimede_kinematics.odometry import WheelOdometry
         from archimede_kinematics.parameters import KINEMATICS_PARAMETERS
-        from archimede_sim.plant import OdomFrame, motor_map
+        from archimede_sim.plant.engine import OdomFrame, motor_map
 
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")

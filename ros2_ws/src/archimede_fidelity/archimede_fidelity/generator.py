@@ -2,7 +2,7 @@
 
 Two simulators make them:
   "own"     the project's Kane model, the effect written here independently of the catalog and of
-            archimede_sim.extensions' physics, in forms more realistic than the catalog's: a
+            archimede_sim.model.extensions' physics, in forms more realistic than the catalog's: a
             payload as a box with its own inertia, axle play as a Hertzian gap, backlash as a soft
             dead zone, hinge friction with a Stribeck peak, a progressive tyre, a hub with its own
             damping and friction, a slipping drive clutch, each preload off by its own factor;
@@ -90,7 +90,7 @@ class Case:
 def _own_effect(effect: str, p: dict, rover):
     """(extensions, overrides) of the effect on the Kane model: C written here, not the catalog's."""
     from archimede_description import WHEELS
-    from archimede_sim.extensions import Extension
+    from archimede_sim.model.extensions import Extension
 
     if effect == "none":
         return (), {}
@@ -284,7 +284,7 @@ def _mujoco_params(effect: str, p: dict, rover) -> dict:
 def simulate(simulator: str, effect: str, p: dict, initial: dict[str, float], rover):
     """(t, channels in the simulator's names) of one drop from rest at `initial`."""
     if simulator == "own":
-        from archimede_sim.scenarios import run_drop
+        from archimede_sim.studies.scenarios import run_drop
 
         exts, over = _own_effect(effect, p, rover)
         r = run_drop(duration=DURATION, extensions=exts, overrides=over or None, initial=initial)
@@ -330,7 +330,7 @@ def film(t_sim, sim: dict[str, np.ndarray], rng, nominal: dict[str, float]) -> R
 
 def make_case(name: str, simulator: str, effect: str, seed: int, rover) -> tuple[Recording, Recording, dict]:
     """(recording, two calibration recordings, a second recording, answer) of one concealed-effect case."""
-    from archimede_sim.scenarios import DROP_ATTITUDES
+    from archimede_sim.studies.scenarios import DROP_ATTITUDES
 
     rng = np.random.default_rng(seed)
     z, chi, psi = DROP_ATTITUDES["horizontal"]
@@ -369,7 +369,7 @@ def write_case(folder: Path, answers: Path, name: str, simulator: str, effect: s
     """The case's recording and calibrations under folder/name/; under answers/ (apart) its answer
     and a second recording of the same effect (another set-up and noise) for checking a fitted
     model on data it was not fitted on."""
-    from archimede_sim.cli import atomic_write_text
+    from archimede_description.outputs import write_text
 
     rec, cals, second, answer = make_case(name, simulator, effect, seed, rover)
     case = Path(folder) / name
@@ -377,7 +377,7 @@ def write_case(folder: Path, answers: Path, name: str, simulator: str, effect: s
     write_recording(case / "calibration.csv", cals[0])
     write_recording(case / "calibration2.csv", cals[1])
     write_recording(Path(answers) / f"{name}.second.csv", second)
-    atomic_write_text(Path(answers) / f"{name}.json", json.dumps(answer, indent=2) + "\n")
+    write_text(Path(answers) / f"{name}.json", json.dumps(answer, indent=2) + "\n")
     return case
 
 

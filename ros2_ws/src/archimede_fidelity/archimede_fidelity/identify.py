@@ -35,7 +35,7 @@ from archimede_fidelity.candidates import Candidate
 from archimede_fidelity.compare import Comparison, Setting
 from archimede_fidelity.locate import Location
 from archimede_fidelity.recording import CHANNELS
-from archimede_sim.extensions import Variant
+from archimede_sim.model.extensions import Variant
 
 REFINE_PER_KIND = 2
 REFINE_BUDGET = 10  # runs per refinement

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-# recording channel -> the simulator's channel of the same quantity (archimede_sim.scenarios)
+# recording channel -> the simulator's channel of the same quantity (archimede_sim.studies.scenarios)
 CHANNELS = {"left_pin_z": "Bl_z", "right_pin_z": "Br_z", "G_z": "G_z", "pitch": "pitch", "roll": "roll"}
 HEIGHTS = ("left_pin_z", "right_pin_z", "G_z")
 LEGACY_HEADER = ("Time", "Amplitude", "Smoothed")
@@ -54,7 +54,7 @@ class Scenario:
     source: str = ""
 
     def initial_values(self) -> dict[str, float]:
-        from archimede_sim.scenarios import DROP_ATTITUDES
+        from archimede_sim.studies.scenarios import DROP_ATTITUDES
 
         z, chi, psi = DROP_ATTITUDES[self.attitude]
         out = {"G_z": z, "pitch": -chi, "roll": psi}
@@ -120,7 +120,7 @@ def _read_text(path: Path, what: str) -> str:
 def parse_scenario(data, source: str = "") -> Scenario:
     """A scenario from its JSON data, every field checked (unknown ones are an error: a typo must
     not silently fall back to a default)."""
-    from archimede_sim.scenarios import DROP_ATTITUDES
+    from archimede_sim.studies.scenarios import DROP_ATTITUDES
 
     where = source or "scenario"
     if not isinstance(data, dict):
@@ -257,7 +257,7 @@ def table_text(t, channels: dict[str, np.ndarray]) -> str:
 
 def write_recording(path: Path, rec: Recording) -> None:
     """The recording and its scenario beside it (each written whole, then moved into place)."""
-    from archimede_sim.cli import atomic_write_text
+    from archimede_description.outputs import write_text
 
-    atomic_write_text(Path(path), table_text(rec.t, rec.channels))
-    atomic_write_text(scenario_path(Path(path)), json.dumps(rec.scenario.as_dict(), indent=2) + "\n")
+    write_text(Path(path), table_text(rec.t, rec.channels))
+    write_text(scenario_path(Path(path)), json.dumps(rec.scenario.as_dict(), indent=2) + "\n")

@@ -1,6 +1,6 @@
 """A recorded drive, re-simulated: its commands through the simulator again, from its own start.
 
-  set-up      the recording's (archimede_sim.scenario_record, from its metadata): its terrain, its
+  set-up      the recording's (archimede_sim.plant.scenario_record, from its metadata): its terrain, its
               rover description and fitted model, where the rover started; without one (a
               recording of the rover itself) flat ground at the odometry's origin, the description
               in use, and the report says so;
@@ -13,7 +13,7 @@
               recorded /wheel_commands straight into the motors (drive_loop.MODES);
   clock       the stack's (header stamps: simulated time for the simulated stack); commands that
               carry no stamp are placed by their log times mapped onto it (drive_log).
-The run is the simulator's public interfaces only (archimede_sim.fitted.build_engine, plant), the
+The run is the simulator's public interfaces only (archimede_sim.plant.fitted.build_engine, plant), the
 driver's and the kinematics' cores, and the fitted model a candidate adds (`extra`).
 """
 
@@ -36,7 +36,7 @@ from archimede_fidelity.drive_loop import (
     DriveLoop,
     Pose2,
 )
-from archimede_sim.extensions import Variant
+from archimede_sim.model.extensions import Variant
 
 PREROLL_S = 0.5  # s of standing still, the driver holding, before the first recorded moment
 MOVING_SPEED = 0.02  # m/s (or rad/s about z): faster at the first sample is "starts in motion"
@@ -155,9 +155,9 @@ def resimulate(
     """The drive run again (see the module docstring). `model`: a fitted model to run instead of the
     recording's own; `extra`: a Variant added on top of it (a candidate's)."""
     from archimede_description import load_rover
-    from archimede_sim.fitted import FittedModel, build_engine
-    from archimede_sim.plant import MOTOR_Q
-    from archimede_sim.terrain import Terrain
+    from archimede_sim.plant.engine import MOTOR_Q
+    from archimede_sim.plant.fitted import FittedModel, build_engine
+    from archimede_sim.studies.terrain import Terrain
 
     if mode not in MODES:
         raise ResimError(f"mode must be one of {MODES}, got {mode!r}")
@@ -259,6 +259,6 @@ def resimulate(
 
 def _latency_variant(model) -> Variant:
     """The model's latency back as the pseudo-override a fit varies (so an extra one replaces it)."""
-    from archimede_sim.fitted import LATENCY
+    from archimede_sim.plant.fitted import LATENCY
 
     return Variant() if not model.latency else Variant(overrides={LATENCY: model.latency})

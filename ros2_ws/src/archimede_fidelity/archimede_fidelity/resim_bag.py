@@ -39,7 +39,7 @@ def _stamp(t: float) -> dict:
 
 
 def _quaternion(yaw: float, pitch: float, roll: float) -> dict:
-    from archimede_sim.plant import quaternion_zyx
+    from archimede_sim.plant.engine import quaternion_zyx
 
     x, y, z, w = quaternion_zyx(yaw, pitch, roll)
     return {"x": x, "y": y, "z": z, "w": w}
@@ -157,7 +157,7 @@ def _copy_setup(writer, drive: Drive) -> None:
     """The recording's simulator set-up record, as it has it."""
     from mcap.reader import make_reader
 
-    from archimede_sim.scenario_record import METADATA_NAME
+    from archimede_sim.plant.scenario_record import METADATA_NAME
 
     try:
         with open(drive.source, "rb") as f:

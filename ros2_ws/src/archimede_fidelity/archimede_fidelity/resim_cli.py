@@ -16,7 +16,7 @@ import math
 import sys
 from pathlib import Path
 
-from archimede_description.arguments import positive_number
+from archimede_description.arguments import UsageError, positive_number
 from archimede_description.outputs import output_folder
 
 MAX_TOLERANCE_M = 1000.0
@@ -51,10 +51,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-class UsageError(Exception):
-    """A bad argument or input; the message names it."""
-
-
 def end_error(comp) -> tuple[str, float] | None:
     """(which, metres): how far apart the recorded and re-simulated poses are at the last recorded
     moment both cover, on ground truth where recorded, else odometry."""
@@ -75,13 +71,13 @@ def end_error(comp) -> tuple[str, float] | None:
 def run(args) -> int:
     import time
 
+    from archimede_description.outputs import write_json
     from archimede_fidelity import plots, resim_bag
     from archimede_fidelity.drive_compare import setting_for_drive
     from archimede_fidelity.drive_log import DriveLogError, read_drive
     from archimede_fidelity.resim import ResimError, resimulate
     from archimede_kinematics.model import model_from_rover
-    from archimede_sim.cli import write_json
-    from archimede_sim.fitted import FittedModelError, load_fitted
+    from archimede_sim.plant.fitted import FittedModelError, load_fitted
 
     start = time.perf_counter()
     try:

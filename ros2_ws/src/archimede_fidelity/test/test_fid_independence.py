@@ -28,8 +28,8 @@ def test_the_generator_imports_no_catalog_and_no_extension_physics():
     used = _imports("generator.py")
     assert not [u for u in used if u.startswith("archimede_fidelity.candidates")]
     assert not [u for u in used if u.startswith("archimede_fidelity.identify")]
-    sim_ext = [u for u in used if u.startswith("archimede_sim.extensions")]
-    assert sim_ext == ["archimede_sim.extensions.Extension"]
+    sim_ext = [u for u in used if u.startswith("archimede_sim.model.extensions")]
+    assert sim_ext == ["archimede_sim.model.extensions.Extension"]
 
 
 def test_the_independent_rig_imports_nothing_of_the_simulator():
@@ -43,7 +43,7 @@ def test_the_rig_drops_lands_and_rests_on_its_own_contact():
     and a rest of their own (its contact and spring forms differ: a few mm apart is the point)."""
     from archimede_description import load_rover
     from archimede_fidelity import rig
-    from archimede_sim.scenarios import run_drop
+    from archimede_sim.studies.scenarios import run_drop
 
     rover = load_rover()
     init = {"G_z": 0.281, "pitch": -0.039, "roll": 0.0042}

@@ -15,7 +15,7 @@ from archimede_fidelity.recording import (
     scenario_path,
     write_recording,
 )
-from archimede_sim.cli import default_reference
+from archimede_sim.studies.reference import default_reference
 
 
 def test_a_recording_and_its_scenario_round_trip(tmp_path):

@@ -1,51 +1,40 @@
 """`archimede sim`: drop and obstacle runs and the Section 3.5 sweeps, to a folder.
 
 (`archimede sim fidelity` is the archimede_fidelity package's, above this one; the stack's
-command line routes it there.) The thin shell around the runners (`archimede_sim.scenarios`),
+command line routes it there.) The thin shell around the runners (`archimede_sim.studies.scenarios`),
 the indices (`metrics`), the figures (`plots`) and the studies (`sweep`): it
 parses and checks the arguments, runs, and writes every output atomically (a temporary file
 renamed into place), so an interrupted run leaves either the previous file or none, never a
 truncated one.
 
-Outputs of `drop` and `obstacle` in --out DIR:
-  timeseries.csv  t, Bl_z, Br_z, G_z, pitch, roll, then every state by name (SI units)
-  summary.json    wall_s, sim_s, real_time_factor, integrator, rtol, atol, the run's settings,
-                  and with --reference the paper's indices (eq. 10, 11, RMS) and the alignment
-  plot.png        Fig. 11 style
+The files of `drop` and `obstacle` in --out DIR: archimede_sim.studies.run_files.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import json
-import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from archimede_description.arguments import (
+    UsageError,
     finite_number,
     integer,
     non_negative_number,
+    overridden_rover,
     parse_finite,
     parse_integer,
     positive_number,
 )
 from archimede_description.inputs import shown
-from archimede_description.outputs import output_folder, replace_atomically
+from archimede_description.outputs import output_folder, write_json
+from archimede_sim.plant.engine import LOCKSTEP_S
+from archimede_sim.studies.reference import default_reference
+from archimede_sim.studies.run_files import write_run
+from archimede_sim.studies.scenarios import OBSTACLE_SPEEDS
+from archimede_sim.studies.sweep import SWEEP_DAMPING_FACTORS, SWEEP_SHARPNESS_FACTORS
 
-CHANNELS = ("Bl_z", "Br_z", "G_z", "pitch", "roll")
-# s of simulated time the rover may run ahead of the driver's last packet (sim serve --lockstep): three
-# of its 100 Hz cycles, so a driver on time is never held, one held back by a busy machine is waited for.
-LOCKSTEP_S = 0.03
-OBSTACLE_SPEEDS = (0.34, 1.0, 2.0)   # m/s, the paper's case 2
-PAPER_HORIZONTAL_DROP = {"at_rest_error": 0.007, "deflection_error": 0.126}  # Table 3, SA model
-# Default sweep grids, as multiples of the description's f and c_q (Table 1's values at 1).
-SWEEP_SHARPNESS_FACTORS = (0.01, 0.1, 1.0)
-SWEEP_DAMPING_FACTORS = (0.1, 0.35, 1.0, 2.0)
-REFERENCE_IN_PACKAGE = ("data", "drop-test-experiment", "pin1_y_proc_valid.csv")
 # Bounds of the solver options. The studies run 1 to 10 s; the time series of 600 s (one row per 1 ms
 # control period) is already some 200 MB in memory. A fixed step above the 1 ms control period would
 # be cut to it silently, one below 1e-7 s would take hours per simulated second; tolerances outside
@@ -56,89 +45,6 @@ RTOL_RANGE = (1e-10, 0.1)
 ATOL_RANGE = (1e-14, 0.1)
 MAX_WORLD = 1e6  # m: a start position beyond any terrain file (terrain.MAX_EXTENT)
 
-
-class UsageError(Exception):
-    """A bad command-line argument; the message names it."""
-
-
-def atomic_write_text(path: Path, text: str) -> Path:
-    return replace_atomically(path, lambda tmp: tmp.write_text(text))
-
-
-def write_json(path: Path, data: dict) -> Path:
-    """Strict JSON (a non-finite number, say a failed trial's RMS, is written as null: the JSON
-    standard has no NaN or Infinity, and strict readers refuse them)."""
-    text = json.dumps(_finite(data), indent=2, sort_keys=False, default=_json_default, allow_nan=False)
-    return atomic_write_text(path, text + "\n")
-
-
-def _finite(value):
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.ndarray):
-        return _finite(value.tolist())
-    return value
-
-
-def _json_default(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"cannot write {type(value).__name__} to JSON")
-
-
-def default_reference() -> Path | None:
-    """The package's copy of the left-pin drop measurement, if this install carries it."""
-    path = Path(__file__).resolve().parent.joinpath(*REFERENCE_IN_PACKAGE)
-    return path if path.is_file() else None
-
-
-def timeseries_csv(result) -> str:
-    columns = ["t", *CHANNELS, *result.state_names]
-    table = np.column_stack([result.t, *(result.channels[c] for c in CHANNELS), result.states])
-    lines = [",".join(columns)]
-    lines += [",".join(f"{v:.9g}" for v in row) for row in table]
-    return "\n".join(lines) + "\n"
-
-
-def run_summary(result, settings: dict) -> dict:
-    return {"wall_s": float(result.wall_s), "sim_s": float(result.sim_s),
-            "real_time_factor": float(result.real_time_factor), "integrator": result.integrator,
-            "rtol": float(result.rtol), "atol": float(result.atol), **settings,
-            "solver": dict(getattr(result, "info", {}) or {})}  # the runner's counts (steps, RHS calls)
-
-
-def write_run(out: Path, result, settings: dict, *, title: str, reference=None,
-              gravity: float | None = None) -> dict:
-    """Write timeseries.csv, summary.json and plot.png for one run; returns the summary."""
-    from archimede_sim import metrics, plots
-
-    summary = run_summary(result, settings)
-    aligned = None
-    if reference is not None:
-        indices = metrics.drop_indices(result.t, result.channels["Bl_z"], reference.t, reference.z,
-                                       gravity=gravity)
-        offset = metrics.marker_offset(result.t, result.channels["Bl_z"], reference.t, reference.z, gravity)
-        marker = metrics.drop_indices(result.t, result.channels["Bl_z"], reference.t, reference.z,
-                                      gravity=gravity, marker_offset=offset)
-        summary["reference"] = reference.source
-        summary["indices"] = indices.as_dict()
-        summary["indices_marker"] = marker.as_dict()  # the tracked marker, placed by the release heights
-        summary["paper_indices"] = PAPER_HORIZONTAL_DROP
-        aligned = (reference.t + indices.time_shift, reference.z)
-    atomic_write_text(out / "timeseries.csv", timeseries_csv(result))
-    plots.plot_run(out / "plot.png", result.t, result.channels, title=title, reference=aligned,
-                   marker_offset=summary.get("indices_marker", {}).get("marker_offset"))
-    write_json(out / "summary.json", summary)
-    return summary
-
-
-# ------------------------------------------------------------------ argument parsing
 
 def _speed(text: str) -> float:
     try:
@@ -170,39 +76,9 @@ def _count(name: str, high: int = 10_000):
     return parse
 
 
-def parse_overrides(items: list[str] | None) -> dict[str, object]:
-    """--set key=value pairs -> {dotted key: value}, values read as YAML scalars, checked on the rover."""
-    return _overridden(items)[0]
-
-
-def _overridden(items: list[str] | None):
-    """(overrides, the rover description with them applied)."""
-    import yaml
-
-    from archimede_description import load_rover, with_overrides
-    from archimede_description.schema import DescriptionError
-
-    overrides: dict[str, object] = {}
-    for item in items or ():
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise UsageError(f"--set: expected key=value, got {item!r}")
-        try:
-            overrides[key.strip()] = yaml.safe_load(text)
-        except (yaml.YAMLError, RecursionError, ValueError):  # ValueError: an integer past the digit limit
-            raise UsageError(f"--set {key}: cannot read value {shown(text)}") from None
-    rover = load_rover()
-    if overrides:
-        try:
-            rover = with_overrides(rover, overrides)
-        except DescriptionError as exc:
-            raise UsageError(f"--set {exc}") from None
-    return overrides, rover
-
-
 def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | None) -> None:
     p.add_argument("--out", required=True, type=output_folder("--out"), help="output folder (created)")
-    from archimede_sim.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
+    from archimede_sim.model.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
 
     p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=INTEGRATORS,
                    help=f"integrator (see docs/sim-model.md; default {DEFAULT_INTEGRATOR}; "
@@ -287,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
                        default=LOCKSTEP_S,
                        help=f"the most simulated time the rover may run ahead of the driver's last packet "
                             f"(default {LOCKSTEP_S:g} s; 0: real time whatever the driver does)")
-    from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR
+    from archimede_sim.model.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR
 
     serve.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=COMPILED_LOOP,
                        help=f"integrator (default {DEFAULT_INTEGRATOR})")
@@ -301,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _serve_terrain(spec: str):
     """A shipped terrain by name, else a terrain file."""
-    from archimede_sim.terrain import Terrain, TerrainError, load_terrain, terrain_path
+    from archimede_sim.studies.terrain import Terrain, TerrainError, load_terrain, terrain_path
 
     if spec == "flat":
         return Terrain.flat()
@@ -326,9 +202,9 @@ def cmd_serve(args) -> int:
     from archimede_description import load_rover
     from archimede_driver.bus_host import BusHost, default_link
     from archimede_driver.fakebus_server import engine_chunk
-    from archimede_sim import scenario_record
-    from archimede_sim.fitted import FittedModelError, build_engine, load_fitted
-    from archimede_sim.node import GroundTruthNode
+    from archimede_sim.plant import scenario_record
+    from archimede_sim.plant.fitted import FittedModelError, build_engine, load_fitted
+    from archimede_sim.plant.node import GroundTruthNode
 
     terrain = _serve_terrain(args.terrain)
     rover = load_rover()
@@ -388,7 +264,7 @@ def cmd_serve(args) -> int:
 def _load_reference(path: Path | None):
     if path is None:
         return None
-    from archimede_sim.metrics import ReferenceError, load_reference
+    from archimede_sim.studies.reference import ReferenceError, load_reference
 
     try:
         return load_reference(path)
@@ -406,8 +282,8 @@ def _solver_kwargs(args) -> dict:
 def _load_fitted(path: Path | None):
     """The model variant a fidelity report (or a fitted-model file) fitted, extensions.Variant, and
     its plain form; none without a path."""
-    from archimede_sim.extensions import Variant
-    from archimede_sim.fitted import FittedModelError, load_fitted
+    from archimede_sim.model.extensions import Variant
+    from archimede_sim.plant.fitted import FittedModelError, load_fitted
 
     if path is None:
         return Variant(), {}
@@ -419,11 +295,11 @@ def _load_fitted(path: Path | None):
 
 
 def cmd_drop(args) -> int:
-    overrides, rover = _overridden(args.overrides)
+    overrides, rover = overridden_rover(args.overrides)
     reference = _load_reference(args.reference)
     fitted_model, fitted = _load_fitted(args.fitted)
-    from archimede_sim.extensions import Variant
-    from archimede_sim.scenarios import run_drop
+    from archimede_sim.model.extensions import Variant
+    from archimede_sim.studies.scenarios import run_drop
 
     setup = fitted_model.plus(Variant(overrides=overrides))  # --set on top of what was fitted
     result = run_drop(args.attitude, authors_config=args.authors_config, overrides=setup.overrides or None,
@@ -439,16 +315,16 @@ def cmd_drop(args) -> int:
 
 
 def cmd_obstacle(args) -> int:
-    overrides = parse_overrides(args.overrides)
+    overrides, _ = overridden_rover(args.overrides)
     terrain = None
     if args.terrain is not None:
-        from archimede_sim.terrain import TerrainError, load_terrain
+        from archimede_sim.studies.terrain import TerrainError, load_terrain
 
         try:
             terrain = load_terrain(args.terrain)
         except TerrainError as exc:
             raise UsageError(f"--terrain: {exc}") from None
-    from archimede_sim.scenarios import run_obstacle
+    from archimede_sim.studies.scenarios import run_obstacle
 
     result = run_obstacle(args.speed, overrides=overrides or None, duration=args.duration, terrain=terrain,
                           **_solver_kwargs(args))
@@ -462,7 +338,7 @@ def cmd_obstacle(args) -> int:
 
 
 def _plot_grid(out: Path, grid) -> None:
-    from archimede_sim import plots
+    from archimede_sim.studies import plots
 
     plots.plot_grid_map(out / "rms_map.png", grid.sharpness, grid.damping, grid.rms,
                         label="RMS of B_l z vs experiment", unit="mm", scale=1e3, best=grid.best)
@@ -472,8 +348,8 @@ def _plot_grid(out: Path, grid) -> None:
 
 def _plot_band(out: Path, band, reference, gravity: float) -> None:
     """The band, with the experiment aligned to the band's mean by the impact when both fall."""
-    from archimede_sim import plots
-    from archimede_sim.metrics import touchdown_time
+    from archimede_sim.studies import plots
+    from archimede_sim.studies.metrics import touchdown_time
 
     aligned = None
     if reference is not None and band.samples.shape[0]:
@@ -489,9 +365,9 @@ def _plot_band(out: Path, band, reference, gravity: float) -> None:
 
 
 def cmd_sweep(args) -> int:
-    from archimede_sim import sweep
+    from archimede_sim.studies import sweep
 
-    overrides, rover = _overridden(args.overrides)
+    overrides, rover = overridden_rover(args.overrides)
     sharpness = args.sharpness or tuple(k * rover.s_structure.sharpness for k in SWEEP_SHARPNESS_FACTORS)
     damping = args.damping or tuple(k * rover.s_structure.damping for k in SWEEP_DAMPING_FACTORS)
     reference_path = args.reference or default_reference()
@@ -533,7 +409,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_terrains(args) -> int:
-    from archimede_sim.terrain import write_shipped_terrains
+    from archimede_sim.studies.terrain import write_shipped_terrains
 
     for path in write_shipped_terrains(args.out):
         print(f"wrote {path} ({path.stat().st_size} bytes)")

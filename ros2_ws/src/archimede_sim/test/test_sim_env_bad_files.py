@@ -15,9 +15,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from archimede_description import load_rover
-from archimede_sim.cli import UsageError, _load_fitted, default_reference
-from archimede_sim.metrics import ReferenceError, load_reference
-from archimede_sim.terrain import TerrainError, load_terrain, terrain_path
+from archimede_description.arguments import UsageError
+from archimede_sim.cli import _load_fitted
+from archimede_sim.studies.reference import ReferenceError, default_reference, load_reference
+from archimede_sim.studies.terrain import TerrainError, load_terrain, terrain_path
 
 ROVER = load_rover()
 SETTINGS = settings(max_examples=60, deadline=None,

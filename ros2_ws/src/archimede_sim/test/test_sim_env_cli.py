@@ -3,9 +3,10 @@
 import pytest
 
 from archimede_description import load_rover
-from archimede_sim.cli import main, parse_overrides
-from archimede_sim.sweep import preload_draw
-from archimede_sim.terrain import source_terrain_dir
+from archimede_description.arguments import overridden_rover
+from archimede_sim.cli import main
+from archimede_sim.studies.sweep import preload_draw
+from archimede_sim.studies.terrain import source_terrain_dir
 
 
 @pytest.mark.parametrize(("argv", "named"), [
@@ -36,7 +37,7 @@ def test_bad_arguments_fail_naming_them(argv, named, capsys, tmp_path, monkeypat
 
 
 def test_set_values_are_typed_and_checked_on_the_description():
-    assert parse_overrides(["s_structure.damping=0.2", "ground.exponent=1.5"]) == {
+    assert overridden_rover(["s_structure.damping=0.2", "ground.exponent=1.5"])[0] == {
         "s_structure.damping": 0.2, "ground.exponent": 1.5}
 
 
@@ -60,10 +61,10 @@ def test_preload_draws_are_seeded_and_follow_the_description():
 def test_a_failed_write_keeps_the_previous_file_and_leaves_no_temporary(tmp_path, monkeypatch):
     from pathlib import Path
 
-    from archimede_sim.cli import atomic_write_text
+    from archimede_description.outputs import write_text
 
     target = tmp_path / "summary.json"
-    atomic_write_text(target, '{"old": true}\n')
+    write_text(target, '{"old": true}\n')
 
     def write_half_then_fail(self, text):  # a disk filling up mid-write
         with open(self, "w") as f:
@@ -72,7 +73,7 @@ def test_a_failed_write_keeps_the_previous_file_and_leaves_no_temporary(tmp_path
 
     monkeypatch.setattr(Path, "write_text", write_half_then_fail)
     with pytest.raises(OSError, match="No space"):
-        atomic_write_text(target, '{"new": "a longer document"}\n')
+        write_text(target, '{"new": "a longer document"}\n')
     assert target.read_text() == '{"old": true}\n'
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
@@ -100,7 +101,7 @@ def test_drop_refuses_a_bad_fitted_report_naming_what_is_wrong(report, named, tm
 
 
 def test_a_fitted_model_round_trips_through_plain_data():
-    from archimede_sim.extensions import Variant, drive_train_play, s_structure_backlash
+    from archimede_sim.model.extensions import Variant, drive_train_play, s_structure_backlash
 
     variant = Variant((drive_train_play(), s_structure_backlash()),
                       {"drive_train_play.gap": 0.1, "s_structure_backlash.gap": 0.01},
@@ -121,7 +122,7 @@ def test_json_outputs_are_strict_json_with_null_for_non_finite_numbers(tmp_path)
 
     import numpy as np
 
-    from archimede_sim.cli import write_json
+    from archimede_description.outputs import write_json
 
     report = {"rms": math.inf, "shift": float("nan"), "ok": 1.5, "trials": [{"rms": np.float64("nan")}],
               "array": np.array([1.0, np.inf])}

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from archimede_description import load_rover
-from archimede_sim import friction
-from archimede_sim.friction import makkar_gammas, makkar_mu, synthesise
+from archimede_sim.studies import friction
+from archimede_sim.studies.friction import makkar_gammas, makkar_mu, synthesise
 
 # The paper's authors' fitted coefficients, from their public simulator (their own parameters).
 AUTHORS = (2.0430, 239.1462, 120.0534, 0.5, 84.4111, 0.0)

@@ -3,16 +3,15 @@
 import numpy as np
 import pytest
 
-from archimede_sim.metrics import (
-    ReferenceError,
+from archimede_sim.studies.metrics import (
     deflection,
     drop_indices,
-    load_reference,
     marker_offset,
     release_height,
     rms_error,
     touchdown_time,
 )
+from archimede_sim.studies.reference import ReferenceError, load_reference
 
 G = 9.81
 
@@ -131,7 +130,7 @@ def test_reference_csv_loads_and_bad_files_name_the_line(tmp_path):
 
 
 def test_the_packaged_experiment_gives_its_documented_figures():
-    from archimede_sim.cli import default_reference
+    from archimede_sim.studies.reference import default_reference
 
     path = default_reference()
     assert path is not None, "the package must carry the drop-test experiment"

@@ -5,7 +5,7 @@ import numpy as np
 from matplotlib.colors import to_rgb
 from matplotlib.image import imread
 
-from archimede_sim.plots import plot_band, plot_grid_map, plot_run
+from archimede_sim.studies.plots import plot_band, plot_grid_map, plot_run
 
 
 def _pixels(path, colour) -> int:

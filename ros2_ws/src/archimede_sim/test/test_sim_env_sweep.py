@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from archimede_description import load_rover
-from archimede_sim import sweep
-from archimede_sim.metrics import ReferenceSeries
-from archimede_sim.scenarios import run_drop
+from archimede_sim.studies import sweep
+from archimede_sim.studies.reference import ReferenceSeries
+from archimede_sim.studies.scenarios import run_drop
 
 DURATION = 0.35   # s: release, impact and the deepest dip
 SHARPNESS = (1e3, 1e4)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from archimede_description import load_rover
-from archimede_sim.terrain import (
+from archimede_sim.studies.terrain import (
     Terrain,
     TerrainError,
     dumps_terrain,
@@ -167,7 +167,7 @@ def test_the_ramp_climbs_at_its_angle():
 def test_the_default_obstacle_run_covers_the_whole_negotiation():
     """The paper's plots run until both right wheels are back on level ground: so does the default run
     (the fastest speed has the shortest default duration)."""
-    from archimede_sim.scenarios import drop_model, run_obstacle
+    from archimede_sim.studies.scenarios import drop_model, run_obstacle
 
     rover = load_rover()
     obstacle = load_terrain(terrain_path("trapezoid_obstacle"))

@@ -6,10 +6,10 @@ from scipy.integrate import quad
 from scipy.optimize import minimize
 
 from archimede_description import WHEELS, load_rover, with_overrides
-from archimede_sim.integrators import Stepper
-from archimede_sim.model import NDOF, NX, Model
-from archimede_sim.scenarios import drop_state, simulate
-from archimede_sim.terrain import Terrain
+from archimede_sim.model.integrators import Stepper
+from archimede_sim.model.runtime import NDOF, NX, Model
+from archimede_sim.studies.scenarios import drop_state, simulate
+from archimede_sim.studies.terrain import Terrain
 
 
 @pytest.fixture(scope="module")

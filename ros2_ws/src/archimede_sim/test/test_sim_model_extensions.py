@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from archimede_description import load_rover
-from archimede_sim.extensions import Extension, parameter_vector, steer_hub_compliance
-from archimede_sim.model import NDOF, NX, Model
-from archimede_sim.scenarios import run_drop
-from archimede_sim.terrain import Terrain
+from archimede_sim.model.extensions import Extension, parameter_vector, steer_hub_compliance
+from archimede_sim.model.runtime import NDOF, NX, Model
+from archimede_sim.studies.scenarios import run_drop
+from archimede_sim.studies.terrain import Terrain
 
 
 def test_steer_hub_compliance_adds_its_torque_and_nothing_else():
@@ -65,7 +65,7 @@ def _force_difference(extension, values, x, rover=None):
 
 
 def test_drive_train_play_is_free_inside_the_gap_and_winds_up_beyond_it():
-    from archimede_sim.extensions import drive_train_play
+    from archimede_sim.model.extensions import drive_train_play
 
     x = np.zeros(NX)
     x[19:23] = [0.05, -0.05, 0.3, -0.4]          # two wheels inside a 0.1 rad gap, two beyond
@@ -82,7 +82,7 @@ def test_drive_train_play_is_free_inside_the_gap_and_winds_up_beyond_it():
 
 
 def test_module_joint_friction_opposes_the_hinge_rate_with_its_slope():
-    from archimede_sim.extensions import module_joint_friction
+    from archimede_sim.model.extensions import module_joint_friction
 
     x = np.zeros(NX)
     x[NDOF + 7:NDOF + 15] = np.linspace(-0.2, 0.2, 8)
@@ -109,7 +109,7 @@ def _retuned_rover():
 
 
 def test_s_structure_backlash_frees_the_joint_inside_the_gap_and_shifts_the_model_spring_beyond():
-    from archimede_sim.extensions import s_structure_backlash
+    from archimede_sim.model.extensions import s_structure_backlash
 
     rover, m0 = _retuned_rover()
     ss = rover.s_structure
@@ -128,7 +128,7 @@ def test_s_structure_backlash_frees_the_joint_inside_the_gap_and_shifts_the_mode
 
 
 def test_preload_rate_softening_removes_the_model_preload_share_of_a_fast_joint_only():
-    from archimede_sim.extensions import preload_rate_softening
+    from archimede_sim.model.extensions import preload_rate_softening
 
     rover, m0 = _retuned_rover()
     ss = rover.s_structure
@@ -151,7 +151,7 @@ def test_leg_module_compliance_is_the_model_spring_in_series_with_the_link():
     bending |tau(s)| / k equals the joint angle (checked by solving that independently here)."""
     from scipy.optimize import brentq
 
-    from archimede_sim.extensions import leg_module_compliance
+    from archimede_sim.model.extensions import leg_module_compliance
 
     rover, m0 = _retuned_rover()
     ss = rover.s_structure
@@ -171,7 +171,7 @@ def test_leg_module_compliance_is_the_model_spring_in_series_with_the_link():
 def test_tyre_compliance_puts_a_spring_in_series_with_the_ground():
     """Resting on a compliant tyre the rover stands lower, by about its weight over the four tyre
     springs, and a stiffer tyre gives back the rigid wheel."""
-    from archimede_sim.extensions import tyre_compliance
+    from archimede_sim.model.extensions import tyre_compliance
 
     rigid = run_drop(duration=0.8)
     soft = run_drop(duration=0.8, extensions=(tyre_compliance(),),

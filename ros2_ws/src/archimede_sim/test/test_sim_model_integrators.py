@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from archimede_sim.integrators import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES
-from archimede_sim.scenarios import run_drop
+from archimede_sim.model.integrators import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES
+from archimede_sim.studies.scenarios import run_drop
 
 DURATION = 0.35  # free fall, impact, deepest deflection and rebound
 
@@ -61,8 +61,8 @@ def test_the_authors_configuration_runs_at_its_own_tolerances():
     At its own defaults the whole drop stays within 0.5 mm of a tight reference on both pins, in
     far fewer steps than at the nominal's tolerances; with an extension (not part of that check) the
     integrator's defaults apply."""
-    from archimede_sim.extensions import steer_hub_compliance
-    from archimede_sim.scenarios import AUTHORS_TOLERANCES
+    from archimede_sim.model.extensions import steer_hub_compliance
+    from archimede_sim.studies.scenarios import AUTHORS_TOLERANCES
 
     for attitude in ("horizontal", "skewed"):
         reference = run_drop(attitude, authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
@@ -107,8 +107,8 @@ def test_ros34pw2_hands_the_quiet_periods_to_one_ros2_step(reference):
 def test_rosenbrock_w_per_period_path_equals_the_compiled_loop(integrator):
     """Stepper.advance (used when the motor law is not compiled) runs the same integrator, its step
     carried across periods the same way, as the whole-run C loop."""
-    from archimede_sim.integrators import Stepper
-    from archimede_sim.scenarios import drop_model, simulate
+    from archimede_sim.model.integrators import Stepper
+    from archimede_sim.studies.scenarios import drop_model, simulate
 
     model, x0 = drop_model()
     compiled = simulate(model, x0, 0.3, integrator=integrator, motors=False)

@@ -7,9 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from archimede_sim import layout, model
-from archimede_sim.integrators import COMPILED_LOOP, INTEGRATORS, TABLE, Stepper
-from archimede_sim.scenarios import drop_model
+from archimede_sim.model import layout
+from archimede_sim.model import runtime as model
+from archimede_sim.model.integrators import COMPILED_LOOP, INTEGRATORS, TABLE, Stepper
+from archimede_sim.studies.scenarios import drop_model
 
 
 def test_committed_header_is_the_description_rendered():

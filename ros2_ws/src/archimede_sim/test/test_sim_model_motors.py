@@ -5,8 +5,8 @@ import ctypes
 import numpy as np
 
 from archimede_description import load_rover
-from archimede_sim.model import BANK_FIELDS, NDOF, compiled_motors, load_library
-from archimede_sim.scenarios import _motor_bank, drop_model
+from archimede_sim.model.runtime import BANK_FIELDS, NDOF, compiled_motors, load_library
+from archimede_sim.studies.scenarios import _motor_bank, drop_model
 
 _dp = ctypes.POINTER(ctypes.c_double)
 

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from archimede_description import WHEELS, load_rover
-from archimede_sim.model import NDOF, NX, Model
-from archimede_sim.terrain import Terrain
+from archimede_sim.model.runtime import NDOF, NX, Model
+from archimede_sim.studies.terrain import Terrain
 
 mujoco = pytest.importorskip("mujoco")
 

@@ -5,15 +5,14 @@
     initial bogie angle 0.0189 rad.
 """
 
-from pathlib import Path
 
 import pytest
 
-from archimede_sim.metrics import drop_indices, load_reference, marker_offset
-from archimede_sim.scenarios import run_drop
+from archimede_sim.studies.metrics import drop_indices, marker_offset
+from archimede_sim.studies.reference import LEFT_PIN_DROP, load_reference
+from archimede_sim.studies.scenarios import run_drop
 
-REFERENCE = (Path(__file__).resolve().parent.parent / "archimede_sim" / "data" / "drop-test-experiment"
-             / "pin1_y_proc_valid.csv")
+REFERENCE = LEFT_PIN_DROP
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,8 @@ from archimede_driver import protocol as p
 from archimede_driver import units
 from archimede_driver.motor_link import EngineRunner, MotorLink
 from archimede_driver.motor_model import OperatingMode
-from archimede_sim.plant import JOINT_NAMES, MOTOR_Q, MOTOR_U, OdomFrame, SimEngine, sim_bus
-from archimede_sim.scenarios import CONTROL_PERIOD
+from archimede_sim.plant.engine import JOINT_NAMES, MOTOR_Q, MOTOR_U, OdomFrame, SimEngine, sim_bus
+from archimede_sim.studies.scenarios import CONTROL_PERIOD
 
 ROVER = load_rover()
 FULL_DUTY_PWM = round(1.0 / units.DUTY_PER_PWM_UNIT)
@@ -215,7 +215,7 @@ def test_ground_truth_starts_at_the_odom_origin_and_the_accelerometer_reads_grav
 
 def test_the_motor_slice_is_the_models_steer_then_drive_joints():
     from archimede_description import JOINT_NAMES
-    from archimede_sim.derive import COORDINATES
+    from archimede_sim.model.derive import COORDINATES
 
     assert tuple(COORDINATES[MOTOR_Q]) == JOINT_NAMES
 

@@ -6,7 +6,7 @@ adaptation, schema text, writer).
 
 Whatever topics are chosen, it also listens to the simulator's latched set-up (topics.SIM_SCENARIO:
 terrain, start, rover description, fitted model) and writes it into the file's metadata
-(archimede_sim.scenario_record), so a recording of the simulated stack says what it was made on
+(archimede_sim.plant.scenario_record), so a recording of the simulated stack says what it was made on
 and `archimede resim` can run it again there.
 """
 
@@ -94,7 +94,7 @@ class Recorder:
         self._say(f"recording {name} [{type_name}] {qos.reliability}/{qos.durability}")
 
     def _on_scenario(self, msg: String) -> None:
-        from archimede_sim import scenario_record
+        from archimede_sim.plant import scenario_record
 
         if self.scenario_recorded:
             return

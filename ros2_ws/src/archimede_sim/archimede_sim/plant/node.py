@@ -23,7 +23,7 @@ from std_msgs.msg import String
 
 from archimede_description import topics
 from archimede_description.names import FRAME_BASE, FRAME_ODOM
-from archimede_sim.plant import JOINT_NAMES, OdomFrame, SimEngine
+from archimede_sim.plant.engine import JOINT_NAMES, OdomFrame, SimEngine
 
 DIAGNOSTICS_PERIOD = 0.5  # s of wall time
 SLOW_FACTOR = 0.9  # a real-time factor below this over a diagnostics period is reported (WARN)
@@ -50,7 +50,7 @@ def _stamp(seconds: float):
 
 class GroundTruthNode(Node):
     """Publishes /clock, /ground_truth/odom, /ground_truth/joint_states, /imu and the plant's health,
-    and (once, latched) what the run is made on: `scenario`, archimede_sim.scenario_record's JSON."""
+    and (once, latched) what the run is made on: `scenario`, archimede_sim.plant.scenario_record's JSON."""
 
     def __init__(self, engine: SimEngine, runner, *, rate_hz: float = 50.0, clock_hz: float = 200.0,
                  scenario: str = ""):

@@ -19,70 +19,14 @@ difference); `drop_indices(..., marker_offset=...)` reports the indices of the m
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 
-from archimede_description.inputs import InputFileError, read_text, shown
-
-REFERENCE_COLUMNS = ("Time", "Amplitude", "Smoothed")
 FREE_FALL_FIT_SHARE = 0.2   # the first 20 % of the drop (start to minimum) is surely free fall
 BRAKING_TOLERANCE = 5e-4    # m: the series must rise this far above the ballistic curve
-
-
-class ReferenceError(ValueError):
-    """A reference file is wrong; the message names the file, the line or column."""
-
-
-@dataclass(frozen=True)
-class ReferenceSeries:
-    t: np.ndarray       # s
-    z: np.ndarray       # m
-    source: str = ""
-
-
-def load_reference(path: str | os.PathLike, column: str = "Smoothed") -> ReferenceSeries:
-    """Read a `Time,Amplitude,Smoothed` CSV (the drop-test experiment's format) as (t, z)."""
-    if column not in REFERENCE_COLUMNS[1:]:
-        raise ReferenceError(f"column: must be one of {list(REFERENCE_COLUMNS[1:])}, got {column!r}")
-    p = Path(path)
-    try:
-        lines = read_text(p, "reference file").splitlines()
-        rows = list(csv.reader(lines))
-    except InputFileError as exc:
-        raise ReferenceError(str(exc)) from None
-    except csv.Error as exc:  # a field past the csv module's size limit
-        raise ReferenceError(f"{p}: not a CSV recording: {exc}") from None
-    if not rows or [h.strip() for h in rows[0]] != list(REFERENCE_COLUMNS):
-        got = rows[0] if rows else []
-        raise ReferenceError(f"{p}: header must be {','.join(REFERENCE_COLUMNS)}, got {shown(','.join(got))}")
-    index = REFERENCE_COLUMNS.index(column)
-    t, z = [], []
-    for number, row in enumerate(rows[1:], start=2):
-        if not row:
-            continue
-        if len(row) != len(REFERENCE_COLUMNS):
-            raise ReferenceError(f"{p}: line {number}: expected {len(REFERENCE_COLUMNS)} values, "
-                                 f"got {len(row)}")
-        try:
-            values = [float(v) for v in row]
-        except ValueError:
-            raise ReferenceError(f"{p}: line {number}: not a number in {shown(row)}") from None
-        if not all(math.isfinite(v) for v in values):
-            raise ReferenceError(f"{p}: line {number}: non-finite value in {shown(row)}")
-        t.append(values[0])
-        z.append(values[index])
-    t_arr, z_arr = np.array(t), np.array(z)
-    if t_arr.size < 10:
-        raise ReferenceError(f"{p}: needs at least 10 samples, got {t_arr.size}")
-    if np.any(np.diff(t_arr) <= 0):
-        bad = int(np.nonzero(np.diff(t_arr) <= 0)[0][0]) + 3
-        raise ReferenceError(f"{p}: line {bad}: Time must increase")
-    return ReferenceSeries(t_arr, z_arr, str(p))
+PAPER_HORIZONTAL_DROP = {"at_rest_error": 0.007, "deflection_error": 0.126}  # Table 3, SA model
 
 
 def resolve_gravity(gravity: float | None) -> float:

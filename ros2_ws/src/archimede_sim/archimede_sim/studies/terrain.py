@@ -398,7 +398,7 @@ def shipped_terrains() -> dict[str, tuple[Terrain, str]]:
 
 
 def source_terrain_dir() -> Path:
-    return Path(__file__).resolve().parent.parent / "terrains"
+    return Path(__file__).resolve().parents[2] / "terrains"  # the package source's terrains/
 
 
 def terrain_path(name: str) -> Path:

@@ -31,17 +31,20 @@ from archimede_description import WHEELS
 from archimede_description.names import steer_joint
 from archimede_driver.motor_engine import INPUTS, OUTPUT_DTYPE, Thermal
 from archimede_driver.motor_model import MotorBank, motor_limits
-from archimede_sim.derive import COORDINATES
-from archimede_sim.friction import makkar_gammas
-from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper
-from archimede_sim.model import BANK_FIELDS, NDOF, Model, compiled_motors
-from archimede_sim.scenarios import CONTROL_PERIOD, rest_state, simulate
-from archimede_sim.terrain import Terrain
+from archimede_sim.model.derive import COORDINATES
+from archimede_sim.model.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper
+from archimede_sim.model.runtime import BANK_FIELDS, NDOF, Model, compiled_motors
+from archimede_sim.studies.friction import makkar_gammas
+from archimede_sim.studies.scenarios import CONTROL_PERIOD, rest_state, simulate
+from archimede_sim.studies.terrain import Terrain
 
 STEER_Q = COORDINATES.index(steer_joint(WHEELS[0]))  # steer fl..rr, then wheel fl..rr, as the motors
 MOTOR_Q = slice(STEER_Q, STEER_Q + 8)
 MOTOR_U = slice(NDOF + STEER_Q, NDOF + STEER_Q + 8)
 JOINT_NAMES = tuple(COORDINATES[6:])  # every joint of the model: bogie, S-structures, steer, wheels
+# s of simulated time the rover may run ahead of the driver's last packet (sim serve --lockstep): three
+# of its 100 Hz cycles, so a driver on time is never held, one held back by a busy machine is waited for.
+LOCKSTEP_S = 0.03
 SETTLE_S = 0.3  # s on the ground, motors holding, before the bus takes over
 HEAT_EVERY_S = 0.05  # s of simulated time between updates of the motors' temperatures
 _dp = ctypes.POINTER(ctypes.c_double)
@@ -115,7 +118,7 @@ class SimEngine:
     `time` is simulated time; `x` the model's state; `ground_truth` a snapshot safe to read from
     another thread (replaced whole after every run). Motors the bus does not have stay off.
     `extensions` (with `extension_values`) add physics to the model, as a fitted model names it
-    (archimede_sim.extensions.Variant); `start_yaw` turns the rover about z before it settles.
+    (archimede_sim.model.extensions.Variant); `start_yaw` turns the rover about z before it settles.
     """
 
     def __init__(self, ids: Iterable[int], *, rover=None, terrain: Terrain | None = None,

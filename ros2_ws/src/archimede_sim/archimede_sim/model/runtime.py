@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from archimede_sim import derive, layout
-from archimede_sim.extensions import Extension, c_source, parameter_vector
-from archimede_sim.integrators import TABLE as INTEGRATOR_TABLE
+from archimede_sim.model import derive, layout
+from archimede_sim.model.extensions import Extension, c_source, parameter_vector
+from archimede_sim.model.integrators import TABLE as INTEGRATOR_TABLE
 
 NDOF = derive.N_DOF
 NX = 2 * NDOF
@@ -40,7 +40,7 @@ _d = ctypes.c_double
 _dp = ctypes.POINTER(ctypes.c_double)
 
 
-# The structs crossing the seam, bound by name from their one description (archimede_sim.layout;
+# The structs crossing the seam, bound by name from their one description (archimede_sim.model.layout;
 # load_library checks every field against the compiled library's offsets).
 _Sim = layout.ctypes_struct(layout.AM_SIM)
 _Motors = layout.ctypes_struct(layout.AM_MOTORS)
@@ -95,7 +95,8 @@ def _sources(extensions: tuple[Extension, ...]) -> dict[str, str]:
     for generated in (derive.GENERATED_C, layout.HEADER):
         if not generated.is_file():
             raise FileNotFoundError(f"generated model source missing: {generated} "
-                                    "(run python -m archimede_sim.derive and python -m archimede_sim.layout)")
+                                    "(run python -m archimede_sim.model.derive and "
+                                    "python -m archimede_sim.model.layout)")
     runtime = "\0".join(f"{path.name}\0{path.read_text()}" for path in
                         sorted([*NATIVE_DIR.glob("*.[ch]"), layout.HEADER]) if path != RUNTIME_C)
     return {"model.c": derive.GENERATED_C.read_text(), "runtime.c": RUNTIME_C.read_text() + "\0" + runtime,

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archimede_sim.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper, tolerances
-from archimede_sim.model import NDOF, NX, STATE_NAMES, Model, compiled_motors
+from archimede_sim.model.integrators import COMPILED_LOOP, DEFAULT_INTEGRATOR, Stepper, tolerances
+from archimede_sim.model.runtime import NDOF, NX, STATE_NAMES, Model, compiled_motors
 
 CONTROL_PERIOD = 1e-3  # s: the XM430 firmware loop order; torques are held over it
 
@@ -39,6 +39,7 @@ AUTHORS_BOGIE_ANGLE = 0.0189
 # pins over bench/bench_sim.py's tolerance neighbourhood, horizontal and skewed, in 0.65 x the steps
 # (docs/sim-model.md; an atol of 2e-3 is 0.9 mm off on the skewed drop).
 AUTHORS_TOLERANCES = {"ros34pw2": (5e-3, 1e-3)}
+OBSTACLE_SPEEDS = (0.34, 1.0, 2.0)   # m/s, the paper's case 2
 OBSTACLE_START_X = 0.0  # m: G starts here; the shipped obstacle's foot is at x = 0.8 m
 # m driven in the default duration: the rear right wheel leaves the obstacle's trailing foot
 # (x = 1.65 m) at x_G = 2.05 m, so the run also shows the rover settling on level ground after it
@@ -78,7 +79,7 @@ def _rover(rover, overrides):
 def _gammas(rover, friction: bool):
     if not friction:
         return (0.0,) * 6
-    from archimede_sim.friction import makkar_gammas
+    from archimede_sim.studies.friction import makkar_gammas
 
     return tuple(float(g) for g in makkar_gammas(rover.friction))
 
@@ -166,7 +167,7 @@ def drop_state(attitude: str, bogie_angle: float = 0.0,
 def drop_model(attitude: str = "horizontal", *, authors_config: bool = False, overrides=None, rover=None,
                extensions=(), extension_values=None, initial=None) -> tuple[Model, np.ndarray]:
     """The model and initial state of a Table 2 drop (nominal or the authors' configuration)."""
-    from archimede_sim.terrain import Terrain
+    from archimede_sim.studies.terrain import Terrain
 
     rover = _rover(rover, overrides)
     damping = None
@@ -203,7 +204,7 @@ def run_drop(attitude: str = "horizontal", *, authors_config: bool = False,
 
 
 def _default_obstacle():
-    from archimede_sim.terrain import load_terrain, terrain_path
+    from archimede_sim.studies.terrain import load_terrain, terrain_path
 
     return load_terrain(terrain_path("trapezoid_obstacle"))
 
@@ -230,7 +231,7 @@ def run_obstacle(speed: float = 1.0, *, overrides=None, integrator=DEFAULT_INTEG
     fast, else by an ideal wheel-rate servo (`extensions.wheel_rate_servo`), as the paper's
     "actively controlling each wheel rotation speed". Result times start after settling.
     """
-    from archimede_sim.extensions import wheel_rate_servo
+    from archimede_sim.model.extensions import wheel_rate_servo
 
     if not speed > 0:
         raise ValueError(f"speed must be positive, got {speed}")

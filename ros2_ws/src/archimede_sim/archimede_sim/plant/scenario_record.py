@@ -11,7 +11,7 @@ what it was made on); their digests let a reader see at a glance whether two run
    "terrain": {"name": ..., "spec": what --terrain was given, "sha256": of "json", "json": the grid},
    "start": {"x": m, "y": m}, "integrator": ..., "lockstep_s": s,
    "rover": {"digest": ..., "source": file, "description": the description as plain data},
-   "model": a fitted model (archimede_sim.fitted) or null}
+   "model": a fitted model (archimede_sim.plant.fitted) or null}
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ class SimScenario:
 def document(*, terrain, spec: str, start_xy, integrator: str, lockstep_s: float, rover, model) -> str:
     """The JSON text `sim serve` publishes."""
     from archimede_description.rover import as_plain, digest
-    from archimede_sim.terrain import dumps_terrain
+    from archimede_sim.studies.terrain import dumps_terrain
 
     grid = dumps_terrain(terrain)
     return json.dumps({
@@ -92,8 +92,8 @@ def parse(text: str, source: str = "scenario") -> SimScenario:
     from archimede_description import DescriptionError
     from archimede_description.inputs import shown
     from archimede_description.rover import rover_from_plain
-    from archimede_sim.fitted import FittedModel, FittedModelError, parse_fitted
-    from archimede_sim.terrain import TerrainError, terrain_from_dict
+    from archimede_sim.plant.fitted import FittedModel, FittedModelError, parse_fitted
+    from archimede_sim.studies.terrain import TerrainError, terrain_from_dict
 
     if len(text) > MAX_BYTES:
         raise ScenarioRecordError(f"{source}: {len(text)} characters, more than {MAX_BYTES}")

@@ -23,7 +23,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from archimede_sim.extensions import Variant
+from archimede_sim.model.extensions import Variant
 
 FORMAT = "archimede-fitted-model/1"
 LATENCY = "actuation.latency_s"  # pseudo-override of a fit's Variant: the latency [s]
@@ -114,7 +114,7 @@ def load_fitted(path: str | Path) -> FittedModel:
 
 def write_fitted(path: str | Path, model: FittedModel, **about) -> Path:
     """The file `sim serve --model` and `resim --model` load (written whole, then moved into place)."""
-    from archimede_sim.cli import write_json
+    from archimede_description.outputs import write_json
 
     return write_json(Path(path), {**model.as_dict(), **about})
 
@@ -145,7 +145,7 @@ class LatentEngine:
 def build_engine(ids, model: FittedModel | None = None, *, rover, **engine_options):
     """The simulated rover's engine (plant.SimEngine) with a fitted model: its overrides on the
     rover, its extensions in the model, its latency in the seam."""
-    from archimede_sim.plant import SimEngine
+    from archimede_sim.plant.engine import SimEngine
 
     model = model or FittedModel()
     v = model.variant

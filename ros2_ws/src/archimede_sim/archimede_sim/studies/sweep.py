@@ -25,9 +25,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archimede_sim.integrators import DEFAULT_INTEGRATOR
+from archimede_sim.model.integrators import DEFAULT_INTEGRATOR
 
 PRELOAD_JOINTS = ("tau_1", "tau_2")
+# The default grids, as multiples of the description's f and c_q (Table 1's values at 1).
+SWEEP_SHARPNESS_FACTORS = (0.01, 0.1, 1.0)
+SWEEP_DAMPING_FACTORS = (0.1, 0.35, 1.0, 2.0)
 
 
 @dataclass(frozen=True)
@@ -52,7 +55,7 @@ def _base_rover(settings: RunSettings):
 
 
 def _drop(settings: RunSettings, extra: dict):
-    from archimede_sim.scenarios import run_drop
+    from archimede_sim.studies.scenarios import run_drop
 
     step = {} if settings.step is None else {"step": settings.step}
     return run_drop("horizontal", authors_config=settings.authors_config,
@@ -62,7 +65,7 @@ def _drop(settings: RunSettings, extra: dict):
 
 def grid_point(sharpness: float, damping: float, settings: RunSettings, reference_t, reference_z) -> dict:
     """One (f, c_q) drop: its RMS against the reference (aligned by impact) and wall time."""
-    from archimede_sim.metrics import drop_indices
+    from archimede_sim.studies.metrics import drop_indices
 
     row = {"sharpness": sharpness, "damping": damping}
     try:
@@ -167,7 +170,7 @@ class GridResult:
 
 def grid_study(client, sharpness, damping, reference, settings: RunSettings,
                progress: bool = True) -> GridResult:
-    """RMS against `reference` (a metrics.ReferenceSeries) at every (f, c_q) of the grid."""
+    """RMS against `reference` (a reference.ReferenceSeries) at every (f, c_q) of the grid."""
     sharpness, damping = tuple(map(float, sharpness)), tuple(map(float, damping))
     ref_t, ref_z = client.scatter([reference.t, reference.z], broadcast=True)
     futures = [client.submit(grid_point, f, c, settings, ref_t, ref_z, pure=False)
