@@ -249,3 +249,57 @@ def test_joystick_needs_its_deadman_and_a_live_stream(ros_env, peer, spin_until)
         _stop(proc)
     out = proc.stdout.read()
     assert "no joystick sample" in out, out
+
+
+def test_a_recorded_joystick_session_drives_it_again(ros_env, peer, spin_until, tmp_path):
+    """`/joy` recorded by `archimede record` and played back by `archimede replay` drives teleop as the
+    live stick did: forward while the recorded dead-man is held, nothing while it is not."""
+    m = JoyMap()
+    axes, buttons = [0.0] * 6, [0] * 12
+    axes[m.axis_vx] = 0.5
+    bag = tmp_path / "joy.mcap"
+    cli = [sys.executable, "-m", "archimede_bringup.cli"]
+    recorder = subprocess.Popen([*cli, "record", "/joy", "-o", str(bag)], env=ros_env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert spin_until(peer.executor, lambda: peer.node.count_subscribers("/joy") > 0, 30.0,
+                          process=recorder)
+        peer.spin(0.5)
+
+        def stream(seconds):
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                peer.joy(axes, buttons)
+                peer.spin(0.05)
+
+        stream(1.0)                # stick pushed, dead-man not held
+        buttons[m.deadman] = 1
+        stream(1.5)                # dead-man held
+    finally:
+        _stop(recorder)
+    assert recorder.returncode == 0, recorder.stdout.read()
+    teleop = subprocess.Popen([*cli, "teleop", "--joy", "--no-keyboard", "--speed", "0.2"], env=ros_env,
+                              stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True)
+    player = None
+    try:
+        assert spin_until(peer.executor, lambda: peer.node.count_subscribers("/joy") > 0, 30.0,
+                          process=teleop)
+        peer.spin(0.5)
+        start = time.monotonic()
+        player = subprocess.Popen([*cli, "replay", str(bag)], env=ros_env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True)
+        assert spin_until(peer.executor, lambda: player.poll() is not None, 60.0), "replay did not end"
+        assert player.returncode == 0, player.stdout.read()
+        peer.spin(m.timeout + MARGIN_S + 0.5)  # the stream ended: the dead-man's timer stops the rover
+        moving = _moving(peer.twists, start)
+        assert moving and all(s[1] == pytest.approx(0.1) for s in moving)  # half stick of 0.2 m/s
+        # the recorded second with the dead-man up drove nothing: the rover moved for the 1.5 s it was
+        # held and the dead-man's timeout after, not for the whole 2.5 s of stick
+        span = moving[-1][0] - moving[0][0]
+        assert 1.0 < span < 1.5 + m.timeout + 0.4, span
+        assert peer.twists[-1][1:] == (0.0, 0.0, 0.0)
+    finally:
+        if player is not None:
+            _stop(player)
+        _stop(teleop)
