@@ -196,7 +196,9 @@ def test_ctrl_c_stops_the_rover_before_quitting(ros_env, peer, spin_until):
         peer.spin(0.04, kb.read)
     turning = time.monotonic()
     kb.proc.send_signal(signal.SIGINT)  # what Ctrl-C on the terminal does
-    assert kb.proc.wait(timeout=15) == 0
+    code = kb.proc.wait(timeout=15)
+    kb.read()
+    assert code == 0, kb.screen.decode(errors="replace")
     peer.spin(0.5)
     kb.close()
     assert _moving(peer.twists, 0.0)[-1][3] > 0

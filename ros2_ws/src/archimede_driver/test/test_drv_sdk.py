@@ -2,6 +2,7 @@
 
 import os
 import select
+import time
 import tty
 
 import dynamixel_sdk as sdk
@@ -148,6 +149,7 @@ def test_garbage_that_looks_like_a_long_packet_does_not_swallow_the_next_ping(sd
     and resynchronise, so the SDK's next ping is answered and a reboot still works."""
     port, ph, _ = sdk_port
     port.writePort(list(b"\xff\xff\xfd\x00\x01\xff\x00\x03\x84"))  # LEN 255, then silence
+    time.sleep(0.05)  # the silence: an SDK ping sent at once could time out behind a loaded host's wake-up
     model, result, error = ph.ping(port, 5)
     assert (model, result, error) == (1020, sdk.COMM_SUCCESS, 0)
     assert ph.reboot(port, 5) == (sdk.COMM_SUCCESS, 0)

@@ -12,8 +12,10 @@ from __future__ import annotations
 import argparse
 import os
 import select
+import signal
 import sys
 import termios
+import threading
 import time
 import tty
 from pathlib import Path
@@ -181,7 +183,12 @@ def run(args, keyboard_fd: int | None) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     # Ctrl-C must reach the loop below, which stops the rover, not rclpy's handler, which would
-    # shut the context down first and leave nothing to publish the stop with.
+    # shut the context down first and leave nothing to publish the stop with. A flag, not Python's
+    # KeyboardInterrupt: raised inside an executor's wait, that leaves the executor unusable for
+    # the stop it must still publish.
+    quit_asked = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: quit_asked.set())
+    signal.signal(signal.SIGTERM, lambda *_: quit_asked.set())
     rclpy.init(args=["archimede_teleop"], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("teleop")
     executor = SingleThreadedExecutor()
@@ -193,7 +200,7 @@ def run(args, keyboard_fd: int | None) -> int:
     next_tick = time.monotonic()
     waiting_said = False
     try:
-        while True:
+        while not quit_asked.is_set():
             if terminal is not None:
                 try:
                     keys = terminal.keys()
@@ -215,8 +222,8 @@ def run(args, keyboard_fd: int | None) -> int:
                     say(f"{CMD_VEL_TOPIC} has a subscriber: ready")
                     waiting_said = False
             executor.spin_once(timeout_sec=min(0.01, max(0.0, next_tick - time.monotonic())))
-    except KeyboardInterrupt:
-        say("quit: stopping the rover")
+        else:
+            say("quit: stopping the rover")
     finally:
         for _ in range(3):
             shell.publish((0.0, 0.0, 0.0))
