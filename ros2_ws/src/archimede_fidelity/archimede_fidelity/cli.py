@@ -112,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --drive: how the re-simulations take the commands (default bus, or --resim's)")
     p.add_argument("--model", type=Path,
                    help="with --drive: the fitted model to start from (default: the recording's own)")
+    p.add_argument("--terrain",
+                   help="with --drive: the ground to re-simulate on (flat, a shipped terrain's name or a "
+                        "terrain file); needed for a recording without the simulator's set-up")
     p.add_argument("--holdout-share", type=_share,
                    help="with --drive: hold the last share of the drive out of every fit (0-0.8)")
     p.add_argument(
@@ -215,7 +218,8 @@ def cmd_diagnose(args) -> int:
     if args.drive is not None:
         return cmd_diagnose_drive(args)
     drive_only = [o for o, v in (("--resim", args.resim), ("--mode", args.mode), ("--model", args.model),
-                                 ("--holdout-share", args.holdout_share)) if v is not None]
+                                 ("--holdout-share", args.holdout_share), ("--terrain", args.terrain))
+                  if v is not None]
     if drive_only:
         raise UsageError(f"{drive_only[0]}: only with --drive")
     names = [n.strip() for n in args.candidates.split(",") if n.strip()] if args.candidates else None
@@ -285,7 +289,7 @@ def cmd_diagnose_drive(args) -> int:
     from archimede_fidelity.drive_candidates import select_drive
     from archimede_fidelity.drive_diagnosis import fitted_file_about, run_drive_diagnosis
     from archimede_fidelity.drive_log import DriveLogError, read_drive
-    from archimede_fidelity.resim import ResimError
+    from archimede_fidelity.resim import ResimError, terrain_named
     from archimede_sim.fitted import FittedModelError, load_fitted, write_fitted
 
     drop_only = [o for o, v in (("--reference", args.reference), ("--scenario", args.scenario),
@@ -306,13 +310,18 @@ def cmd_diagnose_drive(args) -> int:
     except FittedModelError as exc:
         raise UsageError(f"--model: {exc}") from None
     try:
+        terrain = terrain_named(args.terrain)
+    except ResimError as exc:
+        raise UsageError(str(exc)) from None
+    try:
         drive = read_drive(args.drive)
     except DriveLogError as exc:
         raise UsageError(f"--drive: {exc}") from None
     progress = None if args.quiet else (lambda line: print(f"  {line}", flush=True))
     try:
         report = run_drive_diagnosis(drive, candidates, mode=mode or "bus", model=model, rounds=args.rounds,
-                                     budget=args.budget, holdout_share=args.holdout_share, progress=progress)
+                                     budget=args.budget, holdout_share=args.holdout_share, progress=progress,
+                                     terrain=terrain, terrain_name=args.terrain or "")
     except (ResimError, FittedModelError, ValueError) as exc:
         raise UsageError(f"--drive: {exc}") from None
     baseline, fits, labels = report.pop("_comparisons")

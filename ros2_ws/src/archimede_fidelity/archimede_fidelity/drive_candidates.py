@@ -142,7 +142,7 @@ DRIVE_CANDIDATES: dict[str, Candidate] = {
             "description",
             "the motors' stall torque scaled (a current limit, a weak battery): where they saturate, "
             "the wheels fall behind the commands",
-            (P("scale", 0.05, 1.2, (0.15, 0.5), log=True, unit="1"),),
+            (P("scale", 0.01, 1.2, (0.03, 0.1, 0.4), log=True, unit="1"),),
             _torque,
         ),
         Candidate(

@@ -41,8 +41,16 @@ MIN_SEGMENT_S = 0.3  # s: shorter runs of a kind join the segment before them
 SEGMENT_KINDS = ("straight", "turning", "in place", "stopped", "obstacle")
 JITTER_S = 0.005  # s: how well a sample's time is known (stamps, the loop's cycles): half a driver cycle
 # Quantisation of the readings: one position tick (4096 per turn), one velocity unit (0.229 rpm),
-# one current unit (2.69 mA) times the torque constant (about 1.8 N m/A) of the XM430-W350.
-_TICK, _VEL, _EFFORT = 2 * math.pi / 4096, 0.229 * 2 * math.pi / 60, 0.00269 * 1.8
+# one current unit (2.69 mA) times the drive motor's torque constant (its stall torque over its
+# stall current, from the description).
+_TICK, _VEL, _CURRENT_UNIT = 2 * math.pi / 4096, 0.229 * 2 * math.pi / 60, 0.00269
+
+
+def _effort_unit() -> float:
+    from archimede_description import load_rover
+
+    motor = load_rover().motors.model("drive")
+    return _CURRENT_UNIT * motor.stall_torque / motor.stall_current
 
 
 @dataclass(frozen=True)
@@ -91,8 +99,9 @@ def _channels() -> dict[str, Channel]:
         out[f"joint.{j}.position"] = Channel("joint_states", f"{j}.position", "rad", _TICK)
     for j in DRIVE_JOINTS:
         out[f"joint.{j}.velocity"] = Channel("joint_states", f"{j}.velocity", "rad/s", _VEL)
+    effort = _effort_unit()
     for j in STEER_JOINTS + DRIVE_JOINTS:
-        out[f"joint.{j}.effort"] = Channel("joint_states", f"{j}.effort", "N m", _EFFORT)
+        out[f"joint.{j}.effort"] = Channel("joint_states", f"{j}.effort", "N m", effort)
     for w in WHEELS:
         out[f"command.steer_{w}"] = Channel("wheel_commands", f"steer_{w}", "rad", 1e-4)
         out[f"command.rate_{w}"] = Channel("wheel_commands", f"rate_{w}", "rad/s", 1e-3)

@@ -25,9 +25,9 @@ EXCLUDED = ("command",)
 MAX_HOLDOUT_SHARE = 0.8
 
 
-def drive_runner(drive: Drive, mode: str, model, rover) -> identify.RunFunction:
+def drive_runner(drive: Drive, mode: str, model, rover, terrain=None) -> identify.RunFunction:
     def run(variant: Variant):
-        result = resimulate(drive, mode=mode, model=model, extra=variant, rover=rover)
+        result = resimulate(drive, mode=mode, model=model, extra=variant, rover=rover, terrain=terrain)
         return None, result.outputs
 
     return run
@@ -43,9 +43,12 @@ def run_drive_diagnosis(
     budget: int = 20,
     holdout_share: float | None = None,
     progress: Callable[[str], None] | None = None,
+    terrain=None,
+    terrain_name: str = "",
 ) -> dict:
     """The whole diagnosis of `drive`; the report (plain data), with the comparisons kept under the
-    private key "_comparisons" for plotting and the fitted model under "_fitted" (FittedModel)."""
+    private key "_comparisons" for plotting and the fitted model under "_fitted" (FittedModel).
+    `terrain`: the ground to re-simulate on instead of the recording's (resim.resimulate)."""
     from archimede_description import load_rover
     from archimede_kinematics.model import model_from_rover
     from archimede_sim.fitted import FittedModel
@@ -53,7 +56,9 @@ def run_drive_diagnosis(
     start = time.perf_counter()
     rover = drive.scenario.rover if drive.scenario is not None else load_rover()
     base_model = model if model is not None else (drive.scenario.model if drive.scenario else FittedModel())
-    first = resimulate(drive, mode=mode, model=base_model, rover=rover)
+    first = resimulate(
+        drive, mode=mode, model=base_model, rover=rover, terrain=terrain, terrain_name=terrain_name
+    )
     holdout_from = None
     if holdout_share is not None:
         if not 0.0 < holdout_share <= MAX_HOLDOUT_SHARE:
@@ -70,7 +75,7 @@ def run_drive_diagnosis(
     )
     if not setting.channels:
         raise ValueError(f"{drive.source}: the recording and its re-simulation share no channel to compare")
-    evaluator = identify.Evaluator(drive_runner(drive, mode, base_model, rover), rover, setting)
+    evaluator = identify.Evaluator(drive_runner(drive, mode, base_model, rover, terrain), rover, setting)
     baseline, done, closing = identify.improve(
         evaluator, candidates, rounds=rounds, budget=budget, progress=progress
     )

@@ -154,7 +154,7 @@ def course(rng, obstacle: bool) -> list[tuple[float, float, float, float]]:
         (u(1.5, 2.5), u(0.15, 0.3), 0.0, 0.0),
         (u(1.5, 2.5), u(0.12, 0.25), 0.0, side * u(0.15, 0.35)),
         (0.4, 0.0, 0.0, 0.0),
-        (u(1.0, 1.8), 0.0, 0.0, -side * u(0.3, 0.6)),
+        (u(1.0, 1.8), 0.0, 0.0, -side * u(0.3, 0.6)),  # not-rover-data: seconds of turning in place
         (0.4, 0.0, 0.0, 0.0),
         (u(3.0, 4.0) if obstacle else u(1.5, 2.5), u(0.2, 0.3), 0.0, 0.0),
     ]

@@ -153,12 +153,19 @@ def _open(path: Path):
         size = path.stat().st_size
         with path.open("rb") as f:
             head = f.read(len(MCAP_MAGIC))
+            f.seek(max(0, size - len(MCAP_MAGIC)))
+            tail = f.read(len(MCAP_MAGIC))
     except OSError as exc:
         raise DriveLogError(f"{path}: cannot read it: {exc.strerror}") from None
     if size > MAX_BYTES:
         raise DriveLogError(f"{path}: {size} bytes, more than a drive recording's {MAX_BYTES}")
     if head != MCAP_MAGIC:
         raise DriveLogError(f"{path}: not an MCAP file ({'empty' if not head else 'no MCAP magic bytes'})")
+    if tail != MCAP_MAGIC or size < 2 * len(MCAP_MAGIC):
+        raise DriveLogError(
+            f"{path}: truncated or never finished (it does not end with MCAP's closing magic bytes: "
+            "a recorder stopped hard, a copy cut short); `archimede bag recover` rewrites what it holds"
+        )
 
 
 _COLLECTED = (

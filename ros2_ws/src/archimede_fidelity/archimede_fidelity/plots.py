@@ -107,7 +107,8 @@ def plot_drive(path: Path, comparisons: list[tuple[str, object]], *, title: str 
 
     panels = [(label, [(g, f) for g, f in fields if have(g, f, d) is not None]) for label, fields in panels]
     panels = [(label, fields[:2]) for label, fields in panels if fields]
-    fig, axes = plt.subplots(1 + len(panels), 1, figsize=(8.0, 2.3 * (1 + len(panels)) + 1.0), squeeze=False,
+    height = 2.3 * (1 + len(panels)) + 1.0  # not-rover-data: inches of figure per panel
+    fig, axes = plt.subplots(1 + len(panels), 1, figsize=(8.0, height), squeeze=False,
                              constrained_layout=True)
     axes = axes[:, 0]
     path_group = "ground_truth" if have("ground_truth", "x", d) is not None else "odom"

@@ -1,9 +1,10 @@
 """A recorded drive, re-simulated: its commands through the simulator again, from its own start.
 
   set-up      the recording's (archimede_sim.scenario_record, from its metadata): its terrain, its
-              rover description and fitted model, where the rover started; without one (a
-              recording of the rover itself) flat ground at the odometry's origin, the description
-              in use, and the report says so;
+              rover description and fitted model, where the rover started; a recording without
+              one (of the rover itself) is refused unless a terrain is given (`terrain`): then that
+              ground at the odometry's origin and the description in use, and the report says so;
+              a terrain given with a recorded set-up replaces its ground (a what-if, said too);
   start       estimated from the recording: the pose of its first ground-truth sample (else its
               first odometry), the steering angles of its first joint reading, at rest; the rover
               settles there, the driver configures the motors, and the first recorded moment is
@@ -25,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archimede_description import STEER_JOINTS
+from archimede_description import STEER_JOINTS, topics
 from archimede_fidelity.drive_log import Drive, Series
 from archimede_fidelity.drive_loop import (
     DRIVER_HZ,
@@ -37,6 +38,7 @@ from archimede_fidelity.drive_loop import (
     Pose2,
 )
 from archimede_sim.extensions import Variant
+from archimede_sim.scenario_record import METADATA_NAME as SCENARIO_METADATA
 
 PREROLL_S = 0.5  # s of standing still, the driver holding, before the first recorded moment
 MOVING_SPEED = 0.02  # m/s (or rad/s about z): faster at the first sample is "starts in motion"
@@ -150,14 +152,21 @@ def initial_state(drive: Drive) -> dict:
 
 
 def resimulate(
-    drive: Drive, *, mode: str = "bus", model=None, extra: Variant | None = None, rover=None
+    drive: Drive,
+    *,
+    mode: str = "bus",
+    model=None,
+    extra: Variant | None = None,
+    rover=None,
+    terrain=None,
+    terrain_name: str = "",
 ) -> Resim:
     """The drive run again (see the module docstring). `model`: a fitted model to run instead of the
-    recording's own; `extra`: a Variant added on top of it (a candidate's)."""
+    recording's own; `extra`: a Variant added on top of it (a candidate's); `terrain` (a Terrain,
+    named `terrain_name`): the ground to run on instead of the recording's (needed without one)."""
     from archimede_description import load_rover
     from archimede_sim.fitted import FittedModel, build_engine
     from archimede_sim.plant import MOTOR_Q
-    from archimede_sim.terrain import Terrain
 
     if mode not in MODES:
         raise ResimError(f"mode must be one of {MODES}, got {mode!r}")
@@ -169,19 +178,36 @@ def resimulate(
     start, end = drive.state_span
     if scen is not None:
         rover = rover or scen.rover
-        terrain, origin = scen.terrain, scen.start_xy
+        origin = scen.start_xy
         base_model = model if model is not None else scen.model
         setup = {"source": f"the recording's {drive.scenario_source}", **scen.summary()}
+        if terrain is None:
+            terrain = scen.terrain
+        else:
+            setup["terrain"], setup["terrain_sha256"] = terrain_name or terrain.name, None
+            setup["recorded_terrain"] = scen.terrain_name
+            notes.append(
+                f"re-simulated on {terrain_name or terrain.name!r} instead of the recorded terrain "
+                f"{scen.terrain_name!r}"
+            )
+    elif terrain is None:
+        raise ResimError(
+            f"{drive.source}: no simulator set-up recorded (no {SCENARIO_METADATA!r} metadata, no "
+            f"{topics.SIM_SCENARIO} message): the terrain to re-simulate on is not known; give one "
+            "(--terrain flat, a shipped terrain's name or a terrain file)"
+        )
     else:
         rover = rover or load_rover()
-        terrain, origin = Terrain.flat(), (0.0, 0.0)
+        origin = (0.0, 0.0)
         base_model = model if model is not None else FittedModel()
         setup = {
-            "source": "none recorded: flat ground at the odometry's origin, the description in use",
-            "terrain": "flat",
+            "source": "none recorded: the given terrain at the odometry's origin, the description in use",
+            "terrain": terrain_name or terrain.name,
             "rover_digest": None,
         }
-        notes.append("the recording carries no simulator set-up: re-simulated on flat ground")
+        notes.append(
+            f"the recording carries no simulator set-up: re-simulated on {terrain_name or terrain.name!r}"
+        )
     if init["moving"]:
         notes.append(
             f"the recording starts in motion ({init['speed']:.3f} m/s or rad/s): re-simulated "
@@ -255,6 +281,19 @@ def resimulate(
         notes,
         loop.refused,
     )
+
+
+def terrain_named(spec: str | None):
+    """The Terrain a --terrain option names (None when not given); ResimError naming it when it
+    cannot be had."""
+    if spec is None:
+        return None
+    from archimede_sim.terrain import TerrainError, terrain_from_spec
+
+    try:
+        return terrain_from_spec(spec)
+    except (TerrainError, OSError) as exc:
+        raise ResimError(f"--terrain {spec!r}: {exc}") from None
 
 
 def _latency_variant(model) -> Variant:

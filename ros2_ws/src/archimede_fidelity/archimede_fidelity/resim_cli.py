@@ -42,6 +42,12 @@ def build_parser() -> argparse.ArgumentParser:
         "recording's own",
     )
     p.add_argument(
+        "--terrain",
+        help="the ground to re-simulate on: flat, a shipped terrain's name or a terrain JSON file; "
+        "needed for a recording without the simulator's set-up (of the rover itself), and over the "
+        "recorded terrain otherwise (a what-if, said in the report)",
+    )
+    p.add_argument(
         "--tolerance",
         type=positive_number("--tolerance", high=MAX_TOLERANCE_M, unit="m"),
         help="exit 1 when the re-simulated pose ends further than this from the recorded one "
@@ -75,10 +81,11 @@ def end_error(comp) -> tuple[str, float] | None:
 def run(args) -> int:
     import time
 
+    from archimede_description import DescriptionError
     from archimede_fidelity import plots, resim_bag
     from archimede_fidelity.drive_compare import setting_for_drive
     from archimede_fidelity.drive_log import DriveLogError, read_drive
-    from archimede_fidelity.resim import ResimError, resimulate
+    from archimede_fidelity.resim import ResimError, resimulate, terrain_named
     from archimede_kinematics.model import model_from_rover
     from archimede_sim.cli import write_json
     from archimede_sim.fitted import FittedModelError, load_fitted
@@ -89,11 +96,19 @@ def run(args) -> int:
     except FittedModelError as exc:
         raise UsageError(f"--model: {exc}") from None
     try:
+        terrain = terrain_named(args.terrain)
+    except ResimError as exc:
+        raise UsageError(str(exc)) from None
+    try:
         drive = read_drive(args.recording)
         read_s = time.perf_counter() - start
-        result = resimulate(drive, mode=args.mode, model=model)
+        result = resimulate(
+            drive, mode=args.mode, model=model, terrain=terrain, terrain_name=args.terrain or ""
+        )
     except (DriveLogError, ResimError, FittedModelError) as exc:
         raise UsageError(str(exc)) from None
+    except DescriptionError as exc:  # a fitted model's override the recorded rover does not have
+        raise UsageError(f"--model: {exc}" if model is not None else str(exc)) from None
     rover = drive.scenario.rover if drive.scenario is not None else None
     if rover is None:
         from archimede_description import load_rover

@@ -32,6 +32,16 @@ def test_the_generator_imports_no_catalog_and_no_extension_physics():
     assert sim_ext == ["archimede_sim.extensions.Extension"]
 
 
+def test_the_drive_generator_imports_no_catalog_and_no_extension_physics():
+    """Its effects are its own: neither the drive catalog, nor the fits, nor the simulator's
+    extension physics (only the Extension class, to compile a force of its own)."""
+    used = _imports("drive_generator.py")
+    tested = ("drive_candidates", "candidates", "identify", "drive_diagnosis")
+    assert not [u for u in used if u.startswith(tuple(f"archimede_fidelity.{m}" for m in tested))]
+    sim_ext = [u for u in used if u.startswith("archimede_sim.extensions")]
+    assert sim_ext == ["archimede_sim.extensions.Extension"]
+
+
 def test_the_independent_rig_imports_nothing_of_the_simulator():
     used = _imports("rig.py")
     assert not [u for u in used if u.startswith(("archimede_sim", "archimede_fidelity"))]

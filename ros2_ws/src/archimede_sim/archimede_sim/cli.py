@@ -301,13 +301,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _serve_terrain(spec: str):
     """A shipped terrain by name, else a terrain file."""
-    from archimede_sim.terrain import Terrain, TerrainError, load_terrain, terrain_path
+    from archimede_sim.terrain import TerrainError, terrain_from_spec
 
-    if spec == "flat":
-        return Terrain.flat()
-    path = Path(spec)
     try:
-        return load_terrain(path if path.suffix == ".json" or path.exists() else terrain_path(spec))
+        return terrain_from_spec(spec)
     except (TerrainError, OSError) as exc:
         raise UsageError(f"--terrain {spec!r}: {exc}") from None
 

@@ -397,6 +397,15 @@ def shipped_terrains() -> dict[str, tuple[Terrain, str]]:
     }
 
 
+def terrain_from_spec(spec: str) -> Terrain:
+    """What a --terrain option names: "flat", a shipped terrain's name, or a terrain JSON file
+    (TerrainError names which and why not)."""
+    if spec == "flat":
+        return Terrain.flat()
+    path = Path(spec)
+    return load_terrain(path if path.suffix == ".json" or path.exists() else terrain_path(spec))
+
+
 def source_terrain_dir() -> Path:
     return Path(__file__).resolve().parent.parent / "terrains"
 

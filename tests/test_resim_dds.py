@@ -1,0 +1,187 @@
+"""`archimede resim` on a drive the real stack recorded: `archimede up sim` (the shipped profile,
+nothing overridden), `archimede record -a` beside it, `archimede drive` over /cmd_vel, each its own
+process over real DDS, as the demo's closed-loop step runs them.
+
+The recording is re-simulated both ways (its commands through the kinematics and driver cores and
+the bus; its wheel commands at the motors); the /resim/ file is decoded by an independent reader
+(mcap-ros2-support, not the project's reader); the re-simulated rover must end where the recorded
+one did within a tolerance, and a deliberately wrong ground or model must compare worse, so each
+check can fail.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+pytestmark = pytest.mark.dds
+
+CLI = [sys.executable, "-m", "archimede_bringup.cli"]
+END_TOLERANCE_M = 0.05  # the demo's: the same simulator, only the loop's timing apart
+STOP_TIMEOUT_S = 60.0
+
+
+def _start(argv: list[str], env: dict, log: Path) -> subprocess.Popen:
+    return subprocess.Popen([*CLI, *argv], env=env, stdout=log.open("w"), stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def _stop(proc: subprocess.Popen) -> int:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C, as a user stops them
+        try:
+            return proc.wait(timeout=STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            return -9
+    return proc.returncode
+
+
+def _wait_for(log: Path, text: str, proc: subprocess.Popen, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if text in log.read_text(errors="replace"):
+            return
+        if proc.poll() is not None:
+            break
+        time.sleep(0.2)
+    raise AssertionError(f"{text!r} never appeared:\n{log.read_text(errors='replace')}")
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory, ros_env) -> Path:
+    tmp = tmp_path_factory.mktemp("resim_dds")
+    path = tmp / "drive.mcap"
+    recorder = _start(["record", "-a", "-o", str(path)], ros_env, tmp / "record.log")
+    stack = _start(["up", "sim"], ros_env, tmp / "stack.log")
+    try:
+        _wait_for(tmp / "record.log", "recording to", recorder)
+        drive = subprocess.run([*CLI, "drive", "--vx", "0.2", "--wz", "0.1", "--duration", "3",
+                                "--wait", "90", "--ground-truth", "--report"], env=ros_env,
+                               capture_output=True, text=True, timeout=240)
+        assert drive.returncode == 0, drive.stdout + drive.stderr
+        time.sleep(1.0)  # the rover standing still after the stop, recorded
+    finally:
+        rec_rc = _stop(recorder)
+        _stop(stack)
+    assert rec_rc == 0, (tmp / "record.log").read_text()
+    return path
+
+
+def _resim(recording: Path, out: Path, *extra: str) -> tuple[subprocess.CompletedProcess, dict | None]:
+    proc = subprocess.run([*CLI, "resim", str(recording), "--out", str(out), *extra], capture_output=True,
+                          text=True, timeout=300)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    report = out / "resim.json"
+    return proc, (json.loads(report.read_text()) if report.exists() else None)
+
+
+@pytest.fixture(scope="module")
+def bus(recording, tmp_path_factory):
+    out = tmp_path_factory.mktemp("resim_bus")
+    proc, report = _resim(recording, out, "--tolerance", str(END_TOLERANCE_M))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out, report
+
+
+def _decoded(path: Path) -> dict[str, list]:
+    got: dict[str, list] = {}
+    with path.open("rb") as f:
+        for _schema, channel, message, msg in make_reader(f, decoder_factories=[DecoderFactory()]) \
+                .iter_decoded_messages(log_time_order=True):
+            got.setdefault(channel.topic, []).append((message, msg))
+    return got
+
+
+def test_the_recording_carries_its_set_up(recording):
+    with recording.open("rb") as f:
+        records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert records["archimede.sim"]["terrain"] == "flat"
+    assert json.loads(records["archimede.sim"]["scenario"])["format"] == "archimede-sim-scenario/1"
+
+
+def test_bus_mode_says_so_and_ends_where_the_recorded_rover_did(bus):
+    _out, report = bus
+    assert report["mode"] == "bus"
+    assert "kinematics and driver cores" in report["mode_means"]
+    assert report["setup"]["source"] == "the recording's metadata"
+    assert report["end_position_error"]["from"] == "ground_truth"
+    assert report["end_position_error"]["metres"] < END_TOLERANCE_M
+    kinds = {s["kind"] for s in report["segments"]}
+    assert "turning" in kinds  # the recorded drive turns (0.1 rad/s)
+    for name in ("truth.x", "truth.yaw", "joint.wheel_fl.velocity", "odom.x"):
+        assert report["channels"][name]["rms"] is not None, name
+
+
+def test_the_resim_file_decodes_independently_with_every_topic_under_resim(bus, recording):
+    out, report = bus
+    got = _decoded(out / f"{recording.stem}.resim.mcap")
+    recorded = _decoded(recording)
+    for topic in ("/joint_states", "/odom", "/imu", "/ground_truth/odom", "/wheel_commands"):
+        assert topic in recorded, topic
+        resim = got.get(f"/resim{topic}", [])
+        assert len(resim) > 0.5 * len(recorded[topic]), (topic, len(resim), len(recorded[topic]))
+        assert type(resim[0][1]).__name__ == type(recorded[topic][0][1]).__name__
+        assert report["outputs"]["topics"][f"/resim{topic}"] == len(resim)
+    check = subprocess.run([*CLI, "bag", "check", str(out / f"{recording.stem}.resim.mcap")],
+                           capture_output=True, text=True, timeout=60)
+    assert check.returncode == 0, check.stdout + check.stderr
+    # the re-simulated odometry on the recording's clock: its stamps within the recorded span
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in got["/resim/odom"]]
+    rec = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+           for topic in ("/odom", "/joint_states", "/imu", "/ground_truth/odom") for _, m in recorded[topic]]
+    assert min(rec) - 1.0 <= stamps[0] and stamps[-1] <= max(rec) + 1.0
+
+
+def test_motors_mode_says_so_and_ends_within_the_tolerance_too(recording, tmp_path):
+    proc, report = _resim(recording, tmp_path, "--mode", "motors", "--tolerance", str(END_TOLERANCE_M))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert report["mode"] == "motors"
+    assert "straight into the motors" in report["mode_means"]
+    assert "(motors)" in proc.stdout
+    assert report["end_position_error"]["metres"] < END_TOLERANCE_M
+
+
+def test_a_wrong_ground_compares_worse_and_is_said(bus, recording, tmp_path):
+    """On a 6 degree side slope instead of the recorded flat ground the rover drifts and tilts."""
+    slope = tmp_path / "slope.json"
+    heights = [[round(0.1 * (-5.0 + 0.5 * j), 6) for _ in range(21)] for j in range(21)]
+    slope.write_text(json.dumps({"type": "grid", "origin": [-5.0, -5.0], "spacing": [0.5, 0.5],
+                                 "heights": heights, "name": "side slope"}))
+    proc, report = _resim(recording, tmp_path / "out", "--terrain", str(slope))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    right = bus[1]
+    assert report["setup"]["terrain"] == str(slope)
+    assert any("instead of the recorded terrain 'flat'" in n for n in report["notes"])
+    assert report["channels"]["truth.z"]["rms"] > 10 * right["channels"]["truth.z"]["rms"]
+    assert report["reduced_chi2"] > 2 * right["reduced_chi2"]
+
+
+def test_a_wrong_model_compares_worse_and_fails_the_tolerance(bus, recording, tmp_path):
+    """Wheels 15 % smaller than described: the re-simulated rover falls short of the recorded one."""
+    from archimede_description import load_rover
+    from archimede_sim.extensions import Variant
+    from archimede_sim.fitted import FittedModel, write_fitted
+
+    g = load_rover().geometry
+    model = tmp_path / "small-wheels.json"
+    write_fitted(model, FittedModel(Variant(overrides={"geometry.wheel_radius": 0.85 * g.wheel_radius,
+                                                       "geometry.rolling_radius": 0.85 * g.rolling_radius})))
+    proc, report = _resim(recording, tmp_path / "out", "--model", str(model), "--tolerance",
+                          str(END_TOLERANCE_M))
+    assert proc.returncode == 1, proc.stdout + proc.stderr  # beyond the tolerance: said, exit 1
+    assert "beyond --tolerance" in proc.stdout
+    assert "geometry.wheel_radius" in report["model"]
+    right = bus[1]
+    assert report["end_position_error"]["metres"] > 2 * right["end_position_error"]["metres"]
+    assert report["reduced_chi2"] > right["reduced_chi2"]
