@@ -73,9 +73,11 @@ def test_the_core_and_the_bag_command_work_without_rclpy():
     code = (
         "import sys; sys.modules['rclpy'] = None\n"
         "import importlib\n"
-        "for m in ('bagfile', 'check', 'info', 'qos', 'reader', 'recover', 'schema', 'topics', 'writer',"
-        " 'bag_cli', 'record_cli', 'replay_cli'):\n"
+        "for m in ('bagfile', 'check', 'info', 'reader', 'recover', 'topics', 'bag_cli', 'record_cli',"
+        " 'replay_cli'):\n"
         "    importlib.import_module('archimede_bringup.recording.' + m)\n"
+        "for m in ('qos', 'schema', 'writer'):  # the format, below the recorder (its other writers too)\n"
+        "    importlib.import_module('archimede_description.bag.' + m)\n"
         "print('ok')\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
