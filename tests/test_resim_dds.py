@@ -66,6 +66,9 @@ def recording(tmp_path_factory, ros_env) -> Path:
     stack = _start(["up", "sim"], ros_env, tmp / "stack.log")
     try:
         _wait_for(tmp / "record.log", "recording to", recorder)
+        # the recorder subscribed to the stack's topics before the drive starts (else it starts in motion)
+        for topic in ("/joint_states", "/odom", "/imu", "/ground_truth/odom"):  # /cmd_vel: once drive runs
+            _wait_for(tmp / "record.log", f"recording {topic} ", recorder, timeout=120)
         drive = subprocess.run([*CLI, "drive", "--vx", "0.2", "--wz", "0.1", "--duration", "3",
                                 "--wait", "90", "--ground-truth", "--report"], env=ros_env,
                                capture_output=True, text=True, timeout=240)
@@ -115,6 +118,7 @@ def test_bus_mode_says_so_and_ends_where_the_recorded_rover_did(bus):
     assert report["mode"] == "bus"
     assert "kinematics and driver cores" in report["mode_means"]
     assert report["setup"]["source"] == "the recording's metadata"
+    assert not report["initial"]["moving"]  # recorded from before the drive
     assert report["end_position_error"]["from"] == "ground_truth"
     assert report["end_position_error"]["metres"] < END_TOLERANCE_M
     kinds = {s["kind"] for s in report["segments"]}
