@@ -73,10 +73,10 @@ def test_the_core_and_the_bag_command_work_without_rclpy():
     code = (
         "import sys; sys.modules['rclpy'] = None\n"
         "import importlib\n"
-        "for m in ('bagfile', 'check', 'info', 'reader', 'recover', 'topics',"
-        " 'bag_cli', 'record_cli', 'replay_cli'):\n"
+        "for m in ('bagfile', 'check', 'info', 'reader', 'recover', 'topics', 'bag_cli', 'record_cli',"
+        " 'replay_cli'):\n"
         "    importlib.import_module('archimede_bringup.recording.' + m)\n"
-        "for m in ('qos', 'schema', 'writer'):\n"
+        "for m in ('qos', 'schema', 'writer'):  # the format, below the recorder (its other writers too)\n"
         "    importlib.import_module('archimede_description.bag.' + m)\n"
         "print('ok')\n"
     )
