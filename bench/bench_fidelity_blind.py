@@ -1,7 +1,10 @@
 """The fidelity tool, proven blind: concealed-effect drops it has never seen, answers read last.
 
 Run: nice scripts/run.sh python bench/bench_fidelity_blind.py [--cases 32] [--workers 2] [--seed 7]
-(writes bench/results/fidelity_blind.json, prints it; about a minute per case per worker)
+     [--set-up fitted|fixed] [--out PATH]
+(writes bench/results/fidelity_blind.json or PATH, prints it; about a minute per case per worker;
+--set-up fixed holds the release height and attitude where the recording puts them, as round 1 did,
+for a same-run comparison)
 
   1. makes the cases (archimede_fidelity.generator): half by the project's own simulator with effects
      written independently of the catalog, half by an independent MuJoCo rig (its own contact,
@@ -33,6 +36,7 @@ from _results import publish
 
 RESULTS = Path(__file__).resolve().parent / "results" / "fidelity_blind.json"
 ROUNDS, BUDGET = 2, 20
+FIT_SET_UP = True  # set by --set-up before the workers fork
 
 
 # (effect, catalog candidate, parameter): how the answer's magnitude compares with the fitted one,
@@ -75,7 +79,13 @@ def _diagnose(case: str) -> dict:
     start = time.perf_counter()
     try:
         report = run_diagnosis(
-            rec, select(None), rover=load_rover(), rounds=ROUNDS, budget=BUDGET, calibrations=cals
+            rec,
+            select(None),
+            rover=load_rover(),
+            rounds=ROUNDS,
+            budget=BUDGET,
+            calibrations=cals,
+            fit_set_up=FIT_SET_UP,
         )
     except Exception as exc:  # a failed diagnosis is a figure too, not a crash of the bench
         return {
@@ -123,6 +133,7 @@ def _held_out(args) -> dict:
         rover=load_rover(),
         calibrated=Variant.from_dict(calibrated) if calibrated else None,
         calibrations=[load_recording(Path(folder) / n) for n in ("calibration.csv", "calibration2.csv")],
+        fit_set_up=FIT_SET_UP,
     )
     return {k: {"reduced_chi2": v["reduced_chi2"], "rms": v["rms"]} for k, v in out.items()}
 
@@ -132,7 +143,11 @@ def main() -> int:
     ap.add_argument("--cases", type=int, default=32)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--set-up", choices=("fitted", "fixed"), default="fitted")
+    ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args()
+    global FIT_SET_UP
+    FIT_SET_UP = args.set_up == "fitted"
     from archimede_description import load_rover
     from archimede_fidelity import candidates, diagnosis, generator, rig  # noqa: F401 - loaded before the workers fork
     from archimede_sim import extensions  # noqa: F401
@@ -226,6 +241,7 @@ def main() -> int:
         "cases": len(rows),
         "workers": args.workers,
         "seed": args.seed,
+        "set_up": args.set_up,
         "rounds": ROUNDS,
         "budget": BUDGET,
         "named_effect_accuracy": acc(effect_rows),
@@ -254,7 +270,7 @@ def main() -> int:
         "load_average": os.getloadavg(),
         "rows": rows,
     }
-    publish(RESULTS, figures)
+    publish(args.out, figures)
     return 0
 
 

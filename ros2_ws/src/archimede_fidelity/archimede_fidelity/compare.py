@@ -11,6 +11,12 @@ What a comparison fits besides the physics, for every run (a candidate at its va
                1.5 mm off moves the free fall, not the rest) weighed against the mean difference
                after the impact (good to its spread there: a model error does not average down);
                never held fixed from one sample.
+  set-up       the release height and attitude (archimede_fidelity.nuisance): each run is given
+               with its slopes d(channel)/d(initial value), from two runs of the same model either
+               side of the set-up; the change within its prior (the set-up tolerance, or the
+               attitude's measured sigma) is fitted jointly with the offsets, in closed form per
+               shift, and reported with its sigma: a release 1 mm high lands 1 % faster, which
+               would otherwise read as a stiffer or softer leg.
   discrepancy  with a calibration (identify.calibrate), what the calibrated model still misses on
                another recording of the same rig is added to every run (model and rig never agree
                exactly in form; a lab diagnoses the change against that).
@@ -30,6 +36,7 @@ from archimede_fidelity.recording import CHANNELS, Recording
 
 SHIFT_FRAMES = 1.5  # frames either side of the alignment the shift may move
 SHIFT_STEP = 5e-4  # s: grid of the shift search before its parabolic refinement
+SET_UP_LIMIT = 2.0  # prior sigmas a set-up change may take at most
 
 
 @dataclass(frozen=True)
@@ -53,9 +60,12 @@ class Setting:
     def channels(self) -> list[str]:
         return list(self.recording.channels)
 
-    def compare_run(self, t_sim, raw: dict[str, np.ndarray]) -> Comparison:
-        """A drop run (the simulator's channels) against the recording (identify.Evaluator's call)."""
-        comp = compare(self, t_sim, {n: raw[CHANNELS[n]] for n in self.channels})
+    def compare_run(
+        self, t_sim, raw: dict[str, np.ndarray], nuisances: tuple[Nuisance, ...] = ()
+    ) -> Comparison:
+        """A drop run (the simulator's channels) against the recording (identify.Evaluator's call),
+        the set-up `nuisances` fitted with it when given."""
+        comp = compare(self, t_sim, {n: raw[CHANNELS[n]] for n in self.channels}, nuisances)
         comp.raw = raw
         return comp
 
@@ -85,6 +95,7 @@ class Comparison:
     holdout_chi2: float | None = None
     holdout_n: int = 0
     raw: dict[str, np.ndarray] = field(default_factory=dict)  # every channel of the run (simulator names)
+    nuisances: dict[str, tuple[float, float]] = field(default_factory=dict)  # set-up -> (change, sigma)
 
     @property
     def reduced(self) -> float:
@@ -152,6 +163,7 @@ class Comparison:
             "shift": self.shift,
             "shift_sigma": self.shift_sigma,
             "offsets": {c: {"value": v, "sigma": s} for c, (v, s) in self.offsets.items()},
+            "set_up": {k: {"change": v, "sigma": s} for k, (v, s) in self.nuisances.items()},
             "rms": {c: self.rms(c) for c in self.setting.channels},
             "holdout_chi2": self.holdout_chi2,
             "holdout_rms": {c: self.holdout_rms(c) for c in self.setting.channels},
@@ -174,8 +186,38 @@ def sim_impact(t_sim, z_sim, setting: Setting) -> float:
     return free_fall(tt, np.interp(tt, t_sim, z_sim), setting.gravity, setting.sigma[ch]).impact
 
 
-def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
-    """The run (recording channel names, simulation clock) against the recording, nuisances fitted."""
+def _bounded_change(normal: np.ndarray, rhs: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """The set-up changes minimising chi^2 (normal equations), held within SET_UP_LIMIT prior
+    sigmas: where model-form error dwarfs the noise, a prior in noise units would let the set-up
+    run as far as it helps, beyond its tolerance and beyond where its slopes hold. A change past
+    the limit has its prior stiffened until it stays there."""
+    extra = np.zeros_like(prior)
+    change = -np.linalg.solve(normal, rhs)
+    for _ in range(6):
+        over = np.abs(change) * np.sqrt(prior) / SET_UP_LIMIT
+        if np.all(over <= 1.0 + 1e-6):
+            break
+        extra = extra + np.where(over > 1.0, prior * (over**2 - 1.0) * 4.0, 0.0)
+        change = -np.linalg.solve(normal + np.diag(extra), rhs)
+    return change
+
+
+@dataclass(frozen=True)
+class Nuisance:
+    """A set-up number fitted with every run through its linear effect on the run: the slope of each
+    channel (recording names) on the simulation clock, and the prior sigma of the change."""
+
+    name: str
+    sigma: float
+    t_sim: np.ndarray
+    slopes: dict[str, np.ndarray]
+
+
+def compare(
+    setting: Setting, t_sim, sim: dict[str, np.ndarray], nuisances: tuple[Nuisance, ...] = ()
+) -> Comparison:
+    """The run (recording channel names, simulation clock) against the recording, nuisances fitted
+    (the time shift and offsets always; the set-up changes in `nuisances` when given)."""
     rec = setting.recording
     t_sim = np.asarray(t_sim, float)
     sim = {
@@ -191,17 +233,26 @@ def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
     grid = s0 + np.arange(-SHIFT_FRAMES * frame, SHIFT_FRAMES * frame + 1e-12, SHIFT_STEP)
     end = min(setting.window_end, float(t_sim[-1]))
     masks = {c: (rec.t + grid.max() <= end) & (rec.t + grid.min() >= t_sim[0]) for c in rec.channels}
+    k_n = len(nuisances)
+    prior_n = np.array([1.0 / nu.sigma**2 for nu in nuisances])
 
     def evaluate(shift: float, keep: bool = False):
-        chi2, n, offsets, resid = 0.0, 0, {}, {}
-        hchi2, hn = 0.0, 0
+        per = []
+        normal, rhs = np.diag(prior_n) if k_n else np.zeros((0, 0)), np.zeros(k_n)
         for c, z_rec in rec.channels.items():
             m = masks[c]
             t = rec.t[m]
             zs = np.interp(t + shift, t_sim, sim[c])
+            slopes = np.array(
+                [
+                    np.interp(t + shift, nu.t_sim, nu.slopes[c]) if c in nu.slopes else np.zeros(t.size)
+                    for nu in nuisances
+                ]
+            ).reshape(k_n, t.size)
             diff = z_rec[m] - zs
             w = 1.0 / setting.sigma[c] ** 2
             fit = t >= setting.impact
+            held = None
             if setting.holdout_from is not None:
                 held = t >= setting.holdout_from
                 fit &= ~held
@@ -219,15 +270,32 @@ def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
             mean_post = float(np.mean(post)) if post.size else 0.0
             off = (data_w * mean_post + prior_w * c0) / sw if sw > 0 else 0.0
             r = zs + off - z_rec[m]
-            chi2 += w * float(np.sum(r[fit] ** 2)) + prior_w * (off - c0) ** 2
+            # the offset, the residual and the offset's prior term are linear in the set-up changes
+            s_pre = slopes[:, pre].mean(axis=1) if pre.any() else np.zeros(k_n)
+            s_post = slopes[:, fit].mean(axis=1) if post.size else np.zeros(k_n)
+            d_off = (data_w * s_post + prior_w * s_pre) / sw if sw > 0 else np.zeros(k_n)
+            d_r = slopes - d_off[:, None]
+            d_prior = s_pre - d_off
+            p0 = off - c0
+            if k_n:
+                normal = normal + w * d_r[:, fit] @ d_r[:, fit].T + prior_w * np.outer(d_prior, d_prior)
+                rhs = rhs + w * d_r[:, fit] @ r[fit] + prior_w * d_prior * p0
+            per.append((c, r, d_r, fit, held, w, prior_w, p0, d_prior, off, d_off, sw))
+        change = _bounded_change(normal, rhs, prior_n) if k_n else np.zeros(0)
+        chi2, n, hchi2, hn, offsets, resid = float(prior_n @ change**2) if k_n else 0.0, 0, 0.0, 0, {}, {}
+        for c, r, d_r, fit, held, w, prior_w, p0, d_prior, off, d_off, sw in per:
+            r = r + change @ d_r if k_n else r
+            chi2 += w * float(np.sum(r[fit] ** 2)) + prior_w * (p0 + float(d_prior @ change)) ** 2
             n += int(fit.sum())
-            if setting.holdout_from is not None:
+            if held is not None:
                 hchi2 += w * float(np.sum(r[held] ** 2))
                 hn += int(held.sum())
             if keep:
-                offsets[c] = (off, 1.0 / math.sqrt(sw) if sw > 0 else math.inf)
+                offsets[c] = (off - float(d_off @ change), 1.0 / math.sqrt(sw) if sw > 0 else math.inf)
                 resid[c] = r
-        return chi2, n, offsets, resid, hchi2, hn
+        cov = np.linalg.inv(normal) if k_n else np.zeros((0, 0))
+        fitted = {nu.name: (float(change[i]), float(math.sqrt(cov[i, i]))) for i, nu in enumerate(nuisances)}
+        return chi2, n, offsets, resid, hchi2, hn, fitted, change
 
     costs = np.array([evaluate(s)[0] for s in grid])
     k = int(np.argmin(costs))
@@ -240,7 +308,11 @@ def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
             sigma_s = math.sqrt(2.0 / curv)
     else:
         sigma_s = math.inf  # at the edge of the search: the alignment is not where the data says
-    chi2, n, offsets, resid, hchi2, hn = evaluate(shift, keep=True)
+    chi2, n, offsets, resid, hchi2, hn, fitted, change = evaluate(shift, keep=True)
+    for i, nu in enumerate(nuisances):  # the run as compared: its set-up changes applied
+        for c in sim:
+            if c in nu.slopes:
+                sim[c] = sim[c] + change[i] * np.interp(t_sim, nu.t_sim, nu.slopes[c])
     return Comparison(
         setting,
         shift,
@@ -254,6 +326,7 @@ def compare(setting: Setting, t_sim, sim: dict[str, np.ndarray]) -> Comparison:
         sim,
         hchi2 if setting.holdout_from is not None else None,
         hn,
+        nuisances=fitted,
     )
 
 

@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 
 from archimede_fidelity import compare as cmp
-from archimede_fidelity import identify
+from archimede_fidelity import identify, nuisance
 from archimede_fidelity.candidates import Candidate
 from archimede_fidelity.recording import Recording
 from archimede_sim.extensions import Variant
@@ -53,6 +53,26 @@ def drop_runner(
     return run
 
 
+def set_up_fit(
+    attitude: str,
+    initial: dict[str, dict],
+    duration: float,
+    solver: dict | None,
+    base: Variant | None,
+    channels: list[str],
+) -> Callable[[Variant], tuple[cmp.Nuisance, ...]]:
+    """The set-up's slopes of a variant (archimede_fidelity.nuisance), for identify.Evaluator and
+    every comparison: runs of the same model from the release height and attitude either side."""
+
+    def run_at(values: dict[str, float]) -> identify.RunFunction:
+        return drop_runner(attitude, values, duration, solver, base)
+
+    def slopes(variant: Variant) -> tuple[cmp.Nuisance, ...]:
+        return nuisance.set_up_slopes(run_at, initial, variant, channels, duration)
+
+    return slopes
+
+
 def initial_conditions(rec: Recording, setting: cmp.Setting) -> dict[str, dict[str, float]]:
     """The release state the runs start from: the scenario's, with pitch and roll as recorded between
     release and impact where they are recorded (value, its sigma, and where it came from)."""
@@ -75,23 +95,35 @@ def initial_conditions(rec: Recording, setting: cmp.Setting) -> dict[str, dict[s
 
 
 def calibrate(
-    rec: Recording, *, gravity: float, duration: float, overrides: Variant, solver: dict | None = None
+    rec: Recording,
+    *,
+    gravity: float,
+    duration: float,
+    overrides: Variant,
+    solver: dict | None = None,
+    fit_set_up: bool = True,
 ) -> dict:
     """What the model misses on a calibration recording (a drop of the same rig with nothing
-    changed): the discrepancy to add to every run on the recording diagnosed, and the noise it
-    brings with it."""
+    changed): the discrepancy to add to every run on the recording diagnosed (with its own set-up
+    fitted out), and the noise it brings with it."""
     setting = cmp.setting_for(rec, gravity=gravity, window_end=duration)
     init = initial_conditions(rec, setting)
     run = drop_runner(
         rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, overrides
     )
     t, raw = run(Variant())
-    comp = cmp.compare(setting, t, {n: raw[cmp.CHANNELS[n]] for n in setting.channels})
+    slopes = (
+        set_up_fit(rec.scenario.attitude, init, duration, solver, overrides, setting.channels)(Variant())
+        if fit_set_up
+        else ()
+    )
+    comp = cmp.compare(setting, t, {n: raw[cmp.CHANNELS[n]] for n in setting.channels}, slopes)
     return {
         "discrepancy": identify.discrepancy(comp),
         "sigma": dict(setting.sigma),
         "setting": setting,
         "run": (t, raw),
+        "slopes": slopes,
         "summary": {"source": rec.source, **comp.summary(), "initial": init},
     }
 
@@ -108,6 +140,7 @@ def calibration(
     fit_rounds: int = 0,
     calibrated: Variant | None = None,
     progress: Callable[[str], None] | None = None,
+    fit_set_up: bool = True,
 ) -> dict:
     """The model calibrated on the first calibration recording (`fit_rounds` rounds of the
     catalog's description candidates: the numbers the model has, re-tuned to the rig; or the given
@@ -127,7 +160,12 @@ def calibration(
             run = drop_runner(
                 first.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, overrides
             )
-            evaluator = identify.Evaluator(run, rover, setting)
+            set_up = (
+                set_up_fit(first.scenario.attitude, init, duration, solver, overrides, setting.channels)
+                if fit_set_up
+                else None
+            )
+            evaluator = identify.Evaluator(run, rover, setting, set_up)
             numbers = [c for c in CANDIDATES.values() if c.kind == "description"]
             _, done, closing = identify.improve(
                 evaluator, numbers, rounds=fit_rounds, budget=15, progress=progress
@@ -140,7 +178,10 @@ def calibration(
             }
     under = overrides.plus(calibrated)
     cals = [
-        calibrate(r, gravity=gravity, duration=duration, overrides=under, solver=solver) for r in recordings
+        calibrate(
+            r, gravity=gravity, duration=duration, overrides=under, solver=solver, fit_set_up=fit_set_up
+        )
+        for r in recordings
     ]
     common = [c for c in channels if all(c in k["discrepancy"] for k in cals)]
     grid = np.arange(0.0, duration + 1e-9, 1e-3)
@@ -161,7 +202,9 @@ def calibration(
                 discrepancy={c: a["discrepancy"][c] for c in extra},
             )
             t, raw = b["run"]
-            transfers.append(cmp.compare(other, t, {n: raw[cmp.CHANNELS[n]] for n in other.channels}).reduced)
+            transfers.append(
+                cmp.compare(other, t, {n: raw[cmp.CHANNELS[n]] for n in other.channels}, b["slopes"]).reduced
+            )
     return {
         "discrepancy": disc,
         "sigma": sigma,
@@ -200,6 +243,7 @@ def evaluate(
     calibrations: list[Recording] = (),
     calibrated: Variant | None = None,
     overrides: dict | None = None,
+    fit_set_up: bool = True,
 ) -> dict:
     """How a fitted model (a report's final.model) predicts another recording it was not fitted on,
     against the model the diagnosis started from (`calibrated`, or the description)."""
@@ -214,6 +258,7 @@ def evaluate(
             duration=duration,
             overrides=base,
             calibrated=start,
+            fit_set_up=fit_set_up,
         )
         disc, extra, floor = cal["discrepancy"], cal["sigma"], cal["floor"]
     setting = cmp.setting_for(
@@ -226,10 +271,13 @@ def evaluate(
     )
     init = initial_conditions(rec, setting)
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, None, base)
+    set_up = set_up_fit(rec.scenario.attitude, init, duration, None, base, setting.channels)
     out = {}
     for label, variant in (("as_described", start), ("fitted", model)):
         t, raw = run(variant)
-        out[label] = cmp.compare(setting, t, {n: raw[cmp.CHANNELS[n]] for n in setting.channels}).summary()
+        slopes = set_up(variant) if fit_set_up else ()
+        sim = {n: raw[cmp.CHANNELS[n]] for n in setting.channels}
+        out[label] = cmp.compare(setting, t, sim, slopes).summary()
     return out
 
 
@@ -247,6 +295,7 @@ def run_diagnosis(
     overrides: dict | None = None,
     solver: dict | None = None,
     progress: Callable[[str], None] | None = None,
+    fit_set_up: bool = True,
 ) -> dict:
     """The whole diagnosis of `rec`; returns the report (plain data) with the comparisons kept
     under the private key "_comparisons" for plotting. With calibrations, the model is first
@@ -268,6 +317,7 @@ def run_diagnosis(
             rover=rover,
             fit_rounds=calibration_rounds,
             progress=progress,
+            fit_set_up=fit_set_up,
         )
         disc, extra, floor = cal["discrepancy"], cal["sigma"], cal["floor"]
         calibrated = cal["model"]
@@ -289,7 +339,12 @@ def run_diagnosis(
     )
     init = initial_conditions(rec, setting)
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, base)
-    evaluator = identify.Evaluator(run, rover, setting)
+    set_up = (
+        set_up_fit(rec.scenario.attitude, init, duration, solver, base, setting.channels)
+        if fit_set_up
+        else None
+    )
+    evaluator = identify.Evaluator(run, rover, setting, set_up)
     evaluator.base = calibrated  # the calibrated numbers are part of the model every run starts from
     baseline, done, closing = identify.improve(
         evaluator, candidates, rounds=rounds, budget=budget, progress=progress

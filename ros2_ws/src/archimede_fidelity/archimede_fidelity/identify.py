@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from archimede_fidelity.candidates import Candidate
-from archimede_fidelity.compare import Comparison, Setting
+from archimede_fidelity.compare import Comparison, Nuisance, Setting
 from archimede_fidelity.locate import Location
 from archimede_fidelity.recording import CHANNELS
 from archimede_sim.extensions import Variant
@@ -59,15 +59,37 @@ class Trial:
 
 class Evaluator:
     """Runs the model (its base variant plus a candidate at values) and compares every run with the
-    recording; counts runs and their wall time."""
+    recording; counts runs and their wall time. With `set_up` (variant -> the set-up's Nuisances,
+    archimede_fidelity.nuisance), the release height and attitude are fitted with every run, by the
+    slopes of the model as it is (taken again whenever a round changes the base)."""
 
-    def __init__(self, run: RunFunction, rover, setting: Setting):
+    def __init__(
+        self,
+        run: RunFunction,
+        rover,
+        setting: Setting,
+        set_up: Callable[[Variant], tuple[Nuisance, ...]] | None = None,
+    ):
         self.run, self.rover, self.setting = run, rover, setting
         self.base = Variant()
         self.runs = 0
         self.wall_s = 0.0
         self.samples = 1
         self.base_chi2 = math.nan
+        self.set_up = set_up
+        self._slopes: tuple[Variant | None, tuple[Nuisance, ...]] = (None, ())
+
+    def nuisances(self) -> tuple[Nuisance, ...]:
+        """The set-up's slopes for the current base (taken once per base)."""
+        if self.set_up is None:
+            return ()
+        if self._slopes[0] is not self.base:
+            start = time.perf_counter()
+            slopes = self.set_up(self.base)
+            self.runs += 2 * len(slopes)
+            self.wall_s += time.perf_counter() - start
+            self._slopes = (self.base, slopes)
+        return self._slopes[1]
 
     def setting_n(self) -> int:
         return self.samples
@@ -78,13 +100,15 @@ class Evaluator:
     def compare(
         self, candidate: Candidate | None = None, values: dict[str, float] | None = None
     ) -> Comparison:
+        nuisances = self.nuisances()
         start = time.perf_counter()
         try:
             t, raw = self.run(self.variant(candidate, values))
         finally:
             self.runs += 1
             self.wall_s += time.perf_counter() - start
-        comp = self.setting.compare_run(t, raw)
+        # a drive's setting takes no set-up nuisances: passed only when there are some
+        comp = self.setting.compare_run(t, raw, nuisances) if nuisances else self.setting.compare_run(t, raw)
         self.samples = comp.n
         return comp
 
