@@ -9,7 +9,8 @@ Run: scripts/run.sh python bench/bench_fidelity.py   (writes bench/results/fidel
                reaches the stiff integrator's iteration matrix, against the same force without it;
   real drop    the whole `sim fidelity` diagnosis (archimede_fidelity) on the prototype's drop: runs,
                wall time, verdicts, what was fitted with its 95 % intervals, RMS and the paper's
-               deflection and at-rest errors before and after; and held out from the settling on.
+               deflection and at-rest errors before and after; held out from the settling on; and
+               with the release height held fixed (no set-up nuisances) as this run's baseline.
 (The blind proof on concealed-effect recordings is bench_fidelity_blind.py.)
 """
 
@@ -93,9 +94,11 @@ def bench_slopes() -> dict:
             "max_pin_difference_m": float(np.max(np.abs(r1.channels["Bl_z"] - r0.channels["Bl_z"])))}
 
 
-def bench_real(holdout: str | None = None) -> dict:
+def bench_real(holdout: str | None = None, fit_set_up: bool = True) -> dict:
     rec = load_recording(default_reference())
-    report = run_diagnosis(rec, select(None), rover=load_rover(), rounds=3, budget=30, holdout=holdout)
+    report = run_diagnosis(
+        rec, select(None), rover=load_rover(), rounds=3, budget=30, holdout=holdout, fit_set_up=fit_set_up
+    )
     report.pop("_comparisons")
     b, f = report["baseline"], report["final"]
     return {"runs": report["runs"], "wall_s": report["wall_s"],
@@ -112,7 +115,8 @@ def bench_real(holdout: str | None = None) -> dict:
             "holdout_chi2_before": b["holdout_chi2"], "holdout_chi2_after": f["holdout_chi2"],
             "holdout_rms_before_m": b["holdout_rms"]["left_pin_z"],
             "holdout_rms_after_m": f["holdout_rms"]["left_pin_z"],
-            "holdout_samples": f["holdout_samples"]}
+            "holdout_samples": f["holdout_samples"], "set_up_fitted": fit_set_up,
+            "set_up": f.get("set_up")}
 
 
 def main() -> None:
@@ -121,6 +125,8 @@ def main() -> None:
         figures["real_drop"] = bench_real()
         # Fitted on the impact and rebound only: how well does it predict settling and rest?
         figures["real_drop_holdout_settling"] = bench_real("settling")
+        # The baseline of this run: the release height held where the recording puts it (round 1)
+        figures["real_drop_set_up_fixed"] = bench_real(fit_set_up=False)
     figures["load_average"] = os.getloadavg()
     publish(RESULTS, figures)
 

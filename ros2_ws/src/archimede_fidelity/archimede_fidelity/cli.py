@@ -360,6 +360,9 @@ def _print_report(report: dict) -> None:
         f"with the fitted physics: chi^2/N {f['reduced_chi2']:.3g}, RMS {rms(f)} ({report['runs']} runs, "
         f"{report['wall_s']:.0f} s)"
     )
+    if f.get("set_up"):  # the release as the fit puts it, against the scenario's or the recording's
+        changes = (f"{k} {v['change'] * 1e3:+.2f} +- {v['sigma'] * 1e3:.2f}" for k, v in f["set_up"].items())
+        print(f"set-up fitted: {', '.join(changes)} (mm or mrad)")
     print(f"verdict: {report['verdict']}")
 
 

@@ -67,3 +67,31 @@ def test_a_calibrated_baseline_absorbs_the_independent_rigs_form():
     assert calibrated["named"] is None
     assert calibrated["verdict"].startswith("nothing missing"), calibrated["verdict"]
     assert calibrated["calibration"]["floor"] is not None
+
+
+def test_a_release_set_up_high_is_fitted_as_set_up_not_left_as_a_difference():
+    """A nominal drop released 1.2 mm above the scenario's height (within its +-1.5 mm tolerance):
+    held fixed, the set-up leaves a difference after the impact that reads as physics; fitted with
+    the run, the height comes out within its interval of the true 1.2 mm and the chi^2 drops."""
+    from archimede_fidelity import compare as cmp
+    from archimede_fidelity import diagnosis
+    from archimede_sim.extensions import Variant
+
+    rng = np.random.default_rng(31)
+    init = {**NOMINAL, "G_z": NOMINAL["G_z"] + 1.2e-3}
+    t, ch = generator.simulate("own", "none", {}, init, ROVER)
+    rec = generator.film(t, ch, rng, NOMINAL)
+    setting = cmp.setting_for(rec, gravity=ROVER.ground.gravity, window_end=generator.DURATION)
+    start = diagnosis.initial_conditions(rec, setting)
+    values = {k: v["value"] for k, v in start.items()}
+    run = diagnosis.drop_runner(rec.scenario.attitude, values, generator.DURATION, None, None)
+    slopes = diagnosis.set_up_fit(
+        rec.scenario.attitude, start, generator.DURATION, None, None, setting.channels
+    )
+    t_run, raw = run(Variant())
+    fixed = setting.compare_run(t_run, raw)
+    fitted = setting.compare_run(t_run, raw, slopes(Variant()))
+    change, sigma = fitted.nuisances["G_z"]
+    offset = values["G_z"] - NOMINAL["G_z"]  # the scenario's height against the nominal the test used
+    assert abs(change + offset - 1.2e-3) < max(2 * sigma, 3e-4), (change, sigma, offset)
+    assert fitted.chi2 < 0.7 * fixed.chi2, (fitted.chi2, fixed.chi2)
