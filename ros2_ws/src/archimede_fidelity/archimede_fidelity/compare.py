@@ -26,6 +26,7 @@ gravity acts, so a difference there is the measurement's), plus the offsets' pri
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -187,19 +188,31 @@ def sim_impact(t_sim, z_sim, setting: Setting) -> float:
 
 
 def _bounded_change(normal: np.ndarray, rhs: np.ndarray, prior: np.ndarray) -> np.ndarray:
-    """The set-up changes minimising chi^2 (normal equations), held within SET_UP_LIMIT prior
-    sigmas: where model-form error dwarfs the noise, a prior in noise units would let the set-up
-    run as far as it helps, beyond its tolerance and beyond where its slopes hold. A change past
-    the limit has its prior stiffened until it stays there."""
-    extra = np.zeros_like(prior)
-    change = -np.linalg.solve(normal, rhs)
-    for _ in range(6):
-        over = np.abs(change) * np.sqrt(prior) / SET_UP_LIMIT
-        if np.all(over <= 1.0 + 1e-6):
-            break
-        extra = extra + np.where(over > 1.0, prior * (over**2 - 1.0) * 4.0, 0.0)
-        change = -np.linalg.solve(normal + np.diag(extra), rhs)
-    return change
+    """The set-up changes minimising chi^2 (normal equations), each within SET_UP_LIMIT prior
+    sigmas: where model-form error dwarfs the noise, the data would pull the set-up as far as it
+    helps, beyond its tolerance and beyond where its slopes hold. Exact for the few set-up numbers
+    there are: every way of holding some of them at a limit is solved and the best feasible kept."""
+    k = rhs.size
+    limit = SET_UP_LIMIT / np.sqrt(prior)
+    free = -np.linalg.solve(normal, rhs)
+    if np.all(np.abs(free) <= limit * (1 + 1e-9)):
+        return free
+    best, best_cost = np.zeros(k), 0.0
+    for held in itertools.product((0, -1, 1), repeat=k):
+        held = np.array(held)
+        change = held * limit
+        loose = held == 0
+        if loose.any():
+            # the loose ones at their optimum with the held ones fixed
+            change[loose] = -np.linalg.solve(
+                normal[np.ix_(loose, loose)], rhs[loose] + normal[np.ix_(loose, ~loose)] @ change[~loose]
+            )
+            if np.any(np.abs(change[loose]) > limit[loose] * (1 + 1e-9)):
+                continue
+        cost = 0.5 * change @ normal @ change + rhs @ change
+        if cost < best_cost:
+            best, best_cost = change, cost
+    return best
 
 
 @dataclass(frozen=True)
@@ -293,7 +306,8 @@ def compare(
             if keep:
                 offsets[c] = (off - float(d_off @ change), 1.0 / math.sqrt(sw) if sw > 0 else math.inf)
                 resid[c] = r
-        cov = np.linalg.inv(normal) if k_n else np.zeros((0, 0))
+        # sigma from the curvature, scaled by the fit's dispersion: model error is not noise
+        cov = np.linalg.inv(normal) * max(1.0, chi2 / max(n, 1)) if k_n else np.zeros((0, 0))
         fitted = {nu.name: (float(change[i]), float(math.sqrt(cov[i, i]))) for i, nu in enumerate(nuisances)}
         return chi2, n, offsets, resid, hchi2, hn, fitted, change
 
