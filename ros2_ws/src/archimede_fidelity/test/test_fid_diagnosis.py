@@ -69,17 +69,15 @@ def test_a_calibrated_baseline_absorbs_the_independent_rigs_form():
     assert calibrated["calibration"]["floor"] is not None
 
 
-def test_a_release_set_up_high_is_fitted_as_set_up_not_left_as_a_difference():
-    """A nominal drop released 1.2 mm above the scenario's height (within its +-1.5 mm tolerance):
-    held fixed, the set-up leaves a difference after the impact that reads as physics; fitted with
-    the run, the height comes out within its interval of the true 1.2 mm and the chi^2 drops."""
+def _set_up_fits(height: float):
+    """A nominal own drop released `height` above the scenario's, compared with the set-up held
+    fixed and fitted: (fixed, fitted, the scenario's height less the nominal)."""
     from archimede_fidelity import compare as cmp
     from archimede_fidelity import diagnosis
     from archimede_sim.extensions import Variant
 
     rng = np.random.default_rng(31)
-    init = {**NOMINAL, "G_z": NOMINAL["G_z"] + 1.2e-3}
-    t, ch = generator.simulate("own", "none", {}, init, ROVER)
+    t, ch = generator.simulate("own", "none", {}, {**NOMINAL, "G_z": NOMINAL["G_z"] + height}, ROVER)
     rec = generator.film(t, ch, rng, NOMINAL)
     setting = cmp.setting_for(rec, gravity=ROVER.ground.gravity, window_end=generator.DURATION)
     start = diagnosis.initial_conditions(rec, setting)
@@ -91,7 +89,23 @@ def test_a_release_set_up_high_is_fitted_as_set_up_not_left_as_a_difference():
     t_run, raw = run(Variant())
     fixed = setting.compare_run(t_run, raw)
     fitted = setting.compare_run(t_run, raw, slopes(Variant()))
+    return fixed, fitted, values["G_z"] - NOMINAL["G_z"], start["G_z"]["sigma"]
+
+
+def test_a_release_set_up_high_is_fitted_as_set_up_not_left_as_a_difference():
+    """A nominal drop released 1.2 mm above the scenario's height (within its +-1.5 mm tolerance):
+    held fixed, the set-up leaves a difference after the impact that reads as physics; fitted with
+    the run, the height comes out within its interval of the true 1.2 mm and the chi^2 drops."""
+    fixed, fitted, offset, _ = _set_up_fits(1.2e-3)
     change, sigma = fitted.nuisances["G_z"]
-    offset = values["G_z"] - NOMINAL["G_z"]  # the scenario's height against the nominal the test used
     assert abs(change + offset - 1.2e-3) < max(2 * sigma, 3e-4), (change, sigma, offset)
     assert fitted.chi2 < 0.7 * fixed.chi2, (fitted.chi2, fixed.chi2)
+
+
+def test_a_release_beyond_its_tolerance_moves_the_set_up_only_to_its_limit():
+    """Released 5 mm high, more than three times the tolerance: the set-up goes to its limit (two
+    prior sigmas) and no further, however much the data would pull it; the rest is left to be seen."""
+    _, fitted, _, prior = _set_up_fits(5e-3)
+    change, _ = fitted.nuisances["G_z"]
+    assert 1.9 * prior < change <= 2.0 * prior * (1 + 1e-6), (change, prior)
+    assert fitted.reduced > 1.5  # what the set-up may not take is left as a difference
