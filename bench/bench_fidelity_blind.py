@@ -236,7 +236,7 @@ def main() -> int:
     effect_rows = [r for r in rows if r["effect"] != "none"]
     none_rows = [r for r in rows if r["effect"] == "none"]
     params = [r["parameter"] for r in rows if "parameter" in r and r["parameter"]["identifiable"]]
-    changed = [r for r in effect_rows if r["named"] and "held_out_rms_ratio" in r]
+    changed = [r for r in effect_rows if r.get("named") and "held_out_rms_ratio" in r]
     figures = {
         "cases": len(rows),
         "workers": args.workers,
