@@ -150,7 +150,7 @@ def main() -> int:
     FIT_SET_UP = args.set_up == "fitted"
     from archimede_description import load_rover
     from archimede_fidelity import candidates, diagnosis, generator, rig  # noqa: F401 - loaded before the workers fork
-    from archimede_sim import extensions  # noqa: F401
+    from archimede_sim.model import extensions  # noqa: F401
 
     rover = load_rover()
     with tempfile.TemporaryDirectory() as cases_dir, tempfile.TemporaryDirectory() as answers_dir:

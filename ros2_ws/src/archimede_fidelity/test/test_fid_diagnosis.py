@@ -74,7 +74,7 @@ def _set_up_fits(height: float):
     fixed and fitted: (fixed, fitted, the scenario's height less the nominal)."""
     from archimede_fidelity import compare as cmp
     from archimede_fidelity import diagnosis
-    from archimede_sim.extensions import Variant
+    from archimede_sim.model.extensions import Variant
 
     rng = np.random.default_rng(31)
     t, ch = generator.simulate("own", "none", {}, {**NOMINAL, "G_z": NOMINAL["G_z"] + height}, ROVER)
