@@ -113,6 +113,20 @@ def test_the_recording_carries_its_set_up(recording):
     assert json.loads(records["archimede.sim"]["scenario"])["format"] == "archimede-sim-scenario/1"
 
 
+def test_the_recording_holds_the_first_command(recording):
+    """The recorder heard /cmd_vel from its first message: the kinematics' wheels turn only after it
+    (a recording missing the first commands is re-simulated short of the recorded drive)."""
+    import numpy as np
+
+    from archimede_fidelity.drive_log import read_drive
+
+    drive = read_drive(recording)
+    wheels = drive.wheel_commands
+    rates = np.max(np.abs([wheels.values[f"rate_{w}"] for w in ("fl", "fr", "rl", "rr")]), axis=0)
+    first_turn = wheels.t[np.argmax(rates > 1e-3)]
+    assert drive.commands.t[0] <= first_turn + 0.05, (drive.commands.t[0], first_turn)
+
+
 def test_bus_mode_says_so_and_ends_where_the_recorded_rover_did(bus):
     _out, report = bus
     assert report["mode"] == "bus"

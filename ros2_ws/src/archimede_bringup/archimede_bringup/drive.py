@@ -25,6 +25,11 @@ from archimede_description.outputs import output_file, replace_atomically
 ODOM_TOPIC, JOINT_STATES_TOPIC = topics.ODOM, topics.JOINT_STATES
 GROUND_TRUTH_TOPIC, CMD_VEL_TOPIC = topics.GROUND_TRUTH_ODOM, topics.CMD_VEL
 SETTLE_S = 1.0  # s after the zero twist before the end poses are taken: the rover stops
+# s the /cmd_vel subscriber count must hold still before the first command (at most GRAPH_LIMIT_S):
+# a recorder that subscribes to a topic once it sees its publisher (`record -a`, every 0.25 s) would
+# otherwise miss the first half second of commands, and a re-simulation of it would drive that short.
+GRAPH_QUIET_S = 0.75
+GRAPH_LIMIT_S = 3.0
 
 
 @dataclass(frozen=True)
@@ -130,6 +135,16 @@ def _spin_for(executor, seconds: float, until=lambda: False) -> bool:
     return until()
 
 
+def _graph_settled(executor, pub, quiet_s: float = GRAPH_QUIET_S, limit_s: float = GRAPH_LIMIT_S) -> None:
+    """Until nothing new has subscribed to `pub` for quiet_s (or limit_s has passed)."""
+    count, since = pub.get_subscription_count(), time.monotonic()
+    end = since + limit_s
+    while time.monotonic() < end and time.monotonic() - since < quiet_s:
+        executor.spin_once(timeout_sec=0.02)
+        if pub.get_subscription_count() != count:
+            count, since = pub.get_subscription_count(), time.monotonic()
+
+
 def run(args) -> int:
     import rclpy
     from geometry_msgs.msg import Twist
@@ -147,6 +162,7 @@ def run(args) -> int:
             print(f"archimede drive: nothing subscribes to {CMD_VEL_TOPIC} after {args.wait:g} s "
                   "(is the stack up? ./archimede up ...)", file=sys.stderr)
             return 1
+        _graph_settled(executor, pub)
         if odom is not None:
             from sensor_msgs.msg import JointState
 
