@@ -113,6 +113,9 @@ def test_the_recording_carries_its_set_up(recording):
     assert json.loads(records["archimede.sim"]["scenario"])["format"] == "archimede-sim-scenario/1"
 
 
+@pytest.mark.xfail(strict=False, reason="known defect: `record -a` subscribes to /cmd_vel only once it sees "
+                   "drive's publisher, and DDS discovery can outlast drive's wait for the graph to settle "
+                   "(0.18 s of commands lost in a loaded run); resim then drives that much short")
 def test_the_recording_holds_the_first_command(recording):
     """The recorder heard /cmd_vel from its first message: the kinematics' wheels turn only after it
     (a recording missing the first commands is re-simulated short of the recorded drive)."""

@@ -28,8 +28,9 @@ SETTLE_S = 1.0  # s after the zero twist before the end poses are taken: the rov
 # s the /cmd_vel subscriber count must hold still before the first command (at most GRAPH_LIMIT_S):
 # a recorder that subscribes to a topic once it sees its publisher (`record -a`, every 0.25 s) would
 # otherwise miss the first half second of commands, and a re-simulation of it would drive that short.
-GRAPH_QUIET_S = 0.75
-GRAPH_LIMIT_S = 3.0
+# (0.75 s still lost 0.18 s of commands in a loaded run: DDS discovery is the slow part.)
+GRAPH_QUIET_S = 1.5
+GRAPH_LIMIT_S = 4.0
 
 
 @dataclass(frozen=True)
