@@ -53,11 +53,7 @@ def stack(ros_env, tmp_path_factory):
             "archimede_driver.node",
             "--ros-args",
             "-p",
-            f"port:={link}",
-            "-p",
-            "rate_hz:=50.0",
-            "-p",
-            "reply_margin:=0.1",  # a loaded test machine answers late; keep lateness an injected fault
+            f"port:={link}",  # everything else as the driver ships it
         ],
         env=ros_env,
         stdout=subprocess.PIPE,
