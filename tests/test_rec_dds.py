@@ -384,3 +384,56 @@ def test_sigkill_loses_at_most_the_open_chunk_and_recover_restores_the_rest(ros_
     per_chunk = chunk // (len(got["/joint_states"][0][0].data) + 31) + 1
     assert sent - len(firsts) <= per_chunk, (len(firsts), per_chunk)
     assert f"saved {len(firsts)} messages" in rec.stdout
+
+
+AHEAD = '''
+import sys, time
+import rclpy
+from geometry_msgs.msg import Twist, Vector3
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+rclpy.init()
+node = rclpy.create_node("ahead_" + sys.argv[1])
+if sys.argv[1] == "listener":  # the kinematics' part: listening on a topic nobody publishes yet
+    node.create_subscription(Twist, "/ahead", lambda m: None, 10)
+    print("listening", flush=True)
+    while True:
+        rclpy.spin_once(node, timeout_sec=0.1)
+else:  # the teleop's part: publishes as soon as both listeners (the node and the recorder) match
+    pub = node.create_publisher(Twist, "/ahead", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    deadline = time.monotonic() + 30
+    while pub.get_subscription_count() < 2 and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.01)
+    for i in range(5):
+        pub.publish(Twist(linear=Vector3(x=float(i + 1))))
+    time.sleep(1.0)
+    print("published", pub.get_subscription_count(), flush=True)
+'''
+
+
+def test_a_topic_with_only_subscribers_is_recorded_from_its_first_message(ros_env, tmp_path):
+    """/cmd_vel before a teleop starts: the kinematics listens, nobody publishes. The recorder
+    subscribes then, not once it discovers the publisher (which lost a drive's first commands)."""
+    script = tmp_path / "ahead.py"
+    script.write_text(AHEAD)
+    listener = _start([str(script), "listener"], ros_env, tmp_path / "listener.log")
+    path = tmp_path / "ahead.mcap"
+    try:
+        _wait_for_text(tmp_path / "listener.log", "listening", listener)
+        recorder, log = _record(tmp_path, ros_env, ["/ahead", "-o", str(path)], "ahead_recorder")
+        _wait_for_text(log, "recording /ahead [geometry_msgs/msg/Twist] reliable/volatile (no publisher yet)",
+                       recorder)
+        talker = subprocess.run([sys.executable, str(script), "talker"], env=ros_env, capture_output=True,
+                                text=True, timeout=90)
+        assert "published 2" in talker.stdout, talker.stdout + talker.stderr
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(timeout=30) == 0, log.read_text()
+    finally:
+        listener.kill()
+        listener.wait()
+    got = _decoded(path)["/ahead"]
+    assert [m.linear.x for _message, m in got] == [1.0, 2.0, 3.0, 4.0, 5.0]
+    with path.open("rb") as f:
+        (channel,) = make_reader(f).get_summary().channels.values()
+    (offer,) = from_yaml(channel.metadata["offered_qos_profiles"])  # the publisher's, known by then
+    assert offer.reliability == "reliable" and channel.metadata["topic_type_hash"].startswith("RIHS01_")

@@ -67,7 +67,8 @@ def recording(tmp_path_factory, ros_env) -> Path:
     try:
         _wait_for(tmp / "record.log", "recording to", recorder)
         # the recorder subscribed to the stack's topics before the drive starts (else it starts in motion)
-        for topic in ("/joint_states", "/odom", "/imu", "/ground_truth/odom"):  # /cmd_vel: once drive runs
+        # /cmd_vel too: the kinematics listens on it, so the recorder hears drive's first command
+        for topic in ("/joint_states", "/odom", "/imu", "/ground_truth/odom", "/cmd_vel"):
             _wait_for(tmp / "record.log", f"recording {topic} ", recorder, timeout=120)
         drive = subprocess.run([*CLI, "drive", "--vx", "0.2", "--wz", "0.1", "--duration", "3",
                                 "--wait", "90", "--ground-truth", "--report"], env=ros_env,
@@ -113,9 +114,6 @@ def test_the_recording_carries_its_set_up(recording):
     assert json.loads(records["archimede.sim"]["scenario"])["format"] == "archimede-sim-scenario/1"
 
 
-@pytest.mark.xfail(strict=False, reason="known defect: `record -a` subscribes to /cmd_vel only once it sees "
-                   "drive's publisher, and DDS discovery can outlast drive's wait for the graph to settle "
-                   "(0.18 s of commands lost in a loaded run); resim then drives that much short")
 def test_the_recording_holds_the_first_command(recording):
     """The recorder heard /cmd_vel from its first message: the kinematics' wheels turn only after it
     (a recording missing the first commands is re-simulated short of the recorded drive)."""

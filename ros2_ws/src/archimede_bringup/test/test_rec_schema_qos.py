@@ -13,6 +13,7 @@ from archimede_description.bag.qos import (
     Qos,
     QosYamlError,
     adapt_to_offers,
+    for_listeners,
     for_playback,
     from_yaml,
     to_yaml,
@@ -123,6 +124,31 @@ def test_recorder_adapts_to_the_weakest_publisher_like_rosbag2():
     qos, warning = adapt_to_offers([sensor, Qos()], 50)
     assert qos.reliability == "best_effort" and "best_effort" in warning
     assert adapt_to_offers([], 7) == (Qos(depth=7), None)
+
+
+def _matches(offer: Qos, request: Qos) -> bool:
+    """DDS request/offer compatibility for reliability and durability."""
+    strength = {"best_effort": 0, "reliable": 1, "volatile": 0, "transient_local": 1}
+    return (strength[offer.reliability] >= strength[request.reliability]
+            and strength[offer.durability] >= strength[request.durability])
+
+
+@pytest.mark.parametrize("requests", [
+    [Qos()], [Qos(reliability="best_effort")], [Qos(), Qos(reliability="best_effort")],
+    [Qos(durability="transient_local")], [Qos(durability="transient_local"), Qos()],
+    [Qos(durability="transient_local", reliability="best_effort"), Qos(durability="transient_local")],
+])
+def test_a_topic_subscribed_ahead_matches_every_publisher_its_listeners_could_hear(requests):
+    chosen = for_listeners(requests, 40)
+    assert chosen.depth == 40
+    offers = [Qos(reliability=r, durability=d) for r in ("reliable", "best_effort")
+              for d in ("volatile", "transient_local")]
+    for offer in offers:
+        if any(_matches(offer, r) for r in requests):
+            assert _matches(offer, chosen), (offer, chosen)
+    # and it asks no less than that: reliable and latched whenever every listener does
+    assert (chosen.reliability == "reliable") == all(r.reliability == "reliable" for r in requests)
+    assert (chosen.durability == "transient_local") == all(r.durability == "transient_local" for r in requests)
 
 
 def test_player_replays_agreeing_offers_and_falls_back_on_disagreement():

@@ -8,6 +8,11 @@ Whatever topics are chosen, it also listens to the simulator's latched set-up (t
 terrain, start, rover description, fitted model) and writes it into the file's metadata
 (archimede_sim.plant.scenario_record), so a recording of the simulated stack says what it was made on
 and `archimede resim` can run it again there.
+
+A topic that only has subscribers so far (the kinematics' /cmd_vel before a teleop starts) is
+subscribed to at once, with a QoS every publisher those subscribers can hear also matches: waiting
+for the publisher to be discovered lost a drive's first commands. Its channel is written when its
+first message arrives, with the offers of the publishers then known, as for any other topic.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from archimede_description import topics
-from archimede_description.bag.qos import adapt_to_offers, to_yaml
+from archimede_description.bag.qos import adapt_to_offers, for_listeners, to_yaml
 from archimede_description.bag.schema import SchemaNotFound, ros2msg_text
 from archimede_description.bag.writer import RecordingWriter, Topic
 
@@ -46,6 +51,7 @@ class Recorder:
         self._say = say
         self._subscriptions: dict[str, object] = {}
         self._skipped: set[str] = set()
+        self._unregistered: dict[str, tuple[str, bytes, str]] = {}  # heard ahead: (type, schema, hash)
         self._sim_time = bool(node.get_parameter("use_sim_time").value)
         self._clock = node.get_clock()
         self.dropped_before_clock = 0
@@ -72,26 +78,47 @@ class Recorder:
                 self._skip(name, f"it carries several types ({', '.join(types)})")
                 continue
             publishers = self._node.get_publishers_info_by_topic(name)
-            if not publishers:
-                continue  # advertised by a subscriber only; record it once someone publishes
-            self._subscribe(name, types[0], publishers)
+            if publishers:
+                self._subscribe(name, types[0], publishers, ahead=False)
+            elif listeners := self._listeners(name):
+                self._subscribe(name, types[0], listeners, ahead=True)
 
-    def _subscribe(self, name: str, type_name: str, publishers: list) -> None:
+    def _listeners(self, name: str) -> list:
+        """The topic's subscribers other than this node's own (its set-up subscription)."""
+        me = (self._node.get_name(), self._node.get_namespace())
+        return [s for s in self._node.get_subscriptions_info_by_topic(name)
+                if (s.node_name, s.node_namespace) != me]
+
+    def _subscribe(self, name: str, type_name: str, endpoints: list, ahead: bool) -> None:
+        """Subscribe to `name`; `endpoints` are its publishers, or its subscribers when `ahead`."""
         try:
             msg_type = import_message_type(type_name)
             schema = ros2msg_text(type_name)
         except (TypeNotFound, SchemaNotFound) as exc:
             self._skip(name, f"its type {type_name} is not available here: {exc}")
             return
-        offers = [from_rclpy(p.qos_profile) for p in publishers]
-        qos, warning = adapt_to_offers(offers, QUEUE_DEPTH)
-        if warning:
-            self._node.get_logger().warning(f"{name}: {warning}")
-        self._writer.add_topic(Topic(name, type_name, schema.encode(), to_yaml(offers),
-                                     str(publishers[0].topic_type_hash)))
+        profiles = [from_rclpy(e.qos_profile) for e in endpoints]
+        if ahead:
+            qos = for_listeners(profiles, QUEUE_DEPTH)
+            self._unregistered[name] = (type_name, schema.encode(), str(endpoints[0].topic_type_hash))
+        else:
+            qos, warning = adapt_to_offers(profiles, QUEUE_DEPTH)
+            if warning:
+                self._node.get_logger().warning(f"{name}: {warning}")
+            self._writer.add_topic(Topic(name, type_name, schema.encode(), to_yaml(profiles),
+                                         str(endpoints[0].topic_type_hash)))
         self._subscriptions[name] = self._node.create_subscription(
             msg_type, name, partial(self._on_message, name), to_rclpy(qos), raw=True)
-        self._say(f"recording {name} [{type_name}] {qos.reliability}/{qos.durability}")
+        before = " (no publisher yet)" if ahead else ""
+        self._say(f"recording {name} [{type_name}] {qos.reliability}/{qos.durability}{before}")
+
+    def _register(self, name: str) -> None:
+        """The channel of a topic subscribed to ahead, once a message proves a publisher exists."""
+        type_name, schema, type_hash = self._unregistered.pop(name)
+        publishers = self._node.get_publishers_info_by_topic(name)
+        offers = [from_rclpy(p.qos_profile) for p in publishers]
+        self._writer.add_topic(Topic(name, type_name, schema, to_yaml(offers),
+                                     str(publishers[0].topic_type_hash) if publishers else type_hash))
 
     def _on_scenario(self, msg: String) -> None:
         from archimede_sim.plant import scenario_record
@@ -113,6 +140,8 @@ class Recorder:
         self._node.get_logger().warning(f"not recording {name}: {why}")
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        if topic in self._unregistered:
+            self._register(topic)
         self._store(topic, data, info)
         # The executor hands over one message per wake-up, and that overhead (not writing) caps a
         # Python recorder at a few kHz; so take what DDS already holds for this topic right away.

@@ -151,6 +151,19 @@ def adapt_to_offers(offers: list[Qos], depth: int) -> tuple[Qos, str | None]:
     return chosen, "; ".join(warnings) or None
 
 
+def for_listeners(requests: list[Qos], depth: int) -> Qos:
+    """The subscription QoS for a topic that has subscribers but no publisher yet.
+
+    Whatever publisher later matches any of those subscribers must match this one too, so its first
+    message is heard: reliable only if every subscriber requests reliable (a best_effort listener
+    admits best_effort publishers), transient_local only if every one requests it.
+    """
+    reliable = bool(requests) and all(q.reliability == "reliable" for q in requests)
+    latched = bool(requests) and all(q.durability == "transient_local" for q in requests)
+    return replace(DEFAULT, depth=depth, reliability="reliable" if reliable else "best_effort",
+                   durability="transient_local" if latched else "volatile")
+
+
 def for_playback(offers: list[Qos]) -> tuple[Qos, str | None]:
     """The publisher QoS for replaying a topic, as rosbag2's player chooses it.
 
