@@ -148,7 +148,8 @@ def test_a_topic_subscribed_ahead_matches_every_publisher_its_listeners_could_he
             assert _matches(offer, chosen), (offer, chosen)
     # and it asks no less than that: reliable and latched whenever every listener does
     assert (chosen.reliability == "reliable") == all(r.reliability == "reliable" for r in requests)
-    assert (chosen.durability == "transient_local") == all(r.durability == "transient_local" for r in requests)
+    latched = all(r.durability == "transient_local" for r in requests)
+    assert (chosen.durability == "transient_local") == latched
 
 
 def test_player_replays_agreeing_offers_and_falls_back_on_disagreement():
