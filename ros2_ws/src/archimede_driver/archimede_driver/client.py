@@ -1,5 +1,8 @@
 """A Protocol 2.0 master on a serial port: one transaction at a time, typed failures, counters.
 
+One transaction at a time on the line, but a sync read may be left in flight
+(`begin_sync_read` / `finish_sync_read`) so the host works while its bytes are on the wire.
+
 The same code drives a real OpenCR (USB CDC passthrough, /dev/ttyACM0) and the fake bus's
 pseudo-terminal. Every reply is awaited with a deadline computed from the wire: the request's
 and the expected replies' bytes at the baud, the devices' return delay, and a margin for the
@@ -9,12 +12,14 @@ as anything but a `CommunicationError` or a `StatusError`.
 
 from __future__ import annotations
 
+import functools
 import os
 import select
 import termios
 import time
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 
 import serial
 
@@ -61,6 +66,26 @@ class PortError(CommunicationError):
     """The port itself failed: unplugged, not there, or not a tty."""
 
 
+@dataclass(frozen=True)
+class _Request:
+    """A request on the wire: whose replies it awaits, and by when they are due."""
+
+    ids: tuple[int, ...]
+    what: str
+    params: int | None  # the replies' parameter count, when known
+    probe: bool
+    sent: float  # monotonic s when it left
+    due: float  # s of wire time (and return delays) until its last reply is complete
+
+
+@dataclass(frozen=True)
+class _SyncRead:
+    address: int
+    length: int
+    ids: tuple[int, ...]
+    fast: bool
+
+
 class DynamixelClient:
     def __init__(
         self,
@@ -81,6 +106,9 @@ class DynamixelClient:
         self.late_replies = 0  # replies that came after their request had timed out (discarded)
         self._queued = b""  # packets without a reply, sent together with the next request
         self._late_until: float | None = None  # a timed-out request's reply may still come until then
+        self._in_flight: _Request | None = None  # a sync read sent, its replies not gathered yet
+        self._gathered: dict[int, p.Packet] | NoReply | None = None  # its outcome, if the bus was needed
+        self._reading: _SyncRead | None = None  # the sync read begun and not finished
         self.retries = retries
         self.serial = self._open_port(port, baudrate)
 
@@ -121,6 +149,12 @@ class DynamixelClient:
                 raise PortError(f"{self.port_name}: read failed: {err}") from err
 
     def _send(self, frame: bytes) -> None:
+        if self._in_flight is not None:  # another transaction needs the line: take its replies first
+            try:
+                self._gathered = self._gather(self._in_flight)
+            except NoReply as err:
+                self._gathered = err
+            self._in_flight = None
         if self._late_until is not None:
             self._drain_late_reply()
         frame, self._queued = self._queued + frame, b""
@@ -148,13 +182,21 @@ class DynamixelClient:
         probe: bool = False,
     ) -> dict[int, p.Packet]:
         """Send `frame`, gather one status per id until all came or the deadline passed."""
+        return self._gather(self._begin(frame, ids, reply_bytes, what, params, probe))
+
+    def _begin(
+        self, frame: bytes, ids: Sequence[int], reply_bytes: int, what: str, params: int | None = None,
+        probe: bool = False,
+    ) -> _Request:
         queued = len(self._queued)  # on the wire before this request
         self._send(frame)
-        sent = time.monotonic()
-        wanted = set(ids)
         due = wire_time(queued + len(frame) + reply_bytes, self.baudrate) + len(ids) * self.return_delay
+        return _Request(tuple(ids), what, params, probe, time.monotonic(), due)
+
+    def _gather(self, req: _Request) -> dict[int, p.Packet]:
         margin = self.latency.margin
-        deadline = sent + due + margin
+        deadline = req.sent + req.due + margin
+        wanted = set(req.ids)
         got: dict[int, p.Packet] = {}
         while wanted - got.keys():
             left = deadline - time.monotonic()
@@ -168,21 +210,22 @@ class DynamixelClient:
                 continue
             for packet in self.decoder.feed(chunk):
                 # A late status to an earlier request can look like this one's: its size gives it away.
-                if params is not None and len(packet.params) != params and not (packet.error or 0) & 0x7F:
+                size_differs = req.params is not None and len(packet.params) != req.params
+                if size_differs and not (packet.error or 0) & 0x7F:
                     continue
                 if packet.is_status and packet.id in wanted and packet.id not in got:
                     got[packet.id] = packet
-        missing = [i for i in ids if i not in got]
+        missing = [i for i in req.ids if i not in got]
         for i in missing:
             self.timeouts[i] += 1
         if missing:
-            if not probe:  # a ping is how one learns whether a motor is there at all: not lateness
+            if not req.probe:  # a ping is how one learns whether a motor is there at all: not lateness
                 self.latency.sample(2.0 * margin)
             self._late_until = time.monotonic() + margin
         else:
-            self.latency.sample(time.monotonic() - sent - due)
+            self.latency.sample(time.monotonic() - req.sent - req.due)
         if missing and not got:
-            raise NoReply(missing, what)
+            raise NoReply(missing, req.what)
         return got
 
     def _one(self, frame: bytes, motor_id: int, reply_params: int, what: str,
@@ -238,9 +281,14 @@ class DynamixelClient:
         would put them, and the other end is woken once."""
         frame = p.sync_write(address, length, data)
         if defer:
-            self._queued += frame
+            self.queue(frame)
         else:
             self._send(frame)
+
+    def queue(self, frame: bytes) -> None:
+        """A packet that gets no status (a sync write built once, sent every cycle): it leaves in
+        the same write as the next request."""
+        self._queued += frame
 
     def flush(self) -> None:
         """Send what sync_write(defer=True) left waiting."""
@@ -251,36 +299,81 @@ class DynamixelClient:
         self, address: int, length: int, ids: Sequence[int], fast: bool = False
     ) -> dict[int, tuple[int, bytes]]:
         """{id: (error byte, data)} for the motors that answered; NoReply if none did."""
-        what = f"{'fast ' if fast else ''}sync read {address}/{length}"
-        frame = p.sync_read(address, length, ids, fast=fast)
-        if not fast:
-            got = self._collect(frame, ids, (11 + length) * len(ids), what, length)
+        spec = _SyncRead(address, length, tuple(ids), fast)
+        req = self._begin(*self._sync_request(spec))
+        try:
+            outcome: dict[int, p.Packet] | NoReply = self._gather(req)
+        except NoReply as err:
+            outcome = err
+        return self._sync_replies(spec, outcome)
+
+    def begin_sync_read(self, address: int, length: int, ids: Sequence[int], fast: bool = False) -> None:
+        """Send a sync read (with what sync_write(defer=True) left waiting) and return at once: the
+        caller works while the bytes are on the wire, then takes the replies with finish_sync_read.
+        Any other transaction before that first gathers these replies, so none is lost or mistaken."""
+        if self.reading:
+            raise RuntimeError("a sync read is already in flight")
+        spec = _SyncRead(address, length, tuple(ids), fast)
+        self._in_flight = self._begin(*self._sync_request(spec))
+        self._reading, self._gathered = spec, None
+
+    @property
+    def reading(self) -> bool:
+        """A sync read begun and not yet finished."""
+        return self._reading is not None
+
+    def finish_sync_read(self, again: bool = False) -> dict[int, tuple[int, bytes]]:
+        """The replies to the sync read begun last; NoReply if none came. With `again` the same
+        read (and what was queued) leaves the moment these replies are in, before they are decoded."""
+        if self._reading is None:
+            raise RuntimeError("no sync read in flight")
+        spec, self._reading = self._reading, None
+        outcome, self._gathered = self._gathered, None
+        if self._in_flight is not None:
+            req, self._in_flight = self._in_flight, None
+            try:
+                outcome = self._gather(req)
+            except NoReply as err:
+                outcome = err
+        if again:
+            self._in_flight = self._begin(*self._sync_request(spec))
+            self._reading = spec
+        return self._sync_replies(spec, outcome)
+
+    @staticmethod
+    @functools.lru_cache(maxsize=64)  # a cycle's read is the same request every time: built once
+    def _sync_request(spec: _SyncRead) -> tuple:
+        """_begin's arguments for a sync read: the frame, whose statuses, their bytes and size."""
+        what = f"{'fast ' if spec.fast else ''}sync read {spec.address}/{spec.length}"
+        frame = p.sync_read(spec.address, spec.length, spec.ids, fast=spec.fast)
+        n = len(spec.ids)
+        if spec.fast:  # one status from the broadcast id carries every motor's block
+            return frame, (p.BROADCAST_ID,), 8 + (4 + spec.length) * n, what, (4 + spec.length) * n - 3
+        return frame, spec.ids, (11 + spec.length) * n, what, spec.length
+
+    def _sync_replies(self, spec: _SyncRead, outcome) -> dict[int, tuple[int, bytes]]:
+        what = f"{'fast ' if spec.fast else ''}sync read {spec.address}/{spec.length}"
+        if not spec.fast:
+            if isinstance(outcome, NoReply):
+                raise outcome
             out = {}
-            for i, packet in got.items():
-                if len(packet.params) != length:
+            for i, packet in outcome.items():
+                if len(packet.params) != spec.length:
                     self.timeouts[i] += 1
                     continue
                 if packet.error and packet.error & 0x7F:
                     self.status_errors[i] += 1
                 out[i] = (packet.error or 0, packet.params)
             return out
-        try:
-            got = self._collect(
-                frame, [p.BROADCAST_ID], 8 + (4 + length) * len(ids), what, (4 + length) * len(ids) - 3
-            )
-        except NoReply:
+        if isinstance(outcome, NoReply):
             # One packet carries every motor: losing it loses them all.
             self.timeouts.pop(p.BROADCAST_ID, None)
-            for i in ids:
+            for i in spec.ids:
                 self.timeouts[i] += 1
-            raise NoReply(ids, what) from None
+            raise NoReply(spec.ids, what) from None
         try:
-            blocks = p.parse_fast_status(got[p.BROADCAST_ID], [length] * len(ids))
+            blocks = p.parse_fast_status(outcome[p.BROADCAST_ID], [spec.length] * len(spec.ids))
         except p.MalformedPacket as err:
             self.decoder.errors.append(err)
-            raise NoReply(ids, what) from err
-        out = {}
-        for motor_id, error, data in blocks:
-            if motor_id in ids:
-                out[motor_id] = (error, data)
-        return out
+            raise NoReply(spec.ids, what) from err
+        return {motor_id: (error, data) for motor_id, error, data in blocks if motor_id in spec.ids}

@@ -223,7 +223,9 @@ class FakeBusServer:
             with self._lock:
                 master = self._master
             now = time.monotonic()
-            if now - refreshed >= IDLE_TICK:  # the firmware's own clockwork: watchdogs, heat
+            # The firmware's own clockwork (watchdogs, heat) on a quiet line; every request refreshes
+            # too, so after a reply the next request is waited for at once, not behind this.
+            if now - refreshed >= IDLE_TICK and not self.decoder.pending:
                 self.bus.refresh()
                 refreshed = now
             if master is None:  # unplugged from the host, the motors still run
@@ -247,6 +249,7 @@ class FakeBusServer:
             for packet in packets:
                 if not packet.is_status:
                     self._answer(master, packet, now)
+                    refreshed = time.monotonic()  # handle() took the latest present values
 
     def _answer(self, master: int, packet: p.Packet, arrived: float) -> None:
         host_baud = self._host_baud()

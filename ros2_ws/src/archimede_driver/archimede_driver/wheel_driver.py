@@ -4,7 +4,11 @@ No rclpy here. `WheelDriver.step(now)` runs one cycle on the bus: a single sync 
 motor's goals (the contiguous block Goal Velocity..Goal Position, so steer and drive motors
 share it) and a single (fast) sync read of every motor's state and health, gathered into one
 block by the motors' indirect addresses (`STATE`): so each cycle is two packets and a hardware
-error or a tripped watchdog is seen within a cycle. Joint values are SI
+error or a tripped watchdog is seen within a cycle. Asked for more cycles a second than the wire
+carries (`DriverConfig.rate_hz` above `cycle_wire_s`), it runs bus-bound: the next cycle's request
+leaves as soon as this one's reply is in, and the reply is decoded while those bytes are on the
+wire, so the host's own work costs no bus time (goals then leave one cycle after their command).
+Joint values are SI
 in `archimede_description.JOINT_NAMES` order; directions (mirrored right side) and steering
 offsets are applied here and nowhere else.
 """
@@ -18,8 +22,10 @@ from dataclasses import dataclass, field
 
 from archimede_description import DRIVE_JOINTS, STEER_JOINTS, WHEELS
 from archimede_driver import control_table as ct
+from archimede_driver import protocol as p
 from archimede_driver import units
 from archimede_driver.client import DEFAULT_MARGIN, CommunicationError, DynamixelClient, NoReply, PortError
+from archimede_driver.fakebus import wire_time
 from archimede_driver.motor_model import MotorLimits, OperatingMode
 from archimede_driver.protocol import ProtocolError, StatusError
 from archimede_driver.tick_clock import TickClock
@@ -51,6 +57,19 @@ _VOLT = ct.reg("present_input_voltage").scale
 _DEGREE = ct.reg("present_temperature").scale
 STATE_ADDRESSES = b"".join(  # Indirect Address 1.. : every byte of STATE, in order
     (ct.reg(name).address + k).to_bytes(2, "little") for name in STATE for k in range(ct.reg(name).size))
+
+
+def cycle_wire_s(ids: Sequence[int], baudrate: int, fast: bool = True) -> float:
+    """Seconds one cycle keeps the wire busy (return delay 0): the goals' sync write, the state
+    read and its replies, back to back. Its inverse is the most cycles a second the bus carries."""
+    goal = p.sync_write(*GOAL_BLOCK, {i: bytes(GOAL_BLOCK[1]) for i in ids})
+    request = p.sync_read(*STATE_BLOCK, ids, fast=fast)
+    n = STATE_BLOCK[1]
+    if fast:
+        replies = len(p.encode_fast_status([(i, 0, bytes(n)) for i in ids]))
+    else:
+        replies = len(ids) * len(p.encode_status(1, 0, bytes(n)))
+    return wire_time(len(goal) + len(request) + replies, baudrate)
 
 
 class CommandError(ValueError):
@@ -183,7 +202,9 @@ class WheelDriver:
         self._clocks = {j.name: TickClock() for j in self.joints}  # each motor's tick -> our clock
         self._stamps: list[float] = []  # this cycle's readings' times
         self._goal_key: tuple | None = None  # what the cached goal blocks were built for
-        self._goal_data: dict[int, bytes] = {}
+        self._goal_frame = b""  # their sync write
+        self._read_ids: tuple[int, ...] = ()  # whom the state read in flight asks
+        self._cycle_s: dict[tuple[int, ...], float] = {}  # responding ids -> a cycle's wire time
 
     # ---- commands -------------------------------------------------------------------------------
     def set_command(self, steer_angle: Sequence[float], wheel_rate: Sequence[float], now: float) -> None:
@@ -326,8 +347,15 @@ class WheelDriver:
         if self.client is None and not self._connect(now):
             return None
         try:
-            self._write_goals(now)
-            fresh = self._read_state(now)
+            if not self.client.reading:
+                self._send_cycle(now)
+            # Bus-bound, the next cycle's goals are queued now and leave with the same read the
+            # moment this reply is in (unless the motors answering changed: then a fresh request).
+            again = self._bus_bound and self._read_ids == tuple(self._responding_ids())
+            if again:
+                self._write_goals(now)
+            got = self._take_state(again=again)
+            fresh = self._read_state(got, now)
             self._rescan()
             self._handle_hardware_errors()
         except PortError as err:
@@ -350,9 +378,10 @@ class WheelDriver:
         rates = (0.0,) * 4 if stale else tuple(self._rate_goal)
         key = (active, steer, rates)
         if key != self._goal_key:  # the goals' packet is built when they change, not every cycle
-            self._goal_key, self._goal_data = key, self._goal_blocks(active, steer, rates)
-        if self._goal_data:  # leaves with the state read's request
-            self.client.sync_write(*GOAL_BLOCK, self._goal_data, defer=True)
+            data = self._goal_blocks(active, steer, rates)
+            self._goal_key, self._goal_frame = key, p.sync_write(*GOAL_BLOCK, data) if data else b""
+        if self._goal_frame:  # leaves with the state read's request
+            self.client.queue(self._goal_frame)
 
     def _goal_blocks(self, active, steer, rates) -> dict[int, bytes]:
         gv, pa, pv, gp = (
@@ -379,17 +408,35 @@ class WheelDriver:
     def _responding_ids(self) -> list[int]:
         return [j.motor_id for j in self.joints if self.health[j.name].responding]
 
-    def _read_state(self, now: float) -> list[bool]:
+    @property
+    def _bus_bound(self) -> bool:
+        """Asked for more cycles than the wire carries: keep a request in flight."""
+        ids = tuple(self._responding_ids())
+        if ids not in self._cycle_s:
+            self._cycle_s[ids] = cycle_wire_s(ids, self.config.baudrate, self.config.fast_read)
+        return bool(ids) and 1.0 / self.config.rate_hz < self._cycle_s[ids]
+
+    def _send_cycle(self, now: float) -> None:
+        """The goals and the state read leave together; the replies are taken by _take_state."""
+        self._write_goals(now)
+        self._read_ids = tuple(self._responding_ids())
+        if self._read_ids:
+            self.client.begin_sync_read(*STATE_BLOCK, self._read_ids, fast=self.config.fast_read)
+        else:
+            self.client.flush()
+
+    def _take_state(self, again: bool = False) -> dict[int, tuple[int, bytes]]:
+        """This cycle's replies; with `again` the next cycle's read is on the wire as they are decoded."""
+        if not self.client.reading:
+            return {}
+        try:
+            return self.client.finish_sync_read(again=again)
+        except NoReply:
+            return {}
+
+    def _read_state(self, got: dict[int, tuple[int, bytes]], now: float) -> list[bool]:
         fresh = [False] * len(self.joints)
         self._stamps = []
-        ids = self._responding_ids()
-        if not ids:
-            self.client.flush()
-            return fresh
-        try:
-            got = self.client.sync_read(*STATE_BLOCK, ids, fast=self.config.fast_read)
-        except NoReply:
-            return fresh
         tripped = []
         for k, joint in enumerate(self.joints):
             if joint.motor_id not in got:

@@ -2,6 +2,8 @@
 
 import os
 import select
+import subprocess
+import sys
 import time
 import tty
 
@@ -10,23 +12,33 @@ import pytest
 
 from archimede_driver import control_table as ct
 from archimede_driver import protocol as p
-from archimede_driver.fakebus import FakeBus
-from archimede_driver.fakebus_server import FakeBusServer
 
 POS, LED = ct.reg("present_position"), ct.reg("led")
 
 
 @pytest.fixture
-def sdk_port():
-    with FakeBusServer(FakeBus(range(1, 9), 1_000_000)) as server:
-        port = sdk.PortHandler(server.path)
+def sdk_port(tmp_path):
+    """`archimede fakebus` as a user starts it, in its own processes: the SDK polls the port in a
+    busy loop, and a responder thread in this process would wait behind it for the interpreter."""
+    link = tmp_path / "opencr"
+    bus = subprocess.Popen([sys.executable, "-m", "archimede_driver.fakebus_cli", "--link", str(link)],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not link.exists() and bus.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert link.exists(), bus.stdout.read() if bus.poll() is not None else "no link in 30 s"
+        port = sdk.PortHandler(str(link))
         assert port.openPort() and port.setBaudRate(1_000_000)
-        yield port, sdk.PacketHandler(2.0), server.bus
+        yield port, sdk.PacketHandler(2.0)
         port.closePort()
+    finally:
+        bus.terminate()
+        bus.wait(timeout=10)
 
 
 def test_sdk_ping_read_write(sdk_port):
-    port, ph, _ = sdk_port
+    port, ph = sdk_port
     model, result, error = ph.ping(port, 3)
     assert (model, result, error) == (1020, sdk.COMM_SUCCESS, 0)
     assert ph.write1ByteTxRx(port, 3, LED.address, 1)[0] == sdk.COMM_SUCCESS
@@ -39,7 +51,7 @@ def test_sdk_ping_read_write(sdk_port):
 
 
 def test_sdk_sync_write_sync_read_and_bulk_read(sdk_port):
-    port, ph, _ = sdk_port
+    port, ph = sdk_port
     goal = ct.reg("goal_position")
     writer = sdk.GroupSyncWrite(port, ph, goal.address, 4)
     for i in (1, 2):
@@ -57,7 +69,7 @@ def test_sdk_sync_write_sync_read_and_bulk_read(sdk_port):
 
 
 def test_sdk_fast_sync_read_parses_our_fast_status(sdk_port):
-    port, ph, _ = sdk_port
+    port, ph = sdk_port
     reader = sdk.GroupSyncRead(port, ph, ct.reg("id").address, 1)
     for i in (4, 5, 6):
         reader.addParam(i)
@@ -147,7 +159,7 @@ def test_sdk_parses_our_fast_sync_read_reply(captured):
 def test_garbage_that_looks_like_a_long_packet_does_not_swallow_the_next_ping(sdk_port):
     """A header claiming 255 bytes, then nothing: the motors give up on it after a moment of silence
     and resynchronise, so the SDK's next ping is answered and a reboot still works."""
-    port, ph, _ = sdk_port
+    port, ph = sdk_port
     port.writePort(list(b"\xff\xff\xfd\x00\x01\xff\x00\x03\x84"))  # LEN 255, then silence
     time.sleep(0.05)  # the silence: an SDK ping sent at once could time out behind a loaded host's wake-up
     model, result, error = ph.ping(port, 5)

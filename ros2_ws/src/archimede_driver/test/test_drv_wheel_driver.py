@@ -1,5 +1,7 @@
 """The wheel driver against the fake bus over a real pseudo-terminal: setup, cycle, faults."""
 
+import subprocess
+import sys
 import time
 
 import pytest
@@ -27,6 +29,28 @@ def bench(tmp_path):
         )
         yield driver, server, bus
         driver.shutdown()
+
+
+@pytest.fixture
+def bus_bound(tmp_path):
+    """A driver asked for more cycles a second than the wire carries (1000 Hz: about 290 fit),
+    against `archimede fakebus` in its own processes as a user runs it (a responder thread in this
+    process would wait behind the driver's busy loop for the interpreter)."""
+    link = tmp_path / "opencr"
+    bus = subprocess.Popen([sys.executable, "-m", "archimede_driver.fakebus_cli", "--link", str(link)],
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not link.exists() and bus.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert link.exists(), bus.stdout.read() if bus.poll() is not None else "no link in 30 s"
+        driver = WheelDriver(ROVER, DriverConfig(port=str(link), baudrate=ROVER.motors.baudrate,
+                                                 margin=MARGIN, rate_hz=1000))
+        yield driver
+        driver.shutdown()
+    finally:
+        bus.terminate()
+        bus.wait(timeout=10)
 
 
 def cycle(driver, seconds, command=True, period=0.01):
@@ -117,19 +141,18 @@ def test_a_reply_too_late_for_its_request_is_never_taken_for_the_next_ones(bench
     assert driver.client.late_replies == before + 1
     assert all(after.fresh)
     # The same reply twice is one reading: replayed with its Realtime Tick unmoved, it is stale.
-    replies = {}
-    real = driver.client.sync_read
+    replies = []
+    real = driver.client.finish_sync_read
 
-    def replay(address, length, ids, fast=False):
-        key = (address, length)
-        if key not in replies:
-            replies[key] = real(address, length, ids, fast=fast)
-        return replies[key]
+    def replay(again=False):
+        replies.append(real(again=again))  # the line's own reply is taken, the first one handed on
+        return replies[0]
 
-    driver.client.sync_read = replay
+    driver.client.finish_sync_read = replay
+    time.sleep(0.02)  # a control period: the motors' clocks move on before the first reading
     first = driver.step(time.monotonic())
     second = driver.step(time.monotonic())
-    driver.client.sync_read = real
+    driver.client.finish_sync_read = real
     assert all(first.fresh) and not any(second.fresh)
     assert driver.status().health["wheel_fl"].stale_reads >= 1
 
@@ -336,3 +359,44 @@ def test_a_motor_of_another_model_than_the_description_says_is_not_configured(tm
                     assert reg(bus, i, "torque_enable") == 1
         finally:
             driver.shutdown()
+
+
+def test_the_shipped_rate_sends_one_request_at_a_time(bench):
+    driver, _, _ = bench
+    cycle(driver, 0.1)
+    assert not driver.client.reading  # 100 Hz leaves the wire idle between cycles: nothing in flight
+
+
+def test_bus_bound_the_next_read_is_on_the_wire_while_a_reply_is_decoded(bus_bound):
+    driver = bus_bound
+    sample = cycle(driver, 1.2, period=0.0)
+    assert driver.client.reading  # the next cycle's request left before step() returned
+    assert sample.position[:4] == pytest.approx(STEER, abs=0.02)
+    assert sample.velocity[4:] == pytest.approx(RATES, rel=0.05)
+    # The goals still follow the commands (one cycle later): a stop stops the wheels.
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        driver.set_command(STEER, [0.0] * 4, time.monotonic())
+        sample = driver.step(time.monotonic())
+    assert sample.velocity[4:] == pytest.approx([0.0] * 4, abs=0.05)
+    assert driver.status().corrupt_packets == 0  # no reply taken for another's
+
+
+def test_another_transaction_while_a_read_is_in_flight_loses_nothing(bus_bound):
+    """A rescan or a health read needs the line while the cycle's read is out: its replies are taken
+    first and kept for the cycle, and neither is mistaken for the other (each would be counted a
+    timeout or a corrupt packet, and a stale reading would not be where the steering is)."""
+    driver = bus_bound
+    cycle(driver, 0.5, period=0.0)
+    assert driver.client.reading
+    before = driver.status()
+    steer_fl = ROVER.motors.wheels["fl"].steer_id
+    temperature = ct.reg("present_temperature")
+    raw = driver.client.read(steer_fl, temperature.address, temperature.size)
+    assert 10 <= raw[0] <= 80  # degC: the temperature, not a piece of the state block
+    sample = driver.step(time.monotonic())  # the reply that was in flight, kept
+    assert sample.position[:4] == pytest.approx(STEER, abs=0.02)
+    status = driver.status()
+    assert status.corrupt_packets == before.corrupt_packets
+    assert sum(status.timeouts.values()) == sum(before.timeouts.values())
+    assert status.late_replies == before.late_replies
