@@ -121,8 +121,16 @@ class DynamixelClient:
     def _read_within(self, left: float) -> bytes:
         """What the line brings within `left` seconds, as soon as it brings anything (b"" if nothing
         came). Waits on the descriptor: setting pyserial's timeout would reconfigure the tty."""
-        ready, _, _ = select.select([self.serial.fileno()], [], [], left)
-        return self.serial.read(max(1, self.serial.in_waiting)) if ready else b""  # timeout 0: what is there
+        fd = self.serial.fileno()
+        ready, _, _ = select.select([fd], [], [], left)
+        # Straight from the descriptor, as _write: what is there (pyserial's read costs a tenth of
+        # a cycle's wire time at 1 Mbit/s in ioctls and bookkeeping).
+        if not ready:
+            return b""
+        try:
+            return os.read(fd, 4096)
+        except BlockingIOError:  # woken, then nothing there after all
+            return b""
 
     @property
     def corrupt_packets(self) -> int:

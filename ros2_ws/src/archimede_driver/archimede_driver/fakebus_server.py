@@ -37,6 +37,7 @@ from archimede_driver.fakebus import FakeBus, wire_time
 from archimede_driver.motor_link import EngineRunner, MotorLink
 
 IDLE_TICK = 5e-3  # s between refreshes of the present values (watchdogs, temperatures) on a quiet line
+SPIN_S = 60e-6  # s of a reply's wait spun rather than slept (about what a sleep overshoots)
 RX_IDLE = 3e-3  # s of silence inside a packet after which a device gives up on it (estimate)
 ENGINE_CHUNK = 2e-3  # s of motor time a physics thread steps between publications
 _SPEEDS = {
@@ -51,12 +52,15 @@ class LinkInUse(OSError):
 
 
 def _wait_until(deadline: float) -> None:
-    """Wait until the wire would have carried the reply, asleep. Not spun on the CPU, nor with
-    sched_yield: either makes this process a CPU user the scheduler then serves last on a busy
-    machine (measured: later replies, not earlier ones)."""
+    """Wait until the wire would have carried the reply: asleep, but for the last SPIN_S, which a
+    sleep overshoots (the timer's slack and the wake-up). Spinning any longer, or sched_yield, makes
+    this process a CPU user the scheduler then serves last on a busy machine (measured: later
+    replies, not earlier ones)."""
     left = deadline - time.monotonic()
-    if left > 0.0:
-        time.sleep(left)
+    if left > SPIN_S:
+        time.sleep(left - SPIN_S)
+    while time.monotonic() < deadline:
+        pass
 
 
 def engine_chunk(period: float) -> float:
