@@ -418,6 +418,7 @@ def test_a_topic_with_only_subscribers_is_recorded_from_its_first_message(ros_en
     script.write_text(AHEAD)
     listener = _start([str(script), "listener"], ros_env, tmp_path / "listener.log")
     path = tmp_path / "ahead.mcap"
+    recorder = None
     try:
         _wait_for_text(tmp_path / "listener.log", "listening", listener)
         recorder, log = _record(tmp_path, ros_env, ["/ahead", "-o", str(path)], "ahead_recorder")
@@ -429,8 +430,10 @@ def test_a_topic_with_only_subscribers_is_recorded_from_its_first_message(ros_en
         recorder.send_signal(signal.SIGINT)
         assert recorder.wait(timeout=30) == 0, log.read_text()
     finally:
-        listener.kill()
-        listener.wait()
+        for proc in (listener, recorder):  # a failed check leaves no process behind
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
     got = _decoded(path)["/ahead"]
     assert [m.linear.x for _message, m in got] == [1.0, 2.0, 3.0, 4.0, 5.0]
     with path.open("rb") as f:
