@@ -26,10 +26,14 @@ from _results import publish
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
 REPO = Path(__file__).resolve().parent.parent
 SLOW = ("rk45", "radau", "rk4")  # run once
-# The simulator before issue 9's speed work: dense Cholesky and LU, two-pass contact scan, one default
-# tolerance pair for every configuration. `against_previous` runs it (its packages exported from git,
-# in a process of their own, with their own defaults) beside the current one.
-BASELINE_REVISION = "6ffef6f"
+# The simulator before issue 9 item 7's work (main at aff8d0c; the one before issue 9's first speed work,
+# dense solves and one tolerance pair for every configuration, is 6ffef6f). `against_previous` runs it
+# (its packages exported from git, in a process of their own, with their own defaults) beside the current one.
+BASELINE_REVISION = "aff8d0c"
+# Issue 9 item 7's target for every shipped configuration: this many times real time, both pins within
+# this much of the tight reference.
+TARGET_REAL_TIME_FACTOR = 10.0
+TARGET_PIN_ERROR_M = 0.5e-3
 BASELINE_PACKAGES = ("archimede_description", "archimede_driver", "archimede_sim")
 REPEATS = 5  # interleaved runs of each configuration with each runtime (medians; the machine is shared)
 
@@ -290,6 +294,14 @@ def _figures(results, reference) -> dict:
             **{f"{pin}_max_error_m": _max_deviation(first, reference, pin) for pin in ("Bl_z", "Br_z")}}
 
 
+def _meets_target(figures: dict) -> dict:
+    """Issue 9 item 7's target on one configuration's figures: by wall time (the machine's load counts
+    against it), by processor time (what the run itself costs) and on both pins."""
+    pins = max(figures["Bl_z_max_error_m"], figures["Br_z_max_error_m"]) <= TARGET_PIN_ERROR_M
+    return {"wall": pins and figures["real_time_factor_median"] >= TARGET_REAL_TIME_FACTOR,
+            "cpu": pins and figures["cpu_real_time_factor_median"] >= TARGET_REAL_TIME_FACTOR, "pins": pins}
+
+
 def against_previous(out: dict, revision: str = BASELINE_REVISION):
     """Every shipped configuration at its defaults, the current simulator against the one of `revision`
     (built from git, in its own process, run with the defaults of then), interleaved run by run: median
@@ -316,8 +328,11 @@ def against_previous(out: dict, revision: str = BASELINE_REVISION):
                     previous = _Previous(revision, Path(tmp) / name)
                     continue
                 pairs = list(zip(now, then, strict=True))
-                rows[name] = {"current": _figures(now, reference), "previous": _figures(then, reference),
+                current = _figures(now, reference)
+                rows[name] = {"current": current, "previous": _figures(then, reference),
                               "sim_s": now[0].sim_s, "reference": tight,
+                              "load_average": list(os.getloadavg()),
+                              "current_meets_target": _meets_target(current),
                               "wall_ratio_current_over_previous_median":
                                   float(np.median([a.wall_s / b.wall_s for a, b in pairs])),
                               "cpu_ratio_current_over_previous_median":

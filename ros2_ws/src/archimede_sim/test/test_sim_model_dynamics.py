@@ -97,6 +97,19 @@ def test_mass_matrix_is_symmetric_positive_definite_at_random_states(rover):
         assert np.allclose(np.diag(M)[:3], total, rtol=1e-12)
 
 
+def test_contact_sees_the_wheel_kinematics_of_the_state_it_is_evaluated_at(rover):
+    """The contact reads the wheel kinematics that the generated function computes together with M and
+    F (one CSE): they must be the stand-alone function's, for every wheel, at the state just evaluated."""
+    model = Model(rover, Terrain.flat(-10.0, half_size=1.0))
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x = rng.normal(0.0, 0.5, NX)
+        model.mass_and_force(x)
+        seen = np.ctypeslib.as_array(model.sim.wk).reshape(4, -1)
+        expected = model.wheel_kinematics(x)
+        assert np.allclose(seen, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+
+
 def test_symmetric_drop_gives_no_roll(rover):
     preload = rover.s_structure.preload["fl"]
     same = {f"s_structure.preload.{w}.{t}.m0": getattr(preload, t).m0

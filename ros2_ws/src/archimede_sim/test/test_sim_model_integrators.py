@@ -116,11 +116,13 @@ def test_rosenbrock_w_per_period_path_equals_the_compiled_loop(integrator):
     model.set_motor_drive(np.zeros(8), np.zeros(8))
     stepper, x = Stepper(model, integrator), x0.copy()
     for k in range(300):
-        stepper.advance(x, k * 1e-3, (k + 1) * 1e-3)
-    # the period ends differ in the last bit ((k + 1) * T against k * T + T), which the impact
-    # amplifies in the free-spinning wheels' rates, so compare where the pins and G are
-    np.testing.assert_allclose(model.points(x), model.points(compiled.states[-1]), rtol=0, atol=2e-5)
-    assert abs(stepper.stats[0] - compiled.info["accepted_steps"]) < 0.02 * compiled.info["accepted_steps"]
+        t = k * 1e-3
+        stepper.advance(x, t, t + 1e-3)
+    # period k from k T to k T + T, as the C loop does (not to (k + 1) T, a bit away, which the impact
+    # amplified to 4.5 % more steps on one path): the same computation to the last bit
+    np.testing.assert_array_equal(x, compiled.states[-1])
+    assert stepper.stats[0] == compiled.info["accepted_steps"]
+    assert stepper.stats[1] == compiled.info["rejected_steps"]
 
 
 def test_bad_solver_settings_are_named():

@@ -13,7 +13,7 @@
 #define NMOTOR 8
 #define NSPRING 8
 
-void am_mass_forcing(const double *q, const double *u, const double *p, double *out);
+void am_mass_forcing_kinematics(const double *q, const double *u, const double *p, double *mf, double *wk);
 void am_qdot(const double *q, const double *u, double *out);
 void am_wheel_kinematics(const double *q, const double *p, double *out);
 void am_points(const double *q, const double *p, double *out);

@@ -1,7 +1,8 @@
 /* The right-hand side: applied forces, x' = f(t, x), the mass matrix and the Jacobian. */
 #include "runtime.h"
 
-/* Generalised forces besides M and F: springs, motors, contact, extensions. Fills s->Q (and s->D). */
+/* Generalised forces besides M and F: springs, motors, contact, extensions. Fills s->Q (and s->D).
+ * Reads the wheel kinematics at q from s->wk, which am_mass_forcing_kinematics computed with M and F. */
 static void applied(am_sim *s, double t, const double *q, const double *u)
 {
     memset(s->Q, 0, sizeof s->Q);
@@ -26,7 +27,6 @@ static void applied(am_sim *s, double t, const double *q, const double *u)
         else if (s->want_jac) s->D[j * NDOF + j] -= slope;
         s->Q[j] += t;
     }
-    am_wheel_kinematics(q, s->p, s->wk);
     s->n_contacts = 0;
     for (int w = 0; w < 4; w++) wheel_contact(s, w, s->wk + w * NWK, u);
     am_extensions(t, q, u, s->ep, s->m0, s->k_spring, s->sharpness, s->kg, s->cg, s->sigma, s->Q,
@@ -38,7 +38,7 @@ int am_rhs(am_sim *s, double t, const double *x, double *xdot)
 {
     const double *q = x, *u = x + NDOF;
     s->n_rhs++;
-    am_mass_forcing(q, u, s->p, s->mf);
+    am_mass_forcing_kinematics(q, u, s->p, s->mf, s->wk);
     applied(s, t, q, u);
     am_qdot(q, u, xdot);
     double *acc = xdot + NDOF;
@@ -52,7 +52,7 @@ int am_rhs(am_sim *s, double t, const double *x, double *xdot)
 void am_mass_and_force(am_sim *s, double t, const double *x, double *M, double *f)
 {
     const double *q = x, *u = x + NDOF;
-    am_mass_forcing(q, u, s->p, s->mf);
+    am_mass_forcing_kinematics(q, u, s->p, s->mf, s->wk);
     applied(s, t, q, u);
     for (int i = 0; i < NDOF; i++)
         for (int j = 0; j <= i; j++) M[i * NDOF + j] = M[j * NDOF + i] = s->mf[i * (i + 1) / 2 + j];

@@ -44,7 +44,7 @@ int am_implicit_euler(am_sim *s, double *x, double t, int n, double h)
     s->want_jac = 1;
     for (int step = 0; step < n; step++) {
         s->n_rhs++;
-        am_mass_forcing(q, u, s->p, s->mf);
+        am_mass_forcing_kinematics(q, u, s->p, s->mf, s->wk);
         applied(s, t, q, u);
         iteration_matrix(s, h, A);
         for (int i = 0; i < NDOF; i++) b[i] = h * (s->mf[NTRI + i] + s->Q[i]);
@@ -95,7 +95,7 @@ static int rosenbrock_setup(am_sim *s, const double *x, double t, double g, am_l
     const double *q = x, *u = x + NDOF;
     s->n_rhs++;
     s->want_jac = 1;
-    am_mass_forcing(q, u, s->p, s->mf);
+    am_mass_forcing_kinematics(q, u, s->p, s->mf, s->wk);
     applied(s, t, q, u);
     s->want_jac = 0;
     double A[NDOF * NDOF];

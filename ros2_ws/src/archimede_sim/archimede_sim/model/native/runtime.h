@@ -2,8 +2,8 @@
  *
  * State x = [q (NDOF), u (NDOF)]. Joint order: beta fl1 fl2 fr1 fr2 rl1 rl2 rr1 rr2 (q[7..14]),
  * steer fl fr rl rr (q[15..18]), wheel spin fl fr rl rr (q[19..22]). The sizes, the generated
- * functions (am_mass_forcing, am_qdot, am_wheel_kinematics, ...) and the structs shared with Python
- * (am_sim, am_motors, am_solver) are in the generated am_model.h (archimede_sim.layout).
+ * functions (am_mass_forcing_kinematics, am_qdot, am_wheel_kinematics, ...) and the structs shared
+ * with Python (am_sim, am_motors, am_solver) are in the generated am_model.h (archimede_sim.layout).
  */
 #ifndef AM_RUNTIME_H
 #define AM_RUNTIME_H
