@@ -249,6 +249,7 @@ class DriveComparison:
     holdout_chi2: float | None = None
     holdout_n: int = 0
     shift: float = 0.0  # no time shift is fitted for a drive (identify.Trial records one)
+    sigmas: dict[str, np.ndarray] = field(default_factory=dict)  # channel -> each sample's sigma
 
     @property
     def reduced(self) -> float:
@@ -400,7 +401,7 @@ def setting_for_drive(
 def compare_drive(setting: DriveSetting, outputs) -> DriveComparison:
     """The re-simulation's outputs against the recording over the setting's channels."""
     chi2, n, hchi2, hn = 0.0, 0, 0.0, 0
-    times, residuals = {}, {}
+    times, residuals, sigmas = {}, {}, {}
     for c in setting.channels:
         ch = CHANNELS[c]
         sim = _series(outputs, ch.group)
@@ -418,7 +419,7 @@ def compare_drive(setting: DriveSetting, outputs) -> DriveComparison:
             r = np.interp(t, st, sv) - y
         if not np.all(np.isfinite(r)):
             raise FloatingPointError(f"the re-simulation's {c} is not finite")
-        times[c], residuals[c] = t, r
+        times[c], residuals[c], sigmas[c] = t, r, sig
         z2 = (r / sig) ** 2
         fit = t >= setting.start
         if setting.holdout_from is not None:
@@ -429,5 +430,6 @@ def compare_drive(setting: DriveSetting, outputs) -> DriveComparison:
         chi2 += float(np.sum(z2[fit]))
         n += int(fit.sum())
     return DriveComparison(
-        setting, chi2, n, times, residuals, outputs, hchi2 if setting.holdout_from is not None else None, hn
+        setting, chi2, n, times, residuals, outputs, hchi2 if setting.holdout_from is not None else None, hn,
+        sigmas=sigmas,
     )

@@ -3,9 +3,12 @@
 The run function is the re-simulation (resim.resimulate) with the candidate's Variant on top of
 the model it started from (the recording's own, or a given one); the comparison is
 drive_compare's over every channel both have except the re-computed commands (they say what the
-loop did, not how the rover moved). The rounds, the verdicts with their ties and "not explained",
-the fits and their intervals are archimede_fidelity.identify's, the same as for drops. What is
-adopted leaves as a fitted-model file (archimede_sim.plant.fitted) that `up sim` and `resim` load.
+loop did, not how the rover moved). The rounds, the verdicts with their ties and "not explained"
+and the fits are archimede_fidelity.identify's, as for drops, with three differences a drive needs:
+the intervals are drive_intervals' (a drive's samples are neither independent nor its residual
+noise alone), the supported candidates whose best run already predicts the held-out part worse
+are fitted last, and the winner's fit goes on from its refinement (a fresh fit repeated it). What
+is adopted leaves as a fitted-model file (archimede_sim.plant.fitted) that `up sim` and `resim` load.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from collections.abc import Callable
 from archimede_fidelity import identify
 from archimede_fidelity.candidates import Candidate
 from archimede_fidelity.drive_compare import setting_for_drive
+from archimede_fidelity.drive_intervals import block_intervals
 from archimede_fidelity.drive_log import Drive
 from archimede_fidelity.resim import resimulate
 from archimede_sim.model.extensions import Variant
@@ -23,14 +27,38 @@ from archimede_sim.plant.fitted import LATENCY
 
 EXCLUDED = ("command",)
 MAX_HOLDOUT_SHARE = 0.8
+POLISH_MIN = 3  # runs a refined candidate's fit goes on for at least (its budget counts the refinement's)
 
 
-def drive_runner(drive: Drive, mode: str, model, rover, terrain=None) -> identify.RunFunction:
-    def run(variant: Variant):
-        result = resimulate(drive, mode=mode, model=model, extra=variant, rover=rover, terrain=terrain)
+class DriveRunner:
+    """The run function: the drive re-simulated on the model plus a Variant. A variant asked for
+    again (a bounded simplex clipped onto a range's edge, an interval's step landing on a scanned
+    point) is answered from the runs already made: the re-simulation is deterministic, so the
+    answer is the same run, and `cached` says how many were spared."""
+
+    KEEP = 64  # runs remembered (each a drive's outputs: a few MB at most)
+
+    def __init__(self, drive: Drive, mode: str, model, rover, terrain=None):
+        self.drive, self.mode, self.model, self.rover, self.terrain = drive, mode, model, rover, terrain
+        self.cached = 0
+        self._runs: dict[str, dict] = {}
+
+    @staticmethod
+    def key(variant: Variant) -> str:
+        exts = tuple((e.name, e.body, e.contact) for e in variant.extensions)
+        return repr((exts, sorted(variant.extension_values.items()), sorted(variant.overrides.items())))
+
+    def __call__(self, variant: Variant):
+        key = self.key(variant)
+        if key in self._runs:
+            self.cached += 1
+            return None, self._runs[key]
+        result = resimulate(self.drive, mode=self.mode, model=self.model, extra=variant, rover=self.rover,
+                            terrain=self.terrain)
+        if len(self._runs) >= self.KEEP:
+            self._runs.pop(next(iter(self._runs)))
+        self._runs[key] = result.outputs
         return None, result.outputs
-
-    return run
 
 
 def run_drive_diagnosis(
@@ -75,9 +103,12 @@ def run_drive_diagnosis(
     )
     if not setting.channels:
         raise ValueError(f"{drive.source}: the recording and its re-simulation share no channel to compare")
-    evaluator = identify.Evaluator(drive_runner(drive, mode, base_model, rover, terrain), rover, setting)
+    runner = DriveRunner(drive, mode, base_model, rover, terrain)
+    evaluator = identify.Evaluator(runner, rover, setting)
     baseline, done, closing = identify.improve(
-        evaluator, candidates, rounds=rounds, budget=budget, progress=progress
+        evaluator, candidates, rounds=rounds, budget=budget, progress=progress,
+        interval_fn=block_intervals, holdout_first=True,
+        polish_budget=max(budget - identify.REFINE_BUDGET, POLISH_MIN),
     )
     final, fitted = identify.outcome(baseline, done)
     total = FittedModel.from_variant(
@@ -125,7 +156,8 @@ def run_drive_diagnosis(
             "identifiable": {r.fit.candidate: r.fit.identifiable for r in done if r.adopted},
             "segments": final.phase_errors(),
         },
-        "runs": evaluator.runs + 1,
+        "runs": evaluator.runs + 1 - runner.cached,
+        "runs_cached": runner.cached,
         "wall_s": time.perf_counter() - start,
         "run_wall_s": evaluator.wall_s + first.wall_s,
         "_comparisons": (

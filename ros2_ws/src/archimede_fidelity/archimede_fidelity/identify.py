@@ -299,9 +299,12 @@ class FitResult:
     comparison: Comparison | None = None
     intervals: dict[str, tuple[float, float]] = field(default_factory=dict)  # 95 %
     identifiable: dict[str, bool] = field(default_factory=dict)
+    interval_basis: dict = field(default_factory=dict)  # what the intervals rest on, when not the curvature
 
     def as_dict(self) -> dict:
+        extra = {"interval_basis": self.interval_basis} if self.interval_basis else {}
         return {
+            **extra,
             "candidate": self.candidate,
             "values": self.values,
             "chi2_before": self.chi2_before,
@@ -322,10 +325,12 @@ def fit(
     *,
     budget: int = 30,
     progress: Callable[[str], None] | None = None,
+    simplex_step: float = 0.12,
 ) -> FitResult:
     """Bounded Nelder-Mead on chi^2 over the unit cube of the candidate's ranges, from `start`, at
-    most `budget` runs. Why Nelder-Mead: each run is an adaptive-step simulation whose chi^2 has
-    small steps in it as step sequences change, which finite-difference gradients would chase."""
+    most `budget` runs, the first simplex `simplex_step` wide in the cube. Why Nelder-Mead: each run
+    is an adaptive-step simulation whose chi^2 has small steps in it as step sequences change, which
+    finite-difference gradients would chase."""
     from scipy.optimize import minimize
 
     if budget < 1:
@@ -348,7 +353,8 @@ def fit(
 
     x0 = np.array([p.to_unit(start[p.name]) for p in candidate.parameters])
     n = x0.size
-    simplex = [x0] + [x0 + np.eye(n)[i] * (0.12 if x0[i] < 0.88 else -0.12) for i in range(n)]
+    d = simplex_step
+    simplex = [x0] + [x0 + np.eye(n)[i] * (d if x0[i] < 1.0 - d else -d) for i in range(n)]
     minimize(
         objective,
         x0,
@@ -468,6 +474,26 @@ def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
     return text
 
 
+POLISH_STEP = 0.03  # unit-cube width of the simplex a refined candidate's fit goes on with
+
+
+def _predicts_worse(comp: Comparison, current: Comparison) -> bool:
+    held, held_now = comp.holdout_chi2, current.holdout_chi2
+    return held is not None and held_now is not None and held > held_now
+
+
+def _fit_chosen(evaluator, chosen: Score, current: Comparison, budget: int, polish_budget: int | None,
+                progress) -> FitResult:
+    """The round's fit of `chosen`: fresh, or (refined, with a polish budget) on from its refinement."""
+    if polish_budget is None or not chosen.refined:
+        return fit(evaluator, chosen.candidate, chosen.best.values, budget=budget, progress=progress)
+    if polish_budget < 1:
+        return FitResult(chosen.name, dict(chosen.best.values), current.chi2, chosen.best.chi2, 0, 0.0, [],
+                         chosen.comparison)
+    return fit(evaluator, chosen.candidate, chosen.best.values, budget=polish_budget, progress=progress,
+               simplex_step=POLISH_STEP)
+
+
 def improve(
     evaluator: Evaluator,
     candidates: list[Candidate],
@@ -476,12 +502,21 @@ def improve(
     budget: int = 30,
     progress: Callable[[str], None] | None = None,
     refine_budget: int = REFINE_BUDGET,
+    interval_fn: Callable | None = None,
+    holdout_first: bool = False,
+    polish_budget: int | None = None,
 ) -> tuple[Comparison, list[Round], str]:
     """Rounds of locate, diagnose, decide and fit, each adopting its verdict into the model the
     next round starts from (a greedy forward selection). Stops when the model matches within the
     noise, when nothing is supported, or (with a held-out part) when a fit predicts the held-out
     part worse (reported, not adopted). Returns the untouched model's comparison, the rounds and
-    the closing verdict."""
+    the closing verdict. `interval_fn` (evaluator, candidate, result, dispersion) sets the fits'
+    intervals (default: `intervals`, the chi^2 curvature). `holdout_first`: the supported candidates
+    whose best run so far already predicts the held-out part worse than the model as it is are
+    fitted only after those that do not (a candidate far ahead on the scan does not lose its round
+    to one the held-out part then rejects). `polish_budget`: a candidate the diagnosis refined is
+    fitted on from its refined best with a simplex POLISH_STEP wide and that many runs (0: its
+    refinement is its fit) instead of a fresh fit of `budget` runs."""
     baseline = evaluator.compare()
     current = baseline
     done: list[Round] = []
@@ -517,16 +552,18 @@ def improve(
         # candidate is tried (at most HOLDOUT_TRIES): ranked by what the fit did not see.
         supported = [sc for sc in sorted(scores, key=lambda sc: -sc.support)
                      if sc.support >= SUPPORT and sc.comparison is not None]
+        if holdout_first:
+            supported.sort(key=lambda sc: _predicts_worse(sc.comparison, current))  # stable: by support
         accepted, rejected, rejected_fits = None, [], []
         for chosen in supported[:HOLDOUT_TRIES]:
-            result = fit(evaluator, chosen.candidate, chosen.best.values, budget=budget, progress=progress)
+            result = _fit_chosen(evaluator, chosen, current, budget, polish_budget, progress)
             if result.comparison is None or (
                 chosen.comparison is not None and chosen.comparison.chi2 < result.chi2_after
             ):
                 result.values, result.chi2_after = dict(chosen.best.values), chosen.best.chi2
                 result.comparison = chosen.comparison
             result.chi2_before = current.chi2
-            intervals(evaluator, chosen.candidate, result, decision["dispersion"])
+            (interval_fn or intervals)(evaluator, chosen.candidate, result, decision["dispersion"])
             held, held_now = result.comparison.holdout_chi2, current.holdout_chi2
             if held is not None and held_now is not None and held > held_now:
                 rejected.append(
@@ -548,6 +585,8 @@ def improve(
                 + f"; then the next supported, {chosen.name} (support {chosen.support:.0f}), predicts it "
                 "better: adopted"
             )
+        if chosen.name != decision["candidate"]:
+            decision["adopted"] = chosen.name
         done.append(Round(location, scores, decision, text, result, adopted=True))
         evaluator.base = evaluator.variant(chosen.candidate, result.values)
         current = result.comparison
