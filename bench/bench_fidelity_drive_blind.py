@@ -75,11 +75,13 @@ def _diagnose(job) -> dict:
         "findings": report["rounds"][0]["location"]["findings"] if report["rounds"] else [],
         "adopted": [r["fit"]["candidate"] for r in adopted],
         "fits": {r["fit"]["candidate"]: {"values": r["fit"]["values"], "intervals": r["fit"]["intervals"],
-                                         "identifiable": r["fit"]["identifiable"]} for r in adopted},
+                                         "identifiable": r["fit"]["identifiable"],
+                                         "interval_basis": r["fit"].get("interval_basis")} for r in adopted},
         "model": fitted.as_dict(),
         "baseline_reduced_chi2": report["baseline"]["reduced_chi2"],
         "final_reduced_chi2": report["final"]["reduced_chi2"],
         "runs": report["runs"],
+        "runs_cached": report["runs_cached"],
         "wall_s": time.perf_counter() - start,
     }
 
@@ -117,6 +119,7 @@ def main() -> int:
     from archimede_fidelity import drive_candidates, drive_diagnosis, drive_generator  # noqa: F401 - before the fork
 
     rover = load_rover()
+    load_start = os.getloadavg()
     with tempfile.TemporaryDirectory() as cases_dir, tempfile.TemporaryDirectory() as answers_dir:
         start = time.perf_counter()
         folders = []
@@ -156,8 +159,10 @@ def main() -> int:
         if truth and "error" not in r and r["named"] in a["right"]:
             name, value = truth
             fit = r["fits"][r["named"]]
+            interval = fit["intervals"].get(name)
             row["parameter"] = {"name": name, "true": value, "fitted": fit["values"][name],
-                                "interval": fit["intervals"].get(name),
+                                "interval": interval,
+                                "covered": interval is not None and interval[0] <= value <= interval[1],
                                 "identifiable": fit["identifiable"][name],
                                 "relative_error": abs(fit["values"][name] - value) / abs(value)}
         if r["case"] in held:
@@ -196,6 +201,9 @@ def main() -> int:
             "right_named_with_a_true_value": len(params),
             "within_20_percent": sum(p["relative_error"] <= 0.2 for p in params),
             "median_relative_error": median(p["relative_error"] for p in params),
+            "interval_covers_truth": sum(p["covered"] for p in params),
+            "interval_relative_half_width_median": median(
+                (p["interval"][1] - p["interval"][0]) / 2 / abs(p["true"]) for p in params if p["interval"]),
         },
         "held_out_rms_ratio_median": median(r["held_out_rms_ratio"] for r in changed),
         "held_out_chi2_ratio_median": median(r["held_out_chi2_ratio"] for r in changed),
@@ -203,9 +211,12 @@ def main() -> int:
         "held_out_of": len(changed),
         "diagnosis_wall_s": {"mean": statistics.fmean(r["wall_s"] for r in rows),
                              "max": max(r["wall_s"] for r in rows)},
+        "runs_per_diagnosis": {"mean": statistics.fmean(r.get("runs", 0) for r in rows),
+                               "cached_mean": statistics.fmean(r.get("runs_cached", 0) for r in rows)},
         "make_cases_s": made_s,
         "diagnose_all_s": diag_s,
         "load_average": os.getloadavg(),
+        "load_average_start": load_start,
         "rows": rows,
     }
     publish(RESULTS, figures)

@@ -482,6 +482,17 @@ def _predicts_worse(comp: Comparison, current: Comparison) -> bool:
     return held is not None and held_now is not None and held > held_now
 
 
+def fit_order(scores: list[Score], current: Comparison, holdout_first: bool = False) -> list[Score]:
+    """The supported candidates a round fits in turn (at most HOLDOUT_TRIES): by support; with
+    `holdout_first`, those whose best run already predicts the held-out part worse than `current`
+    after the others (each group still by support)."""
+    supported = [sc for sc in sorted(scores, key=lambda sc: -sc.support)
+                 if sc.support >= SUPPORT and sc.comparison is not None]
+    if holdout_first:
+        supported.sort(key=lambda sc: _predicts_worse(sc.comparison, current))  # stable
+    return supported[:HOLDOUT_TRIES]
+
+
 def _fit_chosen(evaluator, chosen: Score, current: Comparison, budget: int, polish_budget: int | None,
                 progress) -> FitResult:
     """The round's fit of `chosen`: fresh, or (refined, with a polish budget) on from its refinement."""
@@ -550,12 +561,8 @@ def improve(
             break
         # With a held-out part, a fit that predicts it worse is not adopted, and the next supported
         # candidate is tried (at most HOLDOUT_TRIES): ranked by what the fit did not see.
-        supported = [sc for sc in sorted(scores, key=lambda sc: -sc.support)
-                     if sc.support >= SUPPORT and sc.comparison is not None]
-        if holdout_first:
-            supported.sort(key=lambda sc: _predicts_worse(sc.comparison, current))  # stable: by support
         accepted, rejected, rejected_fits = None, [], []
-        for chosen in supported[:HOLDOUT_TRIES]:
+        for chosen in fit_order(scores, current, holdout_first):
             result = _fit_chosen(evaluator, chosen, current, budget, polish_budget, progress)
             if result.comparison is None or (
                 chosen.comparison is not None and chosen.comparison.chi2 < result.chi2_after

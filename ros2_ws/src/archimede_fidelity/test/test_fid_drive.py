@@ -21,6 +21,7 @@ from mcap.writer import Writer
 from archimede_description import load_rover
 from archimede_fidelity import cli as fidelity_cli
 from archimede_fidelity import drive_generator, resim_cli
+from archimede_fidelity.drive_candidates import DRIVE_CANDIDATES
 
 TYRES_SEED = 11  # a worn-tyre case: wheels some 4.5 % smaller than described
 NOTHING_SEED = 3
@@ -160,6 +161,21 @@ def test_the_concealed_tyres_are_located_named_and_fitted_with_held_out_gain(cas
     true = answer["magnitudes"]["scale"] * load_rover().geometry.wheel_radius
     assert abs(fitted - true) / true < 0.02
     assert report["final"]["holdout_chi2"] < 0.7 * report["baseline"]["holdout_chi2"]
+
+
+def test_the_fitted_radius_interval_covers_the_truth_and_says_what_it_rests_on(cases, diagnosed):
+    """The 95 % interval holds the concealed scale (the chi^2 curvature's, [0.9610, 0.9620] about a
+    fitted 0.9615 for a true 0.9550, did not), is narrower than the candidate's range, and the
+    report says how it was made."""
+    _out, report = diagnosed
+    true = cases["answer"]["magnitudes"]["scale"]
+    low, high = report["final"]["intervals"]["wheel_radius"]["scale"]
+    assert low <= true <= high, (low, high, true)
+    scale = DRIVE_CANDIDATES["wheel_radius"].parameters[0]
+    assert high - low < 0.25 * (scale.high - scale.low)
+    fit = report["rounds"][0]["fit"]
+    assert fit["interval_basis"]["method"].startswith("re-fit per block")
+    assert fit["identifiable"]["scale"]
 
 
 def test_the_fitted_model_file_round_trips_into_resim(cases, diagnosed, tmp_path):
