@@ -83,6 +83,7 @@ def _diagnose(job) -> dict:
         "runs": report["runs"],
         "runs_cached": report["runs_cached"],
         "wall_s": time.perf_counter() - start,
+        "wall_per_run_s": report["run_wall_s"] / max(report["runs"], 1),
     }
 
 
