@@ -20,7 +20,9 @@ What is done (a re-fit per block, from runs along each parameter):
     about the parameter (standing still, say) and are left out;
   - the interval spans the fit and the blocks' median (where the fit and its parts disagree, the
     model's form is in doubt and both are kept), widened either side by the t quantile (blocks - 1
-    degrees of freedom) of the blocks' standard error: their spread over the root of their count.
+    degrees of freedom) of the blocks' standard error: their spread over the root of their count;
+  - a block least at an end of the walk may be least anywhere beyond it: one such block counts at
+    the end, more than one on a side take the interval to the range's bound there.
 Blocks that agree (a right model, noise only) give about the fit's own precision; disagreeing
 ones widen it by what they disagree by. A parameter with fewer than MIN_BLOCKS informative blocks
 is not identifiable on this recording (its whole range).
@@ -66,7 +68,7 @@ def least(us: np.ndarray, chi2: np.ndarray) -> float:
 
 def block_estimates(us: np.ndarray, chi2: np.ndarray, n: np.ndarray, centre: int) -> np.ndarray:
     """Each informative block's own least-chi^2 point along the walk (us ascending; chi2 and n are
-    runs x blocks; `centre` the fit's row)."""
+    runs x blocks; `centre` the fit's row): at the walk's first or last point when least there."""
     out = []
     for b in range(chi2.shape[1]):
         col = chi2[:, b]
@@ -77,8 +79,9 @@ def block_estimates(us: np.ndarray, chi2: np.ndarray, n: np.ndarray, centre: int
     return np.array(out)
 
 
-def span(u0: float, estimates: np.ndarray) -> tuple[float, float, dict] | None:
-    """The interval in the unit cube (see the module docstring), or None with too few blocks."""
+def span(u0: float, estimates: np.ndarray, walk=(0.0, 1.0)) -> tuple[float, float, dict] | None:
+    """The interval in the unit cube (see the module docstring), or None with too few blocks;
+    `walk` the walk's first and last points (estimates there are beyond it)."""
     from scipy.stats import t as student
 
     if estimates.size < MIN_BLOCKS:
@@ -87,7 +90,13 @@ def span(u0: float, estimates: np.ndarray) -> tuple[float, float, dict] | None:
     se = float(np.std(estimates, ddof=1)) / math.sqrt(estimates.size)
     q = float(student.ppf(0.5 + CONFIDENCE / 2, estimates.size - 1))
     lo, hi = min(u0, med) - q * se, max(u0, med) + q * se
-    return lo, hi, {"median": med, "standard_error": se, "t_quantile": q, "blocks": int(estimates.size)}
+    below, above = int(np.sum(estimates <= walk[0])), int(np.sum(estimates >= walk[1]))
+    if below > 1:
+        lo = 0.0
+    if above > 1:
+        hi = 1.0
+    return lo, hi, {"median": med, "standard_error": se, "t_quantile": q, "blocks": int(estimates.size),
+                    "beyond_walk": [below, above]}
 
 
 def block_intervals(evaluator, candidate, result, phi: float = 1.0, *, blocks: int = BLOCKS) -> None:
@@ -125,7 +134,7 @@ def block_intervals(evaluator, candidate, result, phi: float = 1.0, *, blocks: i
         chi2 = np.array([rows[u][0] for u in us])
         n = np.array([rows[u][1] for u in us])
         ests = block_estimates(us, chi2, n, int(np.searchsorted(us, u0[i])))
-        got = span(float(u0[i]), ests)
+        got = span(float(u0[i]), ests, (float(us[0]), float(us[-1])))
         basis["parameters"][p.name] = {
             "walk": [[p.from_unit(u), rows[u][2]] for u in us],
             "block_estimates": [p.from_unit(e) for e in ests],

@@ -225,3 +225,39 @@ def test_a_drive_with_nothing_changed_gives_nothing_missing(cases, tmp_path, cap
     report = json.loads((tmp_path / "fidelity.json").read_text())
     assert report["named"] is None
     assert report["verdict"].startswith("nothing missing"), report["verdict"]
+
+
+# Concealed drives whose effect's magnitude is the catalog number a fit gives (answers read last):
+# worn tyres over the obstacle, where the least chi^2 sits 0.9 % off the truth (the chi^2
+# curvature's interval, [0.94496, 0.94504] for 0.9539, misses it by some 250 of its half-widths).
+COVERAGE_CASES = (("worn_tyres", 201, "scale", "wheel_radius", "scale"),)
+
+
+@pytest.fixture(scope="module")
+def walked(tmp_path_factory):
+    """Each coverage case diagnosed on its right candidate alone (the naming is tested above): its
+    fit's 95 % interval and the concealed value."""
+    from archimede_fidelity.drive_candidates import select_drive
+    from archimede_fidelity.drive_diagnosis import run_drive_diagnosis
+    from archimede_fidelity.drive_log import read_drive
+
+    root = tmp_path_factory.mktemp("coverage")
+    out = []
+    for effect, seed, magnitude, candidate, parameter in COVERAGE_CASES:
+        case = drive_generator.write_case(root / "cases", root / "answers", f"{effect}{seed}", effect, seed,
+                                          load_rover())
+        report = run_drive_diagnosis(read_drive(case / "recording.mcap"), select_drive([candidate]), rounds=1,
+                                     budget=8)
+        answer = json.loads((root / "answers" / f"{effect}{seed}.json").read_text())
+        fit = report["rounds"][0]["fit"]
+        out.append((f"{effect} {seed}", candidate, parameter, fit, answer["magnitudes"][magnitude]))
+    return out
+
+
+def test_the_95_percent_intervals_hold_the_concealed_values(walked):
+    for name, candidate, parameter, fit, true in walked:
+        low, high = fit["intervals"][parameter]
+        assert low <= true <= high, (name, low, high, true, fit["values"])
+        p = next(p for p in DRIVE_CANDIDATES[candidate].parameters if p.name == parameter)
+        assert high - low < 0.25 * (p.high - p.low), (name, low, high)  # an interval, not the range
+        assert fit["identifiable"][parameter], name

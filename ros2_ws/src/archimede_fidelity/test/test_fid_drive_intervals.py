@@ -53,6 +53,18 @@ def test_a_block_the_parameter_does_not_move_says_nothing_and_too_few_give_no_in
     assert di.span(0.26, est[:2]) is None
 
 
+def test_blocks_least_beyond_the_walk_take_the_interval_to_the_range_bound():
+    """A parameter the drive hardly sees: most blocks least at one end of the walk or the other
+    (their least could be anywhere beyond), so the interval is the whole range, not the walk."""
+    chi2, n = _blocks([0.0, 0.01, 0.5, 0.6, 0.02, 0.7])  # minima beyond the walk's ends
+    est = di.block_estimates(US, chi2, n, 3)
+    lo, hi, basis = di.span(0.26, est, (US[0], US[-1]))
+    assert (lo, hi) == (0.0, 1.0) and basis["beyond_walk"] == [3, 3]
+    one, _n = _blocks([0.0, 0.25, 0.26, 0.27, 0.26])  # a single block beyond: counted at the end
+    lo, hi, basis = di.span(0.26, di.block_estimates(US, one, _n, 3), (US[0], US[-1]))
+    assert 0.0 < lo < 0.26 < hi < 1.0 and basis["beyond_walk"] == [1, 0]
+
+
 def _score(name, support, held):
     cand = DRIVE_CANDIDATES[name]
     return identify.Score(cand, [identify.Trial({}, 1.0, 0.0, 0.0)], SimpleNamespace(holdout_chi2=held),
