@@ -1,7 +1,7 @@
 """The fidelity tool on drives, proven blind: concealed-effect drives it has never seen, answers read last.
 
 Run: nice scripts/run.sh python bench/bench_fidelity_drive_blind.py [--cases 8] [--workers 2] [--seed 5]
-     [--rounds 1] [--budget 10]
+     [--rounds 1] [--budget 10] [--deadline-min M]
 (writes bench/results/fidelity_drive_blind.json, prints it; a few minutes per case per worker)
 
   1. makes the cases (archimede_fidelity.drive_generator): a scripted course through the stack's
@@ -115,12 +115,16 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--budget", type=int, default=10)
+    ap.add_argument("--deadline-min", type=float, default=None,
+                    help="stop diagnosing this many minutes after the bench started (making the cases "
+                    "counts); the cases not done are listed as unfinished")
     args = ap.parse_args()
     from archimede_description import load_rover
     from archimede_fidelity import drive_candidates, drive_diagnosis, drive_generator  # noqa: F401 - before the fork
 
     rover = load_rover()
     load_start = os.getloadavg()
+    bench_start = time.perf_counter()
     with tempfile.TemporaryDirectory() as cases_dir, tempfile.TemporaryDirectory() as answers_dir:
         start = time.perf_counter()
         folders = []
@@ -130,12 +134,21 @@ def main() -> int:
             print(f"[drive-blind] made {name}", flush=True)
         made_s = time.perf_counter() - start
         start = time.perf_counter()
+        deadline = bench_start + 60.0 * args.deadline_min if args.deadline_min else None
+        results = []
         with multiprocessing.get_context("fork").Pool(args.workers) as pool:
-            results = []
-            for res in pool.imap(_diagnose, [(f, args.rounds, args.budget) for f in folders]):
+            pending = pool.imap_unordered(_diagnose, [(f, args.rounds, args.budget) for f in folders])
+            for _ in folders:
+                try:
+                    res = pending.next(None if deadline is None else max(deadline - time.perf_counter(), 0.1))
+                except multiprocessing.TimeoutError:  # the rest stopped: reported as unfinished
+                    pool.terminate()
+                    break
                 results.append(res)
                 print(f"[drive-blind] {res['case']}: {res.get('named') or res.get('error') or 'nothing'} "
                       f"({res['wall_s']:.0f} s)", flush=True)
+        results.sort(key=lambda r: r["case"])
+        unfinished = sorted({Path(f).name for f in folders} - {r["case"] for r in results})
         diag_s = time.perf_counter() - start
         # only now: the answers
         answers = {r["case"]: json.loads((Path(answers_dir) / f"{r['case']}.json").read_text())
@@ -191,6 +204,7 @@ def main() -> int:
 
     figures = {
         "cases": len(rows),
+        "unfinished": unfinished,
         "workers": args.workers,
         "seed": args.seed,
         "rounds": args.rounds,
