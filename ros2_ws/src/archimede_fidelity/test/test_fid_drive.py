@@ -228,8 +228,8 @@ def test_a_drive_with_nothing_changed_gives_nothing_missing(cases, tmp_path, cap
 
 
 # Concealed drives whose effect's magnitude is the catalog number a fit gives (answers read last):
-# worn tyres over the obstacle, where the least chi^2 sits 0.9 % off the truth (the chi^2
-# curvature's interval, [0.94496, 0.94504] for 0.9539, misses it by some 250 of its half-widths).
+# worn tyres over the obstacle, where the chi^2 is rugged and the fit lands 1.6 % off the truth
+# (0.969 for 0.9539; the chi^2 curvature's interval about it, [0.96893, 0.96907], fails this test).
 COVERAGE_CASES = (("worn_tyres", 201, "scale", "wheel_radius", "scale"),)
 
 
