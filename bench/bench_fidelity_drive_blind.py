@@ -1,7 +1,7 @@
 """The fidelity tool on drives, proven blind: concealed-effect drives it has never seen, answers read last.
 
 Run: nice scripts/run.sh python bench/bench_fidelity_drive_blind.py [--cases 8] [--workers 2] [--seed 5]
-     [--rounds 1] [--budget 10]
+     [--rounds 1] [--budget 10] [--deadline-min M]
 (writes bench/results/fidelity_drive_blind.json, prints it; a few minutes per case per worker)
 
   1. makes the cases (archimede_fidelity.drive_generator): a scripted course through the stack's
@@ -75,12 +75,15 @@ def _diagnose(job) -> dict:
         "findings": report["rounds"][0]["location"]["findings"] if report["rounds"] else [],
         "adopted": [r["fit"]["candidate"] for r in adopted],
         "fits": {r["fit"]["candidate"]: {"values": r["fit"]["values"], "intervals": r["fit"]["intervals"],
-                                         "identifiable": r["fit"]["identifiable"]} for r in adopted},
+                                         "identifiable": r["fit"]["identifiable"],
+                                         "interval_basis": r["fit"].get("interval_basis")} for r in adopted},
         "model": fitted.as_dict(),
         "baseline_reduced_chi2": report["baseline"]["reduced_chi2"],
         "final_reduced_chi2": report["final"]["reduced_chi2"],
         "runs": report["runs"],
+        "runs_cached": report["runs_cached"],
         "wall_s": time.perf_counter() - start,
+        "wall_per_run_s": report["run_wall_s"] / max(report["runs"], 1),
     }
 
 
@@ -112,11 +115,16 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--budget", type=int, default=10)
+    ap.add_argument("--deadline-min", type=float, default=None,
+                    help="stop diagnosing this many minutes after the bench started (making the cases "
+                    "counts); the cases not done are listed as unfinished")
     args = ap.parse_args()
     from archimede_description import load_rover
     from archimede_fidelity import drive_candidates, drive_diagnosis, drive_generator  # noqa: F401 - before the fork
 
     rover = load_rover()
+    load_start = os.getloadavg()
+    bench_start = time.perf_counter()
     with tempfile.TemporaryDirectory() as cases_dir, tempfile.TemporaryDirectory() as answers_dir:
         start = time.perf_counter()
         folders = []
@@ -126,12 +134,21 @@ def main() -> int:
             print(f"[drive-blind] made {name}", flush=True)
         made_s = time.perf_counter() - start
         start = time.perf_counter()
+        deadline = bench_start + 60.0 * args.deadline_min if args.deadline_min else None
+        results = []
         with multiprocessing.get_context("fork").Pool(args.workers) as pool:
-            results = []
-            for res in pool.imap(_diagnose, [(f, args.rounds, args.budget) for f in folders]):
+            pending = pool.imap_unordered(_diagnose, [(f, args.rounds, args.budget) for f in folders])
+            for _ in folders:
+                try:
+                    res = pending.next(None if deadline is None else max(deadline - time.perf_counter(), 0.1))
+                except multiprocessing.TimeoutError:  # the rest stopped: reported as unfinished
+                    pool.terminate()
+                    break
                 results.append(res)
                 print(f"[drive-blind] {res['case']}: {res.get('named') or res.get('error') or 'nothing'} "
                       f"({res['wall_s']:.0f} s)", flush=True)
+        results.sort(key=lambda r: r["case"])
+        unfinished = sorted({Path(f).name for f in folders} - {r["case"] for r in results})
         diag_s = time.perf_counter() - start
         # only now: the answers
         answers = {r["case"]: json.loads((Path(answers_dir) / f"{r['case']}.json").read_text())
@@ -156,8 +173,10 @@ def main() -> int:
         if truth and "error" not in r and r["named"] in a["right"]:
             name, value = truth
             fit = r["fits"][r["named"]]
+            interval = fit["intervals"].get(name)
             row["parameter"] = {"name": name, "true": value, "fitted": fit["values"][name],
-                                "interval": fit["intervals"].get(name),
+                                "interval": interval,
+                                "covered": interval is not None and interval[0] <= value <= interval[1],
                                 "identifiable": fit["identifiable"][name],
                                 "relative_error": abs(fit["values"][name] - value) / abs(value)}
         if r["case"] in held:
@@ -185,6 +204,7 @@ def main() -> int:
 
     figures = {
         "cases": len(rows),
+        "unfinished": unfinished,
         "workers": args.workers,
         "seed": args.seed,
         "rounds": args.rounds,
@@ -196,6 +216,9 @@ def main() -> int:
             "right_named_with_a_true_value": len(params),
             "within_20_percent": sum(p["relative_error"] <= 0.2 for p in params),
             "median_relative_error": median(p["relative_error"] for p in params),
+            "interval_covers_truth": sum(p["covered"] for p in params),
+            "interval_relative_half_width_median": median(
+                (p["interval"][1] - p["interval"][0]) / 2 / abs(p["true"]) for p in params if p["interval"]),
         },
         "held_out_rms_ratio_median": median(r["held_out_rms_ratio"] for r in changed),
         "held_out_chi2_ratio_median": median(r["held_out_chi2_ratio"] for r in changed),
@@ -203,9 +226,12 @@ def main() -> int:
         "held_out_of": len(changed),
         "diagnosis_wall_s": {"mean": statistics.fmean(r["wall_s"] for r in rows),
                              "max": max(r["wall_s"] for r in rows)},
+        "runs_per_diagnosis": {"mean": statistics.fmean(r.get("runs", 0) for r in rows),
+                               "cached_mean": statistics.fmean(r.get("runs_cached", 0) for r in rows)},
         "make_cases_s": made_s,
         "diagnose_all_s": diag_s,
         "load_average": os.getloadavg(),
+        "load_average_start": load_start,
         "rows": rows,
     }
     publish(RESULTS, figures)

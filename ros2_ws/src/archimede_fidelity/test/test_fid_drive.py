@@ -21,6 +21,7 @@ from mcap.writer import Writer
 from archimede_description import load_rover
 from archimede_fidelity import cli as fidelity_cli
 from archimede_fidelity import drive_generator, resim_cli
+from archimede_fidelity.drive_candidates import DRIVE_CANDIDATES
 
 TYRES_SEED = 11  # a worn-tyre case: wheels some 4.5 % smaller than described
 NOTHING_SEED = 3
@@ -162,6 +163,21 @@ def test_the_concealed_tyres_are_located_named_and_fitted_with_held_out_gain(cas
     assert report["final"]["holdout_chi2"] < 0.7 * report["baseline"]["holdout_chi2"]
 
 
+def test_the_fitted_radius_interval_covers_the_truth_and_says_what_it_rests_on(cases, diagnosed):
+    """The 95 % interval holds the concealed scale (the chi^2 curvature's, [0.9610, 0.9620] about a
+    fitted 0.9615 for a true 0.9550, did not), is narrower than the candidate's range, and the
+    report says how it was made."""
+    _out, report = diagnosed
+    true = cases["answer"]["magnitudes"]["scale"]
+    low, high = report["final"]["intervals"]["wheel_radius"]["scale"]
+    assert low <= true <= high, (low, high, true)
+    scale = DRIVE_CANDIDATES["wheel_radius"].parameters[0]
+    assert high - low < 0.25 * (scale.high - scale.low)
+    fit = report["rounds"][0]["fit"]
+    assert fit["interval_basis"]["method"].startswith("re-fit per block")
+    assert fit["identifiable"]["scale"]
+
+
 def test_the_fitted_model_file_round_trips_into_resim(cases, diagnosed, tmp_path):
     from archimede_sim.plant.fitted import load_fitted
 
@@ -209,3 +225,39 @@ def test_a_drive_with_nothing_changed_gives_nothing_missing(cases, tmp_path, cap
     report = json.loads((tmp_path / "fidelity.json").read_text())
     assert report["named"] is None
     assert report["verdict"].startswith("nothing missing"), report["verdict"]
+
+
+# Concealed drives whose effect's magnitude is the catalog number a fit gives (answers read last):
+# worn tyres over the obstacle, where the chi^2 is rugged and the fit lands 1.6 % off the truth
+# (0.969 for 0.9539; the chi^2 curvature's interval about it, [0.96893, 0.96907], fails this test).
+COVERAGE_CASES = (("worn_tyres", 201, "scale", "wheel_radius", "scale"),)
+
+
+@pytest.fixture(scope="module")
+def walked(tmp_path_factory):
+    """Each coverage case diagnosed on its right candidate alone (the naming is tested above): its
+    fit's 95 % interval and the concealed value."""
+    from archimede_fidelity.drive_candidates import select_drive
+    from archimede_fidelity.drive_diagnosis import run_drive_diagnosis
+    from archimede_fidelity.drive_log import read_drive
+
+    root = tmp_path_factory.mktemp("coverage")
+    out = []
+    for effect, seed, magnitude, candidate, parameter in COVERAGE_CASES:
+        case = drive_generator.write_case(root / "cases", root / "answers", f"{effect}{seed}", effect, seed,
+                                          load_rover())
+        report = run_drive_diagnosis(read_drive(case / "recording.mcap"), select_drive([candidate]), rounds=1,
+                                     budget=8)
+        answer = json.loads((root / "answers" / f"{effect}{seed}.json").read_text())
+        fit = report["rounds"][0]["fit"]
+        out.append((f"{effect} {seed}", candidate, parameter, fit, answer["magnitudes"][magnitude]))
+    return out
+
+
+def test_the_95_percent_intervals_hold_the_concealed_values(walked):
+    for name, candidate, parameter, fit, true in walked:
+        low, high = fit["intervals"][parameter]
+        assert low <= true <= high, (name, low, high, true, fit["values"])
+        p = next(p for p in DRIVE_CANDIDATES[candidate].parameters if p.name == parameter)
+        assert high - low < 0.25 * (p.high - p.low), (name, low, high)  # an interval, not the range
+        assert fit["identifiable"][parameter], name
