@@ -1,10 +1,11 @@
 """The fidelity tool, proven blind: concealed-effect drops it has never seen, answers read last.
 
 Run: nice scripts/run.sh python bench/bench_fidelity_blind.py [--cases 32] [--workers 2] [--seed 7]
-     [--set-up fitted|fixed] [--out PATH]
+     [--set-up fitted|fixed] [--recordings joint|one] [--out PATH]
 (writes bench/results/fidelity_blind.json or PATH, prints it; about a minute per case per worker;
 --set-up fixed holds the release height and attitude where the recording puts them, as round 1 did,
-for a same-run comparison)
+for a same-run comparison; --recordings one diagnoses the first set-up's recording alone, as rounds
+1-2 did, where the default diagnoses it jointly with the same rig's drop in the skewed set-up)
 
   1. makes the cases (archimede_fidelity.generator): half by the project's own simulator with effects
      written independently of the catalog, half by an independent MuJoCo rig (its own contact,
@@ -37,6 +38,7 @@ from _results import publish
 RESULTS = Path(__file__).resolve().parent / "results" / "fidelity_blind.json"
 ROUNDS, BUDGET = 2, 20
 FIT_SET_UP = True  # set by --set-up before the workers fork
+JOINT = True  # set by --recordings before the workers fork
 
 
 # (effect, catalog candidate, parameter): how the answer's magnitude compares with the fitted one,
@@ -69,6 +71,7 @@ def _true_value(answer: dict, rover) -> tuple[str, float] | None:
 def _diagnose(case: str) -> dict:
     """One case, from its folder alone (the answers are elsewhere and not named here)."""
     from archimede_description import load_rover
+    from archimede_fidelity import generator
     from archimede_fidelity.candidates import select
     from archimede_fidelity.diagnosis import run_diagnosis
     from archimede_fidelity.recording import load_recording
@@ -76,6 +79,15 @@ def _diagnose(case: str) -> dict:
     folder = Path(case)
     rec = load_recording(folder / "recording.csv")
     cals = [load_recording(folder / "calibration.csv"), load_recording(folder / "calibration2.csv")]
+    also = []
+    if JOINT:
+        other = generator.OTHER_ATTITUDE
+        also = [
+            (
+                load_recording(folder / f"recording_{other}.csv"),
+                [load_recording(folder / f"calibration{k}_{other}.csv") for k in ("", "2")],
+            )
+        ]
     start = time.perf_counter()
     try:
         report = run_diagnosis(
@@ -86,11 +98,15 @@ def _diagnose(case: str) -> dict:
             budget=BUDGET,
             calibrations=cals,
             fit_set_up=FIT_SET_UP,
+            also=also,
         )
     except Exception as exc:  # a failed diagnosis is a figure too, not a crash of the bench
+        import traceback
+
         return {
             "case": folder.name,
             "error": f"{type(exc).__name__}: {exc}",
+            "where": traceback.format_exc(limit=-4),
             "wall_s": time.perf_counter() - start,
         }
     report.pop("_comparisons")
@@ -100,6 +116,7 @@ def _diagnose(case: str) -> dict:
         "named": report["named"],
         "tied": report["tied"],
         "verdict": report["verdict"],
+        "first_ranking": report["rounds"][0]["decision"].get("ranking", [])[:5] if report["rounds"] else [],
         "adopted": [r["fit"]["candidate"] for r in adopted],
         "fits": {
             r["fit"]["candidate"]: {
@@ -144,10 +161,14 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--set-up", choices=("fitted", "fixed"), default="fitted")
+    ap.add_argument("--recordings", choices=("joint", "one"), default="joint")
+    ap.add_argument("--first", type=int, default=None,
+                    help="diagnose only the plan's first N cases (a dev subset of the same plan)")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args()
-    global FIT_SET_UP
+    global FIT_SET_UP, JOINT
     FIT_SET_UP = args.set_up == "fitted"
+    JOINT = args.recordings == "joint"
     from archimede_description import load_rover
     from archimede_fidelity import candidates, diagnosis, generator, rig  # noqa: F401 - loaded before the workers fork
     from archimede_sim.model import extensions  # noqa: F401
@@ -155,13 +176,12 @@ def main() -> int:
     rover = load_rover()
     with tempfile.TemporaryDirectory() as cases_dir, tempfile.TemporaryDirectory() as answers_dir:
         start = time.perf_counter()
-        plan = generator.plan(args.cases, args.seed)
-        folders = []
-        for name, sim, effect, seed in plan:
-            folders.append(
-                str(generator.write_case(Path(cases_dir), Path(answers_dir), name, sim, effect, seed, rover))
-            )
-            print(f"[blind] made {name}", flush=True)
+        plan = generator.plan(args.cases, args.seed)[: args.first]
+        where = (Path(cases_dir), Path(answers_dir))
+        jobs = [(*where, name, sim, effect, seed, rover) for name, sim, effect, seed in plan]
+        with multiprocessing.get_context("fork").Pool(args.workers) as pool:
+            folders = [str(f) for f in pool.starmap(generator.write_case, jobs)]
+        print(f"[blind] made {len(folders)} cases", flush=True)
         made_s = time.perf_counter() - start
         start = time.perf_counter()
         with multiprocessing.get_context("fork").Pool(args.workers) as pool:
@@ -242,6 +262,8 @@ def main() -> int:
         "workers": args.workers,
         "seed": args.seed,
         "set_up": args.set_up,
+        "recordings": args.recordings,
+        "first": args.first,
         "rounds": ROUNDS,
         "budget": BUDGET,
         "named_effect_accuracy": acc(effect_rows),

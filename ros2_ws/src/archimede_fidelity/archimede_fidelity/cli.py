@@ -90,6 +90,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="a recording of the same rig with nothing changed: what the model misses there is "
         "added to every run (its scenario beside it); give two for the repeatability floor",
     )
+    p.add_argument(
+        "--also",
+        type=Path,
+        action="append",
+        help="another recording of the same rig with the same change, in another set-up (its scenario "
+        "beside it): diagnosed jointly, candidates ranked by how well a fit on one predicts the other",
+    )
+    p.add_argument(
+        "--also-calibration",
+        type=Path,
+        action="append",
+        help="with one --also: a calibration drop in its set-up (give two for its floor)",
+    )
     p.add_argument("--calibration-rounds", type=_rounds, default=2,
                    help="rounds of re-tuning the model's numbers on the first calibration (default 2; 0: "
                         "only its discrepancy)")
@@ -165,9 +178,11 @@ def cmd_make_case(args) -> int:
     case = generator.write_case(
         args.out, args.answers, args.name, args.simulator, effect, args.seed, load_rover()
     )
+    other = generator.OTHER_ATTITUDE
     print(
         f"wrote {case / 'recording.csv'}, {case / 'calibration.csv'}, {case / 'calibration2.csv'} "
-        f"(answer sealed in {args.answers})"
+        f"and the {other} set-up's {case / f'recording_{other}.csv'}, calibration_{other}.csv, "
+        f"calibration2_{other}.csv (answer sealed in {args.answers})"
     )
     return 0
 
@@ -228,6 +243,7 @@ def cmd_diagnose(args) -> int:
         cals = [load_recording(c) for c in args.calibration or ()]
     except RecordingError as exc:
         raise UsageError(f"--reference/--calibration: {exc}") from None
+    also = _also(args)
     progress = None if args.quiet else (lambda line: print(f"  {line}", flush=True))
     try:
         report = run_diagnosis(
@@ -242,6 +258,7 @@ def cmd_diagnose(args) -> int:
             calibration_rounds=args.calibration_rounds,
             overrides=overrides,
             progress=progress,
+            also=also,
         )
     except (RecordingError, EventError) as exc:
         raise UsageError(f"the recording: {exc}") from None
@@ -258,6 +275,22 @@ def cmd_diagnose(args) -> int:
     _print_report(report)
     print(f"wrote {args.out / 'fidelity.json'}, {args.out / 'fidelity.png'}")
     return 0
+
+
+def _also(args) -> list:
+    """The --also recordings with their calibrations (every --also-calibration goes with the one
+    --also), loaded, or a UsageError naming what was wrong."""
+    if args.also_calibration and len(args.also or ()) != 1:
+        raise UsageError("--also-calibration: needs exactly one --also (whose set-up it calibrates)")
+    if args.also and args.holdout:
+        raise UsageError("--holdout: not with --also (the other recording is what the fit did not see)")
+    from archimede_fidelity.recording import RecordingError, load_recording
+
+    try:
+        cals = [load_recording(c) for c in args.also_calibration or ()]
+        return [(load_recording(a), cals) for a in args.also or ()]
+    except RecordingError as exc:
+        raise UsageError(f"--also/--also-calibration: {exc}") from None
 
 
 def _resim_mode(folder: Path, drive: Path) -> str:
@@ -286,6 +319,7 @@ def cmd_diagnose_drive(args) -> int:
 
     drop_only = [o for o, v in (("--reference", args.reference), ("--scenario", args.scenario),
                                 ("--calibration", args.calibration), ("--holdout", args.holdout),
+                                ("--also", args.also),
                                 ("--set", args.overrides)) if v]
     if drop_only:
         raise UsageError(f"{drop_only[0]}: only for a drop (not with --drive)")

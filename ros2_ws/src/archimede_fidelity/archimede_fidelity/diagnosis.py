@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from archimede_fidelity import compare as cmp
-from archimede_fidelity import identify, nuisance
+from archimede_fidelity import identify, joint, nuisance
 from archimede_fidelity.candidates import Candidate
 from archimede_fidelity.recording import Recording
 from archimede_sim.model.extensions import Variant
@@ -296,10 +296,29 @@ def run_diagnosis(
     solver: dict | None = None,
     progress: Callable[[str], None] | None = None,
     fit_set_up: bool = True,
+    also: Sequence[tuple[Recording, Sequence[Recording]]] = (),
 ) -> dict:
     """The whole diagnosis of `rec`; returns the report (plain data) with the comparisons kept
     under the private key "_comparisons" for plotting. With calibrations, the model is first
-    calibrated on them (`calibration_rounds` rounds of re-tuning, then their discrepancy)."""
+    calibrated on them (`calibration_rounds` rounds of re-tuning, then their discrepancy). With
+    `also` (more recordings of the same rig and change, each with its own calibrations, e.g. another
+    attitude), every recording is diagnosed jointly (run_joint_diagnosis)."""
+    if also:
+        if holdout:
+            raise ValueError("holdout: not with several recordings (the others are what the fit did not see)")
+        return run_joint_diagnosis(
+            [(rec, list(calibrations)), *[(r, list(c)) for r, c in also]],
+            candidates,
+            rover=rover,
+            duration=duration,
+            rounds=rounds,
+            budget=budget,
+            calibration_rounds=calibration_rounds,
+            overrides=overrides,
+            solver=solver,
+            progress=progress,
+            fit_set_up=fit_set_up,
+        )
     start = time.perf_counter()
     gravity = rover.ground.gravity
     base = Variant(overrides=dict(overrides or {}))
@@ -392,6 +411,150 @@ def run_diagnosis(
         "_comparisons": (
             baseline,
             [r.fit.comparison for r in done if r.adopted],
+            [r.fit.candidate for r in done if r.adopted],
+        ),
+    }
+
+
+def _part(rec: Recording, cal: dict | None, *, gravity, duration, solver, base, fit_set_up) -> joint.Part:
+    """One recording's own share of a joint diagnosis: its setting (with its calibration's
+    discrepancy, noise and floor), its run from its own release, its set-up slopes."""
+    setting = cmp.setting_for(
+        rec,
+        gravity=gravity,
+        window_end=duration,
+        extra_sigma=cal["sigma"] if cal else None,
+        discrepancy=cal["discrepancy"] if cal else None,
+        floor=cal["floor"] if cal else None,
+    )
+    init = initial_conditions(rec, setting)
+    values = {k: v["value"] for k, v in init.items()}
+    run = drop_runner(rec.scenario.attitude, values, duration, solver, base)
+    attitude = rec.scenario.attitude
+    set_up = set_up_fit(attitude, init, duration, solver, base, setting.channels) if fit_set_up else None
+    return joint.Part(run, setting, set_up)
+
+
+def run_joint_diagnosis(
+    recordings: list[tuple[Recording, list[Recording]]],
+    candidates: list[Candidate],
+    *,
+    rover,
+    duration: float = 1.0,
+    rounds: int = 3,
+    budget: int = 30,
+    calibration_rounds: int = 2,
+    overrides: dict | None = None,
+    solver: dict | None = None,
+    progress: Callable[[str], None] | None = None,
+    fit_set_up: bool = True,
+) -> dict:
+    """Several recordings of the same rig with the same change (each with its own calibration
+    drops, in its own set-up), diagnosed as one (joint.py): one set of physical numbers, every
+    recording's own nuisances, candidates ranked by cross-recording prediction. The model is first
+    re-tuned jointly on every set-up's first calibration drop, then each recording gets the
+    discrepancy and floor of its own set-up's calibrations. The report is run_diagnosis's, for the
+    first recording where it has one recording's figures, with every recording's under
+    "recordings"."""
+    start = time.perf_counter()
+    gravity = rover.ground.gravity
+    base = Variant(overrides=dict(overrides or {}))
+    calibrated, fit_summary = Variant(), None
+    own = {"gravity": gravity, "duration": duration, "solver": solver, "base": base, "fit_set_up": fit_set_up}
+    with_cals = [(r, c) for r, c in recordings if c]
+    if with_cals and calibration_rounds:
+        from archimede_fidelity.candidates import CANDIDATES
+
+        if progress:
+            progress("calibrating jointly on " + ", ".join(c[0].source for _, c in with_cals))
+        cal_parts = [
+            _part(c[0], None, **own)
+            for _, c in with_cals
+        ]
+        evaluator = joint.JointEvaluator(cal_parts, rover)
+        numbers = [c for c in CANDIDATES.values() if c.kind == "description"]
+        _, done, closing = identify.improve(
+            evaluator, numbers, rounds=calibration_rounds, budget=15, progress=progress
+        )
+        calibrated = evaluator.base
+        fit_summary = {
+            "verdict": closing,
+            "adopted": {r.fit.candidate: r.fit.values for r in done if r.adopted},
+            "runs": evaluator.runs,
+        }
+    parts, cal_summaries = [], []
+    for rec, cals in recordings:
+        cal = None
+        if cals:
+            cal = calibration(
+                cals,
+                list(rec.channels),
+                gravity=gravity,
+                duration=duration,
+                overrides=base,
+                solver=solver,
+                calibrated=calibrated,
+                fit_set_up=fit_set_up,
+            )
+            cal_summaries.append(
+                {"recordings": cal["summaries"], "transfer_reduced_chi2": cal["transfers"],
+                 "floor": cal["floor"]}
+            )
+        else:
+            cal_summaries.append(None)
+        parts.append(
+            _part(rec, cal, **own)
+        )
+    evaluator = joint.JointEvaluator(parts, rover)
+    evaluator.base = calibrated
+    baseline, done, closing = identify.improve(
+        evaluator, candidates, rounds=rounds, budget=budget, progress=progress
+    )
+    final, fitted = identify.outcome(baseline, done)
+    first = next((r for r in done if r.adopted), None)
+    settings = [p.setting for p in parts]
+    return {
+        "settings": {
+            "recordings": [r.source for r, _ in recordings],
+            "scenarios": [r.scenario.source for r, _ in recordings],
+            "attitudes": [r.scenario.attitude for r, _ in recordings],
+            "channels": [s.channels for s in settings],
+            "window_end": duration,
+            "candidates": [c.name for c in candidates],
+            "rounds": rounds,
+            "budget": budget,
+            "overrides": dict(overrides or {}),
+            "calibrations": [[c.source for c in cals] for _, cals in recordings],
+        },
+        "noise": [s.sigma for s in settings],
+        "alignment": [s.align for s in settings],
+        "calibration": {
+            "per_recording": cal_summaries,
+            "floor": joint.JointSetting(tuple(settings)).floor,
+            "fit": fit_summary,
+            "model": calibrated.as_dict(),
+        },
+        "baseline": {**baseline.summary(), "indices": paper_indices(baseline.parts[0])},
+        "rounds": [r.as_dict(baseline.chi2) for r in done],
+        "verdict": closing,
+        "named": first.fit.candidate if first else None,
+        "tied": first.decision.get("tied", []) if first else [],
+        "final": {
+            **final.summary(),
+            "fitted": fitted,
+            "model": evaluator.base.as_dict(),
+            "indices": paper_indices(final.parts[0]),
+            "intervals": {
+                r.fit.candidate: {k: list(v) for k, v in r.fit.intervals.items()} for r in done if r.adopted
+            },
+            "phases": final.phase_errors(),
+        },
+        "runs": evaluator.runs + (fit_summary["runs"] if fit_summary else 0),
+        "wall_s": time.perf_counter() - start,
+        "run_wall_s": evaluator.wall_s,
+        "_comparisons": (
+            baseline.parts[0],
+            [r.fit.comparison.parts[0] for r in done if r.adopted],
             [r.fit.candidate for r in done if r.adopted],
         ),
     }

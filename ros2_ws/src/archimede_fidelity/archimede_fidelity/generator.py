@@ -76,6 +76,7 @@ MUJOCO_EFFECTS = (
 )
 DURATION = 1.0  # s after the release
 TOLERANCE = {"G_z": 1.5e-3, "pitch": 5e-3, "roll": 5e-3}
+OTHER_ATTITUDE = "skewed"  # the second set-up of every case (archimede_sim's Table 2 attitudes)
 
 
 @dataclass(frozen=True)
@@ -296,7 +297,9 @@ def simulate(simulator: str, effect: str, p: dict, initial: dict[str, float], ro
     raise ValueError(f"simulator: must be 'own' or 'mujoco', got {simulator!r}")
 
 
-def film(t_sim, sim: dict[str, np.ndarray], rng, nominal: dict[str, float]) -> Recording:
+def film(
+    t_sim, sim: dict[str, np.ndarray], rng, nominal: dict[str, float], attitude: str = "horizontal"
+) -> Recording:
     """The drop as a camera and an IMU would give it: a random rate and phase, a hang before the
     release, offsets of the filmed points, noise per channel."""
     from archimede_fidelity.recording import CHANNELS
@@ -324,7 +327,7 @@ def film(t_sim, sim: dict[str, np.ndarray], rng, nominal: dict[str, float]) -> R
     for name, sim_name in CHANNELS.items():
         z = np.interp(np.maximum(times, 0.0), t_sim, sim[sim_name])  # hanging still before the release
         channels[name] = z + offsets[name] + rng.normal(0.0, noise[name], times.size)
-    scen = Scenario("horizontal", {k: (v, TOLERANCE[k]) for k, v in nominal.items()}, {}, rate, "generated")
+    scen = Scenario(attitude, {k: (v, TOLERANCE[k]) for k, v in nominal.items()}, {}, rate, "generated")
     return Recording(times + t0, channels, scen)
 
 
@@ -365,10 +368,46 @@ def make_case(name: str, simulator: str, effect: str, seed: int, rover) -> tuple
     return rec, cals, second, answer
 
 
-def write_case(folder: Path, answers: Path, name: str, simulator: str, effect: str, seed: int, rover) -> Path:
-    """The case's recording and calibrations under folder/name/; under answers/ (apart) its answer
-    and a second recording of the same effect (another set-up and noise) for checking a fitted
-    model on data it was not fitted on."""
+def other_set_up(
+    simulator: str, effect: str, p: dict, seed: int, rover, attitude: str = OTHER_ATTITUDE
+) -> tuple[Recording, list[Recording], dict]:
+    """The same rig and change dropped in another set-up (the skewed attitude loads the legs
+    unevenly, so look-alikes show differently), with two calibration drops in that set-up:
+    (recording, calibrations, their release states). Its own random stream, so the case's first
+    set-up stays what it was."""
+    from archimede_sim.studies.scenarios import DROP_ATTITUDES
+
+    rng = np.random.default_rng([seed, 1])
+    z, chi, psi = DROP_ATTITUDES[attitude]
+    nominal = {"G_z": z, "pitch": -chi, "roll": psi}
+
+    def spread():
+        return {k: v + rng.uniform(-TOLERANCE[k], TOLERANCE[k]) for k, v in nominal.items()}
+
+    init = spread()
+    rec = film(*simulate(simulator, effect, p, init, rover), rng, nominal, attitude)
+    cals, inits = [], [init]
+    for _ in range(2):
+        inits.append(spread())
+        cals.append(film(*simulate(simulator, "none", {}, inits[-1], rover), rng, nominal, attitude))
+    return rec, cals, {"initial": inits[0], "calibration_initial": inits[1:]}
+
+
+def write_case(
+    folder: Path,
+    answers: Path,
+    name: str,
+    simulator: str,
+    effect: str,
+    seed: int,
+    rover,
+    *,
+    other_set_up_too: bool = True,
+) -> Path:
+    """The case's recording and calibrations under folder/name/, and (other_set_up_too) the same
+    in the skewed set-up (recording_skewed.csv, calibration_skewed.csv, calibration2_skewed.csv);
+    under answers/ (apart) its answer and a further recording of the same effect (the first
+    set-up, another spread and noise) for checking a fitted model on data no fit saw."""
     from archimede_description.outputs import write_text
 
     rec, cals, second, answer = make_case(name, simulator, effect, seed, rover)
@@ -376,6 +415,12 @@ def write_case(folder: Path, answers: Path, name: str, simulator: str, effect: s
     write_recording(case / "recording.csv", rec)
     write_recording(case / "calibration.csv", cals[0])
     write_recording(case / "calibration2.csv", cals[1])
+    if other_set_up_too:
+        rec_b, cals_b, inits = other_set_up(simulator, effect, answer["magnitudes"], seed, rover)
+        write_recording(case / f"recording_{OTHER_ATTITUDE}.csv", rec_b)
+        write_recording(case / f"calibration_{OTHER_ATTITUDE}.csv", cals_b[0])
+        write_recording(case / f"calibration2_{OTHER_ATTITUDE}.csv", cals_b[1])
+        answer[OTHER_ATTITUDE] = inits
     write_recording(Path(answers) / f"{name}.second.csv", second)
     write_text(Path(answers) / f"{name}.json", json.dumps(answer, indent=2) + "\n")
     return case

@@ -55,6 +55,7 @@ class Trial:
     chi2: float
     shift: float
     wall_s: float
+    parts: tuple[float, ...] = ()  # chi^2 per recording when several are diagnosed jointly (joint.py)
 
 
 class Evaluator:
@@ -118,7 +119,8 @@ class Evaluator:
             comp = self.compare(candidate, values)
         except (FloatingPointError, ValueError):  # a run the integrator (or the events) cannot carry
             return Trial(dict(values), math.inf, math.nan, time.perf_counter() - start), None
-        return Trial(dict(values), comp.chi2, comp.shift, time.perf_counter() - start), comp
+        parts = tuple(getattr(comp, "part_chi2", ()))
+        return Trial(dict(values), comp.chi2, comp.shift, time.perf_counter() - start, parts), comp
 
 
 @dataclass
@@ -128,6 +130,7 @@ class Score:
     comparison: Comparison | None = None  # of the best trial
     support: float = -math.inf
     refined: bool = False
+    in_sample_support: float = -math.inf  # the joint fit's own, beside the cross-validated support
 
     @property
     def name(self) -> str:
@@ -148,6 +151,7 @@ class Score:
             "kind": self.kind,
             "physics": self.candidate.physics,
             "support": self.support,
+            "in_sample_support": self.in_sample_support,
             "refined": self.refined,
             "explained": 1.0 - b.chi2 / chi2_base if chi2_base > 0 else 0.0,
             "best": asdict(b),
@@ -233,23 +237,44 @@ def matches(comp: Comparison) -> bool:
     return comp.reduced <= match_level(comp)
 
 
+def cross_validated_chi2(score: Score, parts: int) -> float | None:
+    """Each recording predicted by the candidate's trial that fits the other recordings best (leave
+    one recording out), summed: what the candidate's numbers carry from one drop to the next. None
+    when no trial has every recording's chi^2."""
+    trials = [t for t in score.trials if len(t.parts) == parts and all(math.isfinite(c) for c in t.parts)]
+    if not trials:
+        return None
+    total = 0.0
+    for k in range(parts):
+        pick = min(trials, key=lambda t: sum(c for j, c in enumerate(t.parts) if j != k))
+        total += pick.parts[k]
+    return total
+
+
 def rank(scores: list[Score], current: Comparison) -> dict:
     """Supports (see the module docstring) and the decision: the verdict's kind, the candidate, the
-    candidates it cannot be told apart from, and the figures behind it."""
+    candidates it cannot be told apart from, and the figures behind it. With several recordings
+    (joint.py), the support is cross-validated: the chi^2 gained when each recording is predicted by
+    the trial best on the others, less the same k ln(N_eff); the joint fit's own is kept beside it."""
     finite = [s for s in scores if s.comparison is not None and math.isfinite(s.best.chi2)]
     best_chi2 = min([s.best.chi2 for s in finite] + [current.chi2])
     best_comp = min([s.comparison for s in finite] + [current], key=lambda c: c.chi2)
     n_eff = _effective_samples(best_comp)
     phi = max(1.0, best_chi2 / n_eff)
+    parts = len(getattr(current, "part_chi2", ()))
     for s in finite:
         k = len(s.candidate.parameters)
-        s.support = (current.chi2 - s.best.chi2) / phi - k * math.log(max(n_eff, 2.0))
+        penalty = k * math.log(max(n_eff, 2.0))
+        s.in_sample_support = (current.chi2 - s.best.chi2) / phi - penalty
+        cv = cross_validated_chi2(s, parts) if parts >= 2 else None
+        s.support = s.in_sample_support if cv is None else (current.chi2 - cv) / phi - penalty
     ranked = sorted(finite, key=lambda s: -s.support)
     info = {
         "dispersion": phi,
         "effective_samples": n_eff,
         "reduced_chi2": current.reduced,
         "ranking": [(s.name, s.support) for s in ranked],
+        "cross_validated": parts >= 2,
     }
     if not ranked or ranked[0].support < SUPPORT or matches(current):
         kind = "nothing" if matches(current) or current.reduced <= NOISE_MATCH else "unexplained"

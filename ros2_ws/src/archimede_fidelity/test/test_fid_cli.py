@@ -20,6 +20,9 @@ from archimede_fidelity.cli import main
         (["--out", "x", "--reference", "no/such/file.csv"], "cannot read recording"),
         (["--out", "x", "--calibration", "no/such/cal.csv"], "cannot read recording"),
         (["--out", "x", "--set", "s_structure.dampin=0.1"], "unknown key"),
+        (["--out", "x", "--also", "no/such/skewed.csv"], "--also/--also-calibration: cannot read recording"),
+        (["--out", "x", "--also-calibration", "cal.csv"], "--also-calibration: needs exactly one --also"),
+        (["--out", "x", "--also", "a.csv", "--holdout", "rest"], "--holdout: not with --also"),
         (["--candidates", "module_damping"], "--out: needed"),
         (["make-case", "--out", "x"], "--answers"),
         (["make-case", "--out", "x", "--answers", "x/inside"], "--answers: must lie outside --out"),
@@ -75,9 +78,17 @@ def test_make_case_writes_the_recordings_and_seals_the_answer_apart(tmp_path):
         "calibration.scenario.json",
         "calibration2.csv",
         "calibration2.scenario.json",
+        "calibration2_skewed.csv",
+        "calibration2_skewed.scenario.json",
+        "calibration_skewed.csv",
+        "calibration_skewed.scenario.json",
         "recording.csv",
         "recording.scenario.json",
+        "recording_skewed.csv",
+        "recording_skewed.scenario.json",
     ]
+    skewed = json.loads((case / "recording_skewed.scenario.json").read_text())
+    assert skewed["attitude"] == "skewed"
     answer = json.loads((answers / "c1.json").read_text())
     assert answer["effect"] == "damping" and answer["right"] == ["module_damping"]
     # nothing the diagnosis reads names the effect or its magnitude

@@ -1,0 +1,65 @@
+"""Several recordings of the same rig and change, diagnosed as one (archimede_fidelity.joint): each
+recording keeps its own set-up, shift and offsets, the physics is shared, and candidates are ranked
+by how well their numbers carry from one recording to the other."""
+
+import numpy as np
+import pytest
+
+from archimede_description import load_rover
+from archimede_fidelity import generator
+from archimede_fidelity.candidates import select
+from archimede_fidelity.diagnosis import run_diagnosis
+from archimede_fidelity.identify import Score, Trial, cross_validated_chi2
+
+ROVER = load_rover()
+
+
+def _score(name, parts):
+    cand = select([name])[0]
+    return Score(cand, [Trial({}, sum(p), 0.0, 0.0, tuple(p)) for p in parts])
+
+
+def test_a_look_alike_that_fits_each_recording_with_other_numbers_loses_on_cross_validation():
+    """In-sample the look-alike's best trial is better (26 against 30); but its numbers fitted on
+    one recording predict the other badly (25 each), the consistent candidate's do not (15 each)."""
+    consistent = _score("payload", [(15.0, 15.0), (40.0, 45.0)])
+    look_alike = _score("preload_scale", [(1.0, 25.0), (25.0, 1.0), (40.0, 40.0)])
+    assert look_alike.best.chi2 < consistent.best.chi2
+    assert cross_validated_chi2(consistent, 2) == pytest.approx(30.0)
+    assert cross_validated_chi2(look_alike, 2) == pytest.approx(50.0)
+    # a trial without every recording's chi^2 (one recording diagnosed) is not cross-validated
+    assert cross_validated_chi2(_score("payload", [(3.0,)]), 2) is None
+
+
+def _recording(effect, p, attitude, seed):
+    from archimede_sim.studies.scenarios import DROP_ATTITUDES
+
+    rng = np.random.default_rng(seed)
+    z, chi, psi = DROP_ATTITUDES[attitude]
+    nominal = {"G_z": z, "pitch": -chi, "roll": psi}
+    init = {k: v + rng.uniform(-generator.TOLERANCE[k], generator.TOLERANCE[k]) for k, v in nominal.items()}
+    t, ch = generator.simulate("own", effect, p, init, ROVER)
+    return generator.film(t, ch, rng, nominal, attitude)
+
+
+def test_a_payload_dropped_in_two_set_ups_is_named_from_both_with_each_its_own_set_up():
+    """A concealed payload dropped horizontal and skewed: diagnosed jointly, it is named, its mass
+    within 20 % with an interval around it, the support is the cross-validated one, and each
+    recording keeps its own filmed-point offsets (the generator draws them apart)."""
+    p = {"mass": 0.35, "dx": 0.03, "dy": -0.02, "dz": 0.02, "box": [0.1, 0.08, 0.04]}
+    flat, skewed = _recording("payload", p, "horizontal", 41), _recording("payload", p, "skewed", 42)
+    report = run_diagnosis(
+        flat, select(["payload", "preload_scale"]), rover=ROVER, rounds=1, budget=10, also=[(skewed, [])]
+    )
+    assert report["named"] == "payload", report["verdict"]
+    assert report["rounds"][0]["decision"]["cross_validated"]
+    fit = report["rounds"][0]["fit"]
+    assert fit["values"]["mass"] == pytest.approx(0.35, rel=0.2)
+    low, high = fit["intervals"]["mass"]
+    assert low < fit["values"]["mass"] < high
+    parts = report["final"]["recordings"]
+    assert len(parts) == 2 and report["settings"]["attitudes"] == ["horizontal", "skewed"]
+    left = [part["offsets"]["left_pin_z"]["value"] for part in parts]
+    assert abs(left[0] - left[1]) > 1e-3, left
+    # each recording fitted within its noise by the one set of numbers
+    assert all(part["reduced_chi2"] < 3.0 for part in parts), [part["reduced_chi2"] for part in parts]
