@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -54,18 +54,6 @@ class JointSetting:
         floors = [s.floor for s in self.parts if s.floor is not None]
         return float(np.mean(floors)) if floors else None
 
-    @property
-    def window_end(self) -> float:
-        return self.parts[0].window_end
-
-    @property
-    def holdout_from(self) -> float | None:
-        return None
-
-    @property
-    def recording(self):
-        return self.parts[0].recording
-
     def locate(self, comp: JointComparison):
         """Where the first recording differs (the report's location; the others are in summary)."""
         return self.parts[0].locate(comp.parts[0])
@@ -81,7 +69,6 @@ class JointSetting:
 class JointComparison:
     setting: JointSetting
     parts: list[Comparison]
-    raw: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def chi2(self) -> float:
@@ -102,10 +89,6 @@ class JointComparison:
     @property
     def shift(self) -> float:
         return self.parts[0].shift
-
-    @property
-    def t_sim(self):
-        return self.parts[0].t_sim
 
     @property
     def holdout_chi2(self) -> float | None:
@@ -174,9 +157,6 @@ class JointEvaluator(identify.Evaluator):
         self.parts = parts
         self._part_slopes: tuple[Variant | None, list[tuple[Nuisance, ...]]] = (None, [])
 
-    def nuisances(self) -> tuple[Nuisance, ...]:
-        return ()
-
     def part_nuisances(self) -> list[tuple[Nuisance, ...]]:
         if self._part_slopes[0] is not self.base:
             start = time.perf_counter()
@@ -198,7 +178,7 @@ class JointEvaluator(identify.Evaluator):
                 self.runs += 1
                 self.wall_s += time.perf_counter() - start
             comps.append(part.setting.compare_run(t, raw, nuis) if nuis else part.setting.compare_run(t, raw))
-        joint = JointComparison(self.setting, comps, comps[0].raw)
+        joint = JointComparison(self.setting, comps)
         self.samples = joint.n
         return joint
 

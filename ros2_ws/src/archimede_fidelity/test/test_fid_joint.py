@@ -49,7 +49,7 @@ def test_a_payload_dropped_in_two_set_ups_is_named_from_both_with_each_its_own_s
     p = {"mass": 0.35, "dx": 0.03, "dy": -0.02, "dz": 0.02, "box": [0.1, 0.08, 0.04]}
     flat, skewed = _recording("payload", p, "horizontal", 41), _recording("payload", p, "skewed", 42)
     report = run_diagnosis(
-        flat, select(["payload", "preload_scale"]), rover=ROVER, rounds=1, budget=10, also=[(skewed, [])]
+        flat, select(["payload", "preload_scale"]), rover=ROVER, rounds=1, budget=6, also=[(skewed, [])]
     )
     assert report["named"] == "payload", report["verdict"]
     assert report["rounds"][0]["decision"]["cross_validated"]
@@ -63,3 +63,15 @@ def test_a_payload_dropped_in_two_set_ups_is_named_from_both_with_each_its_own_s
     assert abs(left[0] - left[1]) > 1e-3, left
     # each recording fitted within its noise by the one set of numbers
     assert all(part["reduced_chi2"] < 3.0 for part in parts), [part["reduced_chi2"] for part in parts]
+
+
+def test_a_difference_no_candidate_explains_is_shown_per_recording():
+    """A heavy payload diagnosed jointly with a catalog that lacks anything like it: not explained,
+    and what is left is shown for each recording, named by its number."""
+    p = {"mass": 0.5, "dx": 0.0, "dy": 0.0, "dz": 0.02, "box": [0.1, 0.08, 0.04]}
+    flat, skewed = _recording("payload", p, "horizontal", 43), _recording("payload", p, "skewed", 44)
+    report = run_diagnosis(
+        flat, select(["steer_hub_compliance"]), rover=ROVER, rounds=1, budget=4, also=[(skewed, [])]
+    )
+    assert report["verdict"].startswith("not explained by the catalog"), report["verdict"]
+    assert "#1 left_pin_z" in report["verdict"] and "#2 left_pin_z" in report["verdict"], report["verdict"]
