@@ -27,7 +27,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from archimede_description.arguments import UsageError, overridden_rover
+from archimede_description.arguments import UsageError, integer, overridden_rover
 from archimede_description.outputs import write_json
 from archimede_sim.studies.reference import default_reference
 
@@ -142,7 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--simulator", choices=("own", "mujoco"), default="mujoco", help="make-case: which simulator"
     )
     p.add_argument("--effect", help="make-case: the concealed effect (default: drawn from the seed)")
-    p.add_argument("--seed", type=int, default=0, help="make-case: seed (default 0)")
+    p.add_argument("--seed", type=integer("--seed", low=0, high=2**63 - 1), default=0,
+                   help="make-case: seed, a whole number from 0 (default 0)")
     p.add_argument("--name", default="case", help="make-case: the case's name (default 'case')")
     return p
 

@@ -31,6 +31,8 @@ from archimede_fidelity.cli import main
             "--effect: 'cable' is not one the own simulator has",
         ),
         (["make-case", "--out", "x", "--answers", "a", "--name", "../up"], "--name"),
+        (["make-case", "--out", "x", "--answers", "a", "--seed", "-5"], "--seed must not be negative"),
+        (["make-drive-case", "--out", "x", "--answers", "a", "--seed", "9" * 400], "--seed must be a whole"),
     ],
 )
 def test_bad_arguments_fail_naming_them(argv, named, capsys, tmp_path, monkeypatch):
