@@ -23,7 +23,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from archimede_bringup.cli import SUBCOMMANDS
+from archimede_bringup.cli import FIDELITY, SUBCOMMANDS
 from archimede_bringup.cli import main as archimede
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,6 +36,11 @@ HOSTILE = ["1e308", "-1e308", "1.8e308", "inf", "-inf", "nan", "NaN", "infinity"
            ".", "+", "1,5", "1e308,1e308", "1-99999999999999999999", "\x00", "\udcff", "🚀"]
 
 
+# Every command line a user types: the dispatcher's subcommands, and `sim fidelity` (the fidelity
+# package's own parser, which `sim` hands over to).
+COMMANDS = {name: module for name, (module, _) in SUBCOMMANDS.items()} | {"sim fidelity": FIDELITY[0]}
+
+
 class _Captured(Exception):
     def __init__(self, parser):
         self.parser = parser
@@ -43,7 +48,7 @@ class _Captured(Exception):
 
 def _capture(name: str) -> argparse.ArgumentParser:
     """The parser subcommand `name` builds, taken from its first parse_args call."""
-    module = importlib.import_module(SUBCOMMANDS[name][0])
+    module = importlib.import_module(COMMANDS[name])
 
     def grab(self, *args, **kwargs):
         raise _Captured(self)
@@ -70,7 +75,7 @@ def _typed_actions(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
 
 def _options(pending_fail: bool):
     out = []
-    for name in SUBCOMMANDS:
+    for name in COMMANDS:
         for path, action in _typed_actions(_capture(name)):
             flag = next((o for o in action.option_strings if o.startswith("--")),
                         action.option_strings[0] if action.option_strings else action.dest)
@@ -158,7 +163,7 @@ def test_a_refused_value_is_a_usage_error_naming_the_option(name, path, action):
     flag = next((o for o in action.option_strings if o.startswith("--")), None) or (
         action.option_strings[0] if action.option_strings else None)
     for text in refused:
-        argv = [name, *path, f"{flag}={text}"] if flag else [name, *path, "--", text]
+        argv = [*name.split(), *path, f"{flag}={text}" if flag else "--", *([] if flag else [text])]
         code, err = _in_process(argv)
         lines = err.strip().splitlines()
         assert code == 2, (argv, err)

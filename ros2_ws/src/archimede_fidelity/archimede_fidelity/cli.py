@@ -27,40 +27,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from archimede_description.arguments import UsageError, integer, overridden_rover
+from archimede_description.arguments import UsageError, finite_number, integer, overridden_rover
 from archimede_description.outputs import write_json
 from archimede_sim.studies.reference import default_reference
-
-
-def _positive_int(name: str):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: must be a whole number, got {text[:40]!r}") from None
-        if not 1 <= value <= 1000:
-            raise argparse.ArgumentTypeError(f"{name}: must be between 1 and 1000, got {text[:40]}")
-        return value
-
-    return parse
-
-
-def _rounds(text: str) -> int:
-    if text.strip() == "0":
-        return 0
-    return _positive_int("--calibration-rounds")(text)
-
-
-def _duration(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--duration: must be a number of seconds, got {text[:40]!r}"
-        ) from None
-    if not 0.3 <= value <= 5.0:
-        raise argparse.ArgumentTypeError(f"--duration: must be between 0.3 and 5 s, got {text[:40]}")
-    return value
 
 
 def _share(text: str) -> float:
@@ -103,18 +72,21 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         help="with one --also: a calibration drop in its set-up (give two for its floor)",
     )
-    p.add_argument("--calibration-rounds", type=_rounds, default=2,
+    p.add_argument("--calibration-rounds", type=integer("--calibration-rounds", low=0, high=1000), default=2,
                    help="rounds of re-tuning the model's numbers on the first calibration (default 2; 0: "
                         "only its discrepancy)")
     p.add_argument("--candidates", help=f"comma-separated candidates (default all: {', '.join(CANDIDATES)})")
-    p.add_argument("--rounds", type=_positive_int("--rounds"), default=3, help="rounds (default 3)")
-    p.add_argument("--budget", type=_positive_int("--budget"), default=30, help="runs per fit (default 30)")
+    p.add_argument("--rounds", type=integer("--rounds", low=1, high=1000), default=3,
+                   help="rounds (default 3)")
+    p.add_argument("--budget", type=integer("--budget", low=1, high=1000), default=30,
+                   help="runs per fit (default 30)")
     p.add_argument(
         "--holdout",
         choices=("rebound", "settling", "rest"),
         help="hold the recording out of every fit from this phase on",
     )
-    p.add_argument("--duration", type=_duration, default=1.0, help="simulated time after the release [s]")
+    p.add_argument("--duration", type=finite_number("--duration", low=0.3, high=5.0, unit="s"), default=1.0,
+                   help="simulated time after the release [s]")
     p.add_argument("--drive", type=Path, help="a drive recording (.mcap) to diagnose instead of a drop")
     p.add_argument("--resim", type=Path,
                    help="with --drive: its re-simulation's folder (`archimede resim --out DIR`): the "
