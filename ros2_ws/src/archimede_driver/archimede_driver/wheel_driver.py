@@ -351,7 +351,8 @@ class WheelDriver:
                 self._send_cycle(now)
             # Bus-bound, the next cycle's goals are queued now and leave with the same read the
             # moment this reply is in (unless the motors answering changed: then a fresh request).
-            again = self._bus_bound and self._read_ids == tuple(self._responding_ids())
+            ids = tuple(self._responding_ids())
+            again = ids == self._read_ids and self._bus_bound(ids)
             if again:
                 self._write_goals(now)
             got = self._take_state(again=again)
@@ -408,10 +409,8 @@ class WheelDriver:
     def _responding_ids(self) -> list[int]:
         return [j.motor_id for j in self.joints if self.health[j.name].responding]
 
-    @property
-    def _bus_bound(self) -> bool:
-        """Asked for more cycles than the wire carries: keep a request in flight."""
-        ids = tuple(self._responding_ids())
+    def _bus_bound(self, ids: tuple[int, ...]) -> bool:
+        """Asked for more cycles than the wire carries with `ids`: keep a request in flight."""
         if ids not in self._cycle_s:
             self._cycle_s[ids] = cycle_wire_s(ids, self.config.baudrate, self.config.fast_read)
         return bool(ids) and 1.0 / self.config.rate_hz < self._cycle_s[ids]

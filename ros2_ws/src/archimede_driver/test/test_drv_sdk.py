@@ -2,8 +2,6 @@
 
 import os
 import select
-import subprocess
-import sys
 import time
 import tty
 
@@ -17,24 +15,11 @@ POS, LED = ct.reg("present_position"), ct.reg("led")
 
 
 @pytest.fixture
-def sdk_port(tmp_path):
-    """`archimede fakebus` as a user starts it, in its own processes: the SDK polls the port in a
-    busy loop, and a responder thread in this process would wait behind it for the interpreter."""
-    link = tmp_path / "opencr"
-    bus = subprocess.Popen([sys.executable, "-m", "archimede_driver.fakebus_cli", "--link", str(link)],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        deadline = time.monotonic() + 30
-        while not link.exists() and bus.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert link.exists(), bus.stdout.read() if bus.poll() is not None else "no link in 30 s"
-        port = sdk.PortHandler(str(link))
-        assert port.openPort() and port.setBaudRate(1_000_000)
-        yield port, sdk.PacketHandler(2.0)
-        port.closePort()
-    finally:
-        bus.terminate()
-        bus.wait(timeout=10)
+def sdk_port(fakebus_link):
+    port = sdk.PortHandler(str(fakebus_link))
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    yield port, sdk.PacketHandler(2.0)
+    port.closePort()
 
 
 def test_sdk_ping_read_write(sdk_port):

@@ -1,7 +1,5 @@
 """The wheel driver against the fake bus over a real pseudo-terminal: setup, cycle, faults."""
 
-import subprocess
-import sys
 import time
 
 import pytest
@@ -32,25 +30,12 @@ def bench(tmp_path):
 
 
 @pytest.fixture
-def bus_bound(tmp_path):
-    """A driver asked for more cycles a second than the wire carries (1000 Hz: about 290 fit),
-    against `archimede fakebus` in its own processes as a user runs it (a responder thread in this
-    process would wait behind the driver's busy loop for the interpreter)."""
-    link = tmp_path / "opencr"
-    bus = subprocess.Popen([sys.executable, "-m", "archimede_driver.fakebus_cli", "--link", str(link)],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        deadline = time.monotonic() + 30
-        while not link.exists() and bus.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert link.exists(), bus.stdout.read() if bus.poll() is not None else "no link in 30 s"
-        driver = WheelDriver(ROVER, DriverConfig(port=str(link), baudrate=ROVER.motors.baudrate,
-                                                 margin=MARGIN, rate_hz=1000))
-        yield driver
-        driver.shutdown()
-    finally:
-        bus.terminate()
-        bus.wait(timeout=10)
+def bus_bound(fakebus_link):
+    """A driver asked for more cycles a second than the wire carries (1000 Hz: about 290 fit)."""
+    driver = WheelDriver(ROVER, DriverConfig(port=str(fakebus_link), baudrate=ROVER.motors.baudrate,
+                                             margin=MARGIN, rate_hz=1000))
+    yield driver
+    driver.shutdown()
 
 
 def cycle(driver, seconds, command=True, period=0.01):
