@@ -161,6 +161,67 @@ def test_a_hardware_error_is_reported_and_the_motor_rebooted(peer):
     assert peer.spin_until(rebooted, 10)
 
 
+def _fifo_granted_here() -> bool:
+    """Whether this machine grants SCHED_FIFO to a process like ours (asked in a throwaway child)."""
+    probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0
+
+
+def _threads_at(pid: int) -> list[tuple[int, int]]:
+    """(policy, priority) of every thread of process `pid`, as the kernel has them."""
+    import os
+    from pathlib import Path
+
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        tid = int(task.name)
+        out.append((os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority))
+    return out
+
+
+def _children(pid: int) -> list[int]:
+    from pathlib import Path
+
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # gone meanwhile
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def test_the_bus_cycle_and_the_responder_run_at_their_shipped_priorities(stack, peer):
+    """As shipped, the driver's cycle (its executor's thread) and the fake bus's answering thread run
+    under SCHED_FIFO where the machine grants it, the responder above the driver; where it refuses,
+    the diagnostics say so and the rest of this module shows the stack drives anyway."""
+    import os
+
+    from archimede_description import load_rover
+    from archimede_driver.parameters import driver_parameters
+    from archimede_driver.scheduling import RESPONDER_PRIORITY
+
+    shipped = driver_parameters(load_rover()).defaults()["thread_priority"]
+    assert peer.spin_until(lambda: len(peer.got["diag"]) >= 1, 5)
+    bus_status = next(s for s in peer.got["diag"][-1].status if s.name == "driver: bus")
+    said = {kv.key: kv.value for kv in bus_status.values}["scheduling"]
+    responders = _children(stack["bus"].pid)  # the responder process the fake bus started
+    assert len(responders) == 1
+    if not _fifo_granted_here():
+        assert "refused" in said
+        assert all(policy == os.SCHED_OTHER for policy, _ in _threads_at(stack["node"].pid))
+        return
+    assert said == f"SCHED_FIFO priority {shipped}"
+    assert (os.SCHED_FIFO, shipped) in _threads_at(stack["node"].pid)
+    main_thread = stack["node"].pid  # the one the executor spins in
+    assert os.sched_getscheduler(main_thread) == os.SCHED_FIFO
+    assert os.sched_getparam(main_thread).sched_priority == shipped
+    assert (os.SCHED_FIFO, RESPONDER_PRIORITY) in _threads_at(responders[0])
+    assert RESPONDER_PRIORITY > shipped
+
+
 def test_stopping_the_node_turns_torque_off(stack, peer):
     node = stack["node"]
     node.terminate()

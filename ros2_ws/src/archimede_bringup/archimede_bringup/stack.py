@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from archimede_driver.scheduling import RESPONDER_PRIORITY
 from archimede_sim.plant.engine import LOCKSTEP_S
 
 LINK = "{link}"  # the bus's pseudo-terminal link: a path of the launch's own (launcher.bus_link)
@@ -52,8 +53,9 @@ def _driver(port: str, **extra) -> ProcessSpec:
 PROFILES: dict[str, tuple[ProcessSpec, ...]] = {
     # Fake OpenCR bus on a pseudo-terminal, the real driver on it, and the kinematics.
     "fake": (
-        ProcessSpec("fakebus", "archimede_driver", "fakebus", options={"link": LINK, "realtime": False},
-                    ros=False, settle_s=30.0, ready=BUS_READY),
+        ProcessSpec("fakebus", "archimede_driver", "fakebus",
+                    options={"link": LINK, "priority": RESPONDER_PRIORITY}, ros=False, settle_s=30.0,
+                    ready=BUS_READY),
         _driver(LINK),
         _kinematics(),
     ),
@@ -63,7 +65,7 @@ PROFILES: dict[str, tuple[ProcessSpec, ...]] = {
     "sim": (
         ProcessSpec("sim", "archimede_sim", "sim_serve",
                     options={"link": LINK, "terrain": "flat", "x": 0.0, "y": 0.0, "lockstep": LOCKSTEP_S,
-                             "model": "", "realtime": False},
+                             "model": "", "priority": RESPONDER_PRIORITY},
                     ros=False, settle_s=90.0, ready=BUS_READY),
         _driver(LINK, use_sim_time=True),
         _kinematics(use_sim_time=True),

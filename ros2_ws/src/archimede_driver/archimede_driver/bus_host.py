@@ -15,6 +15,7 @@ import threading
 from collections.abc import Sequence
 
 from archimede_driver.motor_link import EngineRunner, MotorLink, couple
+from archimede_driver.scheduling import RESPONDER_PRIORITY, check_priority
 
 
 class BusHost:
@@ -24,12 +25,12 @@ class BusHost:
     the engine then steps in real time in a thread of this process until stop()."""
 
     def __init__(self, engine, ids: Sequence[int], baud: int, path: str, *, chunk: float,
-                 control: str | None = None, realtime: bool = False, name: str = "fakebus",
-                 lockstep: float = 0.0):
+                 control: str | None = None, priority: int = RESPONDER_PRIORITY, name: str = "fakebus",
+                 lockstep: float = 0.0, engine_priority: int = 0):
         self.engine, self.ids, self.baud, self.path = engine, list(ids), int(baud), str(path)
-        self.control, self.realtime, self.name = control, realtime, name
+        self.control, self.priority, self.name = control, check_priority(priority, "priority"), name
         self.link = MotorLink.create(len(self.ids))
-        self.runner = EngineRunner(engine, self.link, chunk, lockstep=lockstep)
+        self.runner = EngineRunner(engine, self.link, chunk, lockstep=lockstep, priority=engine_priority)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.responder: subprocess.Popen | None = None
@@ -38,11 +39,9 @@ class BusHost:
         couple(self.engine, self.link, self.engine.time, 0)  # present values before the first packet
         cmd = [sys.executable, "-m", "archimede_driver.fakebus_server", "--motors-fd", str(self.link.fd),
                "--link", self.path, "--ids", ",".join(map(str, self.ids)), "--baud", str(self.baud),
-               "--name", self.name]
+               "--name", self.name, "--priority", str(self.priority)]
         if self.control:
             cmd += ["--control", self.control]
-        if self.realtime:
-            cmd.append("--realtime")
         # A session of its own: kernels that share CPU time between sessions (autogroup) then never
         # charge it for the engine's appetite. It dies with this process (PR_SET_PDEATHSIG).
         self.responder = subprocess.Popen(cmd, pass_fds=(self.link.fd,), stdout=subprocess.PIPE,

@@ -14,12 +14,14 @@ import sys
 import threading
 
 from archimede_description import DescriptionError, load_rover
+from archimede_description.arguments import integer
 from archimede_driver import control_table as ct
 from archimede_driver.bus_host import BusHost, default_link
 from archimede_driver.fakebus_server import engine_chunk
 from archimede_driver.fault_control import parse_ids
 from archimede_driver.motor_engine import FreeShaftEngine
 from archimede_driver.motor_model import motor_limits
+from archimede_driver.scheduling import FIRMWARE_PRIORITY, MAX_PRIORITY, RESPONDER_PRIORITY
 
 
 def _baud(text: str) -> int:
@@ -41,8 +43,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baud", type=_baud, default=rover.motors.baudrate, help="bus baud rate (bit/s)")
     parser.add_argument("--ids", type=parse_ids, default=parse_ids("1-8"), help="motor ids, e.g. 1-8")
     parser.add_argument("--control", help="Unix datagram socket path for fault injection")
-    parser.add_argument("--realtime", action="store_true",
-                        help="ask for real-time scheduling of the responder (needs privileges)")
+    parser.add_argument("--priority", type=integer("--priority", low=0, high=MAX_PRIORITY),
+                        default=RESPONDER_PRIORITY,
+                        help=f"SCHED_FIFO priority of the responder, 0 for normal scheduling (default "
+                             f"{RESPONDER_PRIORITY}; refused without privileges, then normal)")
     args = parser.parse_args(argv)
     try:  # each motor as its role's model
         limits = motor_limits(rover, args.ids)
@@ -51,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     engine = FreeShaftEngine(limits, len(args.ids))
     host = BusHost(engine, args.ids, args.baud, args.link or default_link("fakebus"),
-                   chunk=engine_chunk(engine.physics_step), control=args.control, realtime=args.realtime)
+                   chunk=engine_chunk(engine.physics_step), control=args.control, priority=args.priority,
+                   engine_priority=FIRMWARE_PRIORITY if args.priority else 0)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

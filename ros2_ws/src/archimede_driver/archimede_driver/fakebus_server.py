@@ -32,9 +32,11 @@ import time
 import tty
 from pathlib import Path
 
+from archimede_description.arguments import integer
 from archimede_driver import protocol as p
 from archimede_driver.fakebus import FakeBus, wire_time
 from archimede_driver.motor_link import EngineRunner, MotorLink
+from archimede_driver.scheduling import MAX_PRIORITY, RESPONDER_PRIORITY, request_fifo
 
 IDLE_TICK = 5e-3  # s between refreshes of the present values (watchdogs, temperatures) on a quiet line
 SPIN_S = 60e-6  # s of a reply's wait spun rather than slept (about what a sleep overshoots)
@@ -66,16 +68,6 @@ def _wait_until(deadline: float) -> None:
 def engine_chunk(period: float) -> float:
     """Whole firmware periods adding up to at least ENGINE_CHUNK."""
     return max(1, math.ceil(ENGINE_CHUNK / period - 1e-9)) * period
-
-
-def try_realtime() -> bool:
-    """Ask for real-time scheduling of the calling thread (the motors are a separate computer on
-    the real rover). Needs privileges most users lack; refused quietly, the caller reports it."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-    except (OSError, AttributeError):
-        return False
-    return True
 
 
 class FakeBusServer:
@@ -289,7 +281,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ids", type=parse_ids, required=True)
     parser.add_argument("--baud", type=int, required=True)
     parser.add_argument("--control", help="Unix datagram socket for fault injection")
-    parser.add_argument("--realtime", action="store_true")
+    parser.add_argument("--priority", type=integer("--priority", low=0, high=MAX_PRIORITY),
+                        default=RESPONDER_PRIORITY, help="SCHED_FIFO priority of the responder (0: normal)")
     parser.add_argument("--name", default="fakebus", help="how to sign the start-up line")
     args = parser.parse_args(argv)
     _die_with_parent()
@@ -297,9 +290,7 @@ def main(argv: list[str] | None = None) -> int:
     bus = FakeBus(args.ids, args.baud, link=MotorLink.attach(args.motors_fd))
     server = FakeBusServer(bus, link=args.link)
     # Threads inherit the policy: asked for here, it covers the thread that answers.
-    scheduling = ""
-    if args.realtime:
-        scheduling = f" (real-time scheduling {'granted' if try_realtime() else 'refused'})"
+    scheduling = request_fifo(args.priority)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: server._stop.set())
     try:
@@ -314,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
         control.start()
     print(f"{args.name}: {len(args.ids)} motors ({', '.join(sorted({d.table.model for d in bus.devices}))}, "
           f"ids {args.ids}) at {args.baud} bit/s on {args.link}"
-          f" -> {server.device}{scheduling}", flush=True)
+          f" -> {server.device} ({scheduling.detail})", flush=True)
     while not server._stop.wait(0.5):
         if os.getppid() != parent:
             break

@@ -25,12 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from archimede_driver.motor_engine import INPUT_DTYPE, OUTPUT_DTYPE
+from archimede_driver.scheduling import check_priority, request_fifo
 
 SLOTS = 3
 EVENTS = ("reboot", "clear_turns")
 _HEADER = 8  # int64 words: inputs published, outputs published, motors; the rest spare
 MAX_LAG_S = 0.1  # s the motors' clock may trail real time before it is let fall behind for good
-ENGINE_NICE = 5  # the engine thread's niceness: on a busy machine the physics yields first
+ENGINE_NICE = 5  # a simulated rover's physics thread: on a busy machine it yields first
 
 
 FREE_RUN_AFTER_S = 0.5  # s of real time without a packet from the host: lockstep lets the engine run free
@@ -197,15 +198,21 @@ class EngineRunner:
     host that a busy machine holds back slows the motors' clock to its pace instead of finding, when
     it comes back, that the rover drove on unattended for a tenth of a second. A host silent for
     FREE_RUN_AFTER_S of real time (none yet, or stopped) lets the engine run free.
+
+    `priority` > 0 asks SCHED_FIFO for the thread (the fake bus's motors: their firmware is a
+    processor of its own that host load never slows; refused, it runs at normal priority); 0, a
+    simulated rover's physics, lowers its niceness so that on a busy machine it falls behind first.
     """
 
-    def __init__(self, engine, link: MotorLink, chunk: float, clock=time.monotonic, lockstep: float = 0.0):
+    def __init__(self, engine, link: MotorLink, chunk: float, clock=time.monotonic, lockstep: float = 0.0,
+                 priority: int = 0):
         if not chunk > 0.0:
             raise ValueError(f"chunk must be positive, got {chunk!r}")
         if not (lockstep == 0.0 or lockstep >= chunk):
             raise ValueError(f"lockstep must be 0 (off) or at least the chunk {chunk} s, got {lockstep!r}")
         self.engine, self.link, self.chunk, self._clock = engine, link, float(chunk), clock
         self.lockstep = float(lockstep)
+        self.priority = check_priority(priority)
         self.on_step = None  # called with the motors' clock after every chunk (from this thread)
         self.pacing = Pacing()
         self._inputs_seen = 0
@@ -217,11 +224,15 @@ class EngineRunner:
         return self._lock
 
     def run(self, stop: threading.Event) -> None:
-        """Step until `stop`. The thread first lowers its own priority (no privilege needed): when
-        the machine is busy, the processes that answer the bus and drive the rover go first and the
-        physics falls behind, which a stack on simulated time absorbs."""
-        with contextlib.suppress(OSError, AttributeError):
-            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), ENGINE_NICE)
+        """Step until `stop`, at the thread's scheduling first set as `priority` says: a simulated
+        rover's physics lowers its own (no privilege needed), so when the machine is busy the
+        processes that answer the bus and drive the rover go first and the physics falls behind,
+        which a stack on simulated time absorbs."""
+        if self.priority:
+            request_fifo(self.priority)
+        else:
+            with contextlib.suppress(OSError, AttributeError):
+                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), ENGINE_NICE)
         wall0 = self._clock()
         start = anchor = self.engine.time  # motor time the wall clock is measured from
         with self._lock:

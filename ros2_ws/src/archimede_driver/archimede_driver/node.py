@@ -17,6 +17,7 @@ from archimede_description import load_rover, topics
 from archimede_description.ros_parameters import declare
 from archimede_description.ros_shell import run_node
 from archimede_driver.parameters import driver_parameters
+from archimede_driver.scheduling import request_fifo
 from archimede_driver.wheel_driver import BusStatus, CommandError, DriverConfig, WheelDriver
 from archimede_msgs.msg import WheelCommands
 
@@ -60,6 +61,12 @@ class DriverNode(Node):
         self.create_timer(1.0 / self.config.rate_hz, self._cycle)
         self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self._last_message = ""
+        # The executor spins in this thread: the cycle's timer, and with it every bus transaction.
+        self.scheduling = request_fifo(params["thread_priority"])
+        if self.scheduling.granted or not self.scheduling.asked:
+            self.get_logger().info(f"bus cycle at {self.scheduling.detail}")
+        else:
+            self.get_logger().warning(f"bus cycle at {self.scheduling.detail}")
 
     def _now(self) -> float:
         return self._timing.now().nanoseconds * 1e-9
@@ -122,6 +129,7 @@ class DriverNode(Node):
             KeyValue(key="watchdog_trips", value=str(st.watchdog_trips)),
             KeyValue(key="late_replies", value=str(st.late_replies)),
             KeyValue(key="reply_margin_ms", value=f"{st.reply_margin * 1e3:.1f}"),
+            KeyValue(key="scheduling", value=self.scheduling.detail),
             KeyValue(key="motors_ok", value=str(sum(m.level == DiagnosticStatus.OK for m in motors))),
         ]
         array.status = [bus, *motors]

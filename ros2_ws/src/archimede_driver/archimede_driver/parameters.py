@@ -5,6 +5,7 @@ from __future__ import annotations
 from archimede_description.parameters import Param, ParameterTable
 from archimede_driver import control_table as ct
 from archimede_driver.client import DEFAULT_MARGIN
+from archimede_driver.scheduling import DRIVER_PRIORITY, MAX_PRIORITY
 from archimede_driver.wheel_driver import COMMAND_TIMEOUT, POLICIES
 
 
@@ -21,5 +22,8 @@ def driver_parameters(rover) -> ParameterTable:
               "(USB round trip and host scheduling)", bounds=(1e-4, 1.0)),
         Param("command_timeout", float, COMMAND_TIMEOUT, "seconds without a wheel command before the "
               "wheels are stopped", bounds=(0.01, 10.0)),
+        Param("thread_priority", int, DRIVER_PRIORITY, "SCHED_FIFO priority of the thread that runs the bus "
+              "cycle, 0 for normal scheduling (refused without privileges: a warning, then normal)",
+              bounds=(0, MAX_PRIORITY)),
     ))
 

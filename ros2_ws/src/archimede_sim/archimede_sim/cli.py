@@ -29,6 +29,7 @@ from archimede_description.arguments import (
 )
 from archimede_description.inputs import shown
 from archimede_description.outputs import output_folder, write_json
+from archimede_driver.scheduling import MAX_PRIORITY, RESPONDER_PRIORITY
 from archimede_sim.plant.engine import LOCKSTEP_S
 from archimede_sim.studies.reference import default_reference
 from archimede_sim.studies.run_files import write_run
@@ -157,8 +158,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="ground-truth and IMU publishing rate [Hz of real time] (default 50)")
     serve.add_argument("--clock-rate", type=positive_number("--clock-rate", high=1000.0, unit="Hz"),
                        default=200.0, help="/clock messages per second of simulated time (default 200)")
-    serve.add_argument("--realtime", action="store_true",
-                       help="ask for real-time scheduling of the bus's responder (needs privileges)")
+    serve.add_argument("--priority", type=integer("--priority", low=0, high=MAX_PRIORITY),
+                       default=RESPONDER_PRIORITY,
+                       help=f"SCHED_FIFO priority of the bus's responder, 0 for normal scheduling (default "
+                            f"{RESPONDER_PRIORITY}; refused without privileges, then normal)")
     serve.add_argument("--lockstep", type=non_negative_number("--lockstep", high=1.0, unit="s"),
                        default=LOCKSTEP_S,
                        help=f"the most simulated time the rover may run ahead of the driver's last packet "
@@ -222,7 +225,7 @@ def cmd_serve(args) -> int:
         raise UsageError(f"--lockstep must be 0 (off) or at least the engine's chunk, {chunk:g} s; got "
                          f"{args.lockstep:g}")
     host = BusHost(engine, engine.ids, engine.rover.motors.baudrate, link, chunk=chunk,
-                   realtime=args.realtime, name="sim serve", lockstep=args.lockstep)
+                   priority=args.priority, name="sim serve", lockstep=args.lockstep)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
