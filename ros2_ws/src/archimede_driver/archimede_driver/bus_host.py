@@ -14,7 +14,7 @@ import sys
 import threading
 from collections.abc import Sequence
 
-from archimede_driver.motor_link import EngineRunner, MotorLink, couple
+from archimede_driver.motor_link import ENGINE_NICE, EngineRunner, MotorLink, couple
 from archimede_driver.scheduling import RESPONDER_PRIORITY, check_priority
 
 
@@ -26,11 +26,13 @@ class BusHost:
 
     def __init__(self, engine, ids: Sequence[int], baud: int, path: str, *, chunk: float,
                  control: str | None = None, priority: int = RESPONDER_PRIORITY, name: str = "fakebus",
-                 lockstep: float = 0.0, engine_priority: int = 0):
+                 lockstep: float = 0.0, engine_priority: int = 0,
+                 engine_nice: int = ENGINE_NICE):
         self.engine, self.ids, self.baud, self.path = engine, list(ids), int(baud), str(path)
         self.control, self.priority, self.name = control, check_priority(priority, "priority"), name
         self.link = MotorLink.create(len(self.ids))
-        self.runner = EngineRunner(engine, self.link, chunk, lockstep=lockstep, priority=engine_priority)
+        self.runner = EngineRunner(engine, self.link, chunk, lockstep=lockstep, priority=engine_priority,
+                                   nice=engine_nice)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.responder: subprocess.Popen | None = None

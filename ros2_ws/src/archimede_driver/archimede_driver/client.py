@@ -85,6 +85,11 @@ class _SyncRead:
     ids: tuple[int, ...]
     fast: bool
 
+    @property
+    def what(self) -> str:
+        """How errors name this read."""
+        return f"{'fast ' if self.fast else ''}sync read {self.address}/{self.length}"
+
 
 class DynamixelClient:
     def __init__(
@@ -352,7 +357,7 @@ class DynamixelClient:
     @functools.lru_cache(maxsize=64)  # a cycle's read is the same request every time: built once
     def _sync_request(spec: _SyncRead) -> tuple:
         """_begin's arguments for a sync read: the frame, whose statuses, their bytes and size."""
-        what = f"{'fast ' if spec.fast else ''}sync read {spec.address}/{spec.length}"
+        what = spec.what
         frame = p.sync_read(spec.address, spec.length, spec.ids, fast=spec.fast)
         n = len(spec.ids)
         if spec.fast:  # one status from the broadcast id carries every motor's block
@@ -360,7 +365,6 @@ class DynamixelClient:
         return frame, spec.ids, (11 + spec.length) * n, what, spec.length
 
     def _sync_replies(self, spec: _SyncRead, outcome) -> dict[int, tuple[int, bytes]]:
-        what = f"{'fast ' if spec.fast else ''}sync read {spec.address}/{spec.length}"
         if not spec.fast:
             if isinstance(outcome, NoReply):
                 raise outcome
@@ -378,10 +382,10 @@ class DynamixelClient:
             self.timeouts.pop(p.BROADCAST_ID, None)
             for i in spec.ids:
                 self.timeouts[i] += 1
-            raise NoReply(spec.ids, what) from None
+            raise NoReply(spec.ids, spec.what) from None
         try:
             blocks = p.parse_fast_status(outcome[p.BROADCAST_ID], [spec.length] * len(spec.ids))
         except p.MalformedPacket as err:
             self.decoder.errors.append(err)
-            raise NoReply(spec.ids, what) from err
+            raise NoReply(spec.ids, spec.what) from err
         return {motor_id: (error, data) for motor_id, error, data in blocks if motor_id in spec.ids}

@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     engine = FreeShaftEngine(limits, len(args.ids))
     host = BusHost(engine, args.ids, args.baud, args.link or default_link("fakebus"),
                    chunk=engine_chunk(engine.physics_step), control=args.control, priority=args.priority,
-                   engine_priority=FIRMWARE_PRIORITY if args.priority else 0)
+                   engine_priority=FIRMWARE_PRIORITY if args.priority else 0, engine_nice=0)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

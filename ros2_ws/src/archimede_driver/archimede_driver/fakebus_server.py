@@ -117,7 +117,8 @@ class FakeBusServer:
         self._stop.clear()
         if self.bus.engine is not None:  # the bus's own engine: stepped beside us, never by us
             self._engine = self.bus.detach_engine()
-            self.runner = EngineRunner(self._engine, self.bus.link, engine_chunk(self._engine.physics_step))
+            self.runner = EngineRunner(self._engine, self.bus.link, engine_chunk(self._engine.physics_step),
+                                       nice=0)  # the motors' firmware: never behind other programs by choice
             self._threads.append(threading.Thread(target=self.runner.run, args=(self._stop,),
                                                   name="fakebus-physics", daemon=True))
         self._threads.append(threading.Thread(target=self._serve, name="fakebus", daemon=True))

@@ -200,19 +200,19 @@ class EngineRunner:
     FREE_RUN_AFTER_S of real time (none yet, or stopped) lets the engine run free.
 
     `priority` > 0 asks SCHED_FIFO for the thread (the fake bus's motors: their firmware is a
-    processor of its own that host load never slows; refused, it runs at normal priority); 0, a
-    simulated rover's physics, lowers its niceness so that on a busy machine it falls behind first.
+    processor of its own that host load never slows); without it (or refused) the thread runs at
+    `nice`: a simulated rover's physics at ENGINE_NICE, so that on a busy machine it falls behind first.
     """
 
     def __init__(self, engine, link: MotorLink, chunk: float, clock=time.monotonic, lockstep: float = 0.0,
-                 priority: int = 0):
+                 priority: int = 0, nice: int = ENGINE_NICE):
         if not chunk > 0.0:
             raise ValueError(f"chunk must be positive, got {chunk!r}")
         if not (lockstep == 0.0 or lockstep >= chunk):
             raise ValueError(f"lockstep must be 0 (off) or at least the chunk {chunk} s, got {lockstep!r}")
         self.engine, self.link, self.chunk, self._clock = engine, link, float(chunk), clock
         self.lockstep = float(lockstep)
-        self.priority = check_priority(priority)
+        self.priority, self.nice = check_priority(priority), int(nice)
         self.on_step = None  # called with the motors' clock after every chunk (from this thread)
         self.pacing = Pacing()
         self._inputs_seen = 0
@@ -224,15 +224,13 @@ class EngineRunner:
         return self._lock
 
     def run(self, stop: threading.Event) -> None:
-        """Step until `stop`, at the thread's scheduling first set as `priority` says: a simulated
+        """Step until `stop`, the thread first scheduled as `priority` and `nice` say: a simulated
         rover's physics lowers its own (no privilege needed), so when the machine is busy the
         processes that answer the bus and drive the rover go first and the physics falls behind,
         which a stack on simulated time absorbs."""
-        if self.priority:
-            request_fifo(self.priority)
-        else:
+        if not (self.priority and request_fifo(self.priority).granted) and self.nice:
             with contextlib.suppress(OSError, AttributeError):
-                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), ENGINE_NICE)
+                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), self.nice)
         wall0 = self._clock()
         start = anchor = self.engine.time  # motor time the wall clock is measured from
         with self._lock:
