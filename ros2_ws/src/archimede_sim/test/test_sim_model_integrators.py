@@ -30,7 +30,7 @@ def test_left_pin_follows_the_reference(reference, integrator, tolerance):
     assert result.sim_s == pytest.approx(DURATION) and result.t[-1] == pytest.approx(DURATION)
 
 
-ROSENBROCK_W = ("rosenbrock2", "ros34pw2")
+ROSENBROCK_W = ("rosenbrock2", "ros34pw2", "rosenbrock4")
 
 
 @pytest.mark.parametrize("integrator", ROSENBROCK_W)
@@ -75,6 +75,39 @@ def test_the_authors_configuration_runs_at_its_own_tolerances():
     assert result.info["accepted_steps"] < 0.8 * tighter.info["accepted_steps"]
     extended = run_drop(authors_config=True, extensions=(steer_hub_compliance(),), duration=0.01)
     assert (extended.rtol, extended.atol) == (rtol, atol)
+
+
+def test_rosenbrock4_lands_the_authors_drops_in_half_the_evaluations():
+    """Van Veldhuizen's order-4 Rosenbrock method at its own authors' tolerances: both pins within
+    0.5 mm of the tight reference on both drops, in at most 0.55 x the model evaluations ROS34PW2
+    takes at its own (its last two stages share one evaluation, and it takes fewer steps)."""
+    from archimede_sim.studies.scenarios import AUTHORS_TOLERANCES
+
+    for attitude in ("horizontal", "skewed"):
+        reference = run_drop(attitude, authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
+        result = run_drop(attitude, authors_config=True, integrator="rosenbrock4")
+        assert (result.rtol, result.atol) == AUTHORS_TOLERANCES["rosenbrock4"]
+        for pin in ("Bl_z", "Br_z"):
+            assert np.max(np.abs(result.channels[pin] - reference.channels[pin])) < 5e-4
+        ros34 = run_drop(attitude, authors_config=True, integrator="ros34pw2")
+        assert result.info["rhs_evaluations"] < 0.55 * ros34.info["rhs_evaluations"]
+
+
+def test_rosenbrock4_converges_on_the_drop():
+    """Tighter tolerances take it onto the reference (the error control works); at tight tolerances the
+    partial Jacobian costs it its fourth order: 10 x tighter takes about 10^(1/2) x the steps, like a
+    second-order pair (docs/sim-model.md), not the 10^(1/4) it would take with the exact Jacobian."""
+    reference = run_drop(authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10, duration=DURATION)
+
+    def run(tol):
+        return run_drop(authors_config=True, integrator="rosenbrock4", duration=DURATION, rtol=tol,
+                        atol=0.1 * tol)
+
+    loose, tight = run(1e-5), run(1e-6)
+    assert 2.4 < tight.info["accepted_steps"] / loose.info["accepted_steps"] < 3.6
+    errors = [max(np.max(np.abs(r.channels[pin] - reference.channels[pin])) for pin in ("Bl_z", "Br_z"))
+              for r in (loose, tight)]
+    assert errors[1] < errors[0] < 1e-5
 
 
 def test_ros34pw2_is_third_order_on_the_model_with_its_partial_jacobian():

@@ -24,6 +24,12 @@ are a zero-order hold, so every integrator stops exactly at each period boundary
   bounds the step (free flight, rest, rolling on flat ground) it advances the period by one
   error-controlled ROS2 step instead, at half the cost (redone by ROS34PW2 if that misses the
   tolerance). The default of the runners, the command line and the sweeps.
+- "rosenbrock4": van Veldhuizen's four-stage Rosenbrock method of order 4 (Hairer and Wanner's
+  ros4 table), on the same iteration matrix, controller and period shortcut as "ros34pw2"; its last
+  two stages share one evaluation (three a step). Not a W-method: with the partial Jacobian its
+  order falls to about 2 at tight tolerances, but at loose ones, where the legs ring against their
+  preload stops in the authors' configuration, it lands within 0.5 mm in half ROS34PW2's evaluations
+  (scenarios.AUTHORS_TOLERANCES, docs/sim-model.md).
 - "rk4": fixed-step classic RK4 in C (explicit: the friction's stiffness needs 1e-5 s steps).
 
 Each is a row of TABLE: its C entry (or scipy's method), its default tolerances (rtol 1e-3, atol
@@ -66,6 +72,7 @@ TABLE = {i.name: i for i in (
     Integrator("implicit_euler", "am_period_implicit_euler", step=5e-5),
     Integrator("rosenbrock2", "am_period_rosenbrock2", (1e-3, 1e-4)),
     Integrator("ros34pw2", "am_period_ros34pw2", (1e-3, 3e-4)),
+    Integrator("rosenbrock4", "am_period_rosenbrock4", (1e-3, 3e-4)),
     Integrator("rk4", "am_period_rk4", step=1e-5),
 )}
 INTEGRATORS = tuple(TABLE)

@@ -37,8 +37,10 @@ AUTHORS_BOGIE_ANGLE = 0.0189
 # stops for half a second, and resolving that ringing is where the steps go: ROS34PW2 at the
 # nominal's (1e-3, 3e-4) lands within 0.06 mm of the reference, at these within 0.22 mm on both
 # pins over bench/bench_sim.py's tolerance neighbourhood, horizontal and skewed, in 0.65 x the steps
-# (docs/sim-model.md; an atol of 2e-3 is 0.9 mm off on the skewed drop).
-AUTHORS_TOLERANCES = {"ros34pw2": (5e-3, 1e-3)}
+# (docs/sim-model.md; an atol of 2e-3 is 0.9 mm off on the skewed drop). The order-4 "rosenbrock4"
+# is far more accurate per step on that ringing: at (0.1, 5e-3) within 0.35 mm on the same check, in
+# half ROS34PW2's model evaluations (an atol of 1.5e-2 is 0.6-1.3 mm off on the skewed drop).
+AUTHORS_TOLERANCES = {"ros34pw2": (5e-3, 1e-3), "rosenbrock4": (0.1, 5e-3)}
 OBSTACLE_SPEEDS = (0.34, 1.0, 2.0)   # m/s, the paper's case 2
 OBSTACLE_START_X = 0.0  # m: G starts here; the shipped obstacle's foot is at x = 0.8 m
 # m driven in the default duration: the rear right wheel leaves the obstacle's trailing foot

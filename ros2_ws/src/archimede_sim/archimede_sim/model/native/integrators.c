@@ -202,29 +202,57 @@ int am_rosenbrock2(am_sim *s, double *x, double t0, double t1, double *h, double
     return rosenbrock_adaptive(rosenbrock2_step, 2.0, s, x, t0, t1, h, rtol, atol, stats);
 }
 
-/* ROS34PW2 (Rang, Angermann 2005): a four-stage Rosenbrock-W method of order 3 for ANY W (so the
- * partial Jacobian costs no order), L-stable, stiffly accurate; embedded order 2. In the transformed
- * variables u_i = sum_j Gamma_ij k_j (no Jacobian-vector products):
+/* Four-stage Rosenbrock methods in the transformed variables u_i = sum_j Gamma_ij k_j (no
+ * Jacobian-vector products):
  *   (I - g J) u_i = g [f(y0 + sum_j At_ij u_j) + sum_j C_ij / h u_j],  g = gamma h,
- *   y1 = y0 + sum_j m_j u_j,
- * with At = A Gamma^-1, C = diag(1/gamma) - Gamma^-1, m = b Gamma^-1 computed from the published
- * A, Gamma, b, b^ (test_sim_model_integrators.py checks order 3 with a wrong Jacobian). Four
- * evaluations and one factorisation per step; the error estimate is filtered as in ROS2 (the
- * embedded method is not L-stable: R^(inf) = -0.48). */
-static const double RW_GAMMA = 4.3586652150845900e-01;
-static const double RW_AT[4][3] = {{0, 0, 0}, {2.0000000000000004e+00, 0, 0},
-                                   {1.4192173174557652e+00, -2.5923221167296980e-01, 0},
-                                   {4.1847604823191610e+00, -2.8519201735549600e-01, 2.2942803602790423e+00}};
-static const double RW_C[4][3] = {{0, 0, 0}, {-4.5885607205580840e+00, 0, 0},
-                                  {-4.1847604823191610e+00, 2.8519201735549600e-01, 0},
-                                  {-6.3681792001283600e+00, -6.7956209444668370e+00, 2.8700986043310550e+00}};
-static const double RW_ALPHA[4] = {0.0, 8.7173304301691801e-01, 7.3158995778885238e-01, 1.0};
-static const double RW_M[4] = {4.1847604823191630e+00, -2.8519201735549543e-01, 2.2942803602790423e+00, 1.0};
-static const double RW_E[4] = {2.7774994764797034e-01, -1.4032398951759986e+00, 1.7726301276675511e+00, 0.5};
+ *   y1 = y0 + sum_j m_j u_j,  error y1 - y1^ = sum_j e_j u_j,
+ * with At = A Gamma^-1, C = diag(1/gamma) - Gamma^-1, m = b Gamma^-1, e = (b - b^) Gamma^-1 from the
+ * published A, Gamma, b, b^. One factorisation a step; the error estimate is filtered as in ROS2.
+ * `reuse` marks a method whose last stage is evaluated where the third is (At's last two rows
+ * equal): three evaluations a step instead of four. */
+typedef struct {
+    double gamma, At[4][3], C[4][3], alpha[4], m[4], e[4];
+    int reuse;
+} rw4_tableau;
 
-static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x1, double *err)
+/* ROS34PW2 (Rang, Angermann 2005): a Rosenbrock-W method of order 3 for ANY W (so the partial
+ * Jacobian costs no order), L-stable, stiffly accurate; embedded order 2, R^(inf) = -0.48 (hence the
+ * filtered estimate). test_sim_model_integrators.py checks order 3 with the partial Jacobian. Four
+ * evaluations a step. */
+static const rw4_tableau ROS34PW2 = {
+    4.3586652150845900e-01,
+    {{0, 0, 0}, {2.0000000000000004e+00, 0, 0}, {1.4192173174557652e+00, -2.5923221167296980e-01, 0},
+     {4.1847604823191610e+00, -2.8519201735549600e-01, 2.2942803602790423e+00}},
+    {{0, 0, 0}, {-4.5885607205580840e+00, 0, 0}, {-4.1847604823191610e+00, 2.8519201735549600e-01, 0},
+     {-6.3681792001283600e+00, -6.7956209444668370e+00, 2.8700986043310550e+00}},
+    {0.0, 8.7173304301691801e-01, 7.3158995778885238e-01, 1.0},
+    {4.1847604823191630e+00, -2.8519201735549543e-01, 2.2942803602790423e+00, 1.0},
+    {2.7774994764797034e-01, -1.4032398951759986e+00, 1.7726301276675511e+00, 0.5},
+    0};
+
+/* Van Veldhuizen's D-stable method (1984; Hairer and Wanner II, Section IV.7, Table 7.2, as their
+ * ros4 code): a Kaps-Rentrop method of order 4 with an embedded order 3, gamma = 0.2257, A(89.5
+ * degrees)-stable, |R(inf)| = 0.24. Not a W-method: its order holds for the exact Jacobian, and the
+ * partial one here (the contact stiffness, dM/dq left out) costs order where those terms matter;
+ * measured on the model (test_sim_model_integrators.py) it still converges at 10^(1/4) the steps per
+ * decade of tolerance on the authors' drop. a3 = a4 and a43 = 0, so stages 3 and 4 share one
+ * evaluation: three a step. Coefficients from the construction of Table 7.2 (b3 = 0, alpha2 =
+ * 2 gamma, eq. 7.22 for alpha3, E4 = -1.355958941201148), transformed as above. */
+static const rw4_tableau VELDD4 = {
+    0.22570811482256822,
+    {{0, 0, 0}, {2.0, 0, 0}, {4.81223436269544, 4.578146956747843, 0},
+     {4.81223436269544, 4.578146956747843, 0}},
+    {{0, 0, 0}, {-5.333333333333334, 0, 0}, {6.1005296788482575, 1.8047367973784303, 0},
+     {-2.5405154566347545, -9.443746328915214, -1.988471753215991}},
+    {0.0, 0.45141622964513645, 0.8755928946018456, 0.8755928946018456},
+    {4.28933925465454, 5.036098482851416, 0.6085736420673902, 1.3559589412011464},
+    {2.175672787531755, 2.9509112225757397, -0.7859744544887424, -1.3559589412011483},
+    1};
+
+static inline int rw4_step(const rw4_tableau *c, am_sim *s, const double *x, double t, double h, double *x1,
+                           double *err)
 {
-    const double g = RW_GAMMA * h;
+    const double g = c->gamma * h;
     double Mn[NTRI], Kb[8], Mru[NDOF], rq[NDOF], d[NDOF], y[NX], fy[NX];
     am_lu lu[1];
     double U[4][NX];
@@ -235,17 +263,19 @@ static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x
             am_qdot(q, u, rq);
             for (int i = 0; i < NDOF; i++) Mru[i] = s->mf[NTRI + i] + s->Q[i];
         } else {
-            double c[3];
-            for (int j = 0; j < stage; j++) c[j] = RW_C[stage][j] / h;
-            for (int i = 0; i < NX; i++) {
-                double acc = x[i];
-                for (int j = 0; j < stage; j++) acc += RW_AT[stage][j] * U[j][i];
-                y[i] = acc;
+            double cc[3];
+            for (int j = 0; j < stage; j++) cc[j] = c->C[stage][j] / h;
+            if (!(c->reuse && stage == 3)) {
+                for (int i = 0; i < NX; i++) {
+                    double acc = x[i];
+                    for (int j = 0; j < stage; j++) acc += c->At[stage][j] * U[j][i];
+                    y[i] = acc;
+                }
+                if (!am_rhs(s, t + c->alpha[stage] * h, y, fy)) return 0;
             }
-            if (!am_rhs(s, t + RW_ALPHA[stage] * h, y, fy)) return 0;
             for (int i = 0; i < NX; i++) {
                 double acc = fy[i];
-                for (int j = 0; j < stage; j++) acc += c[j] * U[j][i];
+                for (int j = 0; j < stage; j++) acc += cc[j] * U[j][i];
                 if (i < NDOF) rq[i] = acc; else d[i - NDOF] = acc;
             }
             mass_times(Mn, d, Mru);
@@ -255,7 +285,7 @@ static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x
     }
     for (int i = 0; i < NX; i++) {
         double acc = x[i], e = 0.0;
-        for (int j = 0; j < 4; j++) { acc += RW_M[j] * U[j][i]; e += RW_E[j] * U[j][i]; }
+        for (int j = 0; j < 4; j++) { acc += c->m[j] * U[j][i]; e += c->e[j] * U[j][i]; }
         x1[i] = acc;
         if (i < NDOF) rq[i] = e; else d[i - NDOF] = e;
     }
@@ -264,12 +294,23 @@ static int rosw34_step(am_sim *s, const double *x, double t, double h, double *x
     return 1;
 }
 
-/* ROS34PW2 over [t0, t1], except where the control period rather than the error limits the step
- * (free flight, rest, rolling on flat ground: the carried step h[0] spans the whole period): there one
- * ROS2 step over the period, error-controlled to the same tolerance, does at half the cost; if it
- * misses the tolerance the period is redone by ROS34PW2. stats[2] counts the ROS2 periods. */
-int am_ros34pw2(am_sim *s, double *x, double t0, double t1, double *h, double rtol, double atol,
-                long *stats)
+static int ros34pw2_step(am_sim *s, const double *x, double t, double h, double *x1, double *err)
+{
+    return rw4_step(&ROS34PW2, s, x, t, h, x1, err);
+}
+
+static int veldd4_step(am_sim *s, const double *x, double t, double h, double *x1, double *err)
+{
+    return rw4_step(&VELDD4, s, x, t, h, x1, err);
+}
+
+/* A four-stage method over [t0, t1], except where the control period rather than the error limits
+ * the step (free flight, rest, rolling on flat ground: the carried step h[0] spans the whole period):
+ * there one ROS2 step over the period, error-controlled to the same tolerance, does at half the cost;
+ * if it misses the tolerance the period is redone by the four-stage method. stats[2] counts the ROS2
+ * periods. */
+static int four_stage_period(rosenbrock_step_fn step, double order, am_sim *s, double *x, double t0,
+                             double t1, double *h, double rtol, double atol, long *stats)
 {
     if (h[0] >= t1 - t0) {
         double x1[NX], e[NX];
@@ -280,7 +321,19 @@ int am_ros34pw2(am_sim *s, double *x, double t0, double t1, double *h, double rt
             return 1;
         }
     }
-    return rosenbrock_adaptive(rosw34_step, 3.0, s, x, t0, t1, h, rtol, atol, stats);
+    return rosenbrock_adaptive(step, order, s, x, t0, t1, h, rtol, atol, stats);
+}
+
+int am_ros34pw2(am_sim *s, double *x, double t0, double t1, double *h, double rtol, double atol,
+                long *stats)
+{
+    return four_stage_period(ros34pw2_step, 3.0, s, x, t0, t1, h, rtol, atol, stats);
+}
+
+int am_rosenbrock4(am_sim *s, double *x, double t0, double t1, double *h, double rtol, double atol,
+                   long *stats)
+{
+    return four_stage_period(veldd4_step, 4.0, s, x, t0, t1, h, rtol, atol, stats);
 }
 
 /* Dormand-Prince 5(4) with error control, from t0 to t1 exactly; *h carries the step size from
@@ -380,4 +433,9 @@ int am_period_rosenbrock2(am_sim *s, double *x, double t0, double t1, const am_s
 int am_period_ros34pw2(am_sim *s, double *x, double t0, double t1, const am_solver *c)
 {
     return am_ros34pw2(s, x, t0, t1, c->h, c->rtol, c->atol, c->stats);
+}
+
+int am_period_rosenbrock4(am_sim *s, double *x, double t0, double t1, const am_solver *c)
+{
+    return am_rosenbrock4(s, x, t0, t1, c->h, c->rtol, c->atol, c->stats);
 }
