@@ -26,10 +26,11 @@ from _results import publish
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
 REPO = Path(__file__).resolve().parent.parent
 SLOW = ("rk45", "radau", "rk4")  # run once
-# The simulator before issue 9 item 7's work (main at aff8d0c; the one before issue 9's first speed work,
-# dense solves and one tolerance pair for every configuration, is 6ffef6f). `against_previous` runs it
-# (its packages exported from git, in a process of their own, with their own defaults) beside the current one.
-BASELINE_REVISION = "aff8d0c"
+# The simulator before issue 9 item 7's fourth round (main at 8703e15; before the round's first, aff8d0c;
+# before issue 9's first speed work, dense solves and one tolerance pair for every configuration, 6ffef6f).
+# `against_previous` runs it (its packages exported from git, in a process of their own, with their own
+# defaults) beside the current one.
+BASELINE_REVISION = "8703e15"
 # Issue 9 item 7's target for every shipped configuration: this many times real time, both pins within
 # this much of the tight reference.
 TARGET_REAL_TIME_FACTOR = 10.0
@@ -176,14 +177,18 @@ def drop_integrators(out: dict):
     # against its own reference, on both pins.
     from archimede_sim.studies.scenarios import authors_tolerances
 
-    rtol, atol = authors_tolerances(DEFAULT_INTEGRATOR)
     for attitude in ("horizontal", "skewed"):
         authors_ref = run_drop(attitude, authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
-        runs = [run_drop(attitude, authors_config=True, rtol=rtol * a, atol=atol * b) for a in (0.7, 1.0, 1.4)
-                for b in (0.7, 1.0, 1.4)]
-        errors = [max(_max_deviation(r, authors_ref, pin) for pin in ("Bl_z", "Br_z")) for r in runs]
-        rows[f"authors_config_tolerance_neighbourhood_{attitude}"] = {
-            "rtol": rtol, "atol": atol, "pin_max_error_m": max(errors), "errors_m": errors}
+        for integrator, suffix in ((DEFAULT_INTEGRATOR, ""), ("rosenbrock4", "_rosenbrock4")):
+            rtol, atol = authors_tolerances(integrator)
+            runs = [run_drop(attitude, authors_config=True, integrator=integrator, rtol=rtol * a,
+                             atol=atol * b) for a in (0.7, 1.0, 1.4) for b in (0.7, 1.0, 1.4)]
+            errors = [max(_max_deviation(r, authors_ref, pin) for pin in ("Bl_z", "Br_z")) for r in runs]
+            rows[f"authors_config_tolerance_neighbourhood_{attitude}{suffix}"] = {
+                "integrator": integrator, "rtol": rtol, "atol": atol, "pin_max_error_m": max(errors),
+                "errors_m": errors,
+                "steps_centre": runs[4].info["accepted_steps"] + runs[4].info["rejected_steps"],
+                "rhs_evaluations_centre": runs[4].info["rhs_evaluations"]}
     out["drop_1s_horizontal"] = rows
 
 
@@ -214,7 +219,7 @@ _WORKER = """
 import json, sys, time
 sys.path.insert(0, sys.argv[1])
 import bench_sim
-runs = {name: run for name, run, _ in bench_sim._configurations()}
+runs = {name: run for name, run, _, _ in bench_sim._configurations()}
 for line in sys.stdin:
     r = runs[line.strip()]()
     print(json.dumps({"wall_s": r.wall_s, "sim_s": r.sim_s, "rtol": r.rtol, "atol": r.atol,
@@ -255,7 +260,9 @@ class _Previous:
 
 
 def _configurations():
-    """Each shipped configuration as (name, run(**solver), tight reference run, pins compared)."""
+    """Each shipped configuration as (name, run(**solver), tight reference run, the configuration the
+    previous revision runs beside it: its own name, or for an integrator it did not have, the shipped
+    configuration that integrator would replace)."""
     from archimede_sim.studies.scenarios import rest_state, run_drop, run_obstacle, simulate
     from archimede_sim.studies.terrain import Terrain
 
@@ -270,16 +277,25 @@ def _configurations():
         x0 = simulate(model, rest_state(model), 0.3, **kw).states[-1].copy()
         return simulate(model, x0, 1.0, drive_rate=0.2 / rover.geometry.wheel_radius, **kw)
 
+    def authors4(attitude):
+        """The authors' drop with rosenbrock4 at its authors' tolerances (scenarios.AUTHORS_TOLERANCES)."""
+        def run(**kw):
+            return run_drop(attitude, authors_config=True, **({"integrator": "rosenbrock4"} | kw))
+        return run
+
     tight = {"integrator": "dopri5", "rtol": 1e-8, "atol": 1e-10}
-    return [
+    configurations = [
         ("drop_horizontal_nominal", lambda **kw: run_drop(**kw), tight),
         ("drop_horizontal_authors", lambda **kw: run_drop(authors_config=True, **kw), tight),
+        ("drop_horizontal_authors_rosenbrock4", authors4("horizontal"), tight, "drop_horizontal_authors"),
         ("drop_skewed_nominal", lambda **kw: run_drop("skewed", **kw), tight),
         ("drop_skewed_authors", lambda **kw: run_drop("skewed", authors_config=True, **kw), tight),
+        ("drop_skewed_authors_rosenbrock4", authors4("skewed"), tight, "drop_skewed_authors"),
         ("obstacle_2mps", lambda **kw: run_obstacle(2.0, **kw),
          {"integrator": "dopri5", "rtol": 1e-7, "atol": 1e-9}),
         ("driving_flat_0.2mps", drive, tight),
     ]
+    return [c if len(c) == 4 else (*c, c[0]) for c in configurations]
 
 
 def _figures(results, reference) -> dict:
@@ -315,13 +331,13 @@ def against_previous(out: dict, revision: str = BASELINE_REVISION):
             out["against_previous"] = rows
             return
         try:
-            for name, run, tight in _configurations():
+            for name, run, tight, previous_name in _configurations():
                 reference = run(**tight)
                 now, then = [], []
                 try:
                     for _ in range(REPEATS):
                         now.append(run())
-                        then.append(previous.run(name))
+                        then.append(previous.run(previous_name))
                 except RuntimeError as exc:  # the previous revision has no such configuration
                     rows[name] = {"baseline_unavailable": str(exc)}
                     previous.close()
@@ -330,6 +346,7 @@ def against_previous(out: dict, revision: str = BASELINE_REVISION):
                 pairs = list(zip(now, then, strict=True))
                 current = _figures(now, reference)
                 rows[name] = {"current": current, "previous": _figures(then, reference),
+                              "previous_configuration": previous_name,
                               "sim_s": now[0].sim_s, "reference": tight,
                               "load_average": list(os.getloadavg()),
                               "current_meets_target": _meets_target(current),

@@ -232,10 +232,10 @@ static const rw4_tableau ROS34PW2 = {
 
 /* Van Veldhuizen's D-stable method (1984; Hairer and Wanner II, Section IV.7, Table 7.2, as their
  * ros4 code): a Kaps-Rentrop method of order 4 with an embedded order 3, gamma = 0.2257, A(89.5
- * degrees)-stable, |R(inf)| = 0.24. Not a W-method: its order holds for the exact Jacobian, and the
- * partial one here (the contact stiffness, dM/dq left out) costs order where those terms matter;
- * measured on the model (test_sim_model_integrators.py) it still converges at 10^(1/4) the steps per
- * decade of tolerance on the authors' drop. a3 = a4 and a43 = 0, so stages 3 and 4 share one
+ * degrees)-stable, |R(inf)| = 0.24. Not a W-method: its order holds for the exact Jacobian, and with
+ * the partial one here (the contact stiffness, dM/dq left out) it converges like an order-2 pair at
+ * tight tolerances (test_sim_model_integrators.py); at loose ones it follows the legs' ringing far
+ * better per step than ROS34PW2 (docs/sim-model.md). a3 = a4 and a43 = 0, so stages 3 and 4 share one
  * evaluation: three a step. Coefficients from the construction of Table 7.2 (b3 = 0, alpha2 =
  * 2 gamma, eq. 7.22 for alpha3, E4 = -1.355958941201148), transformed as above. */
 static const rw4_tableau VELDD4 = {
