@@ -29,7 +29,8 @@ are a zero-order hold, so every integrator stops exactly at each period boundary
   two stages share one evaluation (three a step). Not a W-method: with the partial Jacobian its
   order falls to about 2 at tight tolerances, but at loose ones, where the legs ring against their
   preload stops in the authors' configuration, it lands within 0.5 mm in half ROS34PW2's evaluations
-  (scenarios.AUTHORS_TOLERANCES, docs/sim-model.md).
+  (scenarios.AUTHORS_TOLERANCES, docs/sim-model.md). With friction on it is the slower choice (the
+  2 m/s obstacle: 2.5 x ROS34PW2's steps).
 - "rk4": fixed-step classic RK4 in C (explicit: the friction's stiffness needs 1e-5 s steps).
 
 Each is a row of TABLE: its C entry (or scipy's method), its default tolerances (rtol 1e-3, atol
