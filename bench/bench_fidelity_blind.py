@@ -1,11 +1,13 @@
 """The fidelity tool, proven blind: concealed-effect drops it has never seen, answers read last.
 
 Run: nice scripts/run.sh python bench/bench_fidelity_blind.py [--cases 32] [--workers 2] [--seed 7]
-     [--set-up fitted|fixed] [--recordings joint|one] [--out PATH]
+     [--set-up fitted|fixed] [--recordings joint|one] [--threads N] [--economy on|off] [--out PATH]
 (writes bench/results/fidelity_blind.json or PATH, prints it; about a minute per case per worker;
 --set-up fixed holds the release height and attitude where the recording puts them, as round 1 did,
 for a same-run comparison; --recordings one diagnoses the first set-up's recording alone, as rounds
-1-2 did, where the default diagnoses it jointly with the same rig's drop in the skewed set-up)
+1-2 did, where the default diagnoses it jointly with the same rig's drop in the skewed set-up;
+--workers 1 --threads 2 runs one diagnosis at a time with its two recordings' runs side by side,
+the time a user waits for one; --economy off: round 3's full joint grid and fits)
 
   1. makes the cases (archimede_fidelity.generator): half by the project's own simulator with effects
      written independently of the catalog, half by an independent MuJoCo rig (its own contact,
@@ -39,6 +41,8 @@ RESULTS = Path(__file__).resolve().parent / "results" / "fidelity_blind.json"
 ROUNDS, BUDGET = 2, 20
 FIT_SET_UP = True  # set by --set-up before the workers fork
 JOINT = True  # set by --recordings before the workers fork
+THREADS = 1  # set by --threads before the workers fork
+ECONOMY = True  # set by --economy before the workers fork
 
 
 # (effect, catalog candidate, parameter): how the answer's magnitude compares with the fitted one,
@@ -99,6 +103,8 @@ def _diagnose(case: str) -> dict:
             calibrations=cals,
             fit_set_up=FIT_SET_UP,
             also=also,
+            threads=THREADS,
+            economy=ECONOMY,
         )
     except Exception as exc:  # a failed diagnosis is a figure too, not a crash of the bench
         import traceback
@@ -162,13 +168,19 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--set-up", choices=("fitted", "fixed"), default="fitted")
     ap.add_argument("--recordings", choices=("joint", "one"), default="joint")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="a joint diagnosis's runs at the same time (default: 2 // workers, at least 1)")
+    ap.add_argument("--economy", choices=("on", "off"), default="on",
+                    help="off: round 3's full joint grid and fits, for a same-run comparison")
     ap.add_argument("--first", type=int, default=None,
                     help="diagnose only the plan's first N cases (a dev subset of the same plan)")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args()
-    global FIT_SET_UP, JOINT
+    global FIT_SET_UP, JOINT, THREADS, ECONOMY
     FIT_SET_UP = args.set_up == "fitted"
     JOINT = args.recordings == "joint"
+    THREADS = args.threads if args.threads is not None else max(1, 2 // args.workers)
+    ECONOMY = args.economy == "on"
     from archimede_description import load_rover
     from archimede_fidelity import candidates, diagnosis, generator, rig  # noqa: F401 - loaded before the workers fork
     from archimede_sim.model import extensions  # noqa: F401
@@ -264,6 +276,8 @@ def main() -> int:
         "set_up": args.set_up,
         "recordings": args.recordings,
         "first": args.first,
+        "threads": THREADS,
+        "economy": args.economy,
         "rounds": ROUNDS,
         "budget": BUDGET,
         "named_effect_accuracy": acc(effect_rows),

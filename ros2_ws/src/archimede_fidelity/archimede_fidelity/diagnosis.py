@@ -14,8 +14,10 @@ one; a free body keeps its attitude in free fall). Both, with their intervals, a
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -297,12 +299,15 @@ def run_diagnosis(
     progress: Callable[[str], None] | None = None,
     fit_set_up: bool = True,
     also: Sequence[tuple[Recording, Sequence[Recording]]] = (),
+    threads: int | None = None,
+    economy: bool = True,
 ) -> dict:
     """The whole diagnosis of `rec`; returns the report (plain data) with the comparisons kept
     under the private key "_comparisons" for plotting. With calibrations, the model is first
     calibrated on them (`calibration_rounds` rounds of re-tuning, then their discrepancy). With
     `also` (more recordings of the same rig and change, each with its own calibrations, e.g. another
-    attitude), every recording is diagnosed jointly (run_joint_diagnosis)."""
+    attitude), every recording is diagnosed jointly (run_joint_diagnosis, which `threads` and
+    `economy` are passed to)."""
     if also:
         if holdout:
             raise ValueError("holdout: not with several recordings (the others are what the fit did not see)")
@@ -318,6 +323,8 @@ def run_diagnosis(
             solver=solver,
             progress=progress,
             fit_set_up=fit_set_up,
+            threads=threads,
+            economy=economy,
         )
     start = time.perf_counter()
     gravity = rover.ground.gravity
@@ -416,6 +423,24 @@ def run_diagnosis(
     }
 
 
+# A joint diagnosis's economy (its runs multiply by the recordings): the grid screened on the first
+# recording, the JOINT_SCREEN best of each kind then on every recording; refinements and fits stop
+# once their simplex's chi^2 spread is below CONVERGED dispersions (half a unit of support); the
+# named candidate's fit goes on from its refinement with at most JOINT_POLISH runs.
+JOINT_SCREEN = 3
+CONVERGED = 0.5
+JOINT_POLISH = 8
+
+
+def _threads(threads: int | None, recordings: int) -> int:
+    """Runs of one trial at the same time: given, else one per recording up to the cores."""
+    if threads is not None:
+        if threads < 1:
+            raise ValueError(f"threads: must be at least 1, got {threads}")
+        return threads
+    return max(1, min(recordings, os.cpu_count() or 1))
+
+
 def _part(rec: Recording, cal: dict | None, *, gravity, duration, solver, base, fit_set_up) -> joint.Part:
     """One recording's own share of a joint diagnosis: its setting (with its calibration's
     discrepancy, noise and floor), its run from its own release, its set-up slopes."""
@@ -448,6 +473,8 @@ def run_joint_diagnosis(
     solver: dict | None = None,
     progress: Callable[[str], None] | None = None,
     fit_set_up: bool = True,
+    threads: int | None = None,
+    economy: bool = True,
 ) -> dict:
     """Several recordings of the same rig with the same change (each with its own calibration
     drops, in its own set-up), diagnosed as one (joint.py): one set of physical numbers, every
@@ -455,8 +482,12 @@ def run_joint_diagnosis(
     re-tuned jointly on every set-up's first calibration drop, then each recording gets the
     discrepancy and floor of its own set-up's calibrations. The report is run_diagnosis's, for the
     first recording where it has one recording's figures, with every recording's under
-    "recordings"."""
+    "recordings". `threads`: the recordings' runs of a trial at the same time (default: one per
+    recording, up to the cores; 1 when diagnoses already run side by side). `economy` (default):
+    the screening, convergence and polish above; False runs round 3's full joint grid and fits."""
     start = time.perf_counter()
+    threads = _threads(threads, len(recordings))
+    thrift = {"screen": JOINT_SCREEN, "converged": CONVERGED} if economy else {}
     gravity = rover.ground.gravity
     base = Variant(overrides=dict(overrides or {}))
     calibrated, fit_summary = Variant(), None
@@ -471,10 +502,11 @@ def run_joint_diagnosis(
             _part(c[0], None, **own)
             for _, c in with_cals
         ]
-        evaluator = joint.JointEvaluator(cal_parts, rover)
+        evaluator = joint.JointEvaluator(cal_parts, rover, threads)
         numbers = [c for c in CANDIDATES.values() if c.kind == "description"]
         _, done, closing = identify.improve(
-            evaluator, numbers, rounds=calibration_rounds, budget=15, progress=progress
+            evaluator, numbers, rounds=calibration_rounds, budget=15, progress=progress,
+            polish_budget=JOINT_POLISH if economy else None, **thrift,
         )
         calibrated = evaluator.base
         fit_summary = {
@@ -482,33 +514,39 @@ def run_joint_diagnosis(
             "adopted": {r.fit.candidate: r.fit.values for r in done if r.adopted},
             "runs": evaluator.runs,
         }
-    parts, cal_summaries = [], []
-    for rec, cals in recordings:
-        cal = None
-        if cals:
-            cal = calibration(
-                cals,
-                list(rec.channels),
-                gravity=gravity,
-                duration=duration,
-                overrides=base,
-                solver=solver,
-                calibrated=calibrated,
-                fit_set_up=fit_set_up,
-            )
-            cal_summaries.append(
-                {"recordings": cal["summaries"], "transfer_reduced_chi2": cal["transfers"],
-                 "floor": cal["floor"]}
-            )
-        else:
-            cal_summaries.append(None)
-        parts.append(
-            _part(rec, cal, **own)
+    def own_calibration(item):
+        rec, cals = item
+        if not cals:
+            return None
+        return calibration(
+            cals,
+            list(rec.channels),
+            gravity=gravity,
+            duration=duration,
+            overrides=base,
+            solver=solver,
+            calibrated=calibrated,
+            fit_set_up=fit_set_up,
         )
-    evaluator = joint.JointEvaluator(parts, rover)
+
+    if threads > 1:
+        with ThreadPoolExecutor(min(threads, len(recordings))) as pool:
+            own_cals = list(pool.map(own_calibration, recordings))
+    else:
+        own_cals = [own_calibration(item) for item in recordings]
+    parts, cal_summaries = [], []
+    for (rec, _), cal in zip(recordings, own_cals, strict=True):
+        cal_summaries.append(
+            {"recordings": cal["summaries"], "transfer_reduced_chi2": cal["transfers"], "floor": cal["floor"]}
+            if cal
+            else None
+        )
+        parts.append(_part(rec, cal, **own))
+    evaluator = joint.JointEvaluator(parts, rover, threads)
     evaluator.base = calibrated
     baseline, done, closing = identify.improve(
-        evaluator, candidates, rounds=rounds, budget=budget, progress=progress
+        evaluator, candidates, rounds=rounds, budget=budget, progress=progress,
+        polish_budget=JOINT_POLISH if economy else None, **thrift,
     )
     final, fitted = identify.outcome(baseline, done)
     first = next((r for r in done if r.adopted), None)
@@ -525,6 +563,8 @@ def run_joint_diagnosis(
             "budget": budget,
             "overrides": dict(overrides or {}),
             "calibrations": [[c.source for c in cals] for _, cals in recordings],
+            "threads": threads,
+            "economy": economy,
         },
         "noise": [s.sigma for s in settings],
         "alignment": [s.align for s in settings],

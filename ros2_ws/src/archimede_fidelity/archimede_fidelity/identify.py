@@ -131,6 +131,8 @@ class Score:
     support: float = -math.inf
     refined: bool = False
     in_sample_support: float = -math.inf  # the joint fit's own, beside the cross-validated support
+    screened: list[Trial] = field(default_factory=list)  # on the first recording alone (diagnose's screen)
+    screened_out: bool = False  # its screen was too far behind: never run on every recording
 
     @property
     def name(self) -> str:
@@ -142,6 +144,8 @@ class Score:
 
     @property
     def best(self) -> Trial:
+        if not self.trials:  # screened out
+            return Trial({}, math.inf, math.nan, 0.0)
         return min(self.trials, key=lambda tr: tr.chi2)
 
     def as_dict(self, chi2_base: float) -> dict:
@@ -153,9 +157,11 @@ class Score:
             "support": self.support,
             "in_sample_support": self.in_sample_support,
             "refined": self.refined,
-            "explained": 1.0 - b.chi2 / chi2_base if chi2_base > 0 else 0.0,
+            "explained": 1.0 - b.chi2 / chi2_base if chi2_base > 0 and math.isfinite(b.chi2) else 0.0,
             "best": asdict(b),
             "trials": [asdict(t) for t in self.trials],
+            **({"screened": [asdict(t) for t in self.screened], "screened_out": self.screened_out}
+               if self.screened else {}),
         }
 
 
@@ -163,27 +169,83 @@ def _fmt(values: dict[str, float]) -> str:
     return " ".join(f"{k}={v:.4g}" for k, v in values.items())
 
 
+def _screen(evaluator, candidates: list[Candidate], keep: int, progress) -> list[Score]:
+    """Every candidate's grid on the first recording alone; the `keep` best of each kind by it then
+    on every other recording too (their grid points completed), the rest screened out. Why: the
+    grid is most of a round's runs and most candidates are far behind on any one drop; the verdict
+    still rests on trials with every recording (the cross-validated support), now only of those
+    still in the running."""
+    scores, firsts = [], {}
+    for cand in candidates:
+        score = Score(cand, [])
+        for values in cand.scan_points():
+            tr, comp = evaluator.screen_trial(cand, values)
+            score.screened.append(tr)
+            firsts[(cand.name, tuple(values.items()))] = comp
+            if progress:
+                n1 = max(comp.n, 1) if comp is not None else 1
+                progress(f"screen {cand.name} {_fmt(values)}: #1 chi2/N {tr.chi2 / n1:.3g}")
+        scores.append(score)
+    for kind in ("extension", "description"):
+        ranked = sorted(
+            (s for s in scores if s.kind == kind), key=lambda s: min(t.chi2 for t in s.screened)
+        )
+        for k, score in enumerate(ranked):
+            if k >= keep or not math.isfinite(min(t.chi2 for t in score.screened)):
+                score.screened_out = True
+                continue
+            for tr1 in score.screened:
+                first = firsts[(score.name, tuple(tr1.values.items()))]
+                if first is None:
+                    score.trials.append(Trial(dict(tr1.values), math.inf, math.nan, tr1.wall_s))
+                    continue
+                tr, comp = evaluator.complete_trial(score.candidate, tr1.values, first)
+                score.trials.append(tr)
+                if comp is not None and (score.comparison is None or comp.chi2 < score.comparison.chi2):
+                    score.comparison = comp
+                if progress:
+                    n = max(evaluator.setting_n(), 1)
+                    progress(f"{score.name} {_fmt(tr1.values)}: chi2/N {tr.chi2 / n:.3g}")
+    return scores
+
+
 def diagnose(
     evaluator: Evaluator,
     candidates: list[Candidate],
     progress: Callable[[str], None] | None = None,
     refine_budget: int = REFINE_BUDGET,
+    screen: int | None = None,
+    converged: float | None = None,
 ) -> list[Score]:
     """Every candidate on its coarse grid, then the best REFINE_PER_KIND of each kind refined, so
     that a grid which misses a number the model has cannot make new physics look necessary (nor
-    the reverse)."""
-    scores = []
-    for cand in candidates:
-        score = Score(cand, [])
-        for values in cand.scan_points():
-            tr, comp = evaluator.trial(cand, values)
-            score.trials.append(tr)
-            if comp is not None and (score.comparison is None or comp.chi2 < score.comparison.chi2):
-                score.comparison = comp
-            if progress:
-                progress(f"{cand.name} {_fmt(values)}: chi2/N {tr.chi2 / max(evaluator.setting_n(), 1):.3g}")
-        scores.append(score)
+    the reverse). `screen` (several recordings, joint.JointEvaluator): the grid first on the first
+    recording alone, only the `screen` best of each kind on the others (_screen). `converged`: a
+    refinement stops once its simplex's chi^2 spread is below that many dispersions (a gain the
+    support, in dispersions, cannot tell from none)."""
+    if screen is not None and hasattr(evaluator, "screen_trial"):
+        scores = _screen(evaluator, candidates, screen, progress)
+    else:
+        scores = []
+        for cand in candidates:
+            score = Score(cand, [])
+            for values in cand.scan_points():
+                tr, comp = evaluator.trial(cand, values)
+                score.trials.append(tr)
+                if comp is not None and (score.comparison is None or comp.chi2 < score.comparison.chi2):
+                    score.comparison = comp
+                if progress:
+                    progress(
+                        f"{cand.name} {_fmt(values)}: chi2/N {tr.chi2 / max(evaluator.setting_n(), 1):.3g}"
+                    )
+            scores.append(score)
     base = evaluator.base_chi2
+    fatol = None
+    if converged is not None:
+        best = [s.comparison for s in scores if s.comparison is not None]
+        if best:
+            top = min(best, key=lambda c: c.chi2)
+            fatol = converged * max(1.0, top.chi2 / _effective_samples(top))
     for kind in ("extension", "description"):
         ranked = sorted(
             (s for s in scores if s.kind == kind and math.isfinite(s.best.chi2)), key=lambda s: s.best.chi2
@@ -200,7 +262,8 @@ def diagnose(
             ):
                 break
             result = fit(
-                evaluator, score.candidate, score.best.values, budget=refine_budget, progress=progress
+                evaluator, score.candidate, score.best.values, budget=refine_budget, progress=progress,
+                fatol=fatol,
             )
             score.trials.extend(result.history)
             score.refined = True
@@ -229,12 +292,41 @@ def _effective_samples(comp: Comparison) -> float:
 
 
 def match_level(comp: Comparison) -> float:
-    """chi^2/N at or below which the model matches: the noise's, or the calibrations' floor."""
+    """chi^2/N at or below which one recording's model matches: the noise's, or its calibrations'
+    floor."""
     return NOISE_MATCH * max(1.0, comp.setting.floor or 0.0)
 
 
+def recordings(comp: Comparison) -> list[Comparison]:
+    """The comparisons a verdict holds each to its own floor: every recording of a joint one
+    (joint.JointComparison.parts), else the comparison itself. Why: two set-ups' floors differ
+    (a skewed drop repeats worse than a horizontal one), and a joint chi^2/N against the mean of
+    the floors lets a change one recording shows plainly hide under the other's floor."""
+    return list(getattr(comp, "parts", None) or [comp])
+
+
 def matches(comp: Comparison) -> bool:
-    return comp.reduced <= match_level(comp)
+    """Every recording matches within its own noise or floor."""
+    return all(p.reduced <= match_level(p) for p in recordings(comp))
+
+
+def within_noise(comp: Comparison) -> bool:
+    return all(p.reduced <= NOISE_MATCH for p in recordings(comp))
+
+
+def left_unexplained(comp: Comparison) -> bool:
+    """Some recording is still above UNEXPLAINED times its own floor (RMS above twice the noise)."""
+    return any(p.reduced > UNEXPLAINED * max(1.0, p.setting.floor or 0.0) for p in recordings(comp))
+
+
+def match_text(comp: Comparison) -> str:
+    """The chi^2/N of each recording against the level it would match at."""
+    parts = recordings(comp)
+    if len(parts) == 1:
+        return f"chi^2/N {comp.reduced:.2f}, at most {match_level(comp):.2f}"
+    return "chi^2/N " + ", ".join(
+        f"{p.reduced:.2f} (recording {k + 1}, at most {match_level(p):.2f})" for k, p in enumerate(parts)
+    )
 
 
 def cross_validated_chi2(score: Score, parts: int) -> float | None:
@@ -277,7 +369,7 @@ def rank(scores: list[Score], current: Comparison) -> dict:
         "cross_validated": parts >= 2,
     }
     if not ranked or ranked[0].support < SUPPORT or matches(current):
-        kind = "nothing" if matches(current) or current.reduced <= NOISE_MATCH else "unexplained"
+        kind = "nothing" if matches(current) or within_noise(current) else "unexplained"
         return {**info, "verdict": kind, "candidate": None, "tied": []}
     top = ranked[0]
     tied = [s.name for s in ranked[1:] if top.support - s.support < max(TIE, RELATIVE_TIE * top.support)]
@@ -351,11 +443,14 @@ def fit(
     budget: int = 30,
     progress: Callable[[str], None] | None = None,
     simplex_step: float = 0.12,
+    fatol: float | None = None,
 ) -> FitResult:
     """Bounded Nelder-Mead on chi^2 over the unit cube of the candidate's ranges, from `start`, at
     most `budget` runs, the first simplex `simplex_step` wide in the cube. Why Nelder-Mead: each run
     is an adaptive-step simulation whose chi^2 has small steps in it as step sequences change, which
-    finite-difference gradients would chase."""
+    finite-difference gradients would chase. `fatol`: stop once the simplex's chi^2 spread is
+    below it and its points within CONVERGED_XATOL of each other (default: run out the budget
+    short of a 0.003 unit-cube simplex)."""
     from scipy.optimize import minimize
 
     if budget < 1:
@@ -387,8 +482,8 @@ def fit(
         bounds=[(0.0, 1.0)] * n,
         options={
             "maxfev": budget,
-            "xatol": 0.003,
-            "fatol": 1e-3,
+            "xatol": 0.003 if fatol is None else CONVERGED_XATOL,
+            "fatol": 1e-3 if fatol is None else fatol,
             "initial_simplex": np.clip(np.array(simplex), 0.0, 1.0),
         },
     )
@@ -469,8 +564,8 @@ def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
     by = {s.name: s for s in scores}
     if decision["verdict"] == "nothing":
         return (
-            f"nothing missing: the model matches within the noise (chi^2/N {current.reduced:.2f}, at most "
-            f"{match_level(current):.2f}); no candidate is supported"
+            f"nothing missing: the model matches within the noise ({match_text(current)}); "
+            "no candidate is supported"
         )
     if decision["verdict"] == "unexplained":
         best = decision["ranking"][0] if decision["ranking"] else ("none", 0.0)
@@ -500,6 +595,7 @@ def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
 
 
 POLISH_STEP = 0.03  # unit-cube width of the simplex a refined candidate's fit goes on with
+CONVERGED_XATOL = 0.02  # unit-cube spread of a converged simplex (two thirds of the intervals' step)
 
 
 def _predicts_worse(comp: Comparison, current: Comparison) -> bool:
@@ -519,15 +615,16 @@ def fit_order(scores: list[Score], current: Comparison, holdout_first: bool = Fa
 
 
 def _fit_chosen(evaluator, chosen: Score, current: Comparison, budget: int, polish_budget: int | None,
-                progress) -> FitResult:
+                progress, fatol: float | None = None) -> FitResult:
     """The round's fit of `chosen`: fresh, or (refined, with a polish budget) on from its refinement."""
     if polish_budget is None or not chosen.refined:
-        return fit(evaluator, chosen.candidate, chosen.best.values, budget=budget, progress=progress)
+        return fit(evaluator, chosen.candidate, chosen.best.values, budget=budget, progress=progress,
+                   fatol=fatol)
     if polish_budget < 1:
         return FitResult(chosen.name, dict(chosen.best.values), current.chi2, chosen.best.chi2, 0, 0.0, [],
                          chosen.comparison)
     return fit(evaluator, chosen.candidate, chosen.best.values, budget=polish_budget, progress=progress,
-               simplex_step=POLISH_STEP)
+               simplex_step=POLISH_STEP, fatol=fatol)
 
 
 def improve(
@@ -541,6 +638,8 @@ def improve(
     interval_fn: Callable | None = None,
     holdout_first: bool = False,
     polish_budget: int | None = None,
+    screen: int | None = None,
+    converged: float | None = None,
 ) -> tuple[Comparison, list[Round], str]:
     """Rounds of locate, diagnose, decide and fit, each adopting its verdict into the model the
     next round starts from (a greedy forward selection). Stops when the model matches within the
@@ -552,7 +651,8 @@ def improve(
     fitted only after those that do not (a candidate far ahead on the scan does not lose its round
     to one the held-out part then rejects). `polish_budget`: a candidate the diagnosis refined is
     fitted on from its refined best with a simplex POLISH_STEP wide and that many runs (0: its
-    refinement is its fit) instead of a fresh fit of `budget` runs."""
+    refinement is its fit) instead of a fresh fit of `budget` runs. `screen`, `converged`: as in
+    diagnose (the fits stop at the same convergence, in the round's dispersions)."""
     baseline = evaluator.compare()
     current = baseline
     done: list[Round] = []
@@ -567,7 +667,7 @@ def improve(
                     [],
                     {"verdict": "nothing", "candidate": None, "tied": [], "reduced_chi2": current.reduced},
                     f"nothing {'more ' if k else ''}missing: the model matches within the noise "
-                    f"(chi^2/N {current.reduced:.2f}, at most {match_level(current):.2f})",
+                    f"({match_text(current)})",
                 )
             )
             break
@@ -576,8 +676,9 @@ def improve(
         evaluator.base_chi2 = current.chi2
         if progress:
             progress(f"round {k + 1}: chi^2/N {current.reduced:.3g}; scanning {len(remaining)} candidates")
-        scores = diagnose(evaluator, remaining, progress, refine_budget)
+        scores = diagnose(evaluator, remaining, progress, refine_budget, screen, converged)
         decision = rank(scores, current)
+        fatol = None if converged is None else converged * decision["dispersion"]
         text = _text(decision, scores, current)
         if decision["candidate"] is None:
             if k and decision["verdict"] == "nothing":
@@ -588,7 +689,7 @@ def improve(
         # candidate is tried (at most HOLDOUT_TRIES): ranked by what the fit did not see.
         accepted, rejected, rejected_fits = None, [], []
         for chosen in fit_order(scores, current, holdout_first):
-            result = _fit_chosen(evaluator, chosen, current, budget, polish_budget, progress)
+            result = _fit_chosen(evaluator, chosen, current, budget, polish_budget, progress, fatol)
             if result.comparison is None or (
                 chosen.comparison is not None and chosen.comparison.chi2 < result.chi2_after
             ):
@@ -623,7 +724,7 @@ def improve(
         evaluator.base = evaluator.variant(chosen.candidate, result.values)
         current = result.comparison
         remaining = [c for c in remaining if c.name != chosen.name]
-    if current.reduced > UNEXPLAINED * max(1.0, current.setting.floor or 0.0):
+    if left_unexplained(current):
         rows = [r for r in current.phase_errors() if r.get("fitted", True)]
         worst = max(rows, key=lambda r: r["share"])
         closing = (

@@ -19,8 +19,10 @@ fitted_mask per channel, phase_errors, rms_text, summary), its channels named "#
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,7 +39,8 @@ def _key(k: int, channel: str) -> str:
 @dataclass(frozen=True)
 class JointSetting:
     """The settings of every recording, as one for identify: channels and sigma by "#k channel",
-    the floor the parts' mean (each joint chi^2/N is a near-even mix of theirs)."""
+    the floor the parts' mean (the report's summary; the verdicts hold each recording to its own,
+    identify.matches)."""
 
     parts: tuple[Setting, ...]
 
@@ -150,35 +153,76 @@ class Part:
 
 class JointEvaluator(identify.Evaluator):
     """identify.Evaluator over several recordings: one variant, every recording's run and
-    comparison, the chi^2 summed (the per-recording ones kept for the cross-validated rank)."""
+    comparison, the chi^2 summed (the per-recording ones kept for the cross-validated rank).
 
-    def __init__(self, parts: list[Part], rover):
+    `threads`: the recordings' runs of one trial at the same time (each run is compiled C called
+    through ctypes, which lets go of the interpreter, and builds its own model), for a diagnosis
+    that has the cores to itself; 1 runs them one after another. `screen_trial` runs the first
+    recording alone and `complete_trial` the others for a screened trial (identify.diagnose's
+    screening): a candidate a first drop already rules out costs one run, not one per recording."""
+
+    def __init__(self, parts: list[Part], rover, threads: int = 1):
         super().__init__(parts[0].run, rover, JointSetting(tuple(p.setting for p in parts)))
         self.parts = parts
+        self.threads = max(1, int(threads))
         self._part_slopes: tuple[Variant | None, list[tuple[Nuisance, ...]]] = (None, [])
 
     def part_nuisances(self) -> list[tuple[Nuisance, ...]]:
         if self._part_slopes[0] is not self.base:
             start = time.perf_counter()
-            slopes = [p.set_up(self.base) if p.set_up else () for p in self.parts]
+            slopes = self._map(lambda p: p.set_up(self.base) if p.set_up else (), self.parts)
             self.runs += sum(2 * len(s) for s in slopes)
             self.wall_s += time.perf_counter() - start
             self._part_slopes = (self.base, slopes)
         return self._part_slopes[1]
 
-    def compare(self, candidate=None, values=None) -> JointComparison:
+    def _map(self, fn, items: list) -> list:
+        if self.threads < 2 or len(items) < 2:
+            return [fn(x) for x in items]
+        with ThreadPoolExecutor(min(self.threads, len(items))) as pool:
+            return list(pool.map(fn, items))
+
+    def _compare_parts(self, variant: Variant, which: list[int]) -> list[Comparison]:
         slopes = self.part_nuisances()
-        variant = self.variant(candidate, values)
-        comps = []
-        for part, nuis in zip(self.parts, slopes, strict=True):
-            start = time.perf_counter()
-            try:
-                t, raw = part.run(variant)
-            finally:
-                self.runs += 1
-                self.wall_s += time.perf_counter() - start
-            comps.append(part.setting.compare_run(t, raw, nuis) if nuis else part.setting.compare_run(t, raw))
+
+        def one(k: int) -> Comparison:
+            part, nuis = self.parts[k], slopes[k]
+            t, raw = part.run(variant)
+            return part.setting.compare_run(t, raw, nuis) if nuis else part.setting.compare_run(t, raw)
+
+        start = time.perf_counter()
+        try:
+            return self._map(one, which)
+        finally:
+            self.runs += len(which)
+            self.wall_s += time.perf_counter() - start
+
+    def compare(self, candidate=None, values=None) -> JointComparison:
+        comps = self._compare_parts(self.variant(candidate, values), list(range(len(self.parts))))
         joint = JointComparison(self.setting, comps)
         self.samples = joint.n
         return joint
 
+    def screen_trial(self, candidate, values) -> tuple[identify.Trial, Comparison | None]:
+        """The trial on the first recording alone (its chi^2, its comparison)."""
+        start = time.perf_counter()
+        try:
+            (comp,) = self._compare_parts(self.variant(candidate, values), [0])
+        except (FloatingPointError, ValueError):
+            return identify.Trial(dict(values), math.inf, math.nan, time.perf_counter() - start), None
+        return identify.Trial(dict(values), comp.chi2, comp.shift, time.perf_counter() - start,
+                              (comp.chi2,)), comp
+
+    def complete_trial(
+        self, candidate, values, first: Comparison
+    ) -> tuple[identify.Trial, JointComparison | None]:
+        """A screened trial on every other recording, joined with its first recording's comparison."""
+        start = time.perf_counter()
+        try:
+            rest = self._compare_parts(self.variant(candidate, values), list(range(1, len(self.parts))))
+        except (FloatingPointError, ValueError):
+            return identify.Trial(dict(values), math.inf, math.nan, time.perf_counter() - start), None
+        joint = JointComparison(self.setting, [first, *rest])
+        self.samples = joint.n
+        return identify.Trial(dict(values), joint.chi2, joint.shift, time.perf_counter() - start,
+                              joint.part_chi2), joint

@@ -75,3 +75,38 @@ def test_a_difference_no_candidate_explains_is_shown_per_recording():
     )
     assert report["verdict"].startswith("not explained by the catalog"), report["verdict"]
     assert "#1 left_pin_z" in report["verdict"] and "#2 left_pin_z" in report["verdict"], report["verdict"]
+
+
+def _part(rec, floor):
+    from archimede_fidelity import compare, joint
+    from archimede_fidelity.diagnosis import drop_runner, initial_conditions
+
+    setting = compare.setting_for(rec, gravity=ROVER.ground.gravity, window_end=1.0, floor=floor)
+    init = initial_conditions(rec, setting)
+    values = {k: v["value"] for k, v in init.items()}
+    return joint.Part(drop_runner(rec.scenario.attitude, values, 1.0), setting)
+
+
+def test_each_recording_is_held_to_its_own_floor_not_to_the_mean_of_the_floors():
+    """A small payload shows on the horizontal drop (its calibrations repeat within the noise,
+    floor 1) but not on the skewed one (a floor of 12). The joint chi^2/N is under 1.5 times the
+    mean floor, which the former rule called a match; held to its own floor the horizontal drop
+    does not match, so with nothing supported the verdict is "not explained", not "nothing
+    missing". The same drops with the floors the other way round match: the rule is per recording,
+    not merely stricter."""
+    from archimede_fidelity import identify, joint
+
+    p = {"mass": 0.04, "dx": 0.0, "dy": 0.0, "dz": 0.0, "box": [0.1, 0.08, 0.04]}
+    flat, skewed = _recording("payload", p, "horizontal", 45), _recording("none", {}, "skewed", 46)
+    comp = joint.JointEvaluator([_part(flat, 1.0), _part(skewed, 12.0)], ROVER).compare()
+    first, second = (part.reduced for part in comp.parts)
+    assert identify.NOISE_MATCH < first < identify.NOISE_MATCH * 12.0, first
+    assert second < identify.NOISE_MATCH, second
+    assert comp.reduced <= identify.NOISE_MATCH * comp.setting.floor  # the mean-floor rule's match
+    assert not identify.matches(comp)
+    decision = identify.rank([], comp)
+    assert decision["verdict"] == "unexplained", decision
+    swapped = joint.JointEvaluator([_part(flat, 12.0), _part(skewed, 1.0)], ROVER).compare()
+    assert identify.matches(swapped)
+    assert identify.rank([], swapped)["verdict"] == "nothing"
+    assert "recording 2, at most 1.50" in identify.match_text(swapped)
