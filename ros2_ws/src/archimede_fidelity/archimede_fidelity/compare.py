@@ -37,6 +37,7 @@ from archimede_fidelity.recording import CHANNELS, Recording
 
 SHIFT_FRAMES = 1.5  # frames either side of the alignment the shift may move
 SHIFT_STEP = 5e-4  # s: grid of the shift search before its parabolic refinement
+SHIFT_COARSE = 4  # the search's first pass takes every 4th grid point (2 ms), then the best's neighbours
 SET_UP_LIMIT = 2.0  # prior sigmas a set-up change may take at most
 
 
@@ -187,6 +188,37 @@ def sim_impact(t_sim, z_sim, setting: Setting) -> float:
     return free_fall(tt, np.interp(tt, t_sim, z_sim), setting.gravity, setting.sigma[ch]).impact
 
 
+def _held_patterns(k: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, tuple, tuple]]:
+    """Every way of holding some of k set-up numbers at a limit (-1, +1) and letting the rest loose
+    (0), all loose left out (the free optimum, tried first): the pattern, the loose and held
+    indices and their index tuples, made once per k."""
+    if k not in _PATTERNS:
+        rows = []
+        for held in itertools.product((0, -1, 1), repeat=k):
+            if not any(held):
+                continue
+            h = np.array(held, float)
+            loose = np.flatnonzero(h == 0)
+            fixed = np.flatnonzero(h != 0)
+            rows.append((h, loose, fixed, np.ix_(loose, loose), np.ix_(loose, fixed)))
+        _PATTERNS[k] = rows
+    return _PATTERNS[k]
+
+
+_PATTERNS: dict[int, list] = {}
+
+
+def _solve_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x = b for the one- and two-unknown systems a held pattern leaves (the normal matrix is
+    positive definite: its priors are on its diagonal), without LAPACK's per-call cost."""
+    if b.size == 1:
+        return b / a[0, 0]
+    if b.size == 2:
+        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+        return np.array([(b[0] * a[1, 1] - a[0, 1] * b[1]) / det, (a[0, 0] * b[1] - a[1, 0] * b[0]) / det])
+    return np.linalg.solve(a, b)
+
+
 def _bounded_change(normal: np.ndarray, rhs: np.ndarray, prior: np.ndarray) -> np.ndarray:
     """The set-up changes minimising chi^2 (normal equations), each within SET_UP_LIMIT prior
     sigmas: where model-form error dwarfs the noise, the data would pull the set-up as far as it
@@ -198,17 +230,15 @@ def _bounded_change(normal: np.ndarray, rhs: np.ndarray, prior: np.ndarray) -> n
     if np.all(np.abs(free) <= limit * (1 + 1e-9)):
         return free
     best, best_cost = np.zeros(k), 0.0
-    for held in itertools.product((0, -1, 1), repeat=k):
-        held = np.array(held)
+    bound = limit * (1 + 1e-9)
+    for held, loose, fixed, ix_ll, ix_lf in _held_patterns(k):
         change = held * limit
-        loose = held == 0
-        if loose.any():
+        if loose.size:
             # the loose ones at their optimum with the held ones fixed
-            change[loose] = -np.linalg.solve(
-                normal[np.ix_(loose, loose)], rhs[loose] + normal[np.ix_(loose, ~loose)] @ change[~loose]
-            )
-            if np.any(np.abs(change[loose]) > limit[loose] * (1 + 1e-9)):
+            sub = -_solve_small(normal[ix_ll], rhs[loose] + normal[ix_lf] @ change[fixed])
+            if np.any(np.abs(sub) > bound[loose]):
                 continue
+            change[loose] = sub
         cost = 0.5 * change @ normal @ change + rhs @ change
         if cost < best_cost:
             best, best_cost = change, cost
@@ -311,7 +341,7 @@ def compare(
         fitted = {nu.name: (float(change[i]), float(math.sqrt(cov[i, i]))) for i, nu in enumerate(nuisances)}
         return chi2, n, offsets, resid, hchi2, hn, fitted, change
 
-    costs = np.array([evaluate(s)[0] for s in grid])
+    costs = _shift_costs(lambda s: evaluate(s)[0], grid)
     k = int(np.argmin(costs))
     shift, sigma_s = float(grid[k]), SHIFT_STEP
     if 0 < k < grid.size - 1:
@@ -342,6 +372,30 @@ def compare(
         hn,
         nuisances=fitted,
     )
+
+
+def _shift_costs(cost, grid: np.ndarray) -> np.ndarray:
+    """The cost on the shift grid where the search needs it: every SHIFT_COARSE-th point, then every
+    point within SHIFT_COARSE of the best of those, and the best's neighbours (for the parabola),
+    the rest left at infinity (the cost is smooth over a frame: a run and a recording slide past
+    each other). Why: each point is a whole fit of the offsets and the set-up; the full grid was
+    most of a diagnosis's time."""
+    costs = np.full(grid.size, np.inf)
+    done = np.zeros(grid.size, bool)
+
+    def at(indices) -> None:
+        for i in indices:
+            if 0 <= i < grid.size and not done[i]:
+                costs[i], done[i] = cost(grid[i]), True
+
+    at(np.unique(np.r_[np.arange(0, grid.size, SHIFT_COARSE), grid.size - 1]))
+    k = int(np.argmin(costs))
+    at(range(k - SHIFT_COARSE, k + SHIFT_COARSE + 1))
+    while True:
+        k = int(np.argmin(costs))
+        if all(done[i] for i in (k - 1, k + 1) if 0 <= i < grid.size):
+            return costs
+        at((k - 1, k + 1))
 
 
 def setting_for(
