@@ -191,7 +191,9 @@ def main() -> int:
         plan = generator.plan(args.cases, args.seed)[: args.first]
         where = (Path(cases_dir), Path(answers_dir))
         jobs = [(*where, name, sim, effect, seed, rover) for name, sim, effect, seed in plan]
-        with multiprocessing.get_context("fork").Pool(args.workers) as pool:
+        # making cases and the held-out check use as many processes as the diagnoses use cores
+        procs = max(args.workers, THREADS)
+        with multiprocessing.get_context("fork").Pool(procs) as pool:
             folders = [str(f) for f in pool.starmap(generator.write_case, jobs)]
         print(f"[blind] made {len(folders)} cases", flush=True)
         made_s = time.perf_counter() - start
@@ -215,7 +217,7 @@ def main() -> int:
             for r, f in zip(results, folders, strict=True)
             if "error" not in r
         ]
-        with multiprocessing.get_context("fork").Pool(args.workers) as pool:
+        with multiprocessing.get_context("fork").Pool(procs) as pool:
             held = dict(
                 zip([r["case"] for r in results if "error" not in r], pool.map(_held_out, jobs), strict=True)
             )
