@@ -260,9 +260,7 @@ class _Previous:
 
 
 def _configurations():
-    """Each shipped configuration as (name, run(**solver), tight reference run, the configuration the
-    previous revision runs beside it: its own name, or for an integrator it did not have, the shipped
-    configuration that integrator would replace)."""
+    """Each shipped configuration as (name, run(**solver), tight reference run)."""
     from archimede_sim.studies.scenarios import rest_state, run_drop, run_obstacle, simulate
     from archimede_sim.studies.terrain import Terrain
 
@@ -277,25 +275,16 @@ def _configurations():
         x0 = simulate(model, rest_state(model), 0.3, **kw).states[-1].copy()
         return simulate(model, x0, 1.0, drive_rate=0.2 / rover.geometry.wheel_radius, **kw)
 
-    def authors4(attitude):
-        """The authors' drop with rosenbrock4 at its authors' tolerances (scenarios.AUTHORS_TOLERANCES)."""
-        def run(**kw):
-            return run_drop(attitude, authors_config=True, **({"integrator": "rosenbrock4"} | kw))
-        return run
-
     tight = {"integrator": "dopri5", "rtol": 1e-8, "atol": 1e-10}
-    configurations = [
+    return [
         ("drop_horizontal_nominal", lambda **kw: run_drop(**kw), tight),
         ("drop_horizontal_authors", lambda **kw: run_drop(authors_config=True, **kw), tight),
-        ("drop_horizontal_authors_rosenbrock4", authors4("horizontal"), tight, "drop_horizontal_authors"),
         ("drop_skewed_nominal", lambda **kw: run_drop("skewed", **kw), tight),
         ("drop_skewed_authors", lambda **kw: run_drop("skewed", authors_config=True, **kw), tight),
-        ("drop_skewed_authors_rosenbrock4", authors4("skewed"), tight, "drop_skewed_authors"),
         ("obstacle_2mps", lambda **kw: run_obstacle(2.0, **kw),
          {"integrator": "dopri5", "rtol": 1e-7, "atol": 1e-9}),
         ("driving_flat_0.2mps", drive, tight),
     ]
-    return [c if len(c) == 4 else (*c, c[0]) for c in configurations]
 
 
 def _figures(results, reference) -> dict:
@@ -331,13 +320,13 @@ def against_previous(out: dict, revision: str = BASELINE_REVISION):
             out["against_previous"] = rows
             return
         try:
-            for name, run, tight, previous_name in _configurations():
+            for name, run, tight in _configurations():
                 reference = run(**tight)
                 now, then = [], []
                 try:
                     for _ in range(REPEATS):
                         now.append(run())
-                        then.append(previous.run(previous_name))
+                        then.append(previous.run(name))
                 except RuntimeError as exc:  # the previous revision has no such configuration
                     rows[name] = {"baseline_unavailable": str(exc)}
                     previous.close()
@@ -346,7 +335,6 @@ def against_previous(out: dict, revision: str = BASELINE_REVISION):
                 pairs = list(zip(now, then, strict=True))
                 current = _figures(now, reference)
                 rows[name] = {"current": current, "previous": _figures(then, reference),
-                              "previous_configuration": previous_name,
                               "sim_s": now[0].sim_s, "reference": tight,
                               "load_average": list(os.getloadavg()),
                               "current_meets_target": _meets_target(current),

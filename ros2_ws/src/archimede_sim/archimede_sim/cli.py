@@ -80,10 +80,11 @@ def _count(name: str, high: int = 10_000):
 def _add_solver_options(p: argparse.ArgumentParser, duration_default: float | None) -> None:
     p.add_argument("--out", required=True, type=output_folder("--out"), help="output folder (created)")
     from archimede_sim.model.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
+    from archimede_sim.studies.scenarios import AUTHORS_INTEGRATOR
 
-    p.add_argument("--integrator", default=DEFAULT_INTEGRATOR, choices=INTEGRATORS,
-                   help=f"integrator (see docs/sim-model.md; default {DEFAULT_INTEGRATOR}; "
-                        "rk45 is the paper's)")
+    p.add_argument("--integrator", choices=INTEGRATORS,
+                   help=f"integrator (see docs/sim-model.md; default {DEFAULT_INTEGRATOR}, with "
+                        f"--authors-config {AUTHORS_INTEGRATOR}; rk45 is the paper's)")
     p.add_argument("--step", type=finite_number("--step", low=STEP_RANGE[0], high=STEP_RANGE[1], unit="s"),
                    help="step [s] of the fixed-step integrators (default: theirs)")
     p.add_argument("--rtol", type=finite_number("--rtol", low=RTOL_RANGE[0], high=RTOL_RANGE[1]),
@@ -273,7 +274,10 @@ def _load_reference(path: Path | None):
 
 
 def _solver_kwargs(args) -> dict:
-    kwargs = {"integrator": args.integrator, "rtol": args.rtol, "atol": args.atol}
+    from archimede_sim.studies.scenarios import drop_integrator
+
+    integrator = args.integrator or drop_integrator(getattr(args, "authors_config", False))
+    kwargs = {"integrator": integrator, "rtol": args.rtol, "atol": args.atol}
     if args.step is not None:
         kwargs["step"] = args.step
     return kwargs

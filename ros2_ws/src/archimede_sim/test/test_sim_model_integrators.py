@@ -56,41 +56,33 @@ def test_rosenbrock_w_follows_the_skewed_drop(integrator):
     assert np.max(np.abs(result.channels["Bl_z"] - reference.channels["Bl_z"])) < 5e-4
 
 
-def test_the_authors_configuration_runs_at_its_own_tolerances():
+def test_the_authors_configuration_runs_rosenbrock4_at_its_own_tolerances():
     """Friction off and light damping: the legs ring against their preload stops for half a second.
-    At its own defaults the whole drop stays within 0.5 mm of a tight reference on both pins, in
-    far fewer steps than at the nominal's tolerances; with an extension (not part of that check) the
-    integrator's defaults apply."""
+    At its own defaults (van Veldhuizen's order-4 Rosenbrock method at its authors' tolerances) the
+    whole drop stays within 0.5 mm of a tight reference on both pins, in at most 0.55 x the model
+    evaluations ROS34PW2 takes at its own (which also hold the pins within 0.5 mm, in far fewer
+    steps than at the nominal's tolerances); with an extension (not part of that check) the nominal's
+    integrator and tolerances apply."""
     from archimede_sim.model.extensions import steer_hub_compliance
-    from archimede_sim.studies.scenarios import AUTHORS_TOLERANCES
+    from archimede_sim.studies.scenarios import AUTHORS_INTEGRATOR, AUTHORS_TOLERANCES
 
     for attitude in ("horizontal", "skewed"):
         reference = run_drop(attitude, authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
         result = run_drop(attitude, authors_config=True)
-        assert (result.rtol, result.atol) == AUTHORS_TOLERANCES[DEFAULT_INTEGRATOR]
-        for pin in ("Bl_z", "Br_z"):
-            assert np.max(np.abs(result.channels[pin] - reference.channels[pin])) < 5e-4
-    rtol, atol = DEFAULT_TOLERANCES[DEFAULT_INTEGRATOR]
-    tighter = run_drop("skewed", authors_config=True, rtol=rtol, atol=atol)
-    assert result.info["accepted_steps"] < 0.8 * tighter.info["accepted_steps"]
-    extended = run_drop(authors_config=True, extensions=(steer_hub_compliance(),), duration=0.01)
-    assert (extended.rtol, extended.atol) == (rtol, atol)
-
-
-def test_rosenbrock4_lands_the_authors_drops_in_half_the_evaluations():
-    """Van Veldhuizen's order-4 Rosenbrock method at its own authors' tolerances: both pins within
-    0.5 mm of the tight reference on both drops, in at most 0.55 x the model evaluations ROS34PW2
-    takes at its own (its last two stages share one evaluation, and it takes fewer steps)."""
-    from archimede_sim.studies.scenarios import AUTHORS_TOLERANCES
-
-    for attitude in ("horizontal", "skewed"):
-        reference = run_drop(attitude, authors_config=True, integrator="dopri5", rtol=1e-8, atol=1e-10)
-        result = run_drop(attitude, authors_config=True, integrator="rosenbrock4")
-        assert (result.rtol, result.atol) == AUTHORS_TOLERANCES["rosenbrock4"]
-        for pin in ("Bl_z", "Br_z"):
-            assert np.max(np.abs(result.channels[pin] - reference.channels[pin])) < 5e-4
         ros34 = run_drop(attitude, authors_config=True, integrator="ros34pw2")
+        assert (result.integrator, result.rtol, result.atol) == (
+            AUTHORS_INTEGRATOR, *AUTHORS_TOLERANCES[AUTHORS_INTEGRATOR])
+        assert (ros34.rtol, ros34.atol) == AUTHORS_TOLERANCES["ros34pw2"]
+        for run in (result, ros34):
+            for pin in ("Bl_z", "Br_z"):
+                assert np.max(np.abs(run.channels[pin] - reference.channels[pin])) < 5e-4
         assert result.info["rhs_evaluations"] < 0.55 * ros34.info["rhs_evaluations"]
+    rtol, atol = DEFAULT_TOLERANCES["ros34pw2"]
+    tighter = run_drop("skewed", authors_config=True, integrator="ros34pw2", rtol=rtol, atol=atol)
+    assert ros34.info["accepted_steps"] < 0.8 * tighter.info["accepted_steps"]
+    extended = run_drop(authors_config=True, extensions=(steer_hub_compliance(),), duration=0.01)
+    assert (extended.integrator, extended.rtol, extended.atol) == (
+        DEFAULT_INTEGRATOR, *DEFAULT_TOLERANCES[DEFAULT_INTEGRATOR])
 
 
 def test_rosenbrock4_converges_on_the_drop():

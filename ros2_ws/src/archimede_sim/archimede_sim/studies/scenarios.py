@@ -41,6 +41,9 @@ AUTHORS_BOGIE_ANGLE = 0.0189
 # is far more accurate per step on that ringing: at (0.1, 5e-3) within 0.35 mm on the same check, in
 # half ROS34PW2's model evaluations (an atol of 1.5e-2 is 0.6-1.3 mm off on the skewed drop).
 AUTHORS_TOLERANCES = {"ros34pw2": (5e-3, 1e-3), "rosenbrock4": (0.1, 5e-3)}
+# So the authors' configuration runs rosenbrock4 unless told otherwise: both of its drops at 11-12 x
+# real time on a quiet 2-core machine, where ROS34PW2 at its own tolerances runs them at 6 x.
+AUTHORS_INTEGRATOR = "rosenbrock4"
 OBSTACLE_SPEEDS = (0.34, 1.0, 2.0)   # m/s, the paper's case 2
 OBSTACLE_START_X = 0.0  # m: G starts here; the shipped obstacle's foot is at x = 0.8 m
 # m driven in the default duration: the rear right wheel leaves the obstacle's trailing foot
@@ -185,15 +188,21 @@ def authors_tolerances(integrator: str) -> tuple[float, float]:
     return AUTHORS_TOLERANCES.get(integrator) or tolerances(integrator, None, None)
 
 
+def drop_integrator(authors_config: bool, extensions=()) -> str:
+    """The integrator a drop runs by default: the authors' configuration as checked has its own."""
+    return AUTHORS_INTEGRATOR if authors_config and not extensions else DEFAULT_INTEGRATOR
+
+
 def run_drop(attitude: str = "horizontal", *, authors_config: bool = False,
-             overrides: dict[str, float] | None = None, integrator: str = DEFAULT_INTEGRATOR,
+             overrides: dict[str, float] | None = None, integrator: str | None = None,
              rtol: float | None = None, atol: float | None = None, duration: float = 1.0,
              rover=None, extensions=(), extension_values=None, step: float | None = None,
              initial: dict[str, float] | None = None) -> SimResult:
     """The paper's drop test from Table 2's initial conditions (or `initial`, see drop_state), motors
-    holding. Tolerances not given take the configuration's defaults (`authors_tolerances` for the
-    authors' configuration as shipped; with extensions, which were not part of that check, the
-    integrator's)."""
+    holding. An integrator and tolerances not given take the configuration's defaults (for the
+    authors' configuration as checked, AUTHORS_INTEGRATOR at `authors_tolerances`; with extensions,
+    which were not part of that check, the nominal's)."""
+    integrator = integrator or drop_integrator(authors_config, extensions)
     if authors_config and not extensions:
         default_rtol, default_atol = authors_tolerances(integrator)
         rtol = default_rtol if rtol is None else rtol
@@ -265,5 +274,5 @@ def run_obstacle(speed: float = 1.0, *, overrides=None, integrator=DEFAULT_INTEG
     return result
 
 
-__all__ = ["AUTHORS_TOLERANCES", "SimResult", "authors_tolerances", "drop_model", "drop_state", "rest_state",
-           "run_drop", "run_obstacle", "simulate"]
+__all__ = ["AUTHORS_INTEGRATOR", "AUTHORS_TOLERANCES", "SimResult", "authors_tolerances", "drop_integrator",
+           "drop_model", "drop_state", "rest_state", "run_drop", "run_obstacle", "simulate"]

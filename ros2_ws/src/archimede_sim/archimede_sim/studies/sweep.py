@@ -25,8 +25,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from archimede_sim.model.integrators import DEFAULT_INTEGRATOR
-
 PRELOAD_JOINTS = ("tau_1", "tau_2")
 # The default grids, as multiples of the description's f and c_q (Table 1's values at 1).
 SWEEP_SHARPNESS_FACTORS = (0.01, 0.1, 1.0)
@@ -39,7 +37,7 @@ class RunSettings:
 
     authors_config: bool = False
     duration: float = 1.0
-    integrator: str = DEFAULT_INTEGRATOR
+    integrator: str | None = None  # None: the configuration's (scenarios.run_drop)
     rtol: float | None = None   # None: the integrator's default
     atol: float | None = None
     overrides: dict = field(default_factory=dict)
