@@ -289,8 +289,10 @@ def test_a_recorded_joystick_session_drives_it_again(ros_env, peer, spin_until, 
                           process=teleop)
         peer.spin(0.5)
         start = time.monotonic()
-        player = subprocess.Popen([*cli, "replay", str(bag)], env=ros_env, stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True)
+        # as docs/recording.md says for playing into a running node: until the player's new publisher
+        # is matched (discovery, a second or two on a busy machine) what it sends is lost
+        player = subprocess.Popen([*cli, "replay", str(bag), "--wait-for-subscribers", "30"], env=ros_env,
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         assert spin_until(peer.executor, lambda: player.poll() is not None, 60.0), "replay did not end"
         assert player.returncode == 0, player.stdout.read()
         peer.spin(m.timeout + MARGIN_S + 0.5)  # the stream ended: the dead-man's timer stops the rover

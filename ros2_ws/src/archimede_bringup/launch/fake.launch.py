@@ -24,7 +24,7 @@ def generate_launch_description():
             PathJoinSubstitution([
                 FindPackagePrefix("archimede_driver"), "lib", "archimede_driver", "fakebus",
             ]),
-            "--link", LINK,
+            "--link", LINK, "--priority", "60",
         ],
         output="screen",
     )

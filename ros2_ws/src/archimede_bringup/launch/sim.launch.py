@@ -25,7 +25,7 @@ def generate_launch_description():
                 FindPackagePrefix("archimede_sim"), "lib", "archimede_sim", "sim_serve",
             ]),
             "--link", LINK, "--terrain", "flat", "--x", "0.0", "--y", "0.0", "--lockstep", "0.03",
-            "--model", "",
+            "--model", "", "--priority", "60",
         ],
         output="screen",
     )
