@@ -27,10 +27,6 @@ from archimede_bringup.cli import FIDELITY, SUBCOMMANDS
 from archimede_bringup.cli import main as archimede
 
 ROOT = Path(__file__).resolve().parents[1]
-# `archimede up` is archimede_bringup/launcher.py, reworked in another branch; its --duration is
-# still a bare float (nan, inf, -1 accepted). Remove this once that lands: the test then passes.
-PENDING: set[str] = set()
-
 HOSTILE = ["1e308", "-1e308", "1.8e308", "inf", "-inf", "nan", "NaN", "infinity", "-0.0", "", " ", "-",
            "9" * 400, "-" + "9" * 400, "9" * 5000, "1e-400", "4.9e-324", "0x10", "1_000", "١٢", "²", "1e",
            ".", "+", "1,5", "1e308,1e308", "1-99999999999999999999", "\x00", "\udcff", "🚀"]
@@ -73,21 +69,17 @@ def _typed_actions(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
             yield path, action
 
 
-def _options(pending_fail: bool):
+def _options():
     out = []
     for name in COMMANDS:
         for path, action in _typed_actions(_capture(name)):
             flag = next((o for o in action.option_strings if o.startswith("--")),
                         action.option_strings[0] if action.option_strings else action.dest)
-            marks = [pytest.mark.xfail(strict=True, reason="fixed in the launcher's own branch")] if (
-                pending_fail and name in PENDING) else []
-            out.append(pytest.param(name, path, action, id=f"{name}{''.join(' ' + p for p in path)} {flag}",
-                                    marks=marks))
+            out.append(pytest.param(name, path, action, id=f"{name}{''.join(' ' + p for p in path)} {flag}"))
     return out
 
 
-OPTIONS = _options(pending_fail=False)
-OPTIONS_PENDING = _options(pending_fail=True)  # where the options of PENDING commands still fail
+OPTIONS = _options()
 
 
 def _sane(value) -> bool:
@@ -110,7 +102,7 @@ def _parse(action, text):
         return False, None
 
 
-@pytest.mark.parametrize(("name", "path", "action"), OPTIONS_PENDING)
+@pytest.mark.parametrize(("name", "path", "action"), OPTIONS)
 def test_no_option_takes_a_bare_float_or_int(name, path, action):
     """float() and int() take nan, inf and 400-digit numbers: every number goes through the shared
     bounded parsers (archimede_description.arguments)."""
@@ -126,7 +118,7 @@ numbers_as_text = st.one_of(
 )
 
 
-@pytest.mark.parametrize(("name", "path", "action"), OPTIONS_PENDING)
+@pytest.mark.parametrize(("name", "path", "action"), OPTIONS)
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(text=numbers_as_text)
 def test_every_option_parser_refuses_or_returns_a_sane_value(name, path, action, text):
@@ -134,7 +126,7 @@ def test_every_option_parser_refuses_or_returns_a_sane_value(name, path, action,
     assert not accepted or _sane(value), f"{text!r} accepted as {value!r}"
 
 
-@pytest.mark.parametrize(("name", "path", "action"), OPTIONS_PENDING)
+@pytest.mark.parametrize(("name", "path", "action"), OPTIONS)
 def test_a_number_is_plain_ascii_decimal(name, path, action):
     """float() and int() also read other scripts' digits and underscores: "١" is 1.0 to Python,
     and nothing a user meant for a rover. An option that takes 1 refuses its look-alikes."""
