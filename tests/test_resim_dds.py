@@ -28,6 +28,7 @@ pytestmark = pytest.mark.dds
 CLI = [sys.executable, "-m", "archimede_bringup.cli"]
 END_TOLERANCE_M = 0.05  # the demo's: the same simulator, only the loop's timing apart
 STOP_TIMEOUT_S = 60.0
+FIRST_TRUTH_S = 0.25  # simulated s: the recorder matches sim serve's publishers while its bus starts
 
 
 def _start(argv: list[str], env: dict, log: Path) -> subprocess.Popen:
@@ -112,6 +113,22 @@ def test_the_recording_carries_its_set_up(recording):
         records = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
     assert records["archimede.sim"]["terrain"] == "flat"
     assert json.loads(records["archimede.sim"]["scenario"])["format"] == "archimede-sim-scenario/1"
+
+
+def test_the_recorded_ground_truth_starts_with_simulated_time(recording):
+    """A recorder running before `up sim` holds the simulated world from its first moments, the rover
+    at rest: sim serve is on the graph before its engine steps. When the engine started first, the
+    truth and /clock began 1.3-2.3 s of simulated time late (rclpy and DDS coming up), after the
+    drive had begun, and resim then started from a moving pose 4 cm down the road."""
+    import numpy as np
+
+    from archimede_fidelity.drive_log import read_drive
+
+    drive = read_drive(recording)
+    truth = drive.ground_truth
+    assert truth.t[0] <= FIRST_TRUTH_S, truth.t[0]
+    assert truth.t[0] < drive.joint_states.t[0] and truth.t[0] < drive.commands.t[0]
+    assert np.hypot(truth.values["vx"][0], truth.values["vy"][0]) < 0.01
 
 
 def test_the_recording_holds_the_first_command(recording):

@@ -230,15 +230,21 @@ def cmd_serve(args) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    try:
-        host.start()
-    except RuntimeError as exc:
-        raise UsageError(f"cannot serve on --link {link}: {exc}") from None
+    # The node first, then the engine: simulated time starts with /clock and the ground truth on the
+    # graph, not the second or two rclpy and DDS take to come up (a recorder missed them, and the
+    # stack saw /clock begin at 2 s).
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = GroundTruthNode(engine, host.runner, rate_hz=args.rate, clock_hz=args.clock_rate,
                            scenario=scenario)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    try:
+        host.start()
+    except RuntimeError as exc:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        raise UsageError(f"cannot serve on --link {link}: {exc}") from None
     code = 0
     try:
         print(f"sim serve: rover on {terrain.name or args.terrain} at ({args.x}, {args.y}) m, "
