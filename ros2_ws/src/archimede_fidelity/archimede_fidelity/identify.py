@@ -570,8 +570,8 @@ def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
     if decision["verdict"] == "unexplained":
         best = decision["ranking"][0] if decision["ranking"] else ("none", 0.0)
         return (
-            f"not explained by the catalog: chi^2/N {current.reduced:.1f} is left and the best candidate "
-            f"({best[0]}) gains only {best[1]:.1f} (needs {SUPPORT:.0f})"
+            f"not explained by the catalog: the model does not match ({match_text(current)}) and the best "
+            f"candidate ({best[0]}) gains only {best[1]:.1f} (needs {SUPPORT:.0f})"
         )
     top = by[decision["candidate"]]
     word = "left out" if top.kind == "extension" else "re-tune"
