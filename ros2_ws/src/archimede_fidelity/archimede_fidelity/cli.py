@@ -287,8 +287,9 @@ def cmd_diagnose_drive(args) -> int:
     from archimede_fidelity.drive_candidates import select_drive
     from archimede_fidelity.drive_diagnosis import fitted_file_about, run_drive_diagnosis
     from archimede_fidelity.drive_log import DriveLogError, read_drive
-    from archimede_fidelity.resim import ResimError, terrain_named
-    from archimede_sim.plant.fitted import FittedModelError, load_fitted, write_fitted
+    from archimede_fidelity.resim import ResimError
+    from archimede_fidelity.resim_cli import model_and_terrain
+    from archimede_sim.plant.fitted import FittedModelError, write_fitted
 
     drop_only = [o for o, v in (("--reference", args.reference), ("--scenario", args.scenario),
                                 ("--calibration", args.calibration), ("--holdout", args.holdout),
@@ -304,14 +305,7 @@ def cmd_diagnose_drive(args) -> int:
     mode = args.mode
     if args.resim is not None:
         mode = mode or _resim_mode(args.resim, args.drive)
-    try:
-        model = load_fitted(args.model) if args.model is not None else None
-    except FittedModelError as exc:
-        raise UsageError(f"--model: {exc}") from None
-    try:
-        terrain = terrain_named(args.terrain)
-    except ResimError as exc:
-        raise UsageError(str(exc)) from None
+    model, terrain = model_and_terrain(args.model, args.terrain)
     try:
         drive = read_drive(args.drive)
     except DriveLogError as exc:

@@ -74,6 +74,23 @@ def end_error(comp) -> tuple[str, float] | None:
     return None
 
 
+def model_and_terrain(model: Path | None, terrain: str | None) -> tuple:
+    """(fitted model or None, terrain) of a drive's re-simulation from --model and --terrain (the
+    `archimede resim` and `sim fidelity --drive` options), or a UsageError naming the bad one."""
+    from archimede_fidelity.resim import ResimError, terrain_named
+    from archimede_sim.plant.fitted import FittedModelError, load_fitted
+
+    try:
+        fitted = load_fitted(model) if model is not None else None
+    except FittedModelError as exc:
+        raise UsageError(f"--model: {exc}") from None
+    try:
+        ground = terrain_named(terrain)
+    except ResimError as exc:
+        raise UsageError(str(exc)) from None
+    return fitted, ground
+
+
 def run(args) -> int:
     import time
 
@@ -81,19 +98,12 @@ def run(args) -> int:
     from archimede_fidelity import plots, resim_bag
     from archimede_fidelity.drive_compare import setting_for_drive
     from archimede_fidelity.drive_log import DriveLogError, read_drive
-    from archimede_fidelity.resim import ResimError, resimulate, terrain_named
+    from archimede_fidelity.resim import ResimError, resimulate
     from archimede_kinematics.model import model_from_rover
-    from archimede_sim.plant.fitted import FittedModelError, load_fitted
+    from archimede_sim.plant.fitted import FittedModelError
 
     start = time.perf_counter()
-    try:
-        model = load_fitted(args.model) if args.model is not None else None
-    except FittedModelError as exc:
-        raise UsageError(f"--model: {exc}") from None
-    try:
-        terrain = terrain_named(args.terrain)
-    except ResimError as exc:
-        raise UsageError(str(exc)) from None
+    model, terrain = model_and_terrain(args.model, args.terrain)
     try:
         drive = read_drive(args.recording)
         read_s = time.perf_counter() - start
