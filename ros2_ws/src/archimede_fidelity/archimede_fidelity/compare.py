@@ -82,8 +82,37 @@ class Setting:
         return separating_measurement(a, b)
 
 
+class FitResiduals:
+    """What a drop's Comparison and a drive's (drive_compare.DriveComparison) reduce alike from
+    their chi2, n and per-channel residuals: chi^2/N, and each channel's RMS over the samples a fit
+    weighs (from `fit_start` on, short of the held-out ones) and over the held-out ones. Each class
+    gives `sample_times(ch)`, when its channel's samples were, and `fit_start`."""
+
+    @property
+    def reduced(self) -> float:
+        return self.chi2 / max(self.n, 1)
+
+    def fitted_mask(self, ch: str) -> np.ndarray:
+        t = self.sample_times(ch)
+        m = t >= self.fit_start
+        if self.setting.holdout_from is not None:
+            m &= t < self.setting.holdout_from
+        return m
+
+    def rms(self, ch: str) -> float:
+        r = self.residuals[ch][self.fitted_mask(ch)]
+        return float(np.sqrt(np.mean(r**2))) if r.size else 0.0
+
+    def holdout_rms(self, ch: str) -> float | None:
+        """RMS over the held-out samples of a channel, which no fit has seen (None without them)."""
+        if self.setting.holdout_from is None:
+            return None
+        r = self.residuals[ch][self.sample_times(ch) >= self.setting.holdout_from]
+        return float(np.sqrt(np.mean(r**2))) if r.size else None
+
+
 @dataclass
-class Comparison:
+class Comparison(FitResiduals):
     setting: Setting
     shift: float
     shift_sigma: float
@@ -99,31 +128,16 @@ class Comparison:
     raw: dict[str, np.ndarray] = field(default_factory=dict)  # every channel of the run (simulator names)
     nuisances: dict[str, tuple[float, float]] = field(default_factory=dict)  # set-up -> (change, sigma)
 
+    def sample_times(self, ch: str) -> np.ndarray:
+        return self.setting.recording.t[self.masks[ch]]
+
     @property
-    def reduced(self) -> float:
-        return self.chi2 / max(self.n, 1)
-
-    def fitted_mask(self, ch: str) -> np.ndarray:
-        t = self.setting.recording.t[self.masks[ch]]
-        m = t >= self.setting.impact
-        if self.setting.holdout_from is not None:
-            m &= t < self.setting.holdout_from
-        return m
-
-    def rms(self, ch: str) -> float:
-        r = self.residuals[ch][self.fitted_mask(ch)]
-        return float(np.sqrt(np.mean(r**2))) if r.size else 0.0
+    def fit_start(self) -> float:
+        """The impact: before it only gravity acts, so a difference there is the measurement's."""
+        return self.setting.impact
 
     def rms_text(self, ch: str) -> str:
         return f"{ch} {self.rms(ch) * 1e3:.2f} m{'m' if ch.endswith('_z') else 'rad'}"
-
-    def holdout_rms(self, ch: str) -> float | None:
-        """RMS over the held-out samples of a channel, which no fit has seen (None without them)."""
-        if self.setting.holdout_from is None:
-            return None
-        t = self.setting.recording.t[self.masks[ch]]
-        r = self.residuals[ch][t >= self.setting.holdout_from]
-        return float(np.sqrt(np.mean(r**2))) if r.size else None
 
     def phase_errors(self) -> list[dict]:
         """Per phase: its share of the fitted chi^2 (free fall against the same total, outside the

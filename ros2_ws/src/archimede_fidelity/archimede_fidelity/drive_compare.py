@@ -33,6 +33,7 @@ import numpy as np
 
 from archimede_description import DRIVE_JOINTS, STEER_JOINTS, WHEELS, load_rover
 from archimede_driver import units
+from archimede_fidelity.compare import FitResiduals
 from archimede_fidelity.drive_log import Drive, Series
 
 TURN_RADIUS = 5.0  # m: a tighter commanded turn is "turning", a wider one "straight"
@@ -239,7 +240,7 @@ class DriveSetting:
 
 
 @dataclass
-class DriveComparison:
+class DriveComparison(FitResiduals):
     setting: DriveSetting
     chi2: float
     n: int
@@ -251,29 +252,15 @@ class DriveComparison:
     shift: float = 0.0  # no time shift is fitted for a drive (identify.Trial records one)
     sigmas: dict[str, np.ndarray] = field(default_factory=dict)  # channel -> each sample's sigma
 
+    def sample_times(self, ch: str) -> np.ndarray:
+        return self.times[ch]
+
     @property
-    def reduced(self) -> float:
-        return self.chi2 / max(self.n, 1)
-
-    def fitted_mask(self, ch: str) -> np.ndarray:
-        t = self.times[ch]
-        m = t >= self.setting.start
-        if self.setting.holdout_from is not None:
-            m &= t < self.setting.holdout_from
-        return m
-
-    def rms(self, ch: str) -> float:
-        r = self.residuals[ch][self.fitted_mask(ch)]
-        return float(np.sqrt(np.mean(r**2))) if r.size else 0.0
+    def fit_start(self) -> float:
+        return self.setting.start
 
     def rms_text(self, ch: str) -> str:
         return f"{ch} {self.rms(ch):.3g} {CHANNELS[ch].unit}"
-
-    def holdout_rms(self, ch: str) -> float | None:
-        if self.setting.holdout_from is None:
-            return None
-        r = self.residuals[ch][self.times[ch] >= self.setting.holdout_from]
-        return float(np.sqrt(np.mean(r**2))) if r.size else None
 
     def phase_errors(self) -> list[dict]:
         """Per segment: its share of chi^2 and each channel's RMS and mean there."""
