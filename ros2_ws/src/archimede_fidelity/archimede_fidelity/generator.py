@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from archimede_fidelity import rig
 from archimede_fidelity.recording import Recording, Scenario, write_recording
 
 # effect -> the catalog candidates that name it (the first is the natural one)
@@ -43,37 +44,10 @@ RIGHT = {
     "weak_drive": ("drive_torque_limit",),
     "low_friction": ("ground_friction",),
 }
-OWN_EFFECTS = (
-    "none",
-    "payload",
-    "axle_play",
-    "backlash",
-    "hinge_friction",
-    "damping",
-    "preloads",
-    "soft_floor",
-    "tyre",
-    "steer_hub",
-    "leg_flex",
-    "weak_drive",
-    "low_friction",
-)
-MUJOCO_EFFECTS = (
-    "none",
-    "payload",
-    "axle_play",
-    "backlash",
-    "cable",
-    "hinge_friction",
-    "damping",
-    "preloads",
-    "soft_floor",
-    "tyre",
-    "steer_hub",
-    "leg_flex",
-    "weak_drive",
-    "low_friction",
-)
+# the rig has a form for every effect; the own simulator for all but the cable, a state of its own
+# (rig.py) that a compiled force term (an Extension) does not carry
+MUJOCO_EFFECTS = rig.EFFECTS
+OWN_EFFECTS = tuple(e for e in MUJOCO_EFFECTS if e != "cable")
 DURATION = 1.0  # s after the release
 TOLERANCE = {"G_z": 1.5e-3, "pitch": 5e-3, "roll": 5e-3}
 OTHER_ATTITUDE = "skewed"  # the second set-up of every case (archimede_sim's Table 2 attitudes)
@@ -268,9 +242,7 @@ def _mujoco_params(effect: str, p: dict, rover) -> dict:
     if effect == "hinge_friction":
         return {"frictionloss": p["torque"]}
     if effect == "soft_floor":  # a contact time constant longer by the stiffness factor's square root
-        from archimede_fidelity.rig import CONTACT_TIMECONST
-
-        return {"timeconst": CONTACT_TIMECONST / math.sqrt(p["stiffness_factor"])}
+        return {"timeconst": rig.CONTACT_TIMECONST / math.sqrt(p["stiffness_factor"])}
     if effect == "tyre":
         return {"stiffness": p["k1"], "tyre_damping": p["tyre_damping"]}
     if effect == "steer_hub":
@@ -291,8 +263,6 @@ def simulate(simulator: str, effect: str, p: dict, initial: dict[str, float], ro
         r = run_drop(duration=DURATION, extensions=exts, overrides=over or None, initial=initial)
         return r.t, r.channels
     if simulator == "mujoco":
-        from archimede_fidelity import rig
-
         return rig.drop(rover, initial, DURATION, effect, _mujoco_params(effect, p, rover))
     raise ValueError(f"simulator: must be 'own' or 'mujoco', got {simulator!r}")
 
