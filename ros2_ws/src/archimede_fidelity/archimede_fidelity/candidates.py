@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import reduce
 
 from archimede_sim.model import extensions as ext
 from archimede_sim.model.extensions import Variant
@@ -80,6 +81,18 @@ def _with(e: ext.Extension, values: dict[str, float]) -> Variant:
     return Variant((e,), {f"{e.name}.{k}": v for k, v in values.items()})
 
 
+def scaled(*numbers: tuple[str, str]) -> Callable[[object, dict[str, float]], Variant]:
+    """The variant of a DESCRIPTION candidate that scales numbers the description has: each
+    (key, value) pair overrides the number at the dotted with_overrides `key` (read from the rover
+    by that same name) with itself times the fitted value named `value`."""
+
+    def variant(rover, values: dict[str, float]) -> Variant:
+        return Variant(overrides={key: reduce(getattr, key.split("."), rover) * values[value]
+                                  for key, value in numbers})
+
+    return variant
+
+
 def _preload_scale(rover, values):
     from archimede_description import WHEELS
 
@@ -114,26 +127,6 @@ def _payload(rover, values):
             "centre_of_mass_offset.mass": c.mass + m,
         },
         over,
-    )
-
-
-def _ground(rover, values):
-    g = rover.ground
-    return Variant(
-        overrides={
-            "ground.stiffness": g.stiffness * values["stiffness_scale"],
-            "ground.damping": g.damping * values["damping_scale"],
-        }
-    )
-
-
-def _friction(rover, values):
-    f = rover.friction
-    return Variant(
-        overrides={
-            "friction.mu_static": f.mu_static * values["scale"],
-            "friction.mu_kinetic": f.mu_kinetic * values["scale"],
-        }
     )
 
 
@@ -251,7 +244,7 @@ CANDIDATES: dict[str, Candidate] = {
                 P("stiffness_scale", 0.01, 20.0, (0.05, 3.0), log=True, unit="1"),
                 P("damping_scale", 0.05, 20.0, (0.3, 3.0), log=True, unit="1"),
             ),
-            _ground,
+            scaled(("ground.stiffness", "stiffness_scale"), ("ground.damping", "damping_scale")),
         ),
         Candidate(
             "ground_friction",
@@ -259,7 +252,7 @@ CANDIDATES: dict[str, Candidate] = {
             "the wheel-ground friction coefficients (mu_s, mu_k) scaled together: feet slide more or less "
             "as the legs spread",
             (P("scale", 0.1, 3.0, (0.4, 2.0), unit="1"),),
-            _friction,
+            scaled(("friction.mu_static", "scale"), ("friction.mu_kinetic", "scale")),
         ),
     )
 }

@@ -31,7 +31,7 @@ archimede_sim.model.extensions.Variant from the rover description it is given (t
 from __future__ import annotations
 
 from archimede_fidelity.candidates import CANDIDATES as DROP_CATALOG
-from archimede_fidelity.candidates import Candidate, Parameter
+from archimede_fidelity.candidates import Candidate, Parameter, scaled
 from archimede_sim.model import extensions as ext
 from archimede_sim.model.extensions import Variant
 from archimede_sim.plant.fitted import LATENCY
@@ -43,28 +43,6 @@ def rover_weight(rover) -> float:
     """The whole rover's weight [N]: chassis, two bogies, four legs of two modules and a wheel."""
     legs = rover.modules.module_1.mass + rover.modules.module_2.mass + rover.wheel.mass
     return (rover.chassis.mass + 2 * rover.bogie.mass + 4 * legs) * rover.ground.gravity
-
-
-def _wheel_radius(rover, v):
-    """The plant's wheels scaled (its loaded rolling radius with them, as the description requires;
-    the stack's odometry keeps the description's)."""
-    g = rover.geometry
-    return Variant(
-        overrides={
-            "geometry.wheel_radius": g.wheel_radius * v["scale"],
-            "geometry.rolling_radius": g.rolling_radius * v["scale"],
-        }
-    )
-
-
-def _shear(rover, v):
-    f = rover.friction
-    return Variant(
-        overrides={
-            "friction.v_static": f.v_static * v["scale"],
-            "friction.v_kinetic": f.v_kinetic * v["scale"],
-        }
-    )
 
 
 def _sinkage(rover, v):
@@ -107,7 +85,9 @@ DRIVE_CANDIDATES: dict[str, Candidate] = {
             "the wheels' effective rolling radius re-tuned (geometry.wheel_radius): another distance "
             "covered per radian of wheel turn, which the odometry's rolling radius does not know",
             (P("scale", 0.9, 1.1, (0.96, 1.04), unit="1"),),
-            _wheel_radius,
+            # the plant's wheels scaled, its loaded rolling radius with them (as the description
+            # requires); the stack's odometry keeps the description's
+            scaled(("geometry.wheel_radius", "scale"), ("geometry.rolling_radius", "scale")),
         ),
         DROP_CATALOG["ground_friction"],
         Candidate(
@@ -116,7 +96,7 @@ DRIVE_CANDIDATES: dict[str, Candidate] = {
             "the friction law's slip scale re-tuned (v_s, v_k), soft soil's Janosi-Hanamoto shear: "
             "traction builds up only over a larger slip, so loaded wheels slip more",
             (P("scale", 1.0, 1000.0, (10.0, 100.0), log=True, unit="1"),),
-            _shear,
+            scaled(("friction.v_static", "scale"), ("friction.v_kinetic", "scale")),
         ),
         Candidate(
             "soil_sinkage",
