@@ -174,9 +174,10 @@ def _after_rest(peer, t1: float) -> float:
     """A simulated instant after the rover came to rest (once both streams have samples past it)."""
     peer.settle()
     got = peer.got
-    end = min(_stamp(got["truth"][-1]), _stamp(got["odom"][-1]))
-    assert end > t1
-    return end
+    end = lambda: min(_stamp(got["truth"][-1]), _stamp(got["odom"][-1]))  # noqa: E731
+    # on a starved machine a stream can still be delivering samples from before t1
+    assert peer.spin_until(lambda: end() > t1, 30), f"no samples past {t1:.3f}: {end():.3f}"
+    return end()
 
 
 def test_at_rest_the_imu_reads_gravity_up(peer):

@@ -248,9 +248,10 @@ class DriveLoop:
         try:
             steer = [row[f"steer_{w}.position"] for w in WHEELS]
             rate = [row[f"wheel_{w}.velocity"] for w in WHEELS]
+            travel = [row[f"wheel_{w}.position"] for w in WHEELS]
         except KeyError:
             return  # a reading without every wheel: the kinematics integrates only complete ones
-        fit = self.odometry.update(steer, rate, stamp)
+        fit = self.odometry.update(steer, rate, stamp, travel)
         p = self.odometry.pose
         self.out["odom"].add(
             stamp,

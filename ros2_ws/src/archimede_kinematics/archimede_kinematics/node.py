@@ -134,6 +134,7 @@ class KinematicsNode(Node):
         try:
             steer = [msg.position[index[j]] for j in STEER_JOINTS]
             rate = [msg.velocity[index[j]] for j in DRIVE_JOINTS]
+            travel = [msg.position[index[j]] for j in DRIVE_JOINTS]
         except (KeyError, IndexError):
             # The driver leaves out the joints it could not read: odometry integrates only complete,
             # fresh samples (the next one covers the gap), never a repeated value as a new one.
@@ -144,7 +145,7 @@ class KinematicsNode(Node):
         if stamp == 0.0:
             stamp = self._now()
         try:
-            fit = self.wheel_odom.update(steer, rate, stamp)
+            fit = self.wheel_odom.update(steer, rate, stamp, travel)
         except ValueError as exc:
             self.get_logger().warning(f"{topics.JOINT_STATES}: {exc}: ignored", throttle_duration_sec=5.0)
             return

@@ -108,22 +108,51 @@ def planar_to_6x6(cov3: np.ndarray) -> list[float]:
 
 
 class WheelOdometry:
-    """The pose from a stream of wheel readings: each complete reading's twist fit, and between
-    two readings the interval's mean twist (trapezoid: readings come at 100 Hz or sparser, and the
-    wheels spin up and down within a few of them). The node and the re-simulation both use it."""
+    """The pose from a stream of wheel readings. Between two readings the wheels' travel is taken
+    from their encoders when both readings carry them: the angle each wheel turned over the
+    interval, at the steering halfway between, is exact however far apart the readings are. The
+    rates' trapezoid (the fallback, and the rule without positions) misreads an interval in which
+    a wheel sped up or slowed down: a busy host's sparse readings put up to 2 % on an in-place
+    turn. The node and the re-simulation both use it."""
 
     def __init__(self, model: KinematicModel, velocity_std: float = 0.005):
         self.estimator = TwistEstimator(model, velocity_std)
         self.pose = PoseIntegrator()
         self._stamp: float | None = None
         self._last = Twist(0.0, 0.0, 0.0)
+        self._steer: list[float] | None = None
+        self._travel: list[float] | None = None
+        self._wheels = len(model.positions)
+        self._jump = model.max_wheel_rate  # [rad/s] a travel this far from the rates is a reset
 
-    def update(self, steer, rate, stamp: float) -> TwistFit:
-        """Integrate a reading taken at `stamp` [s]; a reading no newer than the last moves nothing.
-        ValueError for readings that are not finite (nothing integrated)."""
+    def update(self, steer, rate, stamp: float, travel=None) -> TwistFit:
+        """Integrate a reading taken at `stamp` [s]: steering angles [rad], wheel rates [rad/s] and,
+        when known, the wheels' encoder angles `travel` [rad]. A reading no newer than the last
+        moves nothing. ValueError for readings that are not finite (nothing integrated)."""
         fit = self.estimator.fit(steer, rate)
+        if travel is not None:
+            travel = [float(a) for a in travel]
+            if len(travel) != self._wheels or not all(math.isfinite(a) for a in travel):
+                raise ValueError(f"wheel travel must be {self._wheels} finite angles, got {travel}")
         if self._stamp is not None and stamp > self._stamp:
-            self.pose.update(mean_twist(self._last, fit.twist), fit.covariance, stamp - self._stamp)
+            dt = stamp - self._stamp
+            interval = self._by_travel(steer, rate, travel, dt)
+            if interval is None:  # no encoder angles (or a reset between): the rates' trapezoid
+                self.pose.update(mean_twist(self._last, fit.twist), fit.covariance, dt)
+            else:
+                self.pose.update(interval.twist, interval.covariance, dt)
         if self._stamp is None or stamp > self._stamp:
             self._stamp, self._last = stamp, fit.twist
+            self._steer, self._travel = [float(a) for a in steer], travel
         return fit
+
+    def _by_travel(self, steer, rate, travel, dt: float) -> TwistFit | None:
+        """The interval's twist from the encoders, or None when either end has none or a wheel's
+        travel is further from its rates than any wheel can turn (a motor rebooted in between)."""
+        if travel is None or self._travel is None:
+            return None
+        rates = [(b - a) / dt for a, b in zip(self._travel, travel, strict=True)]
+        if any(abs(r - v) > self._jump for r, v in zip(rates, rate, strict=True)):
+            return None
+        halfway = [0.5 * (a + b) for a, b in zip(self._steer, steer, strict=True)]
+        return self.estimator.fit(halfway, rates)
