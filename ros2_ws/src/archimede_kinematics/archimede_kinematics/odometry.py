@@ -16,6 +16,11 @@ import numpy as np
 from archimede_kinematics.model import KinematicModel, Twist
 
 UNOBSERVED_VARIANCE = 1e6  # z, roll, pitch: wheel odometry says nothing about them
+# How far an interval's encoder travel may stray from its two rate readings and still be trusted:
+# the angle and rate readings' resolution, and a rate that was not quite monotonic between them.
+TRAVEL_SLACK_RAD = 0.01  # [rad]
+TRAVEL_SLACK_SHARE = 0.1
+TRAVEL_SLACK_RATE = 0.05  # [rad/s]
 
 
 @dataclass(frozen=True)
@@ -123,7 +128,7 @@ class WheelOdometry:
         self._steer: list[float] | None = None
         self._travel: list[float] | None = None
         self._wheels = len(model.positions)
-        self._jump = model.max_wheel_rate  # [rad/s] a travel this far from the rates is a reset
+        self._rates: list[float] = []
 
     def update(self, steer, rate, stamp: float, travel=None) -> TwistFit:
         """Integrate a reading taken at `stamp` [s]: steering angles [rad], wheel rates [rad/s] and,
@@ -137,22 +142,29 @@ class WheelOdometry:
         if self._stamp is not None and stamp > self._stamp:
             dt = stamp - self._stamp
             interval = self._by_travel(steer, rate, travel, dt)
-            if interval is None:  # no encoder angles (or a reset between): the rates' trapezoid
+            if interval is None:  # no encoder angles, or ones the rates belie: the rates' trapezoid
                 self.pose.update(mean_twist(self._last, fit.twist), fit.covariance, dt)
             else:
                 self.pose.update(interval.twist, interval.covariance, dt)
         if self._stamp is None or stamp > self._stamp:
             self._stamp, self._last = stamp, fit.twist
-            self._steer, self._travel = [float(a) for a in steer], travel
+            self._steer, self._rates = [float(a) for a in steer], [float(r) for r in rate]
+            self._travel = travel
         return fit
 
     def _by_travel(self, steer, rate, travel, dt: float) -> TwistFit | None:
-        """The interval's twist from the encoders, or None when either end has none or a wheel's
-        travel is further from its rates than any wheel can turn (a motor rebooted in between)."""
+        """The interval's twist from the encoders, or None when either end has none or they
+        disagree with the rates: a wheel whose rate went monotonically from one reading to the
+        next turned at a mean rate between the two, so a travel outside that band (beyond the
+        readings' resolution) is not one (a motor rebooted in between, or a source that publishes
+        no real positions) and the rates are trusted instead."""
         if travel is None or self._travel is None:
             return None
         rates = [(b - a) / dt for a, b in zip(self._travel, travel, strict=True)]
-        if any(abs(r - v) > self._jump for r, v in zip(rates, rate, strict=True)):
-            return None
+        for mean, before, after in zip(rates, self._rates, rate, strict=True):
+            slack = (TRAVEL_SLACK_RAD / dt + TRAVEL_SLACK_SHARE * max(abs(before), abs(after))
+                     + TRAVEL_SLACK_RATE)
+            if not min(before, after) - slack <= mean <= max(before, after) + slack:
+                return None
         halfway = [0.5 * (a + b) for a, b in zip(self._steer, steer, strict=True)]
         return self.estimator.fit(halfway, rates)

@@ -98,6 +98,16 @@ def test_an_encoder_reset_between_readings_falls_back_to_the_rates():
     assert odom.pose.x == pytest.approx(0.2 * 0.01, rel=1e-9)
 
 
+def test_positions_that_stand_still_while_the_rates_turn_are_not_travel():
+    """A source that fills the wheels' positions with zeros (no encoder) and their rates with
+    motion: the rates are believed."""
+    sol = IK.solve(Mode.GENERAL_ACKERMANN, Twist(0.2, 0.0, 0.0))
+    odom = WheelOdometry(MODEL)
+    for k in range(11):
+        odom.update(sol.steer, sol.rate, 0.05 * k, [0.0] * 4)
+    assert odom.pose.x == pytest.approx(0.2 * 0.5, rel=1e-9)
+
+
 @pytest.mark.parametrize("travel", [[0.0, 0.0, math.nan, 0.0], [0.0, 0.0, 0.0], [math.inf] * 4])
 def test_bad_encoder_angles_are_refused_and_move_nothing(travel):
     sol = IK.solve(Mode.GENERAL_ACKERMANN, Twist(0.2, 0.0, 0.0))
