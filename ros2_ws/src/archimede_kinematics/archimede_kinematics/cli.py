@@ -102,6 +102,9 @@ def _lines(stream):
             yield number, chunk
 
 
+JSON_WHITESPACE = " \t\r\n"  # RFC 8259's whitespace: what a blank batch line may hold
+
+
 def _batch_item(ik: InverseKinematics, default_mode: Mode, command_range: float, line: bytes | None) -> dict:
     if line is None:
         raise ValueError(f"longer than {MAX_LINE_BYTES} bytes")
@@ -109,7 +112,7 @@ def _batch_item(ik: InverseKinematics, default_mode: Mode, command_range: float,
         text = line.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ValueError(f"not UTF-8 text (byte 0x{line[exc.start]:02x} at column {exc.start + 1})") from None
-    if not text.strip():
+    if not text.strip(JSON_WHITESPACE):  # a blank line; str.strip() would also eat \x1c-\x1f
         return {}
     try:
         item = parse_json(text)

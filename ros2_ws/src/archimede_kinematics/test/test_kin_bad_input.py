@@ -11,7 +11,7 @@ import io
 import json
 import math
 
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from archimede_kinematics import cli
@@ -89,6 +89,7 @@ bad_lines = st.one_of(
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(lines=st.lists(st.one_of(st.just(GOOD), bad_lines), min_size=1, max_size=8))
+@example(lines=[b"\x1c", GOOD])  # str.strip() takes the separators \x1c-\x1f for blanks: it went unanswered
 def test_every_batch_line_is_answered_and_the_batch_carries_on(lines):
     code, out = _batch(b"\n".join(lines) + b"\n")
     assert len(out) == len(lines)
