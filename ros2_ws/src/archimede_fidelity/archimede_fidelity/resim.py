@@ -42,6 +42,7 @@ from archimede_sim.plant.scenario_record import METADATA_NAME as SCENARIO_METADA
 
 PREROLL_S = 0.5  # s of standing still, the driver holding, before the first recorded moment
 MOVING_SPEED = 0.02  # m/s (or rad/s about z): faster at the first sample is "starts in motion"
+LATE_POSE_S = 0.1  # s: a start pose sampled this long after the first recorded state is said to be
 
 
 class ResimError(ValueError):
@@ -118,7 +119,7 @@ def _first(series: Series | None, start: float) -> dict[str, float] | None:
         return None
     k = int(np.searchsorted(series.t, start))
     k = min(k, len(series) - 1)
-    return {n: float(v[k]) for n, v in series.values.items()}
+    return {"time": float(series.t[k])} | {n: float(v[k]) for n, v in series.values.items()}
 
 
 def initial_state(drive: Drive) -> dict:
@@ -143,12 +144,32 @@ def initial_state(drive: Drive) -> dict:
         "time": start,
         "pose": pose,
         "pose_source": pose_source,
+        "pose_time": base.get("time", start),
         "odom": odom_pose,
         "steer": steer,
         "steer_source": steer_source,
         "moving": speed > MOVING_SPEED,
         "speed": speed,
     }
+
+
+def start_notes(init: dict) -> list[str]:
+    """What the report says of the estimated start: a recording that starts in motion, or whose
+    pose is known only from a sample well after its first recorded moment (its ground truth or
+    odometry began late: the rover may have moved before it)."""
+    notes = []
+    late = init["pose_time"] - init["time"]
+    if late > LATE_POSE_S:
+        notes.append(
+            f"the start pose is the {init['pose_source']} {late:.2f} s after the recording's first state: "
+            "anything the rover did before that is not in the re-simulation's start"
+        )
+    if init["moving"]:
+        notes.append(
+            f"the recording starts in motion ({init['speed']:.3f} m/s or rad/s): re-simulated "
+            "from rest at its first pose"
+        )
+    return notes
 
 
 def resimulate(
@@ -208,11 +229,7 @@ def resimulate(
         notes.append(
             f"the recording carries no simulator set-up: re-simulated on {terrain_name or terrain.name!r}"
         )
-    if init["moving"]:
-        notes.append(
-            f"the recording starts in motion ({init['speed']:.3f} m/s or rad/s): re-simulated "
-            "from rest at its first pose"
-        )
+    notes += start_notes(init)
     fitted = (
         base_model
         if extra is None
@@ -261,6 +278,7 @@ def resimulate(
         "time": init["time"],
         "pose": vars(pose),
         "pose_source": init["pose_source"],
+        "pose_time": init["pose_time"],
         "steer": init["steer"],
         "steer_source": init["steer_source"],
         "moving": init["moving"],
