@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -75,6 +76,7 @@ def recording(tmp_path_factory, ros_env) -> Path:
                                 "--wait", "90", "--ground-truth", "--report"], env=ros_env,
                                capture_output=True, text=True, timeout=240)
         assert drive.returncode == 0, drive.stdout + drive.stderr
+        (tmp / "drive.log").write_text(drive.stdout)
         time.sleep(1.0)  # the rover standing still after the stop, recorded
     finally:
         rec_rc = _stop(recorder)
@@ -142,7 +144,12 @@ def test_the_recording_holds_the_first_command(recording):
     wheels = drive.wheel_commands
     rates = np.max(np.abs([wheels.values[f"rate_{w}"] for w in ("fl", "fr", "rl", "rr")]), axis=0)
     first_turn = wheels.t[np.argmax(rates > 1e-3)]
-    assert drive.commands.t[0] <= first_turn + 0.05, (drive.commands.t[0], first_turn)
+    c = drive.commands
+    moving = c.t[(np.abs(c.values["vx"]) > 0) | (np.abs(c.values["wz"]) > 0)]
+    assert moving[0] <= first_turn + 0.05, (moving[0], first_turn)
+    # every command drive sent is in the recording, the first one too
+    sent = int(re.search(r"sent (\d+) commands", (recording.parent / "drive.log").read_text()).group(1))
+    assert moving.size == sent, (moving.size, sent)
 
 
 def test_bus_mode_says_so_and_ends_where_the_recorded_rover_did(bus):

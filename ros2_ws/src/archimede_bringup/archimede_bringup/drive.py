@@ -31,6 +31,7 @@ SETTLE_S = 1.0  # s after the zero twist before the end poses are taken: the rov
 # (0.75 s still lost 0.18 s of commands in a loaded run: DDS discovery is the slow part.)
 GRAPH_QUIET_S = 1.5
 GRAPH_LIMIT_S = 4.0
+PRIME_TIMEOUT_S = 2.0  # s: how long the first zero command may wait for its acknowledgements
 
 
 @dataclass(frozen=True)
@@ -146,6 +147,18 @@ def _graph_settled(executor, pub, quiet_s: float = GRAPH_QUIET_S, limit_s: float
             count, since = pub.get_subscription_count(), time.monotonic()
 
 
+def _primed(pub) -> None:
+    """One zero command (a stop, nothing to a rover at rest), then until every reliable subscriber
+    has acknowledged it (at most PRIME_TIMEOUT_S): a reader the publisher already counts may not
+    have matched it back yet, and a volatile topic's first command then reached the kinematics but
+    not a recorder (one of 60 lost in a loaded CI run)."""
+    from geometry_msgs.msg import Twist
+    from rclpy.duration import Duration
+
+    pub.publish(Twist())
+    pub.wait_for_all_acked(Duration(seconds=PRIME_TIMEOUT_S))
+
+
 def run(args) -> int:
     import rclpy
     from geometry_msgs.msg import Twist
@@ -164,6 +177,7 @@ def run(args) -> int:
                   "(is the stack up? ./archimede up ...)", file=sys.stderr)
             return 1
         _graph_settled(executor, pub)
+        _primed(pub)
         if odom is not None:
             from sensor_msgs.msg import JointState
 
