@@ -238,12 +238,16 @@ def cmd_serve(args) -> int:
                            scenario=scenario)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    try:
-        host.start()
-    except RuntimeError as exc:
+
+    def close_ros() -> None:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
+
+    try:
+        host.start()
+    except RuntimeError as exc:
+        close_ros()
         raise UsageError(f"cannot serve on --link {link}: {exc}") from None
     code = 0
     try:
@@ -262,9 +266,7 @@ def cmd_serve(args) -> int:
         torque_on = engine.torque_on
         print(f"sim serve: stopped at sim time {engine.time:.3f} s after {pacing.wall_s:.3f} s of real time "
               f"(behind by {pacing.lag_s:.3f} s), {torque_on} motors with torque on", flush=True)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+        close_ros()
     return code
 
 
