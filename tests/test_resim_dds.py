@@ -65,9 +65,10 @@ def recording(tmp_path_factory, ros_env) -> Path:
     tmp = tmp_path_factory.mktemp("resim_dds")
     path = tmp / "drive.mcap"
     recorder = _start(["record", "-a", "-o", str(path)], ros_env, tmp / "record.log")
-    stack = _start(["up", "sim"], ros_env, tmp / "stack.log")
+    stack = None
     try:
         _wait_for(tmp / "record.log", "recording to", recorder)
+        stack = _start(["up", "sim"], ros_env, tmp / "stack.log")  # the recorder runs first, as the demo's
         # the recorder subscribed to the stack's topics before the drive starts (else it starts in motion)
         # /cmd_vel too: the kinematics listens on it, so the recorder hears drive's first command
         for topic in ("/joint_states", "/odom", "/imu", "/ground_truth/odom", "/cmd_vel"):
@@ -80,7 +81,8 @@ def recording(tmp_path_factory, ros_env) -> Path:
         time.sleep(1.0)  # the rover standing still after the stop, recorded
     finally:
         rec_rc = _stop(recorder)
-        _stop(stack)
+        if stack is not None:
+            _stop(stack)
     assert rec_rc == 0, (tmp / "record.log").read_text()
     return path
 
