@@ -20,7 +20,9 @@ the time a user waits for one; --economy off: round 3's full joint grid and fits
      effect's right names; "nothing missing" for no-effect cases), the true effect among the ones it
      could not tell apart, parameter error where a fitted parameter is the effect's own magnitude and
      identifiable, the fitted model's RMS on the second recording against the model as described
-     (held out: no fit saw it), and the wall time per diagnosis.
+     (held out: no fit saw it), the wall time per diagnosis, and how far each effect moved its
+     recordings in their noise (its signature), so that accuracy can be read by how visible the
+     effect was.
 """
 
 from __future__ import annotations
@@ -35,10 +37,14 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from _results import publish
 
 RESULTS = Path(__file__).resolve().parent / "results" / "fidelity_blind.json"
 ROUNDS, BUDGET = 2, 20
+# an effect's signature (what it adds to chi^2/N against a perfect model without it, _signature):
+# below 2 it barely shows over the noise and the set-up spread
+SIGNATURE_BINS = (("below 2", 0.0, 2.0), ("2 to 20", 2.0, 20.0), ("20 and over", 20.0, float("inf")))
 FIT_SET_UP = True  # set by --set-up before the workers fork
 JOINT = True  # set by --recordings before the workers fork
 THREADS = 1  # set by --threads before the workers fork
@@ -135,11 +141,46 @@ def _diagnose(case: str) -> dict:
         "model": report["final"]["model"],
         "calibrated": report["calibration"]["model"],
         "calibration_fit": report["calibration"]["fit"],
+        "noise": report["noise"],
         "baseline_reduced_chi2": report["baseline"]["reduced_chi2"],
         "final_reduced_chi2": report["final"]["reduced_chi2"],
         "runs": report["runs"],
         "wall_s": time.perf_counter() - start,
     }
+
+
+def _signature(args) -> dict:
+    """How far the concealed effect moves each set-up's recording, in its noise: the mean over the
+    channels of the effect's noise-free change (same release, with against without it) squared and
+    averaged over the drop, over that channel's noise squared as the diagnosis measured it, i.e.
+    what a perfect model of the rig without the effect would add to chi^2/N. Read with the answers,
+    after every diagnosis: an effect whose signature is well below 1 no tool can see there."""
+    answer, noise = args
+    from archimede_description import load_rover
+    from archimede_fidelity import generator
+    from archimede_fidelity.recording import CHANNELS
+
+    rover = load_rover()
+    sim, effect, p = answer["simulator"], answer["effect"], answer["magnitudes"]
+    inits = [answer["initial"]]
+    if generator.OTHER_ATTITUDE in answer:
+        inits.append(answer[generator.OTHER_ATTITUDE]["initial"])
+    out = []
+    for init, sigma in zip(inits, noise, strict=False):
+        t, changed = generator.simulate(sim, effect, p, init, rover)
+        t0, nominal = generator.simulate(sim, "none", {}, init, rover)
+        terms = []
+        for name, sim_name in CHANNELS.items():
+            if name in sigma:
+                d = changed[sim_name] - np.interp(t, t0, nominal[sim_name])
+                terms.append(float(np.mean(d * d)) / sigma[name] ** 2)
+        out.append(float(np.mean(terms)) if terms else None)
+    return {"signature": out}
+
+
+def _visibility(row: dict) -> float:
+    """The larger of a row's set-ups' signatures (0 without one: a failed diagnosis)."""
+    return max([x for x in row.get("signature", []) if x is not None] or [0.0])
 
 
 def _held_out(args) -> dict:
@@ -217,9 +258,16 @@ def main() -> int:
             for r, f in zip(results, folders, strict=True)
             if "error" not in r
         ]
+        ok = [r for r in results if "error" not in r]
+        changed_cases = [r for r in ok if answers[r["case"]]["effect"] != "none"]
         with multiprocessing.get_context("fork").Pool(procs) as pool:
-            held = dict(
-                zip([r["case"] for r in results if "error" not in r], pool.map(_held_out, jobs), strict=True)
+            held = dict(zip([r["case"] for r in ok], pool.map(_held_out, jobs), strict=True))
+            signatures = dict(
+                zip(
+                    [r["case"] for r in changed_cases],
+                    pool.map(_signature, [(answers[r["case"]], r["noise"]) for r in changed_cases]),
+                    strict=True,
+                )
             )
     rows = []
     for r in results:
@@ -251,6 +299,8 @@ def main() -> int:
                 "identifiable": fit["identifiable"][name],
                 "relative_error": abs(fit["values"][name] - value) / abs(value),
             }
+        if r["case"] in signatures:
+            row["signature"] = signatures[r["case"]]["signature"]
         if r["case"] in held:
             h = held[r["case"]]
             row["held_out"] = h
@@ -286,6 +336,11 @@ def main() -> int:
         "named_effect_accuracy_own": acc(r for r in effect_rows if r["simulator"] == "own"),
         "named_effect_accuracy_mujoco": acc(r for r in effect_rows if r["simulator"] == "mujoco"),
         "true_effect_among_tied": sum(r.get("among_tied", False) for r in effect_rows),
+        # by how far the effect moved its recordings (the larger of the two set-ups' signatures)
+        "named_by_signature": {
+            label: acc(r for r in effect_rows if lo <= _visibility(r) < hi)
+            for label, lo, hi in SIGNATURE_BINS
+        },
         "nothing_missing_on_no_effect": acc(none_rows),
         "parameter_error": {
             "identifiable_right_named": len(params),

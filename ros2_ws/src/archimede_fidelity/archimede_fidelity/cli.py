@@ -333,6 +333,13 @@ def cmd_diagnose_drive(args) -> int:
 
 
 def _print_report(report: dict) -> None:
+    fit = (report.get("calibration") or {}).get("fit")
+    if fit:  # what the calibration drops re-tuned, before any round
+        numbers = ", ".join(
+            f"{c}.{n} {v:.4g}" for c, values in fit["adopted"].items() for n, v in values.items()
+        )
+        retuned = f"; re-tuned {numbers}" if numbers else ""
+        print(f"calibration: {fit['verdict']} ({fit['runs']} runs){retuned}")
     for k, r in enumerate(report["rounds"], start=1):
         print(f"round {k}:")
         for finding in r["location"]["findings"]:

@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from archimede_description import with_overrides
 from archimede_fidelity.candidates import Candidate
 from archimede_fidelity.compare import Comparison, Nuisance, Setting
 from archimede_fidelity.locate import Location
@@ -79,6 +80,7 @@ class Evaluator:
         self.base_chi2 = math.nan
         self.set_up = set_up
         self._slopes: tuple[Variant | None, tuple[Nuisance, ...]] = (None, ())
+        self._model_rover: tuple[Variant | None, object] = (None, rover)
 
     def nuisances(self) -> tuple[Nuisance, ...]:
         """The set-up's slopes for the current base (taken once per base)."""
@@ -96,7 +98,21 @@ class Evaluator:
         return self.samples
 
     def variant(self, candidate: Candidate | None, values: dict[str, float] | None) -> Variant:
-        return self.base if candidate is None else self.base.plus(candidate.variant(self.rover, values))
+        if candidate is None:
+            return self.base
+        return self.base.plus(candidate.variant(self.model_rover(), values))
+
+    def model_rover(self):
+        """The rover as the model now has it (the base's re-tuned numbers applied): what a
+        candidate's numbers are relative to. Built on the description itself, a re-tuning a
+        calibration or an earlier round adopted (a mass, a preload scale) would be undone by the next
+        candidate touching the same number, e.g. a payload fitted as the calibration's lighter
+        chassis put back."""
+        if not self.base.overrides:
+            return self.rover
+        if self._model_rover[0] is not self.base:
+            self._model_rover = (self.base, with_overrides(self.rover, self.base.overrides))
+        return self._model_rover[1]
 
     def compare(
         self, candidate: Candidate | None = None, values: dict[str, float] | None = None
