@@ -107,7 +107,7 @@ time.sleep(0.5)
 '''
 
 LISTENER = '''
-import json, sys, time
+import json, os, sys, time
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -132,6 +132,9 @@ deadline = time.monotonic() + 60
 while time.monotonic() < deadline and (len(joints) < want or (need_latched and not latched)):
     rclpy.spin_once(node, timeout_sec=0.05)
 print(json.dumps({"joints": joints, "latched": latched, "clock": clock}), flush=True)
+# Done, and said: the middleware's teardown at interpreter exit is not under test, and on a loaded
+# machine it once held this process past the test's 90 s after its answer was out.
+os._exit(0)
 '''
 
 COUNT = 16

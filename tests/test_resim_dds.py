@@ -135,6 +135,36 @@ def test_the_recorded_ground_truth_starts_with_simulated_time(recording):
     assert np.hypot(truth.values["vx"][0], truth.values["vy"][0]) < 0.01
 
 
+def test_a_recorder_started_after_the_simulator_still_gets_the_worlds_start(tmp_path, ros_env):
+    """The ground truth is offered with its first seconds kept (transient local): a recorder that
+    matches sim serve late, whether started after `up sim` or slow to discover it on a loaded
+    machine (2.2 s of simulated time in one CI run), still records the world from its start, by the
+    messages' own stamps. Volatile, it would begin where it joined."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    path = tmp_path / "late.mcap"
+    stack = _start(["up", "sim"], ros_env, tmp_path / "stack.log")
+    recorder = None
+    try:
+        _wait_for(tmp_path / "stack.log", "sim serve: rover on", stack, timeout=120)
+        time.sleep(1.0)  # the world has run for a while before anyone records it (within the history)
+        recorder = _start(["record", "-a", "-o", str(path)], ros_env, tmp_path / "record.log")
+        _wait_for(tmp_path / "record.log", "recording /ground_truth/odom ", recorder, timeout=120)
+        time.sleep(1.0)
+    finally:
+        rec_rc = _stop(recorder) if recorder is not None else None
+        _stop(stack)
+    assert rec_rc == 0, (tmp_path / "record.log").read_text()
+    stamps = []
+    with path.open("rb") as f:
+        for _s, _c, _m, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/ground_truth/odom"]):
+            stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+    assert stamps, "no ground truth recorded"
+    assert min(stamps) <= FIRST_TRUTH_S, (min(stamps), max(stamps))
+    assert max(stamps) > 1.5  # and it joined late indeed
+
+
 def test_the_recording_holds_the_first_command(recording):
     """The recorder heard /cmd_vel from its first message: the kinematics' wheels turn only after it
     (a recording missing the first commands is re-simulated short of the recorded drive)."""

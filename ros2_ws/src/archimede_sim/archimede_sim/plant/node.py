@@ -10,6 +10,7 @@ does not publish /tf odom -> base_link; the kinematics' odometry owns that trans
 
 from __future__ import annotations
 
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -26,6 +27,7 @@ from archimede_description.names import FRAME_BASE, FRAME_ODOM
 from archimede_sim.plant.engine import JOINT_NAMES, OdomFrame, SimEngine
 
 DIAGNOSTICS_PERIOD = 0.5  # s of wall time
+TRUTH_HISTORY_S = 5.0  # s of ground truth kept for subscribers that match late (transient local)
 SLOW_FACTOR = 0.9  # a real-time factor below this over a diagnostics period is reported (WARN)
 # The sim is exact; these say how far a consumer should trust the sampled values (1 ms hold, 2 ms
 # finite-difference acceleration), not a sensor's noise.
@@ -62,8 +64,14 @@ class GroundTruthNode(Node):
         # /clock as rclpy's time source subscribes to it: the latest value is all that matters.
         self.clock_pub = self.create_publisher(Clock, topics.CLOCK, QoSProfile(depth=1,
                                                reliability=ReliabilityPolicy.BEST_EFFORT))
-        self.odom_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH_ODOM, 10)
-        self.joints_pub = self.create_publisher(JointState, topics.GROUND_TRUTH_JOINT_STATES, 10)
+        # The truth with its first seconds kept for late joiners (transient local): a recorder started
+        # before `up sim` matches it only once DDS discovery has run, which on a loaded 2-core machine
+        # took 2.2 s of simulated time in a CI run; the history hands it the world from time 0 (the
+        # stamps carry the time). A volatile subscriber matches as before and gets no backlog.
+        truth = QoSProfile(depth=max(10, int(math.ceil(TRUTH_HISTORY_S * rate_hz))),
+                           reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.odom_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH_ODOM, truth)
+        self.joints_pub = self.create_publisher(JointState, topics.GROUND_TRUTH_JOINT_STATES, truth)
         self.imu_pub = self.create_publisher(Imu, topics.IMU, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
         # /clock in steps of simulated time, published by the engine thread as it passes each: the
