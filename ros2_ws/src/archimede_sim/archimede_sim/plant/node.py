@@ -69,7 +69,8 @@ class GroundTruthNode(Node):
         # took 2.2 s of simulated time in a CI run; the history hands it the world from time 0 (the
         # stamps carry the time). A volatile subscriber matches as before and gets no backlog.
         truth = QoSProfile(depth=max(10, int(math.ceil(TRUTH_HISTORY_S * rate_hz))),
-                           reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.odom_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH_ODOM, truth)
         self.joints_pub = self.create_publisher(JointState, topics.GROUND_TRUTH_JOINT_STATES, truth)
         self.imu_pub = self.create_publisher(Imu, topics.IMU, 10)
