@@ -127,6 +127,10 @@ def peer(stack, spin_until):
             then stop publishing; returns the simulated times of the first and the last command."""
             msg = Twist()
             msg.linear.x, msg.linear.y, msg.angular.z = float(vx), float(vy), float(wz)
+            # Take the messages that queued while nobody spun (between tests) first: started from the
+            # last /clock heard in the previous test, a loaded machine's gap between tests counted as
+            # driving time, and a CI run's drive ended after its first commands, the wheels still.
+            self.spin_until(lambda: False, 0.3)
             first = got["clock"][-1]
             done = lambda: got["clock"][-1] - first >= seconds  # noqa: E731
             assert self.spin_until(done, 20 * seconds + 10, every=lambda: pub.publish(msg)), (
