@@ -64,10 +64,10 @@ class GroundTruthNode(Node):
         # /clock as rclpy's time source subscribes to it: the latest value is all that matters.
         self.clock_pub = self.create_publisher(Clock, topics.CLOCK, QoSProfile(depth=1,
                                                reliability=ReliabilityPolicy.BEST_EFFORT))
-        # The truth with its first seconds kept for late joiners (transient local): a recorder started
-        # before `up sim` matches it only once DDS discovery has run, which on a loaded 2-core machine
-        # took 2.2 s of simulated time in a CI run; the history hands it the world from time 0 (the
-        # stamps carry the time). A volatile subscriber matches as before and gets no backlog.
+        # The truth with its last TRUTH_HISTORY_S kept for late joiners (transient local): a recorder
+        # started before `up sim` matches it only once DDS discovery has run, which on a loaded 2-core
+        # machine took 2.2 s of simulated time in a CI run; within that history it still gets the world
+        # from time 0 (the stamps carry the time). A volatile subscriber matches as before, no backlog.
         truth = QoSProfile(depth=max(10, int(math.ceil(TRUTH_HISTORY_S * rate_hz))),
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
