@@ -16,6 +16,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -101,9 +102,11 @@ def peer(stack, spin_until):
     node.create_subscription(JointState, "/joint_states", got["joints"].append, 100)
     node.create_subscription(JointState, "/ground_truth/joint_states", got["truth_joints"].append, 100)
     node.create_subscription(Imu, "/imu", got["imu"].append, 100)
+    # Only the newest /clock matters, and a peer that falls behind (a starved machine) then takes
+    # one rather than a queue of stale ones: 200 Hz of clock was the largest share of its work.
     node.create_subscription(Clock, "/clock",
                              lambda m: got["clock"].append(m.clock.sec + 1e-9 * m.clock.nanosec),
-                             QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+                             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
 
     def on_diag(msg):
         for s in msg.status:
@@ -124,7 +127,11 @@ def peer(stack, spin_until):
 
         def drive(self, vx, wz, seconds, vy=0.0):
             """Publish the twist at 20 Hz (real time) until `seconds` of simulated time have passed,
-            then stop publishing; returns the simulated times of the first and the last command."""
+            then stop publishing; returns the simulated times of the first and the last command.
+
+            The commands go out from a thread of their own, as a teleop's timer does: this peer also
+            takes every stream the stack publishes, and on a starved machine falls behind in them;
+            its commands must not wait for that."""
             msg = Twist()
             msg.linear.x, msg.linear.y, msg.angular.z = float(vx), float(vy), float(wz)
             # Take the messages that queued while nobody spun (between tests) first: started from the
@@ -133,8 +140,21 @@ def peer(stack, spin_until):
             self.spin_until(lambda: False, 0.3)
             first = got["clock"][-1]
             done = lambda: got["clock"][-1] - first >= seconds  # noqa: E731
-            assert self.spin_until(done, 20 * seconds + 10, every=lambda: pub.publish(msg)), (
-                f"simulated time moved {got['clock'][-1] - first:.3f} s in {20 * seconds + 10:g} s")
+            stop = threading.Event()
+
+            def send():
+                pub.publish(msg)
+                while not stop.wait(0.05):
+                    pub.publish(msg)
+
+            sender = threading.Thread(target=send)
+            sender.start()
+            try:
+                moved = self.spin_until(done, 20 * seconds + 10)
+            finally:
+                stop.set()
+                sender.join()
+            assert moved, f"simulated time moved {got['clock'][-1] - first:.3f} s in {20 * seconds + 10:g} s"
             return first, got["clock"][-1]
 
         def settle(self):
@@ -220,10 +240,15 @@ def test_joint_states_never_repeat_a_read_as_fresh(peer):
     out of the message, not republished), and stamps only move forward."""
     got = peer.got
     n = len(got["joints"])
-    peer.drive(SPEED, 0.0, 1.5)
-    moving = got["joints"][n + 10:]
-    stamps = [_stamp(m) for m in moving]
+    first, last = peer.drive(SPEED, 0.0, 1.5)
+    # The drive ends on /clock (best effort, the newest first); on a starved machine this peer can
+    # still be taking /joint_states from the start of the drive, or from before it: wait for the
+    # readings of the whole drive, and judge them by their stamps, not by their order of arrival.
+    assert peer.spin_until(lambda: _stamp(got["joints"][-1]) >= last, 30), (
+        f"no /joint_states past {last:.3f}: the last is stamped {_stamp(got['joints'][-1]):.3f}")
+    stamps = [_stamp(m) for m in got["joints"][n:]]
     assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+    moving = [m for m in got["joints"][n:] if first <= _stamp(m) <= last]
     repeats = total = 0
     for a, b in zip(moving, moving[1:], strict=False):
         for k, name in enumerate(b.name):
@@ -231,8 +256,9 @@ def test_joint_states_never_repeat_a_read_as_fresh(peer):
                 total += 1
                 repeats += b.position[k] == a.position[list(a.name).index(name)]
     assert total > 50 and repeats <= 0.01 * total, (
-        f"{repeats} of {total} wheel positions repeated in {len(moving)} messages; last "
-        f"{moving[-1].name if moving else None} {moving[-1].velocity if moving else None}")
+        f"{repeats} of {total} wheel positions repeated in {len(moving)} messages stamped "
+        f"{first:.3f}..{last:.3f}; last {moving[-1].name if moving else None} "
+        f"{moving[-1].velocity if moving else None}")
     peer.settle()
 
 
