@@ -49,6 +49,10 @@ RIGHT = {
 MUJOCO_EFFECTS = rig.EFFECTS
 OWN_EFFECTS = tuple(e for e in MUJOCO_EFFECTS if e != "cable")
 DURATION = 1.0  # s after the release
+# m x stiffness factor: the rig's soil reaches its full impedance over 0.06-0.4 m for the factors
+# drawn (0.2-0.03); measured on the rig, that sinks its rest 6-24 mm, as the Kane model's softer
+# floor sinks 7-30 mm for the same factors (a 0.3 m drop)
+SOIL_WIDTH = 0.012
 TOLERANCE = {"G_z": 1.5e-3, "pitch": 5e-3, "roll": 5e-3}
 OTHER_ATTITUDE = "skewed"  # the second set-up of every case (archimede_sim's Table 2 attitudes)
 
@@ -241,8 +245,8 @@ def _mujoco_params(effect: str, p: dict, rover) -> dict:
         return {"damping": rover.s_structure.damping * p["factor"]}
     if effect == "hinge_friction":
         return {"frictionloss": p["torque"]}
-    if effect == "soft_floor":  # a contact time constant longer by the stiffness factor's square root
-        return {"timeconst": rig.CONTACT_TIMECONST / math.sqrt(p["stiffness_factor"])}
+    if effect == "soft_floor":  # a soil that stiffens over a depth inversely as soft
+        return {"soil_width": SOIL_WIDTH / p["stiffness_factor"], "dampratio": p["damping_factor"]}
     if effect == "tyre":
         return {"stiffness": p["k1"], "tyre_damping": p["tyre_damping"]}
     if effect == "steer_hub":

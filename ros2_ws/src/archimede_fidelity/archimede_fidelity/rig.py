@@ -27,6 +27,8 @@ WHEELS = ("fl", "fr", "rl", "rr")
 TIMESTEP = 2e-4
 OUTPUT = 1e-3
 CONTACT_TIMECONST = 0.004  # s: MuJoCo's contact stiffness, as stiff as the time step allows (2 steps)
+# The floor outranks the tyres (MJCF priority), so its solref / solimp / friction are the contact's:
+# without it MuJoCo averages them with the tyre geoms' defaults, which halved every floor change.
 
 EFFECTS = (
     "none",
@@ -155,15 +157,20 @@ def mjcf(rover, effect: str = "none", p: dict | None = None) -> str:
                 f'<velocity name="drive_{wheel}" joint="spin_{wheel}" kv="3" forcelimited="true" '
                 f'forcerange="{-drive_limit} {drive_limit}"/>'
             )
-    timeconst = p.get("timeconst", CONTACT_TIMECONST)
+    # A soft floor is a soil: its impedance rises from almost nothing at first touch to MuJoCo's
+    # stiff contact over `soil_width` of sinkage, so the wheels sink progressively (mm, not the
+    # micrometres a longer time constant alone gives a constraint held at impedance 0.99).
+    soil = p.get("soil_width")
+    solimp = f"0.001 0.99 {soil} 0.5 1" if soil else "0.95 0.99 0.001"
+    dampratio = p.get("dampratio", 1.0)
     return f"""<mujoco>
   <option timestep="{TIMESTEP}" gravity="0 0 {-rover.ground.gravity}" integrator="implicitfast"
       cone="elliptic"/>
   <compiler angle="radian"/>
   <default><geom contype="0" conaffinity="0"/></default>
   <worldbody>
-    <geom name="floor" type="plane" size="3 3 0.1" contype="0" conaffinity="1" condim="3"
-          friction="{mu} 0.005 0.0001" solref="{timeconst} 1" solimp="0.95 0.99 0.001"/>
+    <geom name="floor" type="plane" size="3 3 0.1" contype="0" conaffinity="1" condim="3" priority="1"
+          friction="{mu} 0.005 0.0001" solref="{CONTACT_TIMECONST} {dampratio}" solimp="{solimp}"/>
     <body name="chassis">
       <freejoint name="base"/>
       <inertial pos="0 0 0" mass="{rover.chassis.mass}" fullinertia="{chassis}"/>

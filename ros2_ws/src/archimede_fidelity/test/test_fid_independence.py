@@ -65,3 +65,17 @@ def test_the_rig_drops_lands_and_rests_on_its_own_contact():
     assert 0.0 < rest_mj - rest_kane < 0.01  # its stiffer contact stands the rover higher
     assert np.min(ch["Bl_z"]) < rest_mj - 0.005  # it lands and the legs take the impact
     assert np.all(np.abs(ch["roll"][-50:]) < 0.01)
+
+
+def test_the_rigs_soft_floor_is_a_soil_the_wheels_sink_into():
+    """A softer floor must show as one: the rest sinks by millimetres (before the floor outranked the
+    tyres' contact defaults and stiffened over a depth, a 'soft floor' sank it by micrometres)."""
+    from archimede_description import load_rover
+    from archimede_fidelity import rig
+
+    rover = load_rover()
+    init = {"G_z": 0.281, "pitch": -0.039, "roll": 0.0042}
+    _, hard = rig.drop(rover, init, 0.8)
+    _, soft = rig.drop(rover, init, 0.8, "soft_floor", {"soil_width": 0.12, "dampratio": 1.0})
+    sink = hard["Bl_z"][-1] - soft["Bl_z"][-1]
+    assert 0.003 < sink < 0.03, f"sank {1e3 * sink:.2f} mm"
