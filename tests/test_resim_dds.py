@@ -161,6 +161,9 @@ def test_a_recorder_started_after_the_simulator_still_gets_the_worlds_start(tmp_
                 topics=["/ground_truth/odom"]):
             stamps.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
     assert stamps, "no ground truth recorded"
+    from archimede_sim.plant.node import TRUTH_HISTORY_S
+    joined = max(stamps) - 1.0  # it recorded for 1 s after saying it was recording
+    assert joined < TRUTH_HISTORY_S, f"the recorder matched at {joined:.1f} s, beyond the history"
     assert min(stamps) <= FIRST_TRUTH_S, (min(stamps), max(stamps))
     assert max(stamps) > 1.5  # and it joined late indeed
 

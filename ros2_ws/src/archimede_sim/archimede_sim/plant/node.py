@@ -27,7 +27,8 @@ from archimede_description.names import FRAME_BASE, FRAME_ODOM
 from archimede_sim.plant.engine import JOINT_NAMES, OdomFrame, SimEngine
 
 DIAGNOSTICS_PERIOD = 0.5  # s of wall time
-TRUTH_HISTORY_S = 5.0  # s of ground truth kept for subscribers that match late (transient local)
+TRUTH_HISTORY_S = 15.0  # s of ground truth kept for late subscribers (transient local); 750
+# messages at 50 Hz, within the recorder's 1000-deep queue
 SLOW_FACTOR = 0.9  # a real-time factor below this over a diagnostics period is reported (WARN)
 # The sim is exact; these say how far a consumer should trust the sampled values (1 ms hold, 2 ms
 # finite-difference acceleration), not a sensor's noise.
@@ -66,8 +67,9 @@ class GroundTruthNode(Node):
                                                reliability=ReliabilityPolicy.BEST_EFFORT))
         # The truth with its last TRUTH_HISTORY_S kept for late joiners (transient local): a recorder
         # started before `up sim` matches it only once DDS discovery has run, which on a loaded 2-core
-        # machine took 2.2 s of simulated time in a CI run; within that history it still gets the world
-        # from time 0 (the stamps carry the time). A volatile subscriber matches as before, no backlog.
+        # machine took 2.2 s of simulated time in a CI run, and one started 1 s after `up sim`
+        # matched 4.6 s later in another; within that history it still gets the world from time 0
+        # (the stamps carry the time). A volatile subscriber matches as before, no backlog.
         truth = QoSProfile(depth=max(10, int(math.ceil(TRUTH_HISTORY_S * rate_hz))),
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
