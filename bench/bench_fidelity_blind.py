@@ -68,7 +68,7 @@ def _true_value(answer: dict, rover) -> tuple[str, float] | None:
     if e == "preloads":
         return "scale", statistics.fmean(m["factors"])
     if e == "low_friction":
-        return "scale", m["factor"]
+        return "damping", rover.s_structure.damping * m["factor"]
     if e == "weak_drive":
         return "torque_limit", m["torque"]
     if e == "soft_floor" and sim == "own":
@@ -129,6 +129,7 @@ def _diagnose(case: str) -> dict:
         "tied": report["tied"],
         "verdict": report["verdict"],
         "first_ranking": report["rounds"][0]["decision"].get("ranking", [])[:5] if report["rounds"] else [],
+        "lookahead": report["rounds"][0]["decision"].get("lookahead") if report["rounds"] else None,
         "adopted": [r["fit"]["candidate"] for r in adopted],
         "fits": {
             r["fit"]["candidate"]: {

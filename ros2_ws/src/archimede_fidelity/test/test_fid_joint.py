@@ -110,3 +110,29 @@ def test_each_recording_is_held_to_its_own_floor_not_to_the_mean_of_the_floors()
     assert identify.matches(swapped)
     assert identify.rank([], swapped)["verdict"] == "nothing"
     assert "recording 2, at most 1.50" in identify.match_text(swapped)
+
+
+def test_a_drop_within_its_calibrations_spread_is_nothing_missing_and_beyond_it_not_explained():
+    """A floor above the noise is one draw of the drop-to-drop spread (three release numbers): a
+    nominal drop may read several times its excess. The same drop (chi^2/N r) with no candidate
+    supported: against a floor whose excess is a third of r's, within the spread, "nothing
+    missing", said as such; against a floor just above the noise (r's excess is 30 times its) not
+    explained. A floor at or below the noise spreads nothing: 1.5 is the match level."""
+    from archimede_fidelity import identify, joint
+
+    p = {"mass": 0.04, "dx": 0.0, "dy": 0.0, "dz": 0.0, "box": [0.1, 0.08, 0.04]}
+    flat = _recording("payload", p, "horizontal", 45)
+    r = joint.JointEvaluator([_part(flat, None)], ROVER).compare().parts[0].reduced
+    assert r > 2.0 * identify.NOISE_MATCH, r  # beyond the noise either way
+    wide = joint.JointEvaluator([_part(flat, 1.0 + (r - 1.0) / 3.0)], ROVER).compare()
+    narrow = joint.JointEvaluator([_part(flat, 1.0 + (r - 1.0) / 30.0)], ROVER).compare()
+    assert not identify.matches(wide) and not identify.matches(narrow)
+    assert identify.within_spread(wide) and not identify.within_spread(narrow)
+    assert identify.rank([], narrow)["verdict"] == "unexplained"
+    decision = identify.rank([], wide)
+    assert decision["verdict"] == "nothing", decision
+    assert "drop-to-drop spread" in identify._text(decision, [], wide)
+    # never past what the closing verdict calls unexplained, and no spread under the noise
+    assert identify.spread_level(wide.parts[0]) <= identify.UNEXPLAINED * wide.parts[0].setting.floor
+    quiet = joint.JointEvaluator([_part(flat, 0.9)], ROVER).compare()
+    assert identify.spread_level(quiet.parts[0]) == identify.match_level(quiet.parts[0])
