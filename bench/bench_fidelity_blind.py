@@ -129,7 +129,6 @@ def _diagnose(case: str) -> dict:
         "tied": report["tied"],
         "verdict": report["verdict"],
         "first_ranking": report["rounds"][0]["decision"].get("ranking", [])[:5] if report["rounds"] else [],
-        "lookahead": report["rounds"][0]["decision"].get("lookahead") if report["rounds"] else None,
         "adopted": [r["fit"]["candidate"] for r in adopted],
         "fits": {
             r["fit"]["candidate"]: {
@@ -250,6 +249,10 @@ def main() -> int:
                     flush=True,
                 )
         diag_s = time.perf_counter() - start
+        # the diagnoses kept before anything reads the answers: a fault in the summary loses none
+        raw = Path(args.out).with_suffix(".diagnoses.json")
+        raw.parent.mkdir(parents=True, exist_ok=True)
+        raw.write_text(json.dumps(results, default=str) + "\n")
         # only now: the answers
         answers = {
             r["case"]: json.loads((Path(answers_dir) / f"{r['case']}.json").read_text()) for r in results
@@ -291,15 +294,18 @@ def main() -> int:
         truth = _true_value(a, rover)
         if truth and "error" not in r and r["named"] in a["right"]:
             name, value = truth
-            fit = r["fits"][r["named"]]
-            row["parameter"] = {
-                "name": name,
-                "true": value,
-                "fitted": fit["values"][name],
-                "interval": fit["intervals"][name],
-                "identifiable": fit["identifiable"][name],
-                "relative_error": abs(fit["values"][name] - value) / abs(value),
-            }
+            fit = r["fits"].get(r["named"], {})
+            if name in fit.get("values", {}):
+                row["parameter"] = {
+                    "name": name,
+                    "true": value,
+                    "fitted": fit["values"][name],
+                    "interval": fit["intervals"][name],
+                    "identifiable": fit["identifiable"][name],
+                    "relative_error": abs(fit["values"][name] - value) / abs(value),
+                }
+            else:  # said, not a crash of the summary
+                row["parameter_missing"] = f"{r['named']}'s fit has no {name!r}: {fit}"
         if r["case"] in signatures:
             row["signature"] = signatures[r["case"]]["signature"]
         if r["case"] in held:

@@ -373,7 +373,7 @@ def run_diagnosis(
     evaluator = identify.Evaluator(run, rover, setting, set_up)
     evaluator.base = calibrated  # the calibrated numbers are part of the model every run starts from
     baseline, done, closing = identify.improve(
-        evaluator, candidates, rounds=rounds, budget=budget, progress=progress, lookahead=True
+        evaluator, candidates, rounds=rounds, budget=budget, progress=progress
     )
     final, fitted = identify.outcome(baseline, done)
     model = evaluator.base.as_dict()
@@ -546,7 +546,7 @@ def run_joint_diagnosis(
     evaluator.base = calibrated
     baseline, done, closing = identify.improve(
         evaluator, candidates, rounds=rounds, budget=budget, progress=progress,
-        polish_budget=JOINT_POLISH if economy else None, lookahead=True, **thrift,
+        polish_budget=JOINT_POLISH if economy else None, **thrift,
     )
     final, fitted = identify.outcome(baseline, done)
     first = next((r for r in done if r.adopted), None)

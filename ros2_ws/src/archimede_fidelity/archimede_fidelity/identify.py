@@ -9,8 +9,7 @@
             TIE of each other cannot be told apart on this recording (and the measurement that
             would separate them is named); none supported: "nothing missing" when the model is
             within the noise or its calibrations' drop-to-drop spread, else "not explained by the
-            catalog"; supports within LOOKAHEAD_SHARE of the best: each followed through the
-            rounds left, the sequence leaving the least adopted (look_ahead);
+            catalog";
   fit       the chosen candidate, bounded Nelder-Mead in the unit cube of its ranges, and its
             parameters' 95 % intervals from the chi^2 curvature;
   improve   rounds of the above, each adopting its verdict into the model the next starts from;
@@ -48,7 +47,6 @@ RELATIVE_TIE = 0.05  # or within this share of the best's support: model-form de
 NOISE_MATCH = 1.5  # reduced chi^2 at or below: the model matches within the noise
 F95_SET_UP = 9.28  # F(3, 3) at 95 %, three release numbers: a nominal drop's excess over its floor's
 HOLDOUT_TRIES = 3    # supported candidates tried in turn when a held-out part rejects a fit
-LOOKAHEAD_SHARE = 0.10  # supports within this share of the best's are followed a round further
 UNEXPLAINED = 4.0  # reduced chi^2 above this after the rounds: residual left unexplained (RMS > 2 sigma)
 
 RunFunction = Callable[[Variant], tuple[np.ndarray, dict[str, np.ndarray]]]
@@ -323,9 +321,9 @@ def spread_level(comp: Comparison) -> float:
     differs from drop to drop is the release state, three numbers (height, pitch, roll) whose
     linear part the set-up nuisances take; what is left of them is a residual of at most three
     independent shapes. A third nominal drop's excess over the floor's is then F(3, 3)-distributed:
-    at 95 % it reaches F95_SET_UP times it. Capped where the closing verdict
-    calls a residual unexplained. Why: rig drops repeat to chi^2/N 1.4-5.5 between nominal pairs,
-    and 1.5 times one pair's floor called a third nominal drop "not explained"."""
+    at 95 % it reaches F95_SET_UP times it. Capped where the closing verdict calls a residual
+    unexplained. Why: rig drops repeat to chi^2/N 1.1-5.5 between nominal pairs, and 1.5 times one
+    pair's floor called a third nominal drop "not explained"."""
     floor = comp.setting.floor
     if not floor or floor <= 1.0:
         return match_level(comp)
@@ -696,7 +694,6 @@ def improve(
     polish_budget: int | None = None,
     screen: int | None = None,
     converged: float | None = None,
-    lookahead: bool = False,
 ) -> tuple[Comparison, list[Round], str]:
     """Rounds of locate, diagnose, decide and fit, each adopting its verdict into the model the
     next round starts from (a greedy forward selection). Stops when the model matches within the
@@ -709,9 +706,7 @@ def improve(
     to one the held-out part then rejects). `polish_budget`: a candidate the diagnosis refined is
     fitted on from its refined best with a simplex POLISH_STEP wide and that many runs (0: its
     refinement is its fit) instead of a fresh fit of `budget` runs. `screen`, `converged`: as in
-    diagnose (the fits stop at the same convergence, in the round's dispersions). `lookahead`:
-    candidates whose supports are close (look_ahead) are each followed through the rounds left, and
-    the one whose sequence leaves the least is adopted (greedy selection's look-alike trap)."""
+    diagnose (the fits stop at the same convergence, in the round's dispersions)."""
     baseline = evaluator.compare()
     current = baseline
     done: list[Round] = []
@@ -744,22 +739,6 @@ def improve(
                 text = "nothing more missing: " + text.split(": ", 1)[1]
             done.append(Round(location, scores, decision, text))
             break
-        if lookahead and k + 1 < rounds and current.holdout_chi2 is None:
-            ahead = look_ahead(
-                evaluator, scores, decision, current, remaining,
-                dict(rounds=rounds - k - 1, budget=budget, progress=progress, refine_budget=refine_budget,
-                     interval_fn=interval_fn, polish_budget=polish_budget, screen=screen,
-                     converged=converged),
-                fatol,
-            )
-            if ahead is not None:
-                chosen, result, later, final, line = ahead
-                if chosen.name != decision["candidate"]:
-                    decision["adopted"] = chosen.name
-                done.append(Round(location, scores, decision, text + "; " + line, result, adopted=True))
-                done.extend(later)
-                current = final
-                break
         # With a held-out part, a fit that predicts it worse is not adopted, and the next supported
         # candidate is tried (at most HOLDOUT_TRIES): ranked by what the fit did not see.
         accepted, rejected, rejected_fits = None, [], []
@@ -818,60 +797,6 @@ def improve(
     else:
         closing = done[-1].text if done else "no rounds run"
     return baseline, done, closing
-
-
-def look_ahead(evaluator, scores, decision, current, remaining, rest: dict, fatol):
-    """The supported candidates within LOOKAHEAD_SHARE of the best's support (at most
-    HOLDOUT_TRIES), each fitted and followed through the rounds left (`rest`, improve's settings);
-    the one whose sequence leaves the least, chi^2 in the round's dispersions plus k ln(N_eff) for
-    every parameter adopted, wins. Why: look-alikes (a backlash, a flexing leg, a softer preload)
-    stand within a few per cent of each other on one round, and whichever leads by a hair is
-    adopted greedily though the other explains what is left better with the next round's help.
-    Returns (chosen, its fit, the rounds after it, the final comparison, a line for the verdict),
-    or None when fewer than two are that close. The evaluator is left at the winner's model."""
-    contenders = fit_order(scores, current)
-    if not contenders:
-        return None
-    top = contenders[0].support
-    contenders = [c for c in contenders if top - c.support <= max(TIE, LOOKAHEAD_SHARE * top)]
-    if len(contenders) < 2:
-        return None
-    phi, n_eff = decision["dispersion"], decision["effective_samples"]
-    start_base, progress = evaluator.base, rest.get("progress")
-    branches = []
-    for c in contenders:
-        if progress:
-            progress(f"looking ahead: {c.name}, then {rest['rounds']} round(s) more")
-        evaluator.base, evaluator.base_chi2 = start_base, current.chi2
-        result = _fit_chosen(evaluator, c, current, rest["budget"], rest["polish_budget"], progress, fatol)
-        if result.comparison is None or (c.comparison is not None and c.comparison.chi2 < result.chi2_after):
-            result.values, result.chi2_after = dict(c.best.values), c.best.chi2
-            result.comparison = c.comparison
-        result.chi2_before = current.chi2
-        (rest["interval_fn"] or intervals)(evaluator, c.candidate, result, phi)
-        evaluator.base = evaluator.variant(c.candidate, result.values)
-        _, later, _ = improve(evaluator, [r for r in remaining if r.name != c.name], **rest)
-        final = outcome(result.comparison, later)[0]
-        k = len(c.candidate.parameters) + sum(len(r.fit.values) for r in later if r.adopted)
-        criterion = final.chi2 / phi + k * math.log(max(n_eff, 2.0))
-        branches.append((criterion, c, result, later, final, evaluator.base))
-    _, chosen, result, later, final, base = min(branches, key=lambda b: b[0])
-    evaluator.base = base
-    decision["lookahead"] = [
-        {"candidate": b[1].name, "then": [r.fit.candidate for r in b[3] if r.adopted],
-         "reduced_chi2": b[4].reduced, "criterion": b[0]}
-        for b in branches
-    ]
-    line = (
-        f"followed a round further (supports within {LOOKAHEAD_SHARE * 100:.0f} %): "
-        + ", ".join(
-            " + ".join([b[1].name] + [r.fit.candidate for r in b[3] if r.adopted])
-            + f" leaves chi^2/N {b[4].reduced:.2f}"
-            for b in branches
-        )
-        + f"; {chosen.name} adopted"
-    )
-    return chosen, result, later, final, line
 
 
 def outcome(baseline: Comparison, rounds: list[Round]) -> tuple[Comparison, dict[str, dict[str, float]]]:

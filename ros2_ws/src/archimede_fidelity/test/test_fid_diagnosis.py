@@ -45,29 +45,6 @@ def test_a_concealed_payload_is_named_with_its_mass_within_20_percent():
     assert report["final"]["reduced_chi2"] < report["baseline"]["reduced_chi2"] / 3
 
 
-def test_close_candidates_are_each_followed_a_round_further_and_the_least_left_wins(monkeypatch):
-    """With every supported candidate counted close (LOOKAHEAD_SHARE 1), a payload's look-alike
-    (weaker preloads) is followed too: each fitted, then a round more. The report shows every
-    branch, what it adopted after and what it left; the one leaving the least in the round's
-    dispersions, k ln N_eff for its parameters, is adopted, its later rounds are the report's, and
-    the final model is that branch's (the evaluator is not left at the last branch tried)."""
-    from archimede_fidelity import identify
-
-    monkeypatch.setattr(identify, "LOOKAHEAD_SHARE", 1.0)
-    p = {"mass": 0.4, "dx": 0.02, "dy": -0.01, "dz": 0.02, "box": [0.1, 0.08, 0.04]}
-    rec = _case("own", "payload", p, 12)
-    report = run_diagnosis(rec, select(["preload_scale", "payload"]), rover=ROVER, rounds=2, budget=8)
-    first = report["rounds"][0]
-    branches = first["decision"]["lookahead"]
-    assert {b["candidate"] for b in branches} == {"preload_scale", "payload"}, branches
-    best = min(branches, key=lambda b: b["criterion"])
-    assert report["named"] == best["candidate"] == "payload", branches
-    assert "followed a round further" in first["verdict"]
-    assert [r["fit"]["candidate"] for r in report["rounds"] if r["adopted"]] == ["payload"] + best["then"]
-    assert report["final"]["reduced_chi2"] == pytest.approx(best["reduced_chi2"])
-    assert report["final"]["model"]["overrides"]["chassis.mass"] > ROVER.chassis.mass + 0.2
-
-
 def test_a_difference_no_candidate_explains_is_said_to_be_unexplained():
     """A heavy payload diagnosed with a catalog that lacks anything like it: no candidate is named
     as the cause, and what is left is shown rather than absorbed."""
