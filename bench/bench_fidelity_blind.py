@@ -68,7 +68,7 @@ def _true_value(answer: dict, rover) -> tuple[str, float] | None:
     if e == "preloads":
         return "scale", statistics.fmean(m["factors"])
     if e == "low_friction":
-        return "damping", rover.s_structure.damping * m["factor"]
+        return "scale", m["factor"]
     if e == "weak_drive":
         return "torque_limit", m["torque"]
     if e == "soft_floor" and sim == "own":
