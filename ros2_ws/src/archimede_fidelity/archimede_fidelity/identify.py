@@ -358,22 +358,14 @@ def left_unexplained(comp: Comparison) -> bool:
     return any(p.reduced > UNEXPLAINED * max(1.0, p.setting.floor or 0.0) for p in recordings(comp))
 
 
-def match_text(comp: Comparison) -> str:
-    """The chi^2/N of each recording against the level it would match at."""
+def match_text(comp: Comparison, level: Callable[[Comparison], float] = match_level, note: str = "") -> str:
+    """The chi^2/N of each recording against the level it would match at (`level`: match_level, or
+    spread_level with note " at 95 %")."""
     parts = recordings(comp)
     if len(parts) == 1:
-        return f"chi^2/N {comp.reduced:.2f}, at most {match_level(comp):.2f}"
+        return f"chi^2/N {comp.reduced:.2f}, at most {level(comp):.2f}{note}"
     return "chi^2/N " + ", ".join(
-        f"{p.reduced:.2f} (recording {k + 1}, at most {match_level(p):.2f})" for k, p in enumerate(parts)
-    )
-
-
-def spread_text(comp: Comparison) -> str:
-    """The chi^2/N of each recording against its spread level."""
-    parts = recordings(comp)
-    return "chi^2/N " + ", ".join(
-        f"{p.reduced:.2f} (recording {k + 1}, at most {spread_level(p):.2f} at 95 %)"
-        for k, p in enumerate(parts)
+        f"{p.reduced:.2f} (recording {k + 1}, at most {level(p):.2f}{note})" for k, p in enumerate(parts)
     )
 
 
@@ -615,7 +607,7 @@ def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
         if not matches(current) and not within_noise(current):
             return (
                 "nothing missing: no candidate is supported and the model is within the calibrations' "
-                f"drop-to-drop spread ({spread_text(current)})"
+                f"drop-to-drop spread ({match_text(current, spread_level, ' at 95 %')})"
             )
         return (
             f"nothing missing: the model matches within the noise ({match_text(current)}); "
