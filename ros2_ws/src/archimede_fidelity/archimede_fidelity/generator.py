@@ -237,6 +237,12 @@ def _magnitudes(effect: str, rng) -> dict:
     return table[effect]()
 
 
+def case_magnitudes(effect: str, seed: int) -> dict:
+    """The magnitudes make_case draws for a case of this effect and seed (its stream's first draw):
+    for studies of the same changes without making the case (archimede_fidelity.transfer)."""
+    return _magnitudes(effect, np.random.default_rng(seed))
+
+
 def _mujoco_params(effect: str, p: dict, rover) -> dict:
     """The magnitudes in the rig's own terms (archimede_fidelity.rig)."""
     if effect == "preloads":
