@@ -2,8 +2,8 @@
 Kane model, and what the catalog names with a perfect nominal model (archimede_fidelity.transfer).
 
 Run: nice scripts/run.sh python bench/bench_fidelity_transfer.py [--cases 32] [--seed 2030]
-     [--workers 2] [--points N] [--out PATH]
-(writes bench/results/fidelity_transfer.json or PATH, prints it; about 15 minutes on 2 workers)
+     [--workers 2] [--points N] [--refine K] [--runs N] [--base JSON] [--out PATH]
+(writes bench/results/fidelity_transfer.json or PATH, prints it; about 25 minutes on 2 workers)
 
 For the blind bench's plan (the same seed gives the same effects and magnitudes, in both set-ups,
 from their nominal releases, noise-free):
@@ -17,6 +17,7 @@ The oracle sees the change itself; no diagnosis of noisy recordings can name mor
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing
 import statistics
 import time
@@ -46,6 +47,22 @@ def _changes(job):
     }
 
 
+def _overrides(text: str) -> dict[str, float]:
+    """--base: a JSON object of dotted description keys to finite numbers, or a clear error."""
+    import math
+
+    try:
+        obj = json.loads(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not JSON ({exc})") from None
+    if not isinstance(obj, dict):
+        raise argparse.ArgumentTypeError(f"must be a JSON object of key: number, got {type(obj).__name__}")
+    for k, v in obj.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+            raise argparse.ArgumentTypeError(f"{k}: must be a finite number, got {v!r}")
+    return {k: float(v) for k, v in obj.items()}
+
+
 def _share(rows, sim, key="oracle"):
     from archimede_fidelity.generator import RIGHT
 
@@ -64,6 +81,9 @@ def main() -> None:
                     "(default transfer.REFINE)")
     ap.add_argument("--runs", type=int, default=None, help="evaluations per refinement (default "
                     "transfer.REFINE_RUNS)")
+    ap.add_argument("--base", type=_overrides, default={},
+                    help="description overrides (dotted keys, absolute values, as a calibration's model "
+                    "gives) the candidates' changes are made on, in place of the model as described")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args()
     from archimede_fidelity import generator, transfer
@@ -71,15 +91,24 @@ def main() -> None:
 
     args.refine = transfer.REFINE if args.refine is None else args.refine
     args.runs = transfer.REFINE_RUNS if args.runs is None else args.runs
+    base = tuple(sorted(args.base.items()))
+    if base:  # an unknown key or a number out of its bounds fails here, naming it, not in the workers
+        from archimede_description import load_rover
+        from archimede_description.rover import with_overrides
+
+        try:
+            with_overrides(load_rover(), dict(base))
+        except (KeyError, ValueError) as exc:
+            ap.error(f"argument --base: {exc}")
     start = time.perf_counter()
     plan = [job for job in generator.plan(args.cases, args.seed) if job[2] != "none"]
     cands = select(None)
     with multiprocessing.get_context("fork").Pool(args.workers) as pool:
-        changes = transfer.candidate_changes(cands, points=args.points, map_=pool.map)
+        changes = transfer.candidate_changes(cands, points=args.points, map_=pool.map, base=base)
         print(f"[transfer] catalog grids: {sum(len(v) for v in changes.values())} points", flush=True)
         effects = pool.map(_changes, plan)
         print(f"[transfer] {len(effects)} changes made", flush=True)
-        tasks = [(e["change"], row, args.runs) for e in effects
+        tasks = [(e["change"], row, args.runs, base) for e in effects
                  for row in transfer.oracle(e["change"], changes)[: args.refine]]
         refined = pool.map(transfer.refine, tasks, chunksize=1)
     rows = []
@@ -113,6 +142,7 @@ def main() -> None:
         "seed": args.seed,
         "effects": len(rows),
         "grid_points": sum(len(v) for v in changes.values()),
+        "base": dict(base),
         "refined_per_change": args.refine,
         "runs_per_refinement": args.runs,
         "grid_oracle_named_right_mujoco": _share(rows, "mujoco", "grid_oracle"),

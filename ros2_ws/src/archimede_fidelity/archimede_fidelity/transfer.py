@@ -90,21 +90,30 @@ def grid(candidate: Candidate, points: int | None = None) -> list[dict[str, floa
     return [dict(zip(names, v, strict=True)) for v in itertools.product(*axes)]
 
 
+Base = tuple[tuple[str, float], ...]  # description overrides the model runs with (a calibration's)
+
+
 def _candidate_run(task):
-    """One candidate grid point in one set-up on the Kane model as described: its drop, on the clock
-    (None if the run fails: a grid corner can be beyond what the integrator holds)."""
+    """One candidate grid point in one set-up on the Kane model (as described, or with the base's
+    overrides, the candidate's numbers relative to them): its drop, on the clock (None if the run
+    fails: a grid corner can be beyond what the integrator holds)."""
     from archimede_description import load_rover
+    from archimede_description.rover import with_overrides
+    from archimede_sim.model.extensions import Variant
     from archimede_sim.studies.scenarios import run_drop
 
-    name, values, attitude = task
-    v = CANDIDATES[name].variant(load_rover(), values) if name is not None else None
+    name, values, attitude, base = task
+    rover = with_overrides(load_rover(), dict(base)) if base else load_rover()
+    v = Variant(overrides=dict(base))
+    if name is not None:
+        v = v.plus(CANDIDATES[name].variant(rover, values))
     try:
         r = run_drop(
             attitude,
             duration=generator.DURATION,
-            overrides=(v.overrides or None) if v else None,
-            extensions=v.extensions if v else (),
-            extension_values=v.extension_values if v else None,
+            overrides=v.overrides or None,
+            extensions=v.extensions,
+            extension_values=v.extension_values,
             initial=nominal_release(attitude),
         )
     except (ArithmeticError, RuntimeError, ValueError):
@@ -117,14 +126,15 @@ def candidate_changes(
     attitudes: Iterable[str] = ATTITUDES,
     points: int | None = None,
     map_: Callable = map,
+    base: Base = (),
 ) -> dict[str, list[tuple[dict[str, float], Change]]]:
     """Every candidate's change at every grid point, in every set-up (grid points whose run failed in
-    some set-up are left out). `map_`: a pool's map, to spread the runs (the tasks name catalog
-    candidates, so that they pickle)."""
+    some set-up are left out), from the model with `base`. `map_`: a pool's map, to spread the runs
+    (the tasks name catalog candidates, so that they pickle)."""
     attitudes = tuple(attitudes)
-    tasks = [(None, {}, att) for att in attitudes]
+    tasks = [(None, {}, att, base) for att in attitudes]
     for cand in candidates:
-        tasks += [(cand.name, values, att) for values in grid(cand, points) for att in attitudes]
+        tasks += [(cand.name, values, att, base) for values in grid(cand, points) for att in attitudes]
     runs = list(map_(_candidate_run, tasks))
     nominal = {att: runs[k] for k, att in enumerate(attitudes)}
     out: dict[str, list[tuple[dict[str, float], Change]]] = {}
@@ -156,29 +166,29 @@ def oracle(change: Change, changes: dict[str, list[tuple[dict[str, float], Chang
     return sorted(rows, key=lambda r: r["left"])
 
 
-_NOMINAL: dict[str, dict[str, np.ndarray]] = {}
+_NOMINAL: dict[tuple[str, Base], dict[str, np.ndarray]] = {}  # a worker's nominal drops, once each
 
 
-def _change_at(name: str, values: dict[str, float], attitudes: tuple[str, ...]) -> Change | None:
+def _change_at(name: str, values: dict[str, float], attitudes: tuple[str, ...], base: Base) -> Change | None:
     out = {}
     for att in attitudes:
-        if att not in _NOMINAL:
-            _NOMINAL[att] = _candidate_run((None, {}, att))
-        run = _candidate_run((name, values, att))
+        if (att, base) not in _NOMINAL:
+            _NOMINAL[att, base] = _candidate_run((None, {}, att, base))
+        run = _candidate_run((name, values, att, base))
         if run is None:
             return None
-        out[att] = {c: run[c] - _NOMINAL[att][c] for c in SIGMA}
+        out[att] = {c: run[c] - _NOMINAL[att, base][c] for c in SIGMA}
     return out
 
 
 def refine(task) -> dict:
-    """(change, an oracle row, runs): the row with its numbers refined by a bounded simplex in the
+    """(change, an oracle row, runs, base): the row with its numbers refined by a bounded simplex in the
     candidate's unit cube from its grid point, the first steps half a grid cell. Why: a grid of a
     few points a decade apart leaves a softer floor or a payload far from its number, and then a
     look-alike nearer on the grid wins; a ceiling must be every candidate at its best."""
     from scipy.optimize import minimize
 
-    change, row, runs = task
+    change, row, runs, base = task
     cand = CANDIDATES[row["name"]]
     attitudes = tuple(change)
     size = distance(change)
@@ -190,7 +200,7 @@ def refine(task) -> dict:
 
     def objective(x):
         values = cand.values(np.clip(x, 0.0, 1.0))
-        ch = _change_at(cand.name, values, attitudes)
+        ch = _change_at(cand.name, values, attitudes, base)
         left = distance(change, ch) if ch is not None else float("inf")
         if left < best["left"]:
             best.update(left=left, values=values)
@@ -203,9 +213,10 @@ def refine(task) -> dict:
 
 
 def refined_oracle(
-    change: Change, changes, keep: int = REFINE, runs: int = REFINE_RUNS, map_: Callable = map
+    change, changes, keep: int = REFINE, runs: int = REFINE_RUNS, map_: Callable = map, base: Base = ()
 ) -> list[dict]:
-    """oracle, its `keep` closest candidates refined (refine), ranked again."""
+    """oracle, its `keep` closest candidates refined (refine) from the model with `base` (the one
+    `changes` were made on), ranked again."""
     ranking = oracle(change, changes)
-    top = list(map_(refine, [(change, row, runs) for row in ranking[:keep]]))
+    top = list(map_(refine, [(change, row, runs, base) for row in ranking[:keep]]))
     return sorted(top + ranking[keep:], key=lambda r: r["left"])
