@@ -108,14 +108,11 @@ def main() -> None:
         print(f"[transfer] catalog grids: {sum(len(v) for v in changes.values())} points", flush=True)
         effects = pool.map(_changes, plan)
         print(f"[transfer] {len(effects)} changes made", flush=True)
-        tasks = [(e["change"], row, args.runs, base) for e in effects
-                 for row in transfer.oracle(e["change"], changes)[: args.refine]]
-        refined = pool.map(transfer.refine, tasks, chunksize=1)
+        rankings = transfer.refined_oracles([e["change"] for e in effects], changes, args.refine, args.runs,
+                                            map_=lambda f, xs: pool.map(f, xs, chunksize=1), base=base)
     rows = []
-    for k, e in enumerate(effects):
+    for e, ranking in zip(effects, rankings, strict=True):
         grid_ranking = transfer.oracle(e["change"], changes)
-        ranking = sorted(refined[k * args.refine:(k + 1) * args.refine] + grid_ranking[args.refine:],
-                         key=lambda r: r["left"])
         right = generator.RIGHT[e["effect"]]
         ranks = [k + 1 for k, r in enumerate(ranking) if r["name"] in right]
         row = {
@@ -133,9 +130,9 @@ def main() -> None:
         if e["own_change"] is not None:
             row["transfer_error"] = transfer.transfer_error(e["change"], e["own_change"])
         rows.append(row)
+        carried = f", transfer error {row['transfer_error']:.2f}" if "transfer_error" in row else ""
         print(f"[transfer] {row['case']} {row['simulator']} {row['effect']}: oracle {row['oracle']} "
-              f"(right at {row['right_rank']}), transfer error {row.get('transfer_error', float('nan')):.2f}",
-              flush=True)
+              f"(right at {row['right_rank']}){carried}", flush=True)
     errors = [r["transfer_error"] for r in rows if "transfer_error" in r]
     publish(args.out, {
         "cases": args.cases,

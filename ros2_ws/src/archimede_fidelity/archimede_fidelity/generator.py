@@ -311,13 +311,19 @@ def film(
     return Recording(times + t0, channels, scen)
 
 
-def make_case(name: str, simulator: str, effect: str, seed: int, rover) -> tuple[Recording, Recording, dict]:
-    """(recording, two calibration recordings, a second recording, answer) of one concealed-effect case."""
+def nominal_release(attitude: str) -> dict[str, float]:
+    """A set-up's nominal release state (G_z, pitch, roll; REP 103), before its set-up spread: the
+    simulator's Table 2 attitude (its chi is the negative of the REP 103 pitch)."""
     from archimede_sim.studies.scenarios import DROP_ATTITUDES
 
+    z, chi, psi = DROP_ATTITUDES[attitude]
+    return {"G_z": z, "pitch": -chi, "roll": psi}
+
+
+def make_case(name: str, simulator: str, effect: str, seed: int, rover) -> tuple[Recording, Recording, dict]:
+    """(recording, two calibration recordings, a second recording, answer) of one concealed-effect case."""
     rng = np.random.default_rng(seed)
-    z, chi, psi = DROP_ATTITUDES["horizontal"]
-    nominal = {"G_z": z, "pitch": -chi, "roll": psi}
+    nominal = nominal_release("horizontal")
     p = _magnitudes(effect, rng)
 
     def spread():
@@ -355,11 +361,8 @@ def other_set_up(
     unevenly, so look-alikes show differently), with two calibration drops in that set-up:
     (recording, calibrations, their release states). Its own random stream, so the case's first
     set-up stays what it was."""
-    from archimede_sim.studies.scenarios import DROP_ATTITUDES
-
     rng = np.random.default_rng([seed, 1])
-    z, chi, psi = DROP_ATTITUDES[attitude]
-    nominal = {"G_z": z, "pitch": -chi, "roll": psi}
+    nominal = nominal_release(attitude)
 
     def spread():
         return {k: v + rng.uniform(-TOLERANCE[k], TOLERANCE[k]) for k, v in nominal.items()}

@@ -36,14 +36,6 @@ ATTITUDES = ("horizontal", generator.OTHER_ATTITUDE)
 Change = dict[str, dict[str, np.ndarray]]  # attitude -> simulator channel -> change on the clock
 
 
-def nominal_release(attitude: str) -> dict[str, float]:
-    """The set-up's nominal release state (the generator's, before its set-up spread)."""
-    from archimede_sim.studies.scenarios import DROP_ATTITUDES
-
-    z, chi, psi = DROP_ATTITUDES[attitude]
-    return {"G_z": z, "pitch": -chi, "roll": psi}
-
-
 def clock() -> np.ndarray:
     return np.arange(0.0, generator.DURATION, STEP)
 
@@ -59,7 +51,7 @@ def effect_change(
     """The effect's change on `simulator` (generator.simulate) in each set-up."""
     out = {}
     for att in attitudes:
-        init = nominal_release(att)
+        init = generator.nominal_release(att)
         with_it = _on_clock(generator.simulate(simulator, effect, p, init, rover))
         without = _on_clock(generator.simulate(simulator, "none", {}, init, rover))
         out[att] = {c: with_it[c] - without[c] for c in SIGMA}
@@ -114,7 +106,7 @@ def _candidate_run(task):
             overrides=v.overrides or None,
             extensions=v.extensions,
             extension_values=v.extension_values,
-            initial=nominal_release(attitude),
+            initial=generator.nominal_release(attitude),
         )
     except (ArithmeticError, RuntimeError, ValueError):
         return None
@@ -212,11 +204,18 @@ def refine(task) -> dict:
             "share_left": best["left"] / size if size > 0 else float("inf")}
 
 
-def refined_oracle(
-    change, changes, keep: int = REFINE, runs: int = REFINE_RUNS, map_: Callable = map, base: Base = ()
-) -> list[dict]:
-    """oracle, its `keep` closest candidates refined (refine) from the model with `base` (the one
-    `changes` were made on), ranked again."""
-    ranking = oracle(change, changes)
-    top = list(map_(refine, [(change, row, runs, base) for row in ranking[:keep]]))
-    return sorted(top + ranking[keep:], key=lambda r: r["left"])
+def refined_oracles(
+    effects: list[Change], changes, keep: int = REFINE, runs: int = REFINE_RUNS, map_: Callable = map,
+    base: Base = (),
+) -> list[list[dict]]:
+    """oracle of each change, its `keep` closest candidates refined (refine) from the model with
+    `base` (the one `changes` were made on), ranked again. Every refinement is one task of `map_`."""
+    rankings = [oracle(change, changes) for change in effects]
+    tasks = [(change, row, runs, base) for change, ranking in zip(effects, rankings, strict=True)
+             for row in ranking[:keep]]
+    refined = iter(map_(refine, tasks))
+    out = []
+    for ranking in rankings:
+        top = [next(refined) for _ in ranking[:keep]]
+        out.append(sorted(top + ranking[keep:], key=lambda r: r["left"]))
+    return out

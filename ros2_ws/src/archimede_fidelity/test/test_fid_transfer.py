@@ -39,7 +39,7 @@ def test_the_oracle_names_the_candidate_whose_change_it_is(soft_floor):
     assert [len(changes[n]) for n in names] == [9, 3, 27]
     grid = transfer.oracle(soft_floor, changes)
     assert grid[0]["name"] == "ground_contact" and not grid[0]["refined"]
-    ranking = transfer.refined_oracle(soft_floor, changes, keep=1, runs=16)
+    [ranking] = transfer.refined_oracles([soft_floor], changes, keep=1, runs=16)
     assert ranking[0]["name"] == "ground_contact" and ranking[0]["refined"]
     assert ranking[0]["share_left"] < 0.1 < 0.5 < grid[0]["share_left"] < ranking[1]["share_left"]
 
