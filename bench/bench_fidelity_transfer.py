@@ -11,7 +11,8 @@ from their nominal releases, noise-free):
     model (the transfer error), and the oracle's name for the rig's change;
   - own cases: the oracle's name for the own simulator's change, the control (its forms are the
     Kane model's, so what it misses there the catalog cannot tell apart even without noise).
-The oracle sees the change itself; no diagnosis of noisy recordings can name more with this catalog.
+The oracle sees the change itself: a diagnosis of noisy recordings should not be expected to name
+more with this catalog.
 """
 
 from __future__ import annotations

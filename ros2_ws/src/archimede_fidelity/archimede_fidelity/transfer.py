@@ -10,8 +10,9 @@ them, noise-free and from each set-up's nominal release:
     from the rig's change, relative to the rig's change (0: the change carries exactly);
   - the oracle names the catalog candidate whose change on the Kane model as described, at its best
     numbers (a grid, then the closest few refined), comes closest to the effect's change in every
-    set-up at once. No diagnosis of noisy recordings can name more with this catalog, for it sees
-    the change itself, without the rig's nominal difference, noise or set-up spread.
+    set-up at once. It sees the change itself, without the rig's nominal difference, noise or
+    set-up spread: a diagnosis of noisy recordings should not be expected to name more with this
+    catalog (though it can be right by chance where the oracle is not).
 """
 
 from __future__ import annotations
