@@ -24,7 +24,12 @@ import numpy as np
 
 SIGNS = {"fl": (-1, 1), "fr": (1, 1), "rl": (-1, -1), "rr": (1, -1)}  # (right +1, front +1)
 WHEELS = ("fl", "fr", "rl", "rr")
-TIMESTEP = 2e-4
+# s: the S-structures' lock spring (eq. 1's slope at zero, 7800-13300 N m/rad) is applied explicitly,
+# so the step must resolve it: at 2e-4 s the module joints chattered at the step rate (their angle's
+# step-to-step change flipped sign at 56-68 % of steps, out of lock 54-84 % of the rest) and the legs
+# folded 12 % further at impact than a converged run; at 1e-4 s they rest in lock and the peak fold is
+# within 1 % of a 2.5e-5 s run (test_fid_independence)
+TIMESTEP = 1e-4
 OUTPUT = 1e-3
 CONTACT_TIMECONST = 0.004  # s: MuJoCo's contact stiffness, as stiff as the time step allows (2 steps)
 # The floor outranks the tyres (MJCF priority), so its solref / solimp / friction are the contact's:
@@ -190,8 +195,12 @@ def _euler_zyx(quat):
     return pitch, roll
 
 
-def drop(rover, initial: dict[str, float], duration: float, effect: str = "none", p: dict | None = None):
-    """A drop from rest at `initial` (G_z, pitch, roll; REP 103), `duration` s: (t, channels)."""
+def drop(
+    rover, initial: dict[str, float], duration: float, effect: str = "none", p: dict | None = None,
+    joints: bool = False,
+):
+    """A drop from rest at `initial` (G_z, pitch, roll; REP 103), `duration` s: (t, channels); with
+    `joints`, also "beta": the eight module-joint angles (fl1, fl2, fr1, ..., rr2) at every step."""
     import mujoco
 
     if effect not in EFFECTS:
@@ -226,9 +235,12 @@ def drop(rover, initial: dict[str, float], duration: float, effect: str = "none"
         out["pitch"][i], out["roll"][i] = _euler_zyx(data.xquat[bodies["chassis"]])
 
     record(0)
+    steps = []
     for i in range(1, n_out + 1):
         for _ in range(per):
             beta = data.qpos[beta_q]
+            if joints:
+                steps.append(beta.copy())
             if effect == "backlash":  # a soft dead zone: the spring sees beta less the gap, smoothly
                 g = p["gap"]
                 beta = beta - g * np.tanh(beta / g)
@@ -249,4 +261,6 @@ def drop(rover, initial: dict[str, float], duration: float, effect: str = "none"
         if not np.all(np.isfinite(data.qpos)):
             raise FloatingPointError(f"the MuJoCo rig went non-finite at t = {i * OUTPUT:.3f} s ({effect})")
         record(i)
+    if joints:
+        out["beta"] = np.array(steps)
     return np.arange(n_out + 1) * OUTPUT, out

@@ -79,3 +79,20 @@ def test_the_rigs_soft_floor_is_a_soil_the_wheels_sink_into():
     _, soft = rig.drop(rover, init, 0.8, "soft_floor", {"soil_width": 0.12, "dampratio": 1.0})
     sink = hard["Bl_z"][-1] - soft["Bl_z"][-1]
     assert 0.003 < sink < 0.03, f"sank {1e3 * sink:.2f} mm"
+
+
+def test_the_rigs_module_joints_rest_in_lock_without_chattering():
+    """The lock spring is stiff and applied explicitly: at too long a step the joints bounce between
+    lock and yield at the step rate (their step-to-step change flipping sign at most steps), which
+    softens the legs as no hardware does. At rest in lock, a joint's angle must stand still."""
+    from archimede_description import load_rover
+    from archimede_fidelity import rig
+
+    rover = load_rover()
+    init = {"G_z": 0.281, "pitch": -0.039, "roll": 0.0042}
+    _, ch = rig.drop(rover, init, 0.8, joints=True)
+    rest = ch["beta"][ch["beta"].shape[0] // 2:]
+    step = np.diff(rest, axis=0)
+    flips = np.mean(np.sign(step[1:]) != np.sign(step[:-1]), axis=0)
+    assert np.all(flips < 0.2), f"sign flips per step {np.round(flips, 2)}"
+    assert np.all(np.ptp(rest, axis=0) < 1e-5), f"rest spread {np.ptp(rest, axis=0)}"
