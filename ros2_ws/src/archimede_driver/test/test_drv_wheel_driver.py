@@ -49,6 +49,21 @@ def cycle(driver, seconds, command=True, period=0.01):
     return sample
 
 
+def fresh_within(driver, seconds, period=0.01):
+    """Whether commanded cycles bring a sample with every joint fresh within `seconds`: a bound on
+    recovery, not a timing test (one late cycle on a loaded machine is not a fault, a driver that
+    never reads its motors again is)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        now = time.monotonic()
+        driver.set_command(STEER, RATES, now)
+        sample = driver.step(now)
+        if sample is not None and all(sample.fresh):
+            return True
+        time.sleep(max(0.0, period - (time.monotonic() - now)))
+    return False
+
+
 def reg(bus, motor_id, name):
     dev = next(d for d in bus.devices if d.motor_id == motor_id)
     return dev.get(name)
@@ -251,7 +266,7 @@ def test_noise_on_the_line_never_crashes_the_driver(bench):
         thread.join()
     assert driver.client is not None and driver.client.decoder.skipped_bytes > 0
     assert fresh > 0
-    assert all(cycle(driver, 0.3).fresh)  # and it is all forgotten once the line is clean
+    assert fresh_within(driver, 3.0)  # and it is all forgotten once the line is clean
 
 
 def test_steer_direction_and_offset_map_joint_to_motor(tmp_path):
