@@ -38,30 +38,19 @@ def bus_bound(fakebus_link):
     driver.shutdown()
 
 
-def cycle(driver, seconds, command=True, period=0.01):
+def cycle(driver, seconds, command=True, period=0.01, until=None):
+    """Driver cycles for `seconds`; the last sample, or the first for which `until(sample)` holds (a
+    bound on recovery, not a timing test: one late cycle on a loaded machine is not a fault)."""
     sample, end = None, time.monotonic() + seconds
     while time.monotonic() < end:
         now = time.monotonic()
         if command:
             driver.set_command(STEER, RATES, now)
         sample = driver.step(now) or sample
+        if until is not None and sample is not None and until(sample):
+            break
         time.sleep(max(0.0, period - (time.monotonic() - now)))
     return sample
-
-
-def fresh_within(driver, seconds, period=0.01):
-    """Whether commanded cycles bring a sample with every joint fresh within `seconds`: a bound on
-    recovery, not a timing test (one late cycle on a loaded machine is not a fault, a driver that
-    never reads its motors again is)."""
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        now = time.monotonic()
-        driver.set_command(STEER, RATES, now)
-        sample = driver.step(now)
-        if sample is not None and all(sample.fresh):
-            return True
-        time.sleep(max(0.0, period - (time.monotonic() - now)))
-    return False
 
 
 def reg(bus, motor_id, name):
@@ -266,7 +255,8 @@ def test_noise_on_the_line_never_crashes_the_driver(bench):
         thread.join()
     assert driver.client is not None and driver.client.decoder.skipped_bytes > 0
     assert fresh > 0
-    assert fresh_within(driver, 3.0)  # and it is all forgotten once the line is clean
+    recovered = cycle(driver, 3.0, until=lambda s: all(s.fresh))
+    assert all(recovered.fresh)  # and it is all forgotten once the line is clean
 
 
 def test_steer_direction_and_offset_map_joint_to_motor(tmp_path):
