@@ -53,6 +53,14 @@ def cycle(driver, seconds, command=True, period=0.01, until=None):
     return sample
 
 
+def reached(sample, steer=STEER, rates=RATES):
+    """A fresh reading of the steering where it was sent and the wheels at their rates: what
+    cycle(..., until=) waits for, since on a loaded machine the motors' clock falls behind and the
+    driver's first cycles take longer (a sample whose reads timed out still holds the old values)."""
+    return (all(sample.fresh) and sample.position[:4] == pytest.approx(steer, abs=0.02)
+            and sample.velocity[4:] == pytest.approx(rates, rel=0.05, abs=0.05))
+
+
 def reg(bus, motor_id, name):
     dev = next(d for d in bus.devices if d.motor_id == motor_id)
     return dev.get(name)
@@ -77,7 +85,7 @@ def test_configuration_follows_the_description(bench):
 
 def test_commands_move_the_joints_and_the_right_side_is_mirrored(bench):
     driver, _, bus = bench
-    sample = cycle(driver, 1.2)
+    sample = cycle(driver, 5.0, until=reached)
     assert sample.names == tuple(driver.joints[k].name for k in range(8))
     assert sample.position[:4] == pytest.approx(STEER, abs=0.02)
     assert sample.velocity[4:] == pytest.approx(RATES, rel=0.05)
@@ -122,7 +130,9 @@ def test_a_reply_too_late_for_its_request_is_never_taken_for_the_next_ones(bench
     driver, _, bus = bench
     cycle(driver, 0.2)
     before = driver.client.late_replies
-    bus.faults.delay(1.5 * MARGIN, 1)  # the next reply, i.e. the next cycle's state read
+    # The next reply (the next cycle's state read), later than the client will wait: its deadline
+    # is the margin it has learnt, which a loaded machine stretches beyond the shipped floor.
+    bus.faults.delay(1.5 * driver.client.latency.margin, 1)
     driver.set_command(STEER, RATES, time.monotonic())
     late = driver.step(time.monotonic())
     assert not any(late.fresh)  # its reply did not come in time
@@ -157,7 +167,8 @@ def test_unplugged_port_is_reported_then_reinitialised(bench):
     # A power cycle meanwhile loses a motor's RAM: the driver must set it up again.
     bus.devices[0].reboot()
     server.replug()
-    sample = cycle(driver, 1.0)
+    # A bound on getting back: the next attempt is up to a backoff away, then the set-up itself.
+    sample = cycle(driver, 5.0, until=lambda s: driver.connected and all(s.fresh))
     assert driver.connected and all(sample.fresh)
     assert driver.status().reconnect_attempts >= 2
     assert reg(bus, ROVER.motors.wheels["fl"].steer_id, "torque_enable") == 1
@@ -200,7 +211,7 @@ def test_watchdog_stops_the_motors_when_the_host_goes_quiet_and_is_rearmed(bench
     assert reg(bus, drive, "bus_watchdog") == -1
     assert reg(bus, drive, "goal_velocity") == 0
     # The host comes back: the driver sees the trip, re-arms the watchdog, and the wheels go again.
-    sample = cycle(driver, 1.0)
+    sample = cycle(driver, 5.0, until=reached)
     assert driver.status().watchdog_trips >= 1
     assert reg(bus, drive, "bus_watchdog") == driver.config.watchdog_units
     assert sample.velocity[4:] == pytest.approx(RATES, rel=0.05)
@@ -271,8 +282,8 @@ def test_steer_direction_and_offset_map_joint_to_motor(tmp_path):
         first = driver.step(time.monotonic())
         assert first.position[1] == pytest.approx(0.1, abs=0.002)  # shaft at centre = the offset
         steer = [0.0, 0.4, 0.0, 0.0]
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
+        end, sample = time.monotonic() + 5.0, first
+        while time.monotonic() < end and not (sample.fresh[1] and abs(sample.position[1] - 0.4) < 0.005):
             driver.set_command(steer, [0.0] * 4, time.monotonic())
             sample = driver.step(time.monotonic())
             time.sleep(0.01)
@@ -359,13 +370,13 @@ def test_the_shipped_rate_sends_one_request_at_a_time(bench):
 
 def test_bus_bound_the_next_read_is_on_the_wire_while_a_reply_is_decoded(bus_bound):
     driver = bus_bound
-    sample = cycle(driver, 1.2, period=0.0)
+    sample = cycle(driver, 5.0, period=0.0, until=reached)
     assert driver.client.reading  # the next cycle's request left before step() returned
     assert sample.position[:4] == pytest.approx(STEER, abs=0.02)
     assert sample.velocity[4:] == pytest.approx(RATES, rel=0.05)
     # The goals still follow the commands (one cycle later): a stop stops the wheels.
-    end = time.monotonic() + 1.0
-    while time.monotonic() < end:
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and not reached(sample, rates=[0.0] * 4):
         driver.set_command(STEER, [0.0] * 4, time.monotonic())
         sample = driver.step(time.monotonic())
     assert sample.velocity[4:] == pytest.approx([0.0] * 4, abs=0.05)
@@ -377,7 +388,7 @@ def test_another_transaction_while_a_read_is_in_flight_loses_nothing(bus_bound):
     first and kept for the cycle, and neither is mistaken for the other (each would be counted a
     timeout or a corrupt packet, and a stale reading would not be where the steering is)."""
     driver = bus_bound
-    cycle(driver, 0.5, period=0.0)
+    cycle(driver, 5.0, period=0.0, until=reached)
     assert driver.client.reading
     before = driver.status()
     steer_fl = ROVER.motors.wheels["fl"].steer_id
