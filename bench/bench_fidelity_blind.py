@@ -19,8 +19,10 @@ the time a user waits for one; --economy off: round 3's full joint grid and fits
   3. only then reads the answers: named-effect accuracy (the first adopted candidate among the
      effect's right names; "nothing missing" for no-effect cases), the true effect among the ones it
      could not tell apart, parameter error where a fitted parameter is the effect's own magnitude and
-     identifiable, the fitted model's RMS on the second recording against the model as described
-     (held out: no fit saw it), the wall time per diagnosis, and how far each effect moved its
+     identifiable, what each verdict told the user (explained and right; explained wrong, with or
+     without a look-alike named; not explained; nothing missing), the fitted model's RMS on the
+     second recording against the model as described (held out: no fit saw it), the wall time per
+     diagnosis, and how far each effect moved its
      recordings in their noise (its signature), so that accuracy can be read by how visible the
      effect was.
 """
@@ -176,6 +178,31 @@ def _signature(args) -> dict:
                 terms.append(float(np.mean(d * d)) / sigma[name] ** 2)
         out.append(float(np.mean(terms)) if terms else None)
     return {"signature": out}
+
+
+def _outcome(row: dict) -> str:
+    """What the user was told, against the answer. A wrong "explained" with no look-alike named is
+    the costly verdict (it is acted on without a second look); "not explained" and a tie send the
+    user to measure more, and "nothing missing" on a real effect is a miss."""
+    if "error" in row:
+        return "error"
+    if row["verdict"].startswith("nothing missing"):
+        return "nothing"
+    if row["verdict"].startswith("not explained"):
+        return "not_explained"
+    if row["named"] in row["right"]:
+        return "explained_right"
+    return "explained_wrong_tied" if row["tied"] else "explained_wrong"
+
+
+OUTCOMES = ("explained_right", "explained_wrong_tied", "explained_wrong", "not_explained", "nothing", "error")
+
+
+def outcomes(rows: list[dict]) -> dict:
+    """Each outcome's count, and how often an "explained" verdict named the effect."""
+    counts = {k: sum(_outcome(r) == k for r in rows) for k in OUTCOMES}
+    explained = counts["explained_right"] + counts["explained_wrong_tied"] + counts["explained_wrong"]
+    return {**counts, "explained_named_right": counts["explained_right"] / explained if explained else None}
 
 
 def _visibility(row: dict) -> float:
@@ -343,6 +370,8 @@ def main() -> int:
         "named_effect_accuracy_own": acc(r for r in effect_rows if r["simulator"] == "own"),
         "named_effect_accuracy_mujoco": acc(r for r in effect_rows if r["simulator"] == "mujoco"),
         "true_effect_among_tied": sum(r.get("among_tied", False) for r in effect_rows),
+        "verdicts": {sim: outcomes([r for r in effect_rows if r["simulator"] == sim])
+                     for sim in ("own", "mujoco")},
         # by how far the effect moved its recordings (the larger of the two set-ups' signatures)
         "named_by_signature": {
             label: acc(r for r in effect_rows if lo <= _visibility(r) < hi)

@@ -393,15 +393,24 @@ AHEAD = '''
 import sys, time
 import rclpy
 from geometry_msgs.msg import Twist, Vector3
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 rclpy.init()
 node = rclpy.create_node("ahead_" + sys.argv[1])
 if sys.argv[1] == "listener":  # the kinematics' part: listening on a topic nobody publishes yet
     node.create_subscription(Twist, "/ahead", lambda m: None, 10)
+    node.create_subscription(Twist, "/ahead_kept", lambda m: None, 10)  # volatile, as the demo's follower
     print("listening", flush=True)
     while True:
         rclpy.spin_once(node, timeout_sec=0.1)
+elif sys.argv[1] == "keeper":  # sim serve's part: streams from the start, all kept for late joiners
+    pub = node.create_publisher(Twist, "/ahead_kept", QoSProfile(
+        depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    for i in range(300):  # 3 s at 100 Hz, whoever has matched
+        pub.publish(Twist(linear=Vector3(x=float(i + 1))))
+        time.sleep(0.01)
+    time.sleep(1.0)
+    print("published", pub.get_subscription_count(), flush=True)
 else:  # the teleop's part: publishes as soon as both listeners (the node and the recorder) match
     pub = node.create_publisher(Twist, "/ahead", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     deadline = time.monotonic() + 30
@@ -412,6 +421,38 @@ else:  # the teleop's part: publishes as soon as both listeners (the node and th
     time.sleep(1.0)
     print("published", pub.get_subscription_count(), flush=True)
 '''
+
+
+def test_a_topic_subscribed_ahead_takes_the_history_its_publisher_keeps(ros_env, tmp_path):
+    """The demo's follower listens (volatile) to the ground truth before sim serve starts, so the
+    recorder subscribes ahead, volatile. sim serve keeps its truth for late joiners: once its
+    publisher is discovered the recorder subscribes again to take that history (what was sent
+    before a late match; on a loaded machine discovery took seconds), without a gap at the change
+    and without writing twice what both subscriptions heard."""
+    script = tmp_path / "ahead.py"
+    script.write_text(AHEAD)
+    listener = _start([str(script), "listener"], ros_env, tmp_path / "listener.log")
+    path = tmp_path / "kept.mcap"
+    recorder = None
+    try:
+        _wait_for_text(tmp_path / "listener.log", "listening", listener)
+        recorder, log = _record(tmp_path, ros_env, ["/ahead_kept", "-o", str(path)], "kept_recorder")
+        ahead = "recording /ahead_kept [geometry_msgs/msg/Twist] reliable/volatile (no publisher yet)"
+        _wait_for_text(log, ahead, recorder)
+        keeper = subprocess.run([sys.executable, str(script), "keeper"], env=ros_env, capture_output=True,
+                                text=True, timeout=90)
+        assert "published 2" in keeper.stdout, keeper.stdout + keeper.stderr
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(timeout=30) == 0, log.read_text()
+    finally:
+        for proc in (listener, recorder):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert "recording /ahead_kept again reliable/transient_local" in log.read_text()
+    got = _decoded(path)["/ahead_kept"]
+    # Each once, none lost; the history's come in after what was heard live (log time is reception).
+    assert sorted(m.linear.x for _message, m in got) == [float(i + 1) for i in range(300)]
 
 
 def test_a_topic_with_only_subscribers_is_recorded_from_its_first_message(ros_env, tmp_path):

@@ -16,6 +16,7 @@ from archimede_description.bag.qos import (
     for_listeners,
     for_playback,
     from_yaml,
+    history_upgrade,
     to_yaml,
 )
 from archimede_description.bag.schema import (
@@ -150,6 +151,16 @@ def test_a_topic_subscribed_ahead_matches_every_publisher_its_listeners_could_he
     assert (chosen.reliability == "reliable") == all(r.reliability == "reliable" for r in requests)
     latched = all(r.durability == "transient_local" for r in requests)
     assert (chosen.durability == "transient_local") == latched
+
+
+def test_a_topic_subscribed_ahead_is_subscribed_again_only_for_a_history_it_could_not_take():
+    volatile, latched = Qos(durability="volatile"), Qos(durability="transient_local")
+    lossy_latched = Qos(durability="transient_local", reliability="best_effort")
+    again = history_upgrade(volatile, [latched, lossy_latched], 40)
+    assert (again.durability, again.reliability, again.depth) == ("transient_local", "best_effort", 40)
+    assert history_upgrade(volatile, [latched, Qos()], 40) is None  # one volatile publisher keeps none for it
+    assert history_upgrade(volatile, [], 40) is None  # no publisher known yet
+    assert history_upgrade(latched, [latched], 40) is None  # it takes the history already
 
 
 def test_player_replays_agreeing_offers_and_falls_back_on_disagreement():

@@ -12,7 +12,10 @@ and `archimede resim` can run it again there.
 A topic that only has subscribers so far (the kinematics' /cmd_vel before a teleop starts) is
 subscribed to at once, with a QoS every publisher those subscribers can hear also matches: waiting
 for the publisher to be discovered lost a drive's first commands. Its channel is written when its
-first message arrives, with the offers of the publishers then known, as for any other topic.
+first message arrives, with the offers of the publishers then known, as for any other topic. If
+those publishers keep a history for late joiners (transient local) that the early subscription
+could not take, the topic is subscribed to again as they offer, and what was already written is
+not written twice.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from archimede_description import topics
-from archimede_description.bag.qos import adapt_to_offers, for_listeners, to_yaml
+from archimede_description.bag.qos import adapt_to_offers, for_listeners, history_upgrade, to_yaml
 from archimede_description.bag.schema import SchemaNotFound, ros2msg_text
 from archimede_description.bag.writer import RecordingWriter, Topic
 
@@ -52,6 +55,8 @@ class Recorder:
         self._subscriptions: dict[str, object] = {}
         self._skipped: set[str] = set()
         self._unregistered: dict[str, tuple[str, bytes, str]] = {}  # heard ahead: (type, schema, hash)
+        self._ahead: dict[str, tuple[object, object]] = {}  # subscribed ahead: (message type, its QoS)
+        self._written: dict[str, set[int]] = {}  # source stamps written, while ahead or just upgraded
         self._sim_time = bool(node.get_parameter("use_sim_time").value)
         self._clock = node.get_clock()
         self.dropped_before_clock = 0
@@ -71,6 +76,8 @@ class Recorder:
         return sorted(self._subscriptions)
 
     def discover(self) -> None:
+        for name in list(self._ahead):
+            self._upgrade(name)
         for name, types in self._node.get_topic_names_and_types():
             if name in self._subscriptions or name in self._skipped or not self._selection.wants(name):
                 continue
@@ -101,6 +108,8 @@ class Recorder:
         if ahead:
             qos = for_listeners(profiles, QUEUE_DEPTH)
             self._unregistered[name] = (type_name, schema.encode(), str(endpoints[0].topic_type_hash))
+            self._ahead[name] = (msg_type, qos)
+            self._written[name] = set()
         else:
             qos, warning = adapt_to_offers(profiles, QUEUE_DEPTH)
             if warning:
@@ -111,6 +120,25 @@ class Recorder:
             msg_type, name, partial(self._on_message, name), to_rclpy(qos), raw=True)
         before = " (no publisher yet)" if ahead else ""
         self._say(f"recording {name} [{type_name}] {qos.reliability}/{qos.durability}{before}")
+
+    def _upgrade(self, name: str) -> None:
+        """A topic subscribed to ahead, once its publishers are known: subscribed again to take the
+        history they keep (history_upgrade), the old subscription dropped after the new one exists
+        (what it had not yet handed over comes again in that history)."""
+        publishers = self._node.get_publishers_info_by_topic(name)
+        if not publishers:
+            return
+        msg_type, current = self._ahead.pop(name)
+        qos = history_upgrade(current, [from_rclpy(p.qos_profile) for p in publishers], QUEUE_DEPTH)
+        if qos is None:
+            self._written.pop(name, None)
+            return
+        old = self._subscriptions[name]
+        self._subscriptions[name] = self._node.create_subscription(
+            msg_type, name, partial(self._on_message, name), to_rclpy(qos), raw=True)
+        self._node.destroy_subscription(old)
+        self._say(f"recording {name} again {qos.reliability}/{qos.durability}: its publishers keep a "
+                  "history for late joiners")
 
     def _register(self, name: str) -> None:
         """The channel of a topic subscribed to ahead, once a message proves a publisher exists."""
@@ -154,6 +182,14 @@ class Recorder:
             self._store(topic, *taken)
 
     def _store(self, topic: str, data: bytes, info: dict) -> None:
+        written = self._written.get(topic)
+        if written is not None and (stamp := info.get("source_timestamp")):
+            if stamp in written:
+                return  # heard early, and again in the history of the upgraded subscription
+            if topic in self._ahead:
+                written.add(stamp)
+            elif not written or stamp > max(written):
+                del self._written[topic]  # past the history: nothing more can come twice
         if self._sim_time:
             log_time = self._clock.now().nanoseconds
             if log_time == 0:

@@ -164,6 +164,18 @@ def for_listeners(requests: list[Qos], depth: int) -> Qos:
                    durability="transient_local" if latched else "volatile")
 
 
+def history_upgrade(current: Qos, offers: list[Qos], depth: int) -> Qos | None:
+    """For a topic subscribed to ahead of its publishers (for_listeners): the QoS to subscribe again
+    with once they are known, if they keep a history the subscription cannot receive (every one
+    transient_local, the subscription volatile); else None. Why: a publisher that matches the
+    volatile subscription late (discovery on a loaded machine takes seconds) has already sent what
+    it keeps for late joiners, the simulator's first 15 s of ground truth among it."""
+    if current.durability == "transient_local" or not offers:
+        return None
+    chosen, _ = adapt_to_offers(offers, depth)
+    return chosen if chosen.durability == "transient_local" else None
+
+
 def for_playback(offers: list[Qos]) -> tuple[Qos, str | None]:
     """The publisher QoS for replaying a topic, as rosbag2's player chooses it.
 
