@@ -408,7 +408,10 @@ def rank(scores: list[Score], current: Comparison) -> dict:
         "ranking": [(s.name, s.support) for s in ranked],
         "cross_validated": parts >= 2,
     }
-    if not ranked or ranked[0].support < SUPPORT or matches(current):
+    # Within the calibrations' drop-to-drop spread a supported candidate is no evidence either: it
+    # fits what a repeated nominal drop would differ by (the support counts that as signal, since it
+    # is measured against the noise, and the rig's nominal drops differ by several times the noise).
+    if not ranked or ranked[0].support < SUPPORT or matches(current) or within_spread(current):
         nothing = matches(current) or within_noise(current) or within_spread(current)
         kind = "nothing" if nothing else "unexplained"
         return {**info, "verdict": kind, "candidate": None, "tied": []}
@@ -605,9 +608,14 @@ def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
     by = {s.name: s for s in scores}
     if decision["verdict"] == "nothing":
         if not matches(current) and not within_noise(current):
+            best = decision["ranking"][0] if decision["ranking"] else None
+            said = (
+                f"{best[0]} fits it closer (support {best[1]:.0f}), but no closer than a repeated drop "
+                "differs" if best and best[1] >= SUPPORT else "no candidate is supported"
+            )
             return (
-                "nothing missing: no candidate is supported and the model is within the calibrations' "
-                f"drop-to-drop spread ({match_text(current, spread_level, ' at 95 %')})"
+                "nothing missing: the model is within the calibrations' drop-to-drop spread "
+                f"({match_text(current, spread_level, ' at 95 %')}); {said}"
             )
         return (
             f"nothing missing: the model matches within the noise ({match_text(current)}); "

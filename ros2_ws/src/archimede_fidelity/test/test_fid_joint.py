@@ -136,3 +136,28 @@ def test_a_drop_within_its_calibrations_spread_is_nothing_missing_and_beyond_it_
     assert identify.spread_level(wide.parts[0]) <= identify.UNEXPLAINED * wide.parts[0].setting.floor
     quiet = joint.JointEvaluator([_part(flat, 0.9)], ROVER).compare()
     assert identify.spread_level(quiet.parts[0]) == identify.match_level(quiet.parts[0])
+
+
+def test_within_the_spread_even_a_supported_candidate_is_not_named():
+    """The payload itself, at its true mass, fits the drop above: its support is far above the
+    threshold (it is measured against the noise). Against the wide floor the drop is within what a
+    repeated nominal drop differs by, so that fit is no evidence: "nothing missing", the candidate
+    said beside it; against the narrow floor it is named."""
+    from archimede_fidelity import identify, joint
+    from archimede_fidelity.candidates import CANDIDATES
+
+    p = {"mass": 0.04, "dx": 0.0, "dy": 0.0, "dz": 0.0, "box": [0.1, 0.08, 0.04]}
+    flat = _recording("payload", p, "horizontal", 45)
+    r = joint.JointEvaluator([_part(flat, None)], ROVER).compare().parts[0].reduced
+    payload, values = CANDIDATES["payload"], {"mass": 0.04, "dx": 0.0, "dy": 0.0}
+    for floor, named in ((1.0 + (r - 1.0) / 3.0, None), (1.0 + (r - 1.0) / 30.0, "payload")):
+        evaluator = joint.JointEvaluator([_part(flat, floor)], ROVER)
+        current, fit = evaluator.compare(), evaluator.compare(payload, values)
+        trial = identify.Trial(values, fit.chi2, fit.shift, 0.0, fit.part_chi2)
+        score = identify.Score(payload, [trial], fit)
+        decision = identify.rank([score], current)
+        assert score.support > identify.SUPPORT, score.support
+        assert decision["candidate"] == named, decision
+        if named is None:
+            assert decision["verdict"] == "nothing"
+            assert "payload fits it closer" in identify._text(decision, [score], current)
