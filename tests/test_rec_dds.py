@@ -423,33 +423,40 @@ else:  # the teleop's part: publishes as soon as both listeners (the node and th
 '''
 
 
+def _record_ahead(tmp_path: Path, env: dict, topic: str, publisher: str) -> tuple[Path, str]:
+    """A listener on `topic` first, then the recorder (which subscribes ahead), then AHEAD's
+    `publisher` part run to its end; the recording and the recorder's log."""
+    script = tmp_path / "ahead.py"
+    script.write_text(AHEAD)
+    listener = _start([str(script), "listener"], env, tmp_path / "listener.log")
+    path, name = tmp_path / f"{publisher}.mcap", f"{publisher}_recorder"
+    recorder = None
+    try:
+        _wait_for_text(tmp_path / "listener.log", "listening", listener)
+        recorder, log = _record(tmp_path, env, [topic, "-o", str(path)], name)
+        ahead = f"recording {topic} [geometry_msgs/msg/Twist] reliable/volatile (no publisher yet)"
+        _wait_for_text(log, ahead, recorder)
+        done = subprocess.run([sys.executable, str(script), publisher], env=env, capture_output=True,
+                              text=True, timeout=90)
+        assert "published 2" in done.stdout, done.stdout + done.stderr
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(timeout=30) == 0, log.read_text()
+    finally:
+        for proc in (listener, recorder):  # a failed check leaves no process behind
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return path, log.read_text()
+
+
 def test_a_topic_subscribed_ahead_takes_the_history_its_publisher_keeps(ros_env, tmp_path):
     """The demo's follower listens (volatile) to the ground truth before sim serve starts, so the
     recorder subscribes ahead, volatile. sim serve keeps its truth for late joiners: once its
     publisher is discovered the recorder subscribes again to take that history (what was sent
     before a late match; on a loaded machine discovery took seconds), without a gap at the change
     and without writing twice what both subscriptions heard."""
-    script = tmp_path / "ahead.py"
-    script.write_text(AHEAD)
-    listener = _start([str(script), "listener"], ros_env, tmp_path / "listener.log")
-    path = tmp_path / "kept.mcap"
-    recorder = None
-    try:
-        _wait_for_text(tmp_path / "listener.log", "listening", listener)
-        recorder, log = _record(tmp_path, ros_env, ["/ahead_kept", "-o", str(path)], "kept_recorder")
-        ahead = "recording /ahead_kept [geometry_msgs/msg/Twist] reliable/volatile (no publisher yet)"
-        _wait_for_text(log, ahead, recorder)
-        keeper = subprocess.run([sys.executable, str(script), "keeper"], env=ros_env, capture_output=True,
-                                text=True, timeout=90)
-        assert "published 2" in keeper.stdout, keeper.stdout + keeper.stderr
-        recorder.send_signal(signal.SIGINT)
-        assert recorder.wait(timeout=30) == 0, log.read_text()
-    finally:
-        for proc in (listener, recorder):
-            if proc is not None and proc.poll() is None:
-                proc.kill()
-                proc.wait()
-    assert "recording /ahead_kept again reliable/transient_local" in log.read_text()
+    path, log = _record_ahead(tmp_path, ros_env, "/ahead_kept", "keeper")
+    assert "recording /ahead_kept again reliable/transient_local" in log
     got = _decoded(path)["/ahead_kept"]
     # Each once, none lost; the history's come in after what was heard live (log time is reception).
     assert sorted(m.linear.x for _message, m in got) == [float(i + 1) for i in range(300)]
@@ -458,26 +465,7 @@ def test_a_topic_subscribed_ahead_takes_the_history_its_publisher_keeps(ros_env,
 def test_a_topic_with_only_subscribers_is_recorded_from_its_first_message(ros_env, tmp_path):
     """/cmd_vel before a teleop starts: the kinematics listens, nobody publishes. The recorder
     subscribes then, not once it discovers the publisher (which lost a drive's first commands)."""
-    script = tmp_path / "ahead.py"
-    script.write_text(AHEAD)
-    listener = _start([str(script), "listener"], ros_env, tmp_path / "listener.log")
-    path = tmp_path / "ahead.mcap"
-    recorder = None
-    try:
-        _wait_for_text(tmp_path / "listener.log", "listening", listener)
-        recorder, log = _record(tmp_path, ros_env, ["/ahead", "-o", str(path)], "ahead_recorder")
-        _wait_for_text(log, "recording /ahead [geometry_msgs/msg/Twist] reliable/volatile (no publisher yet)",
-                       recorder)
-        talker = subprocess.run([sys.executable, str(script), "talker"], env=ros_env, capture_output=True,
-                                text=True, timeout=90)
-        assert "published 2" in talker.stdout, talker.stdout + talker.stderr
-        recorder.send_signal(signal.SIGINT)
-        assert recorder.wait(timeout=30) == 0, log.read_text()
-    finally:
-        for proc in (listener, recorder):  # a failed check leaves no process behind
-            if proc is not None and proc.poll() is None:
-                proc.kill()
-                proc.wait()
+    path, _ = _record_ahead(tmp_path, ros_env, "/ahead", "talker")
     got = _decoded(path)["/ahead"]
     assert [m.linear.x for _message, m in got] == [1.0, 2.0, 3.0, 4.0, 5.0]
     with path.open("rb") as f:
