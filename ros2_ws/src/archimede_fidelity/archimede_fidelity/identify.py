@@ -7,8 +7,9 @@
             N independent samples): support = what a candidate's chi^2 gains over the model as it
             is, less k ln(N_eff) for its k parameters. Supported only beyond SUPPORT; two within
             TIE of each other cannot be told apart on this recording (and the measurement that
-            would separate them is named); none supported: "nothing missing" when the model is
-            within the noise or its calibrations' drop-to-drop spread, else "not explained by the
+            would separate them is named); "nothing missing" when the model is within the noise
+            or its calibrations' drop-to-drop spread (there even a supported candidate fits only
+            what a repeated drop differs by), else, none supported, "not explained by the
             catalog";
   fit       the chosen candidate, bounded Nelder-Mead in the unit cube of its ranges, and its
             parameters' 95 % intervals from the chi^2 curvature;
