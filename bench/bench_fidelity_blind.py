@@ -22,9 +22,8 @@ the time a user waits for one; --economy off: round 3's full joint grid and fits
      identifiable, what each verdict told the user (explained and right; explained wrong, with or
      without a look-alike named; not explained; nothing missing), the fitted model's RMS on the
      second recording against the model as described (held out: no fit saw it), the wall time per
-     diagnosis, and how far each effect moved its
-     recordings in their noise (its signature), so that accuracy can be read by how visible the
-     effect was.
+     diagnosis, and how far each effect moved its recordings in their noise (its signature), so
+     that accuracy can be read by how visible the effect was.
 """
 
 from __future__ import annotations
