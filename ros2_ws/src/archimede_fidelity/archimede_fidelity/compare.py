@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from archimede_fidelity.events import PHASES, Phase
+from archimede_fidelity.reach import Reach
 from archimede_fidelity.recording import CHANNELS, Recording
 
 SHIFT_FRAMES = 1.5  # frames either side of the alignment the shift may move
@@ -57,6 +58,7 @@ class Setting:
     holdout_from: float | None = None
     discrepancy: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # ch -> (t_sim, d)
     floor: float | None = None  # chi^2/N the calibrations could not get below between themselves
+    reach: Reach | None = None  # the calibrations' release states, for the spread beyond them
 
     @property
     def channels(self) -> list[str]:

@@ -13,6 +13,7 @@ one; a free body keeps its attitude in free fall). Both, with their intervals, a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -24,6 +25,7 @@ import numpy as np
 from archimede_fidelity import compare as cmp
 from archimede_fidelity import identify, joint, nuisance
 from archimede_fidelity.candidates import Candidate
+from archimede_fidelity.reach import from_calibrations
 from archimede_fidelity.recording import Recording
 from archimede_sim.model.extensions import Variant
 
@@ -94,6 +96,14 @@ def initial_conditions(rec: Recording, setting: cmp.Setting) -> dict[str, dict[s
                 }
         out[name] = entry
     return out
+
+
+def released(setting: cmp.Setting, cal: dict | None, initial: dict[str, dict]) -> cmp.Setting:
+    """The setting with its calibrations' reach from where this recording was released (the
+    spread beyond them, identify.spread_level); unchanged without two calibrations."""
+    if not cal or cal.get("reach") is None:
+        return setting
+    return dataclasses.replace(setting, reach=cal["reach"].at(initial))
 
 
 def calibrate(
@@ -211,6 +221,7 @@ def calibration(
         "discrepancy": disc,
         "sigma": sigma,
         "floor": max(transfers) if transfers else None,
+        "reach": from_calibrations([k["summary"] for k in cals]),
         "summaries": [k["summary"] for k in cals],
         "transfers": transfers,
         "model": calibrated,
@@ -251,7 +262,7 @@ def evaluate(
     against the model the diagnosis started from (`calibrated`, or the description)."""
     base = Variant(overrides=dict(overrides or {}))
     start = calibrated or Variant()
-    disc, extra, floor = None, None, None
+    disc, extra, floor, cal = None, None, None, None
     if calibrations:
         cal = calibration(
             list(calibrations),
@@ -272,6 +283,7 @@ def evaluate(
         floor=floor,
     )
     init = initial_conditions(rec, setting)
+    setting = released(setting, cal, init)
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, None, base)
     set_up = set_up_fit(rec.scenario.attitude, init, duration, None, base, setting.channels)
     out = {}
@@ -329,7 +341,7 @@ def run_diagnosis(
     start = time.perf_counter()
     gravity = rover.ground.gravity
     base = Variant(overrides=dict(overrides or {}))
-    extra, disc, cal_summary, floor, calibrated = None, None, None, None, Variant()
+    extra, disc, cal_summary, floor, calibrated, cal = None, None, None, None, Variant(), None
     if calibrations:
         if progress:
             progress(f"calibrating on {', '.join(c.source for c in calibrations)}")
@@ -364,6 +376,9 @@ def run_diagnosis(
         floor=floor,
     )
     init = initial_conditions(rec, setting)
+    setting = released(setting, cal, init)
+    if cal_summary is not None:
+        cal_summary["release"] = setting.reach.summary() if setting.reach else None
     run = drop_runner(rec.scenario.attitude, {k: v["value"] for k, v in init.items()}, duration, solver, base)
     set_up = (
         set_up_fit(rec.scenario.attitude, init, duration, solver, base, setting.channels)
@@ -453,6 +468,7 @@ def _part(rec: Recording, cal: dict | None, *, gravity, duration, solver, base, 
         floor=cal["floor"] if cal else None,
     )
     init = initial_conditions(rec, setting)
+    setting = released(setting, cal, init)
     values = {k: v["value"] for k, v in init.items()}
     run = drop_runner(rec.scenario.attitude, values, duration, solver, base)
     attitude = rec.scenario.attitude
@@ -536,12 +552,14 @@ def run_joint_diagnosis(
         own_cals = [own_calibration(item) for item in recordings]
     parts, cal_summaries = [], []
     for (rec, _), cal in zip(recordings, own_cals, strict=True):
+        parts.append(_part(rec, cal, **own))
+        reach = parts[-1].setting.reach
         cal_summaries.append(
-            {"recordings": cal["summaries"], "transfer_reduced_chi2": cal["transfers"], "floor": cal["floor"]}
+            {"recordings": cal["summaries"], "transfer_reduced_chi2": cal["transfers"], "floor": cal["floor"],
+             "release": reach.summary() if reach else None}
             if cal
             else None
         )
-        parts.append(_part(rec, cal, **own))
     evaluator = joint.JointEvaluator(parts, rover, threads)
     evaluator.base = calibrated
     baseline, done, closing = identify.improve(

@@ -324,12 +324,22 @@ def spread_level(comp: Comparison) -> float:
     independent shapes. A third nominal drop's excess over the floor's is then F(3, 3)-distributed:
     at 95 % it reaches F95_SET_UP times it. Capped where the closing verdict calls a residual
     unexplained. Why: rig drops repeat to chi^2/N 1.1-5.5 between nominal pairs, and 1.5 times one
-    pair's floor called a third nominal drop "not explained"."""
+    pair's floor called a third nominal drop "not explained". A recording released farther from
+    its calibrations than they lie apart may read more (reach.py: what the calibrations' model-form
+    excess lets the release difference carry)."""
     floor = comp.setting.floor
-    if not floor or floor <= 1.0:
-        return match_level(comp)
-    spread = min(1.0 + F95_SET_UP * (floor - 1.0), UNEXPLAINED * floor)
-    return max(match_level(comp), spread)
+    level = match_level(comp)
+    if floor and floor > 1.0:
+        level = max(level, min(1.0 + F95_SET_UP * (floor - 1.0), UNEXPLAINED * floor))
+    return max(level, 1.0 + release_excess(comp))
+
+
+def release_excess(comp: Comparison) -> float:
+    """What the recording's release beyond its calibrations' lets a nominal drop read over the
+    noise (reach.Reach.excess; 0 without two calibrations, or for a drive, whose setting has no
+    release)."""
+    reach = getattr(comp.setting, "reach", None)
+    return reach.excess(comp.setting.floor) if reach is not None else 0.0
 
 
 def within_spread(comp: Comparison) -> bool:
@@ -364,7 +374,7 @@ def match_text(comp: Comparison, level: Callable[[Comparison], float] = match_le
     spread_level with note " at 95 %")."""
     parts = recordings(comp)
     if len(parts) == 1:
-        return f"chi^2/N {comp.reduced:.2f}, at most {level(comp):.2f}{note}"
+        return f"chi^2/N {comp.reduced:.2f}, at most {level(parts[0]):.2f}{note}"
     return "chi^2/N " + ", ".join(
         f"{p.reduced:.2f} (recording {k + 1}, at most {level(p):.2f}{note})" for k, p in enumerate(parts)
     )
@@ -614,9 +624,18 @@ def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
                 f"{best[0]} fits it closer (support {best[1]:.0f}), but no closer than a repeated drop "
                 "differs" if best and best[1] >= SUPPORT else "no candidate is supported"
             )
+            parts = recordings(current)
+            wide = [(k, p) for k, p in enumerate(parts) if p.reduced > match_level(p) and release_excess(p)]
+            where = "; ".join(
+                (f"recording {k + 1} was " if len(parts) > 1 else "it was ")
+                + p.setting.reach.describe()
+                for k, p in wide
+            )
             return (
                 "nothing missing: the model is within the calibrations' drop-to-drop spread "
-                f"({match_text(current, spread_level, ' at 95 %')}); {said}"
+                f"({match_text(current, spread_level, ' at 95 %')}); "
+                + (f"{where}, so it may differ by more than they do; " if where else "")
+                + said
             )
         return (
             f"nothing missing: the model matches within the noise ({match_text(current)}); "

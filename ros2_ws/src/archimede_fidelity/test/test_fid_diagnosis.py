@@ -67,6 +67,9 @@ def test_a_calibrated_baseline_absorbs_the_independent_rigs_form():
     assert calibrated["named"] is None
     assert calibrated["verdict"].startswith("nothing missing"), calibrated["verdict"]
     assert calibrated["calibration"]["floor"] is not None
+    # where it was released against its calibrations, in the report (reach.py)
+    release = calibrated["calibration"]["release"]
+    assert release["number"] in ("pitch", "roll") and release["ratio"] > 0.0, release
 
 
 def _set_up_fits(height: float):

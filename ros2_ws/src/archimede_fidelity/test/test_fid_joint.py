@@ -161,3 +161,38 @@ def test_within_the_spread_even_a_supported_candidate_is_not_named():
         if named is None:
             assert decision["verdict"] == "nothing"
             assert "payload fits it closer" in identify._text(decision, [score], current)
+
+
+def test_a_drop_released_beyond_its_calibrations_may_differ_by_more_than_their_floor():
+    """The drop above against a floor within the noise, as two calibrations released 1 mrad apart
+    give it: not explained. The same calibrations 8 mrad away in roll, with a model-form excess
+    beyond the drop's own: within what a nominal drop released there may read, "nothing missing",
+    saying where it was released; with the drop released between them, still not explained."""
+    import dataclasses
+
+    from archimede_fidelity import identify, joint
+    from archimede_fidelity.diagnosis import initial_conditions
+    from archimede_fidelity.reach import Reach
+
+    p = {"mass": 0.04, "dx": 0.0, "dy": 0.0, "dz": 0.0, "box": [0.1, 0.08, 0.04]}
+    flat = _recording("payload", p, "horizontal", 45)
+    part = _part(flat, 1.0)
+    init = initial_conditions(flat, part.setting)
+    pitch, roll = init["pitch"]["value"], init["roll"]["value"]
+
+    def judged(rolls):
+        cals = tuple({"pitch": (pitch, 2e-4), "roll": (roll + d, 2e-4)} for d in rolls)
+        reach = Reach(cals, form_excess=20.0).at(init)
+        setting = dataclasses.replace(part.setting, reach=reach)
+        return joint.JointEvaluator([joint.Part(part.run, setting)], ROVER).compare()
+
+    quiet = joint.JointEvaluator([part], ROVER).compare()
+    r = quiet.parts[0].reduced
+    assert 2.0 * identify.NOISE_MATCH < r < 20.0, r
+    assert identify.rank([], quiet)["verdict"] == "unexplained"
+    beyond = judged((0.0075, 0.0085))
+    decision = identify.rank([], beyond)
+    assert decision["verdict"] == "nothing", (decision, identify.spread_level(beyond.parts[0]))
+    assert "released 8.0 mrad in roll" in identify._text(decision, [], beyond)
+    between = judged((-0.004, 0.004))
+    assert identify.rank([], between)["verdict"] == "unexplained"
