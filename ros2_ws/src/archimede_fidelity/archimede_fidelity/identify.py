@@ -633,8 +633,9 @@ def _text(decision: dict, scores: list[Score], current: Comparison) -> str:
             )
             return (
                 "nothing missing: the model is within the calibrations' drop-to-drop spread "
-                f"({match_text(current, spread_level, ' at 95 %')}); "
-                + (f"{where}, so it may differ by more than they do; " if where else "")
+                f"({match_text(current, spread_level, '' if where else ' at 95 %')}); "
+                + (f"{where}, so it may differ by more than they do (a calibration drop released like "
+                   "it would tell); " if where else "")
                 + said
             )
         return (
