@@ -38,14 +38,15 @@ def bus_bound(fakebus_link):
     driver.shutdown()
 
 
-def cycle(driver, seconds, command=True, period=0.01, until=None):
-    """Driver cycles for `seconds`; the last sample, or the first for which `until(sample)` holds (a
-    bound on recovery, not a timing test: one late cycle on a loaded machine is not a fault)."""
+def cycle(driver, seconds, command=True, period=0.01, until=None, steer=STEER, rates=RATES):
+    """Driver cycles for `seconds`, commanding `steer` and `rates` each cycle (unless not
+    `command`); the last sample, or the first for which `until(sample)` holds (a bound on
+    recovery, not a timing test: one late cycle on a loaded machine is not a fault)."""
     sample, end = None, time.monotonic() + seconds
     while time.monotonic() < end:
         now = time.monotonic()
         if command:
-            driver.set_command(STEER, RATES, now)
+            driver.set_command(steer, rates, now)
         sample = driver.step(now) or sample
         if until is not None and sample is not None and until(sample):
             break
@@ -281,12 +282,8 @@ def test_steer_direction_and_offset_map_joint_to_motor(tmp_path):
         driver = WheelDriver(rover, DriverConfig(port=server.path, margin=MARGIN))
         first = driver.step(time.monotonic())
         assert first.position[1] == pytest.approx(0.1, abs=0.002)  # shaft at centre = the offset
-        steer = [0.0, 0.4, 0.0, 0.0]
-        end, sample = time.monotonic() + 5.0, first
-        while time.monotonic() < end and not (sample.fresh[1] and abs(sample.position[1] - 0.4) < 0.005):
-            driver.set_command(steer, [0.0] * 4, time.monotonic())
-            sample = driver.step(time.monotonic())
-            time.sleep(0.01)
+        sample = cycle(driver, 5.0, steer=[0.0, 0.4, 0.0, 0.0], rates=[0.0] * 4,
+                       until=lambda s: s.fresh[1] and abs(s.position[1] - 0.4) < 0.005)
         i = [d.motor_id for d in bus.devices].index(rover.motors.wheels["fr"].steer_id)
         # Motor angle = direction * (joint - offset) = -(0.4 - 0.1).
         assert bus.link.receive()[1]["position"][i] == pytest.approx(-0.3, abs=0.01)
@@ -375,10 +372,8 @@ def test_bus_bound_the_next_read_is_on_the_wire_while_a_reply_is_decoded(bus_bou
     assert sample.position[:4] == pytest.approx(STEER, abs=0.02)
     assert sample.velocity[4:] == pytest.approx(RATES, rel=0.05)
     # The goals still follow the commands (one cycle later): a stop stops the wheels.
-    end = time.monotonic() + 5.0
-    while time.monotonic() < end and not reached(sample, rates=[0.0] * 4):
-        driver.set_command(STEER, [0.0] * 4, time.monotonic())
-        sample = driver.step(time.monotonic())
+    stop = [0.0] * 4
+    sample = cycle(driver, 5.0, period=0.0, rates=stop, until=lambda s: reached(s, rates=stop))
     assert sample.velocity[4:] == pytest.approx([0.0] * 4, abs=0.05)
     assert driver.status().corrupt_packets == 0  # no reply taken for another's
 
