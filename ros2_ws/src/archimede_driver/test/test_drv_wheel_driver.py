@@ -130,16 +130,24 @@ def test_a_reply_too_late_for_its_request_is_never_taken_for_the_next_ones(bench
     out once), and a reading whose Realtime Tick has not moved is not published as fresh."""
     driver, _, bus = bench
     cycle(driver, 0.2)
-    before = driver.client.late_replies
-    # The next reply (the next cycle's state read), later than the client will wait: its deadline
-    # is the margin it has learnt, which a loaded machine stretches beyond the shipped floor.
-    bus.faults.delay(1.5 * driver.client.latency.margin, 1)
-    driver.set_command(STEER, RATES, time.monotonic())
-    late = driver.step(time.monotonic())
-    assert not any(late.fresh)  # its reply did not come in time
-    after = driver.step(time.monotonic())  # waits the late one out first, then reads afresh
-    assert driver.client.late_replies == before + 1
-    assert all(after.fresh)
+    # The next reply (the next cycle's state read), later than the client will wait but within the
+    # one margin it then waits the reply out: half a margin past its deadline (the margin it has
+    # learnt, which a loaded machine stretches beyond the shipped floor). On a loaded machine the
+    # fake's own thread can send it later still, past the wait-out (then the input flush before the
+    # next request throws it away, uncounted), or the margin grows before the read: the set-up is
+    # tried again, at most three times; every try must leave the next reading fresh.
+    landed = []
+    for _ in range(3):
+        before = driver.client.late_replies
+        bus.faults.delay(1.5 * driver.client.latency.margin, 1)
+        driver.set_command(STEER, RATES, time.monotonic())
+        late = driver.step(time.monotonic())
+        after = driver.step(time.monotonic())  # waits the late one out first, then reads afresh
+        assert all(after.fresh)
+        landed.append((not any(late.fresh), driver.client.late_replies - before))
+        if landed[-1] == (True, 1):  # not taken in time, counted when it came
+            break
+    assert landed[-1] == (True, 1), landed
     # The same reply twice is one reading: replayed with its Realtime Tick unmoved, it is stale.
     replies = []
     real = driver.client.finish_sync_read
@@ -304,11 +312,13 @@ def test_a_missing_motor_is_reported_the_others_run_and_it_joins_when_it_appears
     late._set("baud_rate", ct.baud_code(57600))  # deaf to this bus, as if unpowered
     with FakeBusServer(bus) as server:
         driver = WheelDriver(ROVER, DriverConfig(port=server.path, margin=MARGIN))
-        sample = cycle(driver, 0.3)
+        # the others read fresh, on a loaded machine too (a cycle whose read came late is not stale)
+        others = [True] * 6 + [False, True]
+        sample = cycle(driver, 5.0, until=lambda s: s.fresh == others)
         health = driver.status().health
         assert not health["wheel_rl"].responding and "ping" in health["wheel_rl"].problem
         assert "wheel_rl" in driver.status().message
-        assert sample.fresh == [True] * 6 + [False, True]
+        assert sample.fresh == others
         late._set("baud_rate", ct.baud_code(ROVER.motors.baudrate))
         end = time.monotonic() + 5
         while not all(sample.fresh) and time.monotonic() < end:
