@@ -339,7 +339,7 @@ def release_excess(comp: Comparison) -> float:
     noise (reach.Reach.excess; 0 without two calibrations, or for a drive, whose setting has no
     release)."""
     reach = getattr(comp.setting, "reach", None)
-    return reach.excess(comp.setting.floor) if reach is not None else 0.0
+    return reach.excess(comp.setting.floor, NOISE_MATCH - 1.0) if reach is not None else 0.0
 
 
 def within_spread(comp: Comparison) -> bool:

@@ -20,7 +20,6 @@ import math
 from dataclasses import dataclass
 
 RELEASE = ("pitch", "roll")  # the release numbers a recording measures (its free fall's attitude)
-QUIET_EXCESS = 0.5  # the excess a pair of drops may hide within the noise (identify.NOISE_MATCH - 1)
 
 State = dict[str, tuple[float, float]]  # release number -> (value, sigma)
 
@@ -67,14 +66,15 @@ class Reach:
                 best = (r, name, distance, spacing)
         return best
 
-    def excess(self, floor: float | None) -> float:
+    def excess(self, floor: float | None, quiet: float) -> float:
         """The chi^2/N excess over the noise a nominal drop released where the recording was may
-        read: the pair's own (at least QUIET_EXCESS) times the ratio squared, at most the form
-        excess; nil when the recording lies no farther out than the calibrations lie apart."""
+        read: the pair's own (at least `quiet`, what a pair hides within the noise) times the ratio
+        squared, at most the form excess; nil when the recording lies no farther out than the
+        calibrations lie apart."""
         r = self.ratio()[0]
         if r <= 1.0 or self.form_excess <= 0.0:
             return 0.0
-        pair = max((floor or 1.0) - 1.0, QUIET_EXCESS)
+        pair = max((floor or 1.0) - 1.0, quiet)
         return min(self.form_excess, pair * r * r)
 
     def summary(self) -> dict:
